@@ -1,0 +1,31 @@
+//! The `ceim` command-line interface. Each subcommand lives in its own file of this folder.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "ceim", version, about = "Correlated-equilibrium intersection manager co-simulated with SUMO")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Print the SUMO binary that would be used and its version.
+    SumoInfo,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result: anyhow::Result<ExitCode> = match cli.cmd {
+        Cmd::SumoInfo => Err(anyhow::anyhow!("sumo-info: not built yet")),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("ceim: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

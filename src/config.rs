@@ -1,0 +1,248 @@
+//! Scenario files (TOML): the crossroad, the SUMO network, planner settings, vehicle types and
+//! vehicles. `Scenario::load` reads, parses (unknown fields are errors) and validates; every error
+//! names the file and the field.
+
+use crate::core::ids::VehicleId;
+use crate::core::settings::{
+    Approach, CrossroadGeometry, InvalidSetting, PlannerSettings, Preference, Turn, VehicleLimits,
+};
+use crate::core::units::{Meters, MetersPerSecond, Seconds};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+
+/// Why a scenario could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// The scenario file.
+        file: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or does not match the schema (unknown field, wrong type).
+    #[error("{file}: {message}")]
+    Parse {
+        /// The scenario file.
+        file: PathBuf,
+        /// The parser's message, naming the field and line.
+        message: String,
+    },
+    /// A value is out of range or inconsistent.
+    #[error("{file}: {source}")]
+    Invalid {
+        /// The scenario file.
+        file: PathBuf,
+        /// The field and reason.
+        source: InvalidSetting,
+    },
+}
+
+/// SUMO-side settings of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SumoSettings {
+    /// The SUMO network file, relative to the scenario file.
+    pub net: PathBuf,
+    /// SUMO's simulation step length (`--step-length`), in seconds.
+    pub step_length_s: Seconds,
+    /// Give up when the simulation has not finished after this much simulated time, in seconds.
+    pub max_sim_time_s: Seconds,
+}
+
+impl Default for SumoSettings {
+    fn default() -> Self {
+        Self {
+            net: PathBuf::from("../../sumo-nets/lab/crossroad.net.xml"),
+            step_length_s: Seconds(0.05),
+            max_sim_time_s: Seconds(120.0),
+        }
+    }
+}
+
+/// One vehicle of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleSpec {
+    /// Vehicle id (also its SUMO id).
+    pub id: String,
+    /// The arm the vehicle comes from.
+    pub approach: Approach,
+    /// Its movement through the junction.
+    pub turn: Turn,
+    /// Lane index on the approach, 0 = rightmost.
+    #[serde(default)]
+    pub lane: u32,
+    /// Distance from the vehicle's centre to the edge of the junction box when it is inserted,
+    /// in metres.
+    pub start_offset_m: Meters,
+    /// Simulation time at which the vehicle is inserted, in seconds.
+    #[serde(default)]
+    pub depart_s: Seconds,
+    /// Speed at insertion, in metres per second.
+    #[serde(default)]
+    pub depart_speed_mps: MetersPerSecond,
+    /// MNL `alpha` (eq. 5), dimensionless.
+    #[serde(default)]
+    pub alpha: f64,
+    /// MNL `beta` (eq. 5), dimensionless.
+    #[serde(default = "one")]
+    pub beta: f64,
+    /// Name of an entry of `[vtypes]`.
+    #[serde(default = "default_vtype")]
+    pub vtype: String,
+}
+
+fn one() -> f64 { 1.0 }
+fn default_vtype() -> String { "car".to_string() }
+
+impl VehicleSpec {
+    /// The typed id.
+    pub fn vehicle_id(&self) -> VehicleId { VehicleId::new(&self.id) }
+    /// The MNL parameters.
+    pub fn preference(&self) -> Preference { Preference { alpha: self.alpha, beta: self.beta } }
+}
+
+/// A whole scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, used in output rows.
+    pub name: String,
+    /// What the scenario is and how its initial states were chosen.
+    pub description: String,
+    /// Seed for SUMO (`--seed`) and for the planner's RNG.
+    pub seed: u64,
+    /// Crossroad geometry (must match the SUMO network).
+    pub geometry: CrossroadGeometry,
+    /// Planner parameters.
+    pub planner: PlannerSettings,
+    /// SUMO settings.
+    pub sumo: SumoSettings,
+    /// Vehicle types by name.
+    pub vtypes: BTreeMap<String, VehicleLimits>,
+    /// The vehicles.
+    pub vehicles: Vec<VehicleSpec>,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        let mut vtypes = BTreeMap::new();
+        vtypes.insert("car".to_string(), VehicleLimits::default());
+        Self {
+            name: "unnamed".to_string(),
+            description: String::new(),
+            seed: 1,
+            geometry: CrossroadGeometry::default(),
+            planner: PlannerSettings::default(),
+            sumo: SumoSettings::default(),
+            vtypes,
+            vehicles: Vec::new(),
+        }
+    }
+}
+
+impl Scenario {
+    /// Read, parse and validate a scenario file. Relative paths inside it (the net) are resolved
+    /// against the file's folder.
+    pub fn load(path: &Path) -> Result<Scenario, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        let mut s = Scenario::parse(&text).map_err(|message| ConfigError::Parse { file: path.to_path_buf(), message })?;
+        if s.sumo.net.is_relative() {
+            let dir = path.parent().unwrap_or(Path::new("."));
+            s.sumo.net = dir.join(&s.sumo.net);
+        }
+        s.validate().map_err(|source| ConfigError::Invalid { file: path.to_path_buf(), source })?;
+        Ok(s)
+    }
+
+    /// Parse TOML text (no validation). The error is one line naming the field.
+    pub fn parse(text: &str) -> Result<Scenario, String> {
+        toml::from_str(text).map_err(|e| {
+            let msg = e.message().trim().to_string();
+            match e.span() {
+                Some(span) => {
+                    let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
+                    format!("line {line}: {msg}")
+                }
+                None => msg,
+            }
+        })
+    }
+
+    /// Check every value and cross-reference; the error names the field.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        self.geometry.validate("geometry")?;
+        self.planner.validate("planner")?;
+        if !(self.sumo.step_length_s.0 > 0.0 && self.sumo.step_length_s.0 <= 1.0) {
+            return Err(InvalidSetting::new("sumo.step_length_s", "must be in (0, 1]"));
+        }
+        if !(self.sumo.max_sim_time_s.0 > 0.0) {
+            return Err(InvalidSetting::new("sumo.max_sim_time_s", "must be > 0"));
+        }
+        for (name, vt) in &self.vtypes {
+            vt.validate(&format!("vtypes.{name}"))?;
+        }
+        let mut seen = HashSet::new();
+        for (i, v) in self.vehicles.iter().enumerate() {
+            let f = |n: &str| format!("vehicles[{i}].{n}");
+            if v.id.is_empty() || v.id.contains(char::is_whitespace) {
+                return Err(InvalidSetting::new(f("id"), "must be non-empty without spaces"));
+            }
+            if !seen.insert(v.id.as_str()) {
+                return Err(InvalidSetting::new(f("id"), format!("duplicate id {:?}", v.id)));
+            }
+            if !self.vtypes.contains_key(&v.vtype) {
+                return Err(InvalidSetting::new(f("vtype"), format!("unknown vtype {:?}", v.vtype)));
+            }
+            if v.lane >= self.geometry.lanes_per_direction {
+                return Err(InvalidSetting::new(f("lane"), "exceeds geometry.lanes_per_direction"));
+            }
+            if !(v.start_offset_m.0 >= 0.0 && v.start_offset_m.0 < self.geometry.arm_length_m.0) {
+                return Err(InvalidSetting::new(f("start_offset_m"), "must be in [0, geometry.arm_length_m)"));
+            }
+            if !(v.depart_s.0 >= 0.0 && v.depart_s.0.is_finite()) {
+                return Err(InvalidSetting::new(f("depart_s"), "must be >= 0"));
+            }
+            if !(v.depart_speed_mps.0 >= 0.0 && v.depart_speed_mps.0 <= self.vtypes[&v.vtype].max_speed_mps.0) {
+                return Err(InvalidSetting::new(f("depart_speed_mps"), "must be in [0, vtype max_speed_mps]"));
+            }
+            if !v.alpha.is_finite() {
+                return Err(InvalidSetting::new(f("alpha"), "must be finite"));
+            }
+            if !(v.beta.is_finite() && v.beta >= 0.0) {
+                return Err(InvalidSetting::new(f("beta"), "must be finite and >= 0"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The limits of a vehicle (its vtype).
+    pub fn limits(&self, v: &VehicleSpec) -> VehicleLimits { self.vtypes[&v.vtype] }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_field_is_named() {
+        let e = Scenario::parse("name = 'x'\n[planner]\nmm = 3\n").unwrap_err();
+        assert!(e.contains("mm") && e.contains("line 3"), "{e}");
+    }
+
+    #[test]
+    fn bad_value_is_named() {
+        let mut s = Scenario::default();
+        s.planner.m = 0;
+        assert_eq!(s.validate().unwrap_err().field, "planner.m");
+    }
+
+    #[test]
+    fn defaults_validate() {
+        Scenario::default().validate().unwrap();
+    }
+}

@@ -1,0 +1,7 @@
+//! The pure planning core: no sockets, files, clocks or printing. Everything here takes its
+//! inputs as arguments and returns its outputs; the SUMO loop and the lab-car bridge are
+//! adapters around it.
+
+pub mod ids;
+pub mod settings;
+pub mod units;

@@ -1,0 +1,289 @@
+//! Settings the planning core needs: planner parameters, crossroad geometry, vehicle limits and
+//! personal preferences. Serde structs with `Default`, `deny_unknown_fields` and `validate()`;
+//! the scenario file (`crate::config`) embeds them.
+
+use super::units::{Meters, MetersPerSecond, MetersPerSecond2, Seconds};
+use serde::{Deserialize, Serialize};
+
+/// A settings value that failed validation: the field (dotted path) and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct InvalidSetting {
+    /// Dotted field path, e.g. `planner.m`.
+    pub field: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+impl InvalidSetting {
+    /// An error for `field` with `reason`.
+    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self { field: field.into(), reason: reason.into() }
+    }
+}
+
+fn check(ok: bool, field: &str, reason: &str) -> Result<(), InvalidSetting> {
+    if ok { Ok(()) } else { Err(InvalidSetting::new(field, reason)) }
+}
+
+/// Unit of the efficiency term `s_n` of eq. (10): it decides whether the CE constraints are slack
+/// (cells: `s` is small next to the entropy and risk terms) or binding (metres at road scale).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EfficiencyUnit {
+    /// `s_n` = trajectory length in grid cells (the `ce-instance/1` default).
+    #[default]
+    Cells,
+    /// `s_n` = trajectory length in metres.
+    Meters,
+}
+
+/// How a space-time cell shared by three or more vehicles enters the objective.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RiskForm {
+    /// The paper's eq. (8): one risk point, probability = product over all its members.
+    #[default]
+    Product,
+    /// One risk point per pair of members (product of two), so that three-way cells are not
+    /// understated.
+    Pairwise,
+}
+
+/// Planner parameters (paper Sects. III–V).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerSettings {
+    /// Maximal stay `m` at one path point, in time steps (paper: 2).
+    pub m: u32,
+    /// Planning horizon `N`, in time steps (paper: 6).
+    pub horizon_steps: u32,
+    /// Threshold `d_tor` of eq. (12), in grid cells (paper: 2).
+    pub d_tor: u32,
+    /// Edge length of a square grid cell, in metres (paper: 0.3 at lab scale).
+    pub cell_size_m: Meters,
+    /// Temporal resolution of the spatial-temporal grid: duration of one time step, in seconds.
+    pub step_s: Seconds,
+    /// Probability floor `epsilon` of eq. (11), dimensionless.
+    pub epsilon: f64,
+    /// Unit of the efficiency term `s_n` of eq. (10).
+    pub efficiency_unit: EfficiencyUnit,
+    /// Risk-point form for cells shared by three or more vehicles.
+    pub risk_form: RiskForm,
+    /// Time between two planning cycles (receding horizon), in seconds (paper: ≈ 0.2, 5 Hz).
+    pub planning_period_s: Seconds,
+    /// Safety layer: redraw conflicting joint samples (on by default; off reproduces the paper).
+    pub safety_layer: bool,
+    /// Degree of the Bézier pieces of the refined trajectory (dimensionless, ≥ 4).
+    pub bezier_degree: u32,
+}
+
+impl Default for PlannerSettings {
+    fn default() -> Self {
+        Self {
+            m: 2,
+            horizon_steps: 6,
+            d_tor: 2,
+            cell_size_m: Meters(0.3),
+            step_s: Seconds(0.6),
+            epsilon: 1e-4,
+            efficiency_unit: EfficiencyUnit::Cells,
+            risk_form: RiskForm::Product,
+            planning_period_s: Seconds(0.2),
+            safety_layer: true,
+            bezier_degree: 5,
+        }
+    }
+}
+
+impl PlannerSettings {
+    /// Check ranges; the error names the field under `prefix` (e.g. `planner`).
+    pub fn validate(&self, prefix: &str) -> Result<(), InvalidSetting> {
+        let f = |n: &str| format!("{prefix}.{n}");
+        check(self.m >= 1 && self.m <= 8, &f("m"), "must be in 1..=8")?;
+        check(self.horizon_steps >= 1 && self.horizon_steps <= 24, &f("horizon_steps"), "must be in 1..=24")?;
+        check(self.cell_size_m.0.is_finite() && self.cell_size_m.0 > 0.0, &f("cell_size_m"), "must be > 0")?;
+        check(self.step_s.0.is_finite() && self.step_s.0 > 0.0, &f("step_s"), "must be > 0")?;
+        check(self.epsilon > 0.0 && self.epsilon < 0.01, &f("epsilon"), "must be in (0, 0.01)")?;
+        check(
+            self.planning_period_s.0.is_finite() && self.planning_period_s.0 > 0.0,
+            &f("planning_period_s"),
+            "must be > 0",
+        )?;
+        check(self.bezier_degree >= 4 && self.bezier_degree <= 9, &f("bezier_degree"), "must be in 4..=9")?;
+        Ok(())
+    }
+}
+
+/// The side of the crossroad a vehicle comes from (it drives towards the opposite side when
+/// going straight). Right-hand traffic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Approach {
+    /// Comes from the north arm, drives south.
+    North,
+    /// Comes from the east arm, drives west.
+    East,
+    /// Comes from the south arm, drives north.
+    South,
+    /// Comes from the west arm, drives east.
+    West,
+}
+
+impl Approach {
+    /// All four, in a fixed order.
+    pub const ALL: [Approach; 4] = [Approach::North, Approach::East, Approach::South, Approach::West];
+    /// Lower-case name, as in files and SUMO edge ids.
+    pub fn name(self) -> &'static str {
+        match self {
+            Approach::North => "north",
+            Approach::East => "east",
+            Approach::South => "south",
+            Approach::West => "west",
+        }
+    }
+    /// The side a vehicle leaves by after `turn` (right-hand traffic).
+    pub fn exit(self, turn: Turn) -> Approach {
+        use Approach::*;
+        match (self, turn) {
+            (North, Turn::Straight) => South,
+            (South, Turn::Straight) => North,
+            (East, Turn::Straight) => West,
+            (West, Turn::Straight) => East,
+            // Driving south (from north), a right turn heads west.
+            (North, Turn::Right) => West,
+            (North, Turn::Left) => East,
+            (South, Turn::Right) => East,
+            (South, Turn::Left) => West,
+            (East, Turn::Right) => North,
+            (East, Turn::Left) => South,
+            (West, Turn::Right) => South,
+            (West, Turn::Left) => North,
+        }
+    }
+}
+
+/// A vehicle's movement through the junction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Turn {
+    /// Straight across.
+    Straight,
+    /// Left turn (crosses the opposing flow).
+    Left,
+    /// Right turn.
+    Right,
+}
+
+impl Turn {
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Turn::Straight => "straight",
+            Turn::Left => "left",
+            Turn::Right => "right",
+        }
+    }
+}
+
+/// Geometry of a symmetric four-arm crossroad centred on the origin of the world frame
+/// (the SUMO net is built with the junction node at (0, 0)).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CrossroadGeometry {
+    /// Width of one lane, in metres.
+    pub lane_width_m: Meters,
+    /// Lanes per direction on every arm (1 or 2).
+    pub lanes_per_direction: u32,
+    /// Length of each arm from the edge of the junction box to the end of the network, in metres.
+    pub arm_length_m: Meters,
+    /// Half-size of the control zone: a vehicle is IM-controlled while its centre is within this
+    /// distance of the junction centre along both axes, in metres.
+    pub control_zone_m: Meters,
+}
+
+impl Default for CrossroadGeometry {
+    fn default() -> Self {
+        Self {
+            lane_width_m: Meters(0.3),
+            lanes_per_direction: 1,
+            arm_length_m: Meters(3.0),
+            control_zone_m: Meters(2.4),
+        }
+    }
+}
+
+impl CrossroadGeometry {
+    /// Half the width of the junction box (all lanes of both directions), in metres.
+    pub fn half_box(&self) -> Meters {
+        self.lane_width_m * self.lanes_per_direction as f64
+    }
+    /// Check ranges; the error names the field under `prefix`.
+    pub fn validate(&self, prefix: &str) -> Result<(), InvalidSetting> {
+        let f = |n: &str| format!("{prefix}.{n}");
+        check(self.lane_width_m.0 > 0.0 && self.lane_width_m.0.is_finite(), &f("lane_width_m"), "must be > 0")?;
+        check((1..=2).contains(&self.lanes_per_direction), &f("lanes_per_direction"), "must be 1 or 2")?;
+        check(self.arm_length_m.0 > 0.0 && self.arm_length_m.0.is_finite(), &f("arm_length_m"), "must be > 0")?;
+        check(
+            self.control_zone_m.0 > self.half_box().0 && self.control_zone_m.0 <= self.half_box().0 + self.arm_length_m.0,
+            &f("control_zone_m"),
+            "must exceed the half junction box and lie within the arms",
+        )?;
+        Ok(())
+    }
+}
+
+/// Dynamic limits and size of a vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VehicleLimits {
+    /// Length, bumper to bumper, in metres.
+    pub length_m: Meters,
+    /// Width, in metres.
+    pub width_m: Meters,
+    /// Maximal speed, in metres per second.
+    pub max_speed_mps: MetersPerSecond,
+    /// Maximal acceleration, in metres per second squared.
+    pub max_accel_mps2: MetersPerSecond2,
+    /// Maximal (comfortable) deceleration, positive, in metres per second squared.
+    pub max_decel_mps2: MetersPerSecond2,
+}
+
+impl Default for VehicleLimits {
+    fn default() -> Self {
+        Self {
+            length_m: Meters(0.3),
+            width_m: Meters(0.15),
+            max_speed_mps: MetersPerSecond(1.0),
+            max_accel_mps2: MetersPerSecond2(1.0),
+            max_decel_mps2: MetersPerSecond2(2.0),
+        }
+    }
+}
+
+impl VehicleLimits {
+    /// Check ranges; the error names the field under `prefix`.
+    pub fn validate(&self, prefix: &str) -> Result<(), InvalidSetting> {
+        let f = |n: &str| format!("{prefix}.{n}");
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        check(pos(self.length_m.0), &f("length_m"), "must be > 0")?;
+        check(pos(self.width_m.0), &f("width_m"), "must be > 0")?;
+        check(pos(self.max_speed_mps.0), &f("max_speed_mps"), "must be > 0")?;
+        check(pos(self.max_accel_mps2.0), &f("max_accel_mps2"), "must be > 0")?;
+        check(pos(self.max_decel_mps2.0), &f("max_decel_mps2"), "must be > 0")?;
+        Ok(())
+    }
+}
+
+/// A vehicle's personal MNL parameters (eq. 5): `V_n = -(alpha + beta * P_n)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Preference {
+    /// `alpha` (see `core::library` for how a non-zero value is read), dimensionless.
+    pub alpha: f64,
+    /// `beta`: sensitivity to the trajectory's cost `P_n`, dimensionless.
+    pub beta: f64,
+}
+
+impl Default for Preference {
+    fn default() -> Self { Self { alpha: 0.0, beta: 1.0 } }
+}

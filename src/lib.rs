@@ -1,0 +1,9 @@
+//! ceim: a correlated-equilibrium intersection manager (Wang, Yi, Hong) co-simulated with SUMO.
+//!
+//! See `ARCHITECTURE.md` for the module map and data flow.
+#![forbid(unsafe_code)]
+
+pub mod config;
+pub mod core;
+pub mod sumo;
+pub mod traci;

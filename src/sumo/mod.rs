@@ -1,0 +1,1 @@
+//! SUMO adapter: launching the binary and (later) observing and actuating vehicles.
