@@ -1,0 +1,92 @@
+//! The IM's CE recommendation problem (paper eqs. 6–12) in the `ce-instance/1` form of
+//! `shared/formats/ce-instance.md`, and its solution `ce-solution/1`.
+//!
+//! These types are the contract between the risk-point builder (`core::risk`), the solver and the
+//! `solve-ce` CLI. Field names and meaning follow the format document exactly.
+
+use serde::{Deserialize, Serialize};
+
+/// One vehicle of a CE instance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CeVehicle {
+    /// The vehicle's id (informational).
+    pub id: String,
+    /// Original MNL preference probabilities `p_{n,o}`, one per trajectory; sum 1, each >= epsilon.
+    pub p0: Vec<f64>,
+    /// Efficiency term `s_n` per trajectory (unit: the producer's `efficiency_unit`).
+    pub s: Vec<f64>,
+}
+
+/// One member of a risk point: a vehicle and its trajectories through the cell.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CeMember {
+    /// Index into `vehicles`.
+    pub vehicle: usize,
+    /// `I_m^i`: indices of the vehicle's trajectories through the cell (sorted, distinct).
+    pub trajectories: Vec<usize>,
+    /// Grid distance of the vehicle to the risk point (eq. 12), in cells.
+    pub d: u32,
+}
+
+/// A risk point: a space-time cell shared by the libraries of two or more vehicles.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CeRiskPoint {
+    /// `[x, y, t]` of the space-time cell (informational).
+    pub cell: [i64; 3],
+    /// One entry per vehicle in `I_m` (at least two).
+    pub members: Vec<CeMember>,
+}
+
+/// A whole `ce-instance/1`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CeInstance {
+    /// Must be `"ce-instance/1"`.
+    pub format: String,
+    /// Probability floor of eq. (11).
+    pub epsilon: f64,
+    /// Threshold of eq. (12), in cells.
+    pub d_tor: u32,
+    /// The vehicles.
+    pub vehicles: Vec<CeVehicle>,
+    /// The risk points.
+    pub risk_points: Vec<CeRiskPoint>,
+}
+
+/// What the solver reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CeStatus {
+    /// Local optimum to tolerance.
+    Optimal,
+    /// Stopped early at a feasible point better than `p0`.
+    Feasible,
+    /// No better feasible point found; `p` is `p0`.
+    #[serde(rename = "fallback_p0")]
+    FallbackP0,
+}
+
+/// A `ce-solution/1`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CeSolution {
+    /// Must be `"ce-solution/1"`.
+    pub format: String,
+    /// What the solver reached.
+    pub status: CeStatus,
+    /// Recommended probabilities, one vector per vehicle.
+    pub p: Vec<Vec<f64>>,
+    /// Objective `sum_m p^m` at `p`.
+    pub objective: f64,
+    /// Objective at `p0`.
+    pub objective_at_p0: f64,
+    /// `U_i(p^i, p^-i) - U_i(p0^i, p^-i)` per vehicle (>= -1e-7).
+    pub ce_slack: Vec<f64>,
+    /// Solver iterations (all phases).
+    pub iterations: u64,
+    /// Wall time of the solve in seconds (filled by the caller that owns a clock; 0 in the core).
+    pub solve_seconds: f64,
+}
