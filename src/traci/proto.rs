@@ -977,7 +977,7 @@ mod tests {
     fn short_and_long_command_forms() {
         let mut out = Vec::new();
         encode_get(&mut out, c::CMD_GET_VEHICLE_VARIABLE, c::VAR_SPEED, "v0");
-        assert_eq!(out, [8, 0xa4, 0x40, 0, 0, 0, 2, b'v', b'0']);
+        assert_eq!(out, [9, 0xa4, 0x40, 0, 0, 0, 2, b'v', b'0']);
         let long_id = "x".repeat(300);
         let mut out = Vec::new();
         encode_get(&mut out, c::CMD_GET_VEHICLE_VARIABLE, c::VAR_SPEED, &long_id);
