@@ -3,6 +3,8 @@
 //! adapters around it.
 
 pub mod ce;
+pub mod corridor;
 pub mod ids;
+pub mod refine;
 pub mod settings;
 pub mod units;
