@@ -3,6 +3,12 @@
 //! adapters around it.
 
 pub mod ce;
+pub mod geometry;
+pub mod grid;
 pub mod ids;
+pub mod library;
+pub mod planner;
+pub mod risk;
+pub mod sample;
 pub mod settings;
 pub mod units;

@@ -1,0 +1,524 @@
+//! The planner: one entry point, [`Planner::step`], from a [`Snapshot`] of the vehicles to a
+//! [`Plan`]. Both adapters (SUMO loop, lab bridge) and the CLI call it.
+//!
+//! One cycle (paper Sects. III–V, receding horizon of Sect. VI-A-4):
+//! 1. *path*: each vehicle's grid path, computed once per vehicle from its route polyline and
+//!    cached (recomputed only if the route changes; entries of vehicles that left the snapshot
+//!    are dropped); its along-route distance projects onto the path index `l`;
+//! 2. *library*: Alg. 1 from `l`, comfort/efficiency/MNL `p0` (`core::library`);
+//! 3. *risk*: the space-time risk map and the `ce-instance/1` (`core::risk`);
+//! 4. *ce*: the CE recommendation `p` (`core::ce`); a solver error falls back to `p0` (status);
+//! 5. *sample*: seeded joint sample and the safety layer (`core::sample`);
+//! 6. *refine*: (continuous refinement, see `Plan` — added by `core::refine`).
+//!
+//! The core never reads a clock: stage timings come from the injected [`StageClock`]. Vehicles
+//! whose along-route distance lies before the grid (not yet in the control zone) or past it
+//! (left) are reported but not planned.
+
+use super::ce::{CeInstance, CeSolution, CeStatus, CeVehicle};
+use super::geometry::RoutePolyline;
+use super::grid::{Grid, GridError, GridPath, Projection};
+use super::ids::{Cell, VehicleId};
+use super::library::{library_size_bound, preferences_into, Preferences, TrajectoryLibrary, MAX_LIBRARY};
+use super::risk::{LibraryCells, RiskMap};
+use super::sample::{cycle_rng, sample_profile, SafetyReport, SampleKind, SampleVehicle};
+use super::settings::{Approach, CrossroadGeometry, EfficiencyUnit, InvalidSetting, PlannerSettings, Preference, VehicleLimits};
+use super::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
+use serde::Serialize;
+use std::collections::{HashMap, HashSet};
+use std::sync::Arc;
+
+/// A monotonic clock for stage timings, injected by the caller (the binary passes an
+/// `Instant`-based one, tests a fake).
+pub trait StageClock {
+    /// Time since an arbitrary fixed origin.
+    fn now(&self) -> Seconds;
+}
+
+/// Why the planner could not be built or could not run a cycle.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlannerError {
+    /// A setting is out of range.
+    #[error("{0}")]
+    Invalid(#[from] InvalidSetting),
+    /// The grid could not be built.
+    #[error("{0}")]
+    Grid(GridError),
+    /// A vehicle's state is unusable.
+    #[error("vehicle {id}: {reason}")]
+    BadVehicle {
+        /// The vehicle.
+        id: VehicleId,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The CE solver could not be set up.
+    #[error("ce solver: {0}")]
+    Solver(String),
+}
+
+/// One vehicle's state as the adapters observe it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleState {
+    /// Its id.
+    pub id: VehicleId,
+    /// The arm it comes from.
+    pub approach: Approach,
+    /// Centre position, world frame.
+    pub position: Point2,
+    /// Heading (angle from the x axis).
+    pub heading: Radians,
+    /// Speed.
+    pub speed: MetersPerSecond,
+    /// Longitudinal acceleration.
+    pub accel: MetersPerSecond2,
+    /// Distance along its route polyline from the polyline's first point.
+    pub along: Meters,
+    /// Its route through the junction (world points).
+    pub route: Arc<RoutePolyline>,
+    /// MNL parameters.
+    pub preference: Preference,
+    /// Size and dynamic limits.
+    pub limits: VehicleLimits,
+}
+
+/// The vehicles at one instant.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Snapshot {
+    /// Simulation (or wall) time of the observation.
+    pub time: Seconds,
+    /// The vehicles.
+    pub vehicles: Vec<VehicleState>,
+}
+
+/// Whether and how a vehicle was planned.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind", content = "reason")]
+pub enum VehicleStatus {
+    /// Planned this cycle.
+    Planned,
+    /// Its along-route distance is before the grid (not yet in the control zone).
+    NotYetInGrid,
+    /// It has passed the end of its grid path.
+    LeftGrid,
+    /// No grid path: the reason.
+    NoPath(String),
+}
+
+/// The plan of one vehicle.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VehiclePlan {
+    /// The vehicle.
+    pub id: VehicleId,
+    /// Whether it was planned.
+    pub status: VehicleStatus,
+    /// Its grid path (shared with the planner's cache).
+    pub path: Option<Arc<GridPath>>,
+    /// Its current path index `l`.
+    pub l: Option<usize>,
+    /// Number of trajectories in its library.
+    pub library_size: usize,
+    /// Original MNL probabilities.
+    pub p0: Vec<f64>,
+    /// Efficiency term `s_n` per trajectory (unit: `Plan::efficiency_unit`).
+    pub s: Vec<f64>,
+    /// Recommended probabilities (= `p0` when the CE solver fell back).
+    pub p: Vec<f64>,
+    /// Library index of the sampled trajectory (`None` for the safety layer's hold).
+    pub chosen: Option<usize>,
+    /// How it was chosen.
+    pub sample_kind: Option<SampleKind>,
+    /// The sampled grid trajectory: `N` path indices (absolute).
+    pub path_indices: Vec<u32>,
+    /// The sampled grid trajectory: `N` cells, `t = 0` now.
+    pub trajectory: Vec<Cell>,
+}
+
+/// The CE stage's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CeReport {
+    /// What the solver reached (`fallback_p0` also when it failed).
+    pub status: CeStatus,
+    /// Objective `sum_m p^m` at `p0`.
+    pub objective_at_p0: f64,
+    /// Objective at the recommendation.
+    pub objective: f64,
+    /// Solver iterations.
+    pub iterations: u64,
+    /// The solver's error, if it failed.
+    pub error: Option<String>,
+}
+
+/// Wall time of each stage of a cycle, from the injected clock.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct StageTimings {
+    /// Paths, libraries and preferences.
+    pub library: Seconds,
+    /// Risk map and CE instance.
+    pub risk: Seconds,
+    /// CE solve.
+    pub ce: Seconds,
+    /// Sampling and safety layer.
+    pub sample: Seconds,
+    /// Trajectory refinement.
+    pub refine: Seconds,
+    /// The whole `step`.
+    pub cycle: Seconds,
+}
+
+/// The result of one planning cycle.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Plan {
+    /// Time of the snapshot.
+    pub time: Seconds,
+    /// Cycle index (0-based; the RNG stream).
+    pub cycle: u64,
+    /// The seed.
+    pub seed: u64,
+    /// Unit of `s` in the CE instance.
+    pub efficiency_unit: EfficiencyUnit,
+    /// One entry per snapshot vehicle, same order.
+    pub vehicles: Vec<VehiclePlan>,
+    /// Number of risk points in the CE instance.
+    pub risk_points: usize,
+    /// The CE stage.
+    pub ce: CeReport,
+    /// The safety layer.
+    pub safety: SafetyReport,
+    /// Stage timings.
+    pub timings: StageTimings,
+}
+
+struct CachedPath {
+    route: Arc<RoutePolyline>,
+    path: Result<Arc<GridPath>, GridError>,
+}
+
+/// The planner (see the module doc). Holds the grid, the path cache, reusable buffers and the
+/// CE solver.
+pub struct Planner {
+    settings: PlannerSettings,
+    geometry: CrossroadGeometry,
+    grid: Grid,
+    seed: u64,
+    cycle: u64,
+    paths: HashMap<VehicleId, CachedPath>,
+    solver: ce_placeholder::CeSolver,
+    libs: Vec<TrajectoryLibrary>,
+    prefs: Vec<Preferences>,
+    cells: Vec<Vec<Cell>>,
+    offsets: Vec<Vec<u32>>,
+    risk: RiskMap,
+    last_instance: Option<CeInstance>,
+}
+
+impl Planner {
+    /// A planner for a crossroad. Validates the settings, builds the grid, checks that the
+    /// largest library (`m`-bonacci of `N`) fits [`MAX_LIBRARY`] and the floor `epsilon`.
+    pub fn new(settings: PlannerSettings, geometry: CrossroadGeometry) -> Result<Planner, PlannerError> {
+        settings.validate("planner")?;
+        geometry.validate("geometry")?;
+        let k = library_size_bound(settings.m, settings.horizon_steps);
+        if k > MAX_LIBRARY {
+            return Err(InvalidSetting::new("planner.horizon_steps", format!("library of {k} trajectories exceeds {MAX_LIBRARY}; lower m or horizon_steps")).into());
+        }
+        if k > 1 && k as f64 * settings.epsilon >= 1.0 {
+            return Err(InvalidSetting::new("planner.epsilon", format!("{k} trajectories * epsilon >= 1")).into());
+        }
+        let grid = Grid::new(&geometry, &settings).map_err(PlannerError::Grid)?;
+        let solver = ce_placeholder::CeSolver::new().map_err(PlannerError::Solver)?;
+        Ok(Planner {
+            settings,
+            geometry,
+            grid,
+            seed: 0,
+            cycle: 0,
+            paths: HashMap::new(),
+            solver,
+            libs: Vec::new(),
+            prefs: Vec::new(),
+            cells: Vec::new(),
+            offsets: Vec::new(),
+            risk: RiskMap::default(),
+            last_instance: None,
+        })
+    }
+
+    /// Set the sampling seed (the scenario seed); cycle `c` samples with `cycle_rng(seed, c)`.
+    pub fn with_seed(mut self, seed: u64) -> Planner {
+        self.seed = seed;
+        self
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &PlannerSettings { &self.settings }
+
+    /// The crossroad geometry.
+    pub fn geometry(&self) -> &CrossroadGeometry { &self.geometry }
+
+    /// The grid.
+    pub fn grid(&self) -> &Grid { &self.grid }
+
+    /// The next cycle's index.
+    pub fn cycle(&self) -> u64 { self.cycle }
+
+    /// The CE instance of the last cycle (for inspection and `solve-ce` dumps).
+    pub fn last_instance(&self) -> Option<&CeInstance> { self.last_instance.as_ref() }
+
+    /// The cached grid path of a vehicle, computing it if needed.
+    fn path_for(&mut self, v: &VehicleState) -> Result<Arc<GridPath>, GridError> {
+        if let Some(c) = self.paths.get(&v.id) {
+            if Arc::ptr_eq(&c.route, &v.route) || *c.route == *v.route {
+                return c.path.clone();
+            }
+        }
+        let path = self.grid.path_along(&v.route).map(Arc::new);
+        self.paths.insert(v.id.clone(), CachedPath { route: v.route.clone(), path: path.clone() });
+        path
+    }
+
+    fn check_vehicle(v: &VehicleState) -> Result<(), PlannerError> {
+        let bad = |reason: &str| Err(PlannerError::BadVehicle { id: v.id.clone(), reason: reason.to_string() });
+        if !(v.position.x.is_finite() && v.position.y.is_finite()) {
+            return bad("position is not finite");
+        }
+        if !v.along.is_finite() {
+            return bad("along-route distance is not finite");
+        }
+        if !(v.speed.is_finite() && v.heading.is_finite() && v.accel.is_finite()) {
+            return bad("speed, heading or acceleration is not finite");
+        }
+        if !(v.preference.alpha.is_finite() && v.preference.beta.is_finite()) {
+            return bad("preference alpha/beta is not finite");
+        }
+        v.limits.validate("limits").map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })
+    }
+
+    /// One planning cycle (see the module doc).
+    pub fn step(&mut self, snapshot: &Snapshot, clock: &dyn StageClock) -> Result<Plan, PlannerError> {
+        let t_start = clock.now();
+        let mut seen = HashSet::with_capacity(snapshot.vehicles.len());
+        for v in &snapshot.vehicles {
+            Self::check_vehicle(v)?;
+            if !seen.insert(&v.id) {
+                return Err(PlannerError::BadVehicle { id: v.id.clone(), reason: "duplicate id in snapshot".into() });
+            }
+        }
+        self.paths.retain(|id, _| seen.contains(id));
+
+        // 1–2. Paths, projections, libraries, preferences.
+        let (m, n) = (self.settings.m, self.settings.horizon_steps);
+        let mut out: Vec<VehiclePlan> = Vec::with_capacity(snapshot.vehicles.len());
+        let mut planned: Vec<usize> = Vec::new(); // indices into snapshot / out
+        for v in &snapshot.vehicles {
+            let mut vp = VehiclePlan {
+                id: v.id.clone(),
+                status: VehicleStatus::Planned,
+                path: None,
+                l: None,
+                library_size: 0,
+                p0: Vec::new(),
+                s: Vec::new(),
+                p: Vec::new(),
+                chosen: None,
+                sample_kind: None,
+                path_indices: Vec::new(),
+                trajectory: Vec::new(),
+            };
+            match self.path_for(v) {
+                Err(e) => vp.status = VehicleStatus::NoPath(e.to_string()),
+                Ok(path) => {
+                    match path.project(v.along) {
+                        Projection::Before => vp.status = VehicleStatus::NotYetInGrid,
+                        Projection::After => vp.status = VehicleStatus::LeftGrid,
+                        Projection::At(l) => {
+                            vp.l = Some(l);
+                            planned.push(out.len());
+                        }
+                    }
+                    vp.path = Some(path);
+                }
+            }
+            out.push(vp);
+        }
+        let k = planned.len();
+        self.libs.resize_with(k.max(self.libs.len()), TrajectoryLibrary::default);
+        self.prefs.resize_with(k.max(self.prefs.len()), Preferences::default);
+        self.cells.resize_with(k.max(self.cells.len()), Vec::new);
+        self.offsets.resize_with(k.max(self.offsets.len()), Vec::new);
+        for (j, &i) in planned.iter().enumerate() {
+            let v = &snapshot.vehicles[i];
+            let vp = &out[i];
+            let (Some(path), Some(l)) = (vp.path.as_ref(), vp.l) else { continue };
+            let lib = &mut self.libs[j];
+            lib.regenerate(l, path.len() - 1, m, n).map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })?;
+            preferences_into(lib, v.preference, self.settings.efficiency_unit, self.settings.cell_size_m, self.settings.epsilon, &mut self.prefs[j])
+                .map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })?;
+            let cells = &mut self.cells[j];
+            let offs = &mut self.offsets[j];
+            cells.clear();
+            offs.clear();
+            let pc = path.cells();
+            for &ix in lib.flat() {
+                cells.push(pc[ix as usize]);
+                offs.push(ix - l as u32);
+            }
+        }
+        let t_lib = clock.now();
+
+        // 3. Risk map and CE instance.
+        let inputs: Vec<LibraryCells<'_>> = planned
+            .iter()
+            .enumerate()
+            .map(|(j, &i)| LibraryCells {
+                path: out[i].path.as_ref().map_or(&[][..], |p| p.cells()),
+                l: out[i].l.unwrap_or(0),
+                indices: self.libs[j].flat(),
+                horizon: self.libs[j].horizon(),
+            })
+            .collect();
+        self.risk.rebuild(&inputs);
+        drop(inputs);
+        let ce_vehicles: Vec<CeVehicle> = planned
+            .iter()
+            .enumerate()
+            .map(|(j, &i)| CeVehicle { id: out[i].id.to_string(), p0: self.prefs[j].p0.clone(), s: self.prefs[j].efficiency.clone() })
+            .collect();
+        let instance = self.risk.to_ce_instance(ce_vehicles, self.settings.epsilon, self.settings.d_tor, self.settings.risk_form);
+        let t_risk = clock.now();
+
+        // 4. CE recommendation.
+        let objective_at_p0 = ce_placeholder::objective_at_p0(&instance);
+        let (p, ce) = match self.solver.solve(&instance, None) {
+            Ok(sol) if solution_fits(&sol, &instance) => {
+                let rep = CeReport {
+                    status: sol.status,
+                    objective_at_p0: sol.objective_at_p0,
+                    objective: sol.objective,
+                    iterations: sol.iterations,
+                    error: None,
+                };
+                (sol.p, rep)
+            }
+            other => {
+                let error = match other {
+                    Err(e) => e,
+                    Ok(_) => "solution does not match the instance".to_string(),
+                };
+                let p = instance.vehicles.iter().map(|v| v.p0.clone()).collect();
+                let rep = CeReport { status: CeStatus::FallbackP0, objective_at_p0, objective: objective_at_p0, iterations: 0, error: Some(error) };
+                (p, rep)
+            }
+        };
+        let t_ce = clock.now();
+
+        // 5. Sampling and safety layer.
+        let sv: Vec<SampleVehicle<'_>> = planned
+            .iter()
+            .enumerate()
+            .map(|(j, &i)| SampleVehicle {
+                approach: snapshot.vehicles[i].approach,
+                p: &p[j],
+                cells: &self.cells[j],
+                offsets: &self.offsets[j],
+                horizon: self.libs[j].horizon(),
+            })
+            .collect();
+        let mut rng = cycle_rng(self.seed, self.cycle);
+        let outcome = sample_profile(&sv, &mut rng, self.settings.safety_layer);
+        drop(sv);
+        let t_sample = clock.now();
+
+        // 6. Refinement: not yet part of the cycle.
+        let t_refine = clock.now();
+
+        for (j, &i) in planned.iter().enumerate() {
+            let vp = &mut out[i];
+            let lib = &self.libs[j];
+            let choice = outcome.choices[j];
+            vp.library_size = lib.len();
+            vp.p0 = instance.vehicles[j].p0.clone();
+            vp.s = instance.vehicles[j].s.clone();
+            vp.p = p[j].clone();
+            vp.chosen = choice.trajectory;
+            vp.sample_kind = Some(choice.kind);
+            let nn = lib.horizon();
+            match choice.trajectory {
+                Some(c) => {
+                    vp.path_indices = lib.trajectory(c).to_vec();
+                    vp.trajectory = self.cells[j][c * nn..(c + 1) * nn].to_vec();
+                }
+                None => {
+                    let l = lib.start() as u32;
+                    vp.path_indices = vec![l; nn];
+                    vp.trajectory = vec![self.cells[j][0]; nn];
+                }
+            }
+        }
+        let plan = Plan {
+            time: snapshot.time,
+            cycle: self.cycle,
+            seed: self.seed,
+            efficiency_unit: self.settings.efficiency_unit,
+            vehicles: out,
+            risk_points: instance.risk_points.len(),
+            ce,
+            safety: outcome.safety,
+            timings: StageTimings {
+                library: t_lib - t_start,
+                risk: t_risk - t_lib,
+                ce: t_ce - t_risk,
+                sample: t_sample - t_ce,
+                refine: t_refine - t_sample,
+                cycle: clock.now() - t_start,
+            },
+        };
+        self.last_instance = Some(instance);
+        self.cycle += 1;
+        Ok(plan)
+    }
+}
+
+fn solution_fits(sol: &CeSolution, inst: &CeInstance) -> bool {
+    sol.p.len() == inst.vehicles.len()
+        && sol.p.iter().zip(&inst.vehicles).all(|(p, v)| p.len() == v.p0.len() && p.iter().all(|x| x.is_finite()))
+}
+
+/// PLACEHOLDER until `core::ce::CeSolver` is on main: returns `p0` with status `fallback_p0`.
+/// To be replaced by the real solver (and this module deleted) as soon as it is merged.
+mod ce_placeholder {
+    use super::super::ce::{CeInstance, CeSolution, CeStatus};
+
+    /// `sum_m prod_i p^{i,m}` at `p0`.
+    pub fn objective_at_p0(inst: &CeInstance) -> f64 {
+        inst.risk_points
+            .iter()
+            .map(|rp| {
+                rp.members
+                    .iter()
+                    .map(|m| m.trajectories.iter().map(|&k| inst.vehicles[m.vehicle].p0[k]).sum::<f64>())
+                    .product::<f64>()
+            })
+            .sum()
+    }
+
+    pub struct CeSolver;
+
+    impl CeSolver {
+        pub fn new() -> Result<CeSolver, String> { Ok(CeSolver) }
+
+        pub fn solve(&mut self, inst: &CeInstance, _warm: Option<&[Vec<f64>]>) -> Result<CeSolution, String> {
+            let obj = objective_at_p0(inst);
+            Ok(CeSolution {
+                format: "ce-solution/1".into(),
+                status: CeStatus::FallbackP0,
+                p: inst.vehicles.iter().map(|v| v.p0.clone()).collect(),
+                objective: obj,
+                objective_at_p0: obj,
+                ce_slack: vec![0.0; inst.vehicles.len()],
+                iterations: 0,
+                solve_seconds: 0.0,
+            })
+        }
+    }
+}

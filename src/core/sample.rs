@@ -1,0 +1,313 @@
+//! Sampling the recommended trajectories (paper Sect. IV, last step) and the safety layer.
+//!
+//! Each vehicle draws one trajectory from its recommended distribution `p` with a seeded
+//! [`ChaCha8Rng`] ([`cycle_rng`]: seed from the scenario seed, stream from the cycle index — the
+//! same input and seed give the same draw). As in the paper the draws are independent, so a
+//! joint sample can still conflict.
+//!
+//! # Safety layer (beyond the paper; on by default, `PlannerSettings::safety_layer`)
+//! The IM checks the joint sample for conflicts between two vehicles `a`, `b`:
+//! - *same cell*: both in the same cell at the same step `t ≥ 1` (at `t = 0` both are where they
+//!   are now: that is counted as `unavoidable`, not resolved);
+//! - *swept*: for vehicles from different approaches, one in a cell at `t` while the other is in
+//!   it at `t ± 1`. Cells are about one car long, so a vehicle leaving a cell while a crossing
+//!   vehicle enters it in the same step would overlap in continuous space. Vehicles from the same
+//!   approach may follow each other cell by cell (car following).
+//!
+//! Resolution, deterministic for a seed:
+//! 1. up to [`MAX_REDRAWS`] rounds: redraw every vehicle involved in a conflict (ascending vehicle
+//!    order) from its own `p`, the other vehicles fixed — rejection sampling from the product of
+//!    the conflicting vehicles' distributions conditioned on a conflict-free profile;
+//! 2. if conflicts remain, one conflict at a time (earliest first), the vehicle *farther* from the
+//!    conflict cell (larger `d`, path cells from its current index; ties: the later vehicle)
+//!    yields: it takes its most probable library trajectory that conflicts with nobody
+//!    (`Override`), or, if there is none, holds its current cell for the whole horizon (`Hold`, a
+//!    trajectory outside the library, flagged). Conflicts between two holding vehicles cannot be
+//!    resolved and are reported as `unresolved`.
+
+use super::ids::Cell;
+use super::settings::Approach;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+/// Redraw rounds before the deterministic resolution.
+pub const MAX_REDRAWS: u32 = 64;
+
+/// The RNG of planning cycle `cycle` for scenario seed `seed`.
+pub fn cycle_rng(seed: u64, cycle: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(cycle);
+    r
+}
+
+/// One vehicle's sampling input.
+#[derive(Debug, Clone, Copy)]
+pub struct SampleVehicle<'a> {
+    /// The arm it comes from (swept conflicts are checked across approaches only).
+    pub approach: Approach,
+    /// Recommended probabilities, one per trajectory.
+    pub p: &'a [f64],
+    /// Trajectory cells, `horizon` per trajectory; every trajectory starts at the current cell.
+    pub cells: &'a [Cell],
+    /// Path cells from the current index at each trajectory point (same layout as `cells`).
+    pub offsets: &'a [u32],
+    /// Points per trajectory `N`.
+    pub horizon: usize,
+}
+
+/// How a vehicle's trajectory was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SampleKind {
+    /// Drawn from `p` (first draw).
+    Sampled,
+    /// Redrawn from `p` by the safety layer.
+    Redrawn,
+    /// Deterministically chosen by the safety layer: its most probable conflict-free trajectory.
+    Override,
+    /// Holds its current cell for the whole horizon: outside the library (safety layer's last resort).
+    Hold,
+}
+
+/// A vehicle's chosen trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Choice {
+    /// Library index, or `None` for the hold trajectory.
+    pub trajectory: Option<usize>,
+    /// How it was chosen.
+    pub kind: SampleKind,
+}
+
+/// What kind of conflict two trajectories have.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConflictKind {
+    /// Same cell, same step.
+    SameCell,
+    /// Same cell at consecutive steps (crossing vehicles).
+    Swept,
+}
+
+/// A conflict of a joint sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Conflict {
+    /// First vehicle (lower index).
+    pub a: usize,
+    /// Second vehicle.
+    pub b: usize,
+    /// The later step of the conflict.
+    pub t: usize,
+    /// The shared cell.
+    pub cell: Cell,
+    /// Kind.
+    pub kind: ConflictKind,
+    /// `d` of `a` and `b` to the cell (path cells from their current index).
+    pub d: (u32, u32),
+}
+
+/// What the safety layer did in one cycle.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct SafetyReport {
+    /// Whether the layer was on.
+    pub enabled: bool,
+    /// Conflicting vehicle pairs in the first (independent) joint sample.
+    pub initial_conflicts: u32,
+    /// Redraw rounds used.
+    pub redraw_rounds: u32,
+    /// Vehicles whose final trajectory is not their first draw.
+    pub changed_vehicles: u32,
+    /// Vehicles given their most probable conflict-free trajectory.
+    pub overrides: u32,
+    /// Vehicles told to hold their cell (outside the library).
+    pub holds: u32,
+    /// Conflicting pairs left in the final profile (0 unless two holders conflict, or the layer
+    /// is off).
+    pub final_conflicts: u32,
+    /// Pairs of vehicles in the same cell now (t = 0).
+    pub unavoidable: u32,
+}
+
+impl SafetyReport {
+    /// Whether the layer changed anything.
+    pub fn intervened(&self) -> bool { self.changed_vehicles > 0 }
+}
+
+/// The sampled joint profile.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SampleOutcome {
+    /// One choice per vehicle.
+    pub choices: Vec<Choice>,
+    /// The safety layer's report.
+    pub safety: SafetyReport,
+}
+
+/// Draw an index from `p` with a uniform `u ∈ [0, 1)`.
+pub fn draw_index(p: &[f64], u: f64) -> usize {
+    let total: f64 = p.iter().sum();
+    let target = u * total;
+    let mut acc = 0.0;
+    for (k, &x) in p.iter().enumerate() {
+        acc += x;
+        if target < acc {
+            return k;
+        }
+    }
+    p.len().saturating_sub(1)
+}
+
+fn occupancy<'a>(v: &SampleVehicle<'a>, c: Choice) -> (&'a [Cell], Option<&'a [u32]>) {
+    match c.trajectory {
+        Some(k) => (&v.cells[k * v.horizon..(k + 1) * v.horizon], Some(&v.offsets[k * v.horizon..(k + 1) * v.horizon])),
+        None => (&v.cells[..v.horizon], None),
+    }
+}
+
+#[inline]
+fn cell_at(cells: &[Cell], hold: bool, t: usize) -> Cell { if hold { cells[0] } else { cells[t] } }
+
+/// The first conflict between two vehicles' choices, if any (see the module doc).
+pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: Choice, (ia, ib): (usize, usize)) -> Option<Conflict> {
+    let (ta, oa) = occupancy(va, ca);
+    let (tb, ob) = occupancy(vb, cb);
+    let (ha, hb) = (oa.is_none(), ob.is_none());
+    let n = va.horizon.min(vb.horizon);
+    let off = |o: Option<&[u32]>, t: usize| o.map_or(0, |o| o[t]);
+    let swept = va.approach != vb.approach;
+    for t in 1..n {
+        let (a, b) = (cell_at(ta, ha, t), cell_at(tb, hb, t));
+        if a == b {
+            return Some(Conflict { a: ia, b: ib, t, cell: a, kind: ConflictKind::SameCell, d: (off(oa, t), off(ob, t)) });
+        }
+        if swept {
+            let (a0, b0) = (cell_at(ta, ha, t - 1), cell_at(tb, hb, t - 1));
+            if a0 == b {
+                return Some(Conflict { a: ia, b: ib, t, cell: b, kind: ConflictKind::Swept, d: (off(oa, t - 1), off(ob, t)) });
+            }
+            if a == b0 {
+                return Some(Conflict { a: ia, b: ib, t, cell: a, kind: ConflictKind::Swept, d: (off(oa, t), off(ob, t - 1)) });
+            }
+        }
+    }
+    None
+}
+
+/// All conflicting pairs of a profile (first conflict of each pair), ordered by `(t, a, b)`.
+pub fn find_conflicts(vs: &[SampleVehicle<'_>], choices: &[Choice]) -> Vec<Conflict> {
+    let mut out = Vec::new();
+    for a in 0..vs.len() {
+        for b in a + 1..vs.len() {
+            if let Some(c) = pair_conflict(&vs[a], choices[a], &vs[b], choices[b], (a, b)) {
+                out.push(c);
+            }
+        }
+    }
+    out.sort_by_key(|c| (c.t, c.a, c.b));
+    out
+}
+
+fn conflicts_with_others(vs: &[SampleVehicle<'_>], choices: &[Choice], i: usize, ci: Choice) -> bool {
+    (0..vs.len()).any(|j| j != i && pair_conflict(&vs[i], ci, &vs[j], choices[j], (i, j)).is_some())
+}
+
+/// Sample a joint profile; with `safety` the safety layer resolves conflicts (module doc).
+pub fn sample_profile(vs: &[SampleVehicle<'_>], rng: &mut ChaCha8Rng, safety: bool) -> SampleOutcome {
+    let mut choices: Vec<Choice> = vs
+        .iter()
+        .map(|v| Choice { trajectory: Some(draw_index(v.p, rng.random::<f64>())), kind: SampleKind::Sampled })
+        .collect();
+    let first = choices.clone();
+    let mut rep = SafetyReport { enabled: safety, ..Default::default() };
+    for a in 0..vs.len() {
+        for b in a + 1..vs.len() {
+            if vs[a].cells.first().is_some() && vs[a].cells.first() == vs[b].cells.first() {
+                rep.unavoidable += 1;
+            }
+        }
+    }
+    let mut conflicts = find_conflicts(vs, &choices);
+    rep.initial_conflicts = conflicts.len() as u32;
+    if safety {
+        let mut involved = vec![false; vs.len()];
+        while !conflicts.is_empty() && rep.redraw_rounds < MAX_REDRAWS {
+            involved.iter_mut().for_each(|x| *x = false);
+            for c in &conflicts {
+                involved[c.a] = true;
+                involved[c.b] = true;
+            }
+            for (i, v) in vs.iter().enumerate() {
+                if involved[i] {
+                    choices[i] = Choice { trajectory: Some(draw_index(v.p, rng.random::<f64>())), kind: SampleKind::Redrawn };
+                }
+            }
+            rep.redraw_rounds += 1;
+            conflicts = find_conflicts(vs, &choices);
+        }
+        // Deterministic resolution.
+        let mut ignored: Vec<(usize, usize)> = Vec::new();
+        let mut guard = 4 * vs.len() + 4;
+        loop {
+            let Some(c) = conflicts.iter().find(|c| !ignored.contains(&(c.a, c.b))).copied() else { break };
+            if guard == 0 {
+                break;
+            }
+            guard -= 1;
+            let (ha, hb) = (choices[c.a].trajectory.is_none(), choices[c.b].trajectory.is_none());
+            let y = match (ha, hb) {
+                (true, true) => {
+                    ignored.push((c.a, c.b));
+                    continue;
+                }
+                (true, false) => c.b,
+                (false, true) => c.a,
+                _ => {
+                    if c.d.0 > c.d.1 { c.a } else { c.b }
+                }
+            };
+            let v = &vs[y];
+            let mut order: Vec<usize> = (0..v.p.len()).collect();
+            order.sort_by(|&i, &j| v.p[j].total_cmp(&v.p[i]).then(i.cmp(&j)));
+            let pick = order.into_iter().find(|&k| {
+                !conflicts_with_others(vs, &choices, y, Choice { trajectory: Some(k), kind: SampleKind::Override })
+            });
+            choices[y] = match pick {
+                Some(k) => Choice { trajectory: Some(k), kind: SampleKind::Override },
+                None => Choice { trajectory: None, kind: SampleKind::Hold },
+            };
+            conflicts = find_conflicts(vs, &choices);
+        }
+        rep.overrides = choices.iter().filter(|c| c.kind == SampleKind::Override).count() as u32;
+        rep.holds = choices.iter().filter(|c| c.kind == SampleKind::Hold).count() as u32;
+        rep.changed_vehicles = choices.iter().zip(&first).filter(|(c, f)| c.trajectory != f.trajectory).count() as u32;
+        // Vehicles redrawn back to their first draw are not changes; keep their kind honest.
+        for (c, f) in choices.iter_mut().zip(&first) {
+            if c.kind == SampleKind::Redrawn && c.trajectory == f.trajectory {
+                c.kind = SampleKind::Sampled;
+            }
+        }
+    }
+    rep.final_conflicts = conflicts.len() as u32;
+    SampleOutcome { choices, safety: rep }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn draw_index_follows_cdf() {
+        let p = [0.2, 0.5, 0.3];
+        assert_eq!(draw_index(&p, 0.0), 0);
+        assert_eq!(draw_index(&p, 0.19), 0);
+        assert_eq!(draw_index(&p, 0.21), 1);
+        assert_eq!(draw_index(&p, 0.71), 2);
+        assert_eq!(draw_index(&p, 0.999999), 2);
+    }
+
+    #[test]
+    fn rng_is_deterministic_per_cycle() {
+        let a: Vec<u64> = (0..4).map(|_| cycle_rng(7, 3).random::<u64>()).collect();
+        assert!(a.windows(2).all(|w| w[0] == w[1]));
+        assert_ne!(cycle_rng(7, 3).random::<u64>(), cycle_rng(7, 4).random::<u64>());
+    }
+}
