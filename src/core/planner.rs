@@ -16,13 +16,13 @@
 //! (left) are reported but not planned.
 
 use super::ce::{CeInstance, CeSolution, CeStatus, CeVehicle};
-use super::geometry::RoutePolyline;
+use super::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
 use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
 use super::library::{library_size_bound, preferences_into, Preferences, TrajectoryLibrary, MAX_LIBRARY};
 use super::risk::{LibraryCells, RiskMap};
 use super::sample::{cycle_rng, sample_profile, SafetyReport, SampleKind, SampleVehicle};
-use super::settings::{Approach, CrossroadGeometry, EfficiencyUnit, InvalidSetting, PlannerSettings, Preference, VehicleLimits};
+use super::settings::{Approach, CrossroadGeometry, EfficiencyUnit, InvalidSetting, PlannerSettings, Preference, Turn, VehicleLimits};
 use super::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 use serde::Serialize;
 use std::collections::{HashMap, HashSet};
@@ -82,6 +82,40 @@ pub struct VehicleState {
     pub limits: VehicleLimits,
 }
 
+impl VehicleState {
+    /// A vehicle on the analytic centreline of `approach`/`turn`/`lane`
+    /// ([`crossroad_route`](super::geometry::crossroad_route)), `start_offset` before the edge of
+    /// the junction box, heading along the route at `speed` (acceleration 0). This is how
+    /// `ceim plan` builds a scenario's initial state.
+    #[allow(clippy::too_many_arguments)]
+    pub fn on_crossroad_route(
+        id: VehicleId,
+        geometry: &CrossroadGeometry,
+        approach: Approach,
+        turn: Turn,
+        lane: u32,
+        start_offset: Meters,
+        speed: MetersPerSecond,
+        preference: Preference,
+        limits: VehicleLimits,
+    ) -> Result<VehicleState, GeometryError> {
+        let route = Arc::new(crossroad_route(geometry, approach, turn, lane)?);
+        let along = (box_entry_along(geometry) - start_offset).max(Meters::ZERO);
+        Ok(VehicleState {
+            id,
+            approach,
+            position: route.point_at(along),
+            heading: route.heading_at(along),
+            speed,
+            accel: MetersPerSecond2::ZERO,
+            along,
+            route,
+            preference,
+            limits,
+        })
+    }
+}
+
 /// The vehicles at one instant.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Snapshot {
@@ -89,6 +123,34 @@ pub struct Snapshot {
     pub time: Seconds,
     /// The vehicles.
     pub vehicles: Vec<VehicleState>,
+}
+
+impl Snapshot {
+    /// A synthetic crossroad snapshot for benchmarks: `n` vehicles spread round-robin over the
+    /// four approaches (north, east, south, west), the `r`-th vehicle of an arm `(0.5 + 2r)` cells
+    /// before the box (cell centres, two cells apart), turns cycling straight/left/right, lane 0,
+    /// speed one cell per step, default preferences and limits.
+    pub fn synthetic(geometry: &CrossroadGeometry, settings: &PlannerSettings, n: usize) -> Result<Snapshot, GeometryError> {
+        let cell = settings.cell_size_m;
+        let mut vehicles = Vec::with_capacity(n);
+        for k in 0..n {
+            let approach = Approach::ALL[k % 4];
+            let rank = k / 4;
+            let turn = [Turn::Straight, Turn::Left, Turn::Right][(k + rank) % 3];
+            vehicles.push(VehicleState::on_crossroad_route(
+                VehicleId::new(format!("{}_{rank}", approach.name())),
+                geometry,
+                approach,
+                turn,
+                0,
+                cell * (0.5 + 2.0 * rank as f64),
+                cell / settings.step_s,
+                Preference::default(),
+                VehicleLimits::default(),
+            )?);
+        }
+        Ok(Snapshot { time: Seconds::ZERO, vehicles })
+    }
 }
 
 /// Whether and how a vehicle was planned.

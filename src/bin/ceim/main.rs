@@ -1,5 +1,8 @@
 //! The `ceim` command-line interface. Each subcommand lives in its own file of this folder.
 
+mod bench;
+mod plan;
+
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
@@ -14,12 +17,18 @@ struct Cli {
 enum Cmd {
     /// Print the SUMO binary that would be used and its version.
     SumoInfo,
+    /// One planning cycle from a scenario's initial states (no SUMO).
+    Plan(plan::Args),
+    /// Medians of the planner's stages on synthetic crossroad snapshots.
+    Bench(bench::Args),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<ExitCode> = match cli.cmd {
         Cmd::SumoInfo => Err(anyhow::anyhow!("sumo-info: not built yet")),
+        Cmd::Plan(a) => plan::run(a),
+        Cmd::Bench(a) => bench::run(a),
     };
     match result {
         Ok(code) => code,
