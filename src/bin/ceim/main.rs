@@ -3,6 +3,8 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod solve_ce;
+
 #[derive(Parser)]
 #[command(name = "ceim", version, about = "Correlated-equilibrium intersection manager co-simulated with SUMO")]
 struct Cli {
@@ -14,12 +16,15 @@ struct Cli {
 enum Cmd {
     /// Print the SUMO binary that would be used and its version.
     SumoInfo,
+    /// Solve a ce-instance/1 JSON file (or - for stdin) and print ce-solution/1.
+    SolveCe(solve_ce::SolveCeArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<ExitCode> = match cli.cmd {
         Cmd::SumoInfo => Err(anyhow::anyhow!("sumo-info: not built yet")),
+        Cmd::SolveCe(a) => solve_ce::run(&a),
     };
     match result {
         Ok(code) => code,

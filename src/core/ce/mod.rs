@@ -3,6 +3,41 @@
 //!
 //! These types are the contract between the risk-point builder (`core::risk`), the solver and the
 //! `solve-ce` CLI. Field names and meaning follow the format document exactly.
+//!
+//! # Solver ([`CeSolver`])
+//!
+//! The problem is non-convex: the objective `sum_m prod_i p^{i,m}` is multilinear, and each CE
+//! constraint `g_i >= 0` is *reverse convex* in the vehicle's own block (`sum q log q` is convex),
+//! multilinear in the others. For fixed other vehicles the objective is linear in `p^i`, so over
+//! the product of (floored) simplices good points sit at pure(-ish) profiles whenever the CE
+//! constraints leave room (regime "s in cells"); when they bind (regime "s in metres") the optimum
+//! is mixed. The solver therefore runs, and keeps the best *verified* point of:
+//!
+//! 1. **Pure-profile local search** ([`pure`]): coordinate descent in which a vehicle jumps to the
+//!    vertex `1 - (k-1) eps` of one trajectory, best objective change first (computed in
+//!    `O(|V_i|)` from the member sums), accepted only if every CE slack stays `>= 0`; then pair
+//!    moves of two vehicles that share a risk point. Starts: `p0` with vehicles visited in
+//!    several priority orders (index, reverse, by number of risk points, seeded shuffles), and
+//!    "leaders keep their favourite trajectory" profiles.
+//! 2. **Primal-dual interior-point method** ([`ipm`]) with the exact Hessian, inertia correction
+//!    by regularised Cholesky, fraction-to-the-boundary rule and an l1-merit line search, from
+//!    `p0` and from the pure-profile result.
+//! 3. **Verification**: simplex and floor to 1e-9, CE slack >= -1e-7; otherwise fall back to the
+//!    best verified point, at worst `p0` (status `fallback_p0`).
+//!
+//! Differences from the paper: the paper solved eqs. (6)-(11) with Ipopt from `p0` only; we use
+//! our own interior-point method plus structure-aware pure-profile starts, which finds much lower
+//! objectives on instances with many vehicles (Ipopt stops at the first local optimum). The
+//! problem statement itself is the format document's, unchanged.
+
+pub mod gen;
+pub mod ipm;
+pub mod problem;
+pub mod pure;
+pub mod solver;
+
+pub use problem::{CeError, Problem, Work};
+pub use solver::{CeOptions, CeSolver, SIMPLEX_TOL, SLACK_TOL};
 
 use serde::{Deserialize, Serialize};
 

@@ -1,0 +1,454 @@
+//! Primal-dual interior-point method for the CE problem (regime of binding CE constraints).
+//!
+//! Problem: `min f(x)` s.t. `A x = 1` (one simplex row per vehicle), `g(x) - t = 0`, `t >= 0`,
+//! `x >= eps`. Barrier `-mu sum log(x - eps) - mu sum log t`; Newton steps on the primal-dual
+//! equations with the exact Hessian `W = grad^2 f - sum lambda_i grad^2 g_i` (see
+//! `Problem::hessian_lagrangian`). The slacks and their multipliers are eliminated, giving
+//! `K = W + Z/(X - eps) + J^T (Lambda/T) J`; the simplex rows are handled by a Schur complement
+//! on `K`. Inertia correction: `K + delta I` is factorised by Cholesky, `delta` raised (Ipopt's
+//! rule) until it succeeds, so the step is a descent direction of the merit function on the
+//! null space of `A`. Fraction-to-the-boundary rule, Fiacco–McCormick barrier update, and a
+//! backtracking line search on the exact l1 merit `phi_mu(x, t) + nu |g(x) - t|_1`.
+//! The simplex rows are linear, so every iterate keeps them (the start is on the simplex).
+
+use super::problem::{Problem, Work};
+
+/// Options of the interior-point method.
+#[derive(Debug, Clone, Copy)]
+pub struct IpmOptions {
+    /// Maximum number of Newton iterations.
+    pub max_iter: usize,
+    /// Tolerance on the scaled KKT error.
+    pub tol: f64,
+    /// Initial barrier parameter.
+    pub mu0: f64,
+}
+
+impl Default for IpmOptions {
+    fn default() -> Self {
+        Self { max_iter: 150, tol: 1e-9, mu0: 1e-2 }
+    }
+}
+
+/// Outcome of one IPM run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IpmOutcome {
+    /// Converged to the KKT tolerance.
+    pub converged: bool,
+    /// Newton iterations done.
+    pub iterations: usize,
+}
+
+/// Storage of the IPM, reused between runs.
+#[derive(Debug, Clone, Default)]
+pub struct Ipm {
+    w: Work,
+    x: Vec<f64>,
+    t: Vec<f64>,
+    y: Vec<f64>,
+    lam: Vec<f64>,
+    z: Vec<f64>,
+    g: Vec<f64>,
+    grad: Vec<f64>,
+    jac: Vec<f64>,
+    h: Vec<f64>,
+    kmat: Vec<f64>,
+    rhs: Vec<f64>,
+    u: Vec<f64>,
+    schur: Vec<f64>,
+    dx: Vec<f64>,
+    dt: Vec<f64>,
+    dy: Vec<f64>,
+    dl: Vec<f64>,
+    dz: Vec<f64>,
+    xt: Vec<f64>,
+    tt: Vec<f64>,
+    gt: Vec<f64>,
+    last_delta: f64,
+}
+
+/// In-place Cholesky of the row-major `n x n` matrix `a` (lower triangle used and overwritten).
+fn cholesky(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let (head, tail) = a.split_at_mut(j * n);
+        let rowj = &mut tail[..n];
+        let mut d = rowj[j];
+        for k in 0..j {
+            d -= rowj[k] * rowj[k];
+        }
+        if !(d > 0.0) || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        rowj[j] = d;
+        let _ = head;
+        for i in (j + 1)..n {
+            let (top, bottom) = a.split_at_mut(i * n);
+            let rj = &top[j * n..j * n + j];
+            let ri = &mut bottom[..n];
+            let mut s = ri[j];
+            for k in 0..j {
+                s -= ri[k] * rj[k];
+            }
+            ri[j] = s / d;
+        }
+    }
+    true
+}
+
+/// Solve `L L^T v = b` in place with the factor of [`cholesky`].
+fn chol_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let row = &l[i * n..i * n + i];
+        let mut s = b[i];
+        for k in 0..i {
+            s -= row[k] * b[k];
+        }
+        b[i] = s / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in (i + 1)..n {
+            s -= l[k * n + i] * b[k];
+        }
+        b[i] = s / l[i * n + i];
+    }
+}
+
+impl Ipm {
+    /// The final iterate of the last run.
+    pub fn x(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// Run from `start` (on the simplex, `>= eps`). `on_iterate(x)` is called with every
+    /// accepted iterate (the caller keeps the best verified one).
+    pub fn run(
+        &mut self,
+        pb: &Problem,
+        start: &[f64],
+        opt: &IpmOptions,
+        mut on_iterate: impl FnMut(&[f64]),
+    ) -> IpmOutcome {
+        let n = pb.dim();
+        let nv = pb.nv;
+        let eps = pb.eps;
+        // Push the start into the interior, keeping each simplex row.
+        self.x.clear();
+        self.x.extend_from_slice(start);
+        for i in 0..nv {
+            let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+            let k = (hi - lo) as f64;
+            let room = 1.0 - k * eps;
+            if room <= 0.0 {
+                continue;
+            }
+            let push = (1e-3 * room / k).min(1e-5);
+            let mut sum = 0.0;
+            for g in lo..hi {
+                let v = (self.x[g] - eps).max(push);
+                self.x[g] = v;
+                sum += v;
+            }
+            for g in lo..hi {
+                self.x[g] = eps + self.x[g] * room / sum;
+            }
+        }
+        let mut mu = opt.mu0;
+        pb.eval(&self.x, &mut self.w, &mut self.g);
+        self.t.clear();
+        self.t.extend(self.g.iter().map(|&g| g.max(1e-4)));
+        self.lam.clear();
+        self.lam.extend(self.t.iter().map(|&t| (mu / t).min(1.0)));
+        self.z.clear();
+        self.z.extend(self.x.iter().map(|&x| mu / (x - eps)));
+        self.y.clear();
+        self.y.resize(nv, 0.0);
+        self.grad.resize(n, 0.0);
+        self.jac.resize(nv * n, 0.0);
+        self.h.resize(n * n, 0.0);
+        self.kmat.resize(n * n, 0.0);
+        self.rhs.resize(n, 0.0);
+        self.u.resize(nv * n, 0.0);
+        self.schur.resize(nv * nv, 0.0);
+        self.dx.resize(n, 0.0);
+        self.dt.resize(nv, 0.0);
+        self.dy.resize(nv, 0.0);
+        self.dl.resize(nv, 0.0);
+        self.dz.resize(n, 0.0);
+        self.last_delta = 0.0;
+        let mut nu: f64 = 1.0;
+        // Least-squares y at the start.
+        pb.prepare(&self.x, &mut self.w);
+        pb.grad_objective(&self.w, &mut self.grad);
+        pb.jacobian(&self.x, &self.w, &mut self.jac);
+        for i in 0..nv {
+            let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+            let mut s = 0.0;
+            for g in lo..hi {
+                let mut r = self.grad[g] - self.z[g];
+                for c in 0..nv {
+                    r -= self.jac[c * n + g] * self.lam[c];
+                }
+                s += r;
+            }
+            self.y[i] = s / (hi - lo) as f64;
+        }
+        on_iterate(&self.x);
+        let mut it = 0usize;
+        let mut converged = false;
+        while it < opt.max_iter {
+            pb.prepare(&self.x, &mut self.w);
+            let f = pb.objective_prepared(&self.w);
+            for i in 0..nv {
+                self.g[i] = pb.slack_prepared(i, &self.x, &self.w);
+            }
+            pb.grad_objective(&self.w, &mut self.grad);
+            pb.jacobian(&self.x, &self.w, &mut self.jac);
+            // Residuals. rd = grad f - A^T y - J^T lam - z.
+            let mut rd_inf: f64 = 0.0;
+            let mut rdmu_inf: f64 = 0.0;
+            for gi in 0..n {
+                let mut r = self.grad[gi];
+                self.rhs[gi] = r;
+                let _ = &mut r;
+            }
+            for c in 0..nv {
+                let l = self.lam[c];
+                let row = &self.jac[c * n..(c + 1) * n];
+                for gi in 0..n {
+                    self.rhs[gi] -= row[gi] * l;
+                }
+            }
+            for i in 0..nv {
+                for gi in pb.off[i]..pb.off[i + 1] {
+                    self.rhs[gi] -= self.y[i];
+                }
+            }
+            // rhs now holds grad f - A^T y - J^T lam.
+            let mut comp_inf: f64 = 0.0;
+            let mut comp0_inf: f64 = 0.0;
+            for gi in 0..n {
+                let xs = self.x[gi] - eps;
+                rd_inf = rd_inf.max((self.rhs[gi] - self.z[gi]).abs());
+                rdmu_inf = rdmu_inf.max((self.rhs[gi] - mu / xs).abs());
+                comp_inf = comp_inf.max((xs * self.z[gi] - mu).abs());
+                comp0_inf = comp0_inf.max((xs * self.z[gi]).abs());
+            }
+            let mut rg_inf: f64 = 0.0;
+            let mut rg_1 = 0.0;
+            for i in 0..nv {
+                let r = self.g[i] - self.t[i];
+                rg_inf = rg_inf.max(r.abs());
+                rg_1 += r.abs();
+                comp_inf = comp_inf.max((self.t[i] * self.lam[i] - mu).abs());
+                comp0_inf = comp0_inf.max((self.t[i] * self.lam[i]).abs());
+            }
+            let msum: f64 = self.y.iter().map(|v| v.abs()).sum::<f64>()
+                + self.lam.iter().sum::<f64>()
+                + self.z.iter().sum::<f64>();
+            let sd = (msum / (n + 2 * nv) as f64 / 100.0).max(1.0);
+            let err0 = (rd_inf / sd).max(rg_inf).max(comp0_inf / sd);
+            if err0 <= opt.tol {
+                converged = true;
+                break;
+            }
+            let mut err_mu = (rd_inf / sd).max(rg_inf).max(comp_inf / sd);
+            while err_mu <= 10.0 * mu && mu > opt.tol / 10.0 {
+                mu = (0.2 * mu).min(mu.powf(1.5)).max(opt.tol / 10.0);
+                err_mu = 0.0; // recomputed next iteration; one decrease per check is enough
+                let _ = err_mu;
+                break;
+            }
+            let _ = rdmu_inf;
+            // Build K = W + Sigma_x + J^T Sigma_t J.
+            pb.hessian_lagrangian(&self.x, 1.0, &self.lam, &self.w, &mut self.h);
+            self.kmat.copy_from_slice(&self.h);
+            for gi in 0..n {
+                self.kmat[gi * n + gi] += self.z[gi] / (self.x[gi] - eps);
+            }
+            for c in 0..nv {
+                let st = self.lam[c] / self.t[c];
+                let row = &self.jac[c * n..(c + 1) * n];
+                for a in 0..n {
+                    let ra = row[a] * st;
+                    if ra == 0.0 {
+                        continue;
+                    }
+                    let krow = &mut self.kmat[a * n..(a + 1) * n];
+                    for b in 0..=a {
+                        krow[b] += ra * row[b];
+                    }
+                }
+            }
+            // rhs b = -(grad f - A^T y - J^T lam - mu/xs) + J^T (mu/t - lam - Sigma_t (g - t)).
+            for gi in 0..n {
+                self.rhs[gi] = -(self.rhs[gi] - mu / (self.x[gi] - eps));
+            }
+            for c in 0..nv {
+                let coef = mu / self.t[c] - self.lam[c] - self.lam[c] / self.t[c] * (self.g[c] - self.t[c]);
+                let row = &self.jac[c * n..(c + 1) * n];
+                for gi in 0..n {
+                    self.rhs[gi] += row[gi] * coef;
+                }
+            }
+            // Factorise with inertia correction.
+            let mut delta = 0.0;
+            let factored = loop {
+                self.h.copy_from_slice(&self.kmat);
+                if delta > 0.0 {
+                    for gi in 0..n {
+                        self.h[gi * n + gi] += delta;
+                    }
+                }
+                if cholesky(&mut self.h, n) {
+                    break true;
+                }
+                delta = if delta == 0.0 {
+                    if self.last_delta == 0.0 { 1e-4 } else { (self.last_delta / 3.0).max(1e-20) }
+                } else if self.last_delta == 0.0 {
+                    delta * 100.0
+                } else {
+                    delta * 8.0
+                };
+                if delta > 1e40 {
+                    break false;
+                }
+            };
+            if !factored {
+                break;
+            }
+            if delta > 0.0 {
+                self.last_delta = delta;
+            }
+            // U = K^-1 A^T, S = A U, dy = S^-1 (-(A x - 1) - A K^-1 b), dx = K^-1 b + U dy.
+            chol_solve(&self.h, n, &mut self.rhs);
+            for i in 0..nv {
+                let col = &mut self.u[i * n..(i + 1) * n];
+                col.iter_mut().for_each(|v| *v = 0.0);
+                for gi in pb.off[i]..pb.off[i + 1] {
+                    col[gi] = 1.0;
+                }
+                chol_solve(&self.h, n, col);
+            }
+            for a in 0..nv {
+                for b in 0..nv {
+                    let col = &self.u[b * n..(b + 1) * n];
+                    self.schur[a * nv + b] = (pb.off[a]..pb.off[a + 1]).map(|gi| col[gi]).sum();
+                }
+            }
+            for a in 0..nv {
+                let re: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.x[gi]).sum::<f64>() - 1.0;
+                let akb: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.rhs[gi]).sum();
+                self.dy[a] = -re - akb;
+            }
+            if !cholesky(&mut self.schur, nv) {
+                break;
+            }
+            chol_solve(&self.schur, nv, &mut self.dy);
+            for gi in 0..n {
+                let mut v = self.rhs[gi];
+                for b in 0..nv {
+                    v += self.u[b * n + gi] * self.dy[b];
+                }
+                self.dx[gi] = v;
+            }
+            // Slack and multiplier steps.
+            for c in 0..nv {
+                let row = &self.jac[c * n..(c + 1) * n];
+                let jdx: f64 = row.iter().zip(&self.dx).map(|(a, b)| a * b).sum();
+                self.dt[c] = jdx + (self.g[c] - self.t[c]);
+                self.dl[c] = mu / self.t[c] - self.lam[c] - self.lam[c] / self.t[c] * self.dt[c];
+            }
+            for gi in 0..n {
+                let xs = self.x[gi] - eps;
+                self.dz[gi] = mu / xs - self.z[gi] - self.z[gi] / xs * self.dx[gi];
+            }
+            let tau = (1.0 - mu).max(0.99);
+            let mut ap: f64 = 1.0;
+            for gi in 0..n {
+                if self.dx[gi] < 0.0 {
+                    ap = ap.min(-tau * (self.x[gi] - eps) / self.dx[gi]);
+                }
+            }
+            for c in 0..nv {
+                if self.dt[c] < 0.0 {
+                    ap = ap.min(-tau * self.t[c] / self.dt[c]);
+                }
+            }
+            let mut ad: f64 = 1.0;
+            for gi in 0..n {
+                if self.dz[gi] < 0.0 {
+                    ad = ad.min(-tau * self.z[gi] / self.dz[gi]);
+                }
+            }
+            for c in 0..nv {
+                if self.dl[c] < 0.0 {
+                    ad = ad.min(-tau * self.lam[c] / self.dl[c]);
+                }
+            }
+            // Merit line search.
+            let mut dphi = 0.0;
+            for gi in 0..n {
+                dphi += (self.grad[gi] - mu / (self.x[gi] - eps)) * self.dx[gi];
+            }
+            for c in 0..nv {
+                dphi -= mu / self.t[c] * self.dt[c];
+            }
+            let lmax = self.lam.iter().zip(&self.dl).map(|(l, d)| (l + d).abs()).fold(0.0, f64::max);
+            nu = nu.max(1.1 * lmax + 1e-6);
+            if rg_1 > 1e-14 && dphi - nu * rg_1 > -1e-12 * (1.0 + f.abs()) {
+                nu = (dphi + 1e-8) / (0.5 * rg_1);
+            }
+            let dmerit = dphi - nu * rg_1;
+            let barrier = |x: &[f64], t: &[f64]| -> f64 {
+                let mut b = 0.0;
+                for &v in x {
+                    b -= mu * (v - eps).ln();
+                }
+                for &v in t {
+                    b -= mu * v.ln();
+                }
+                b
+            };
+            let phi0 = f + barrier(&self.x, &self.t) + nu * rg_1;
+            let mut alpha = ap;
+            let mut accepted = false;
+            for _ in 0..40 {
+                self.xt.clear();
+                self.xt.extend(self.x.iter().zip(&self.dx).map(|(x, d)| x + alpha * d));
+                self.tt.clear();
+                self.tt.extend(self.t.iter().zip(&self.dt).map(|(t, d)| t + alpha * d));
+                let ft = pb.eval(&self.xt, &mut self.w, &mut self.gt);
+                let rg: f64 = self.gt.iter().zip(&self.tt).map(|(g, t)| (g - t).abs()).sum();
+                let phi = ft + barrier(&self.xt, &self.tt) + nu * rg;
+                if phi.is_finite() && phi <= phi0 + 1e-4 * alpha * dmerit.min(0.0) + 1e-14 * phi0.abs() {
+                    accepted = true;
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            it += 1;
+            if !accepted {
+                break;
+            }
+            std::mem::swap(&mut self.x, &mut self.xt);
+            std::mem::swap(&mut self.t, &mut self.tt);
+            for c in 0..nv {
+                self.y[c] += alpha * self.dy[c];
+                self.lam[c] = (self.lam[c] + ad * self.dl[c]).max(1e-300);
+            }
+            for gi in 0..n {
+                let xs = self.x[gi] - eps;
+                let zn = (self.z[gi] + ad * self.dz[gi]).max(1e-300);
+                self.z[gi] = zn.clamp(mu / (1e10 * xs), 1e10 * mu / xs);
+            }
+            for c in 0..nv {
+                let tc = self.t[c];
+                self.lam[c] = self.lam[c].clamp(mu / (1e10 * tc), 1e10 * mu / tc);
+            }
+            on_iterate(&self.x);
+        }
+        IpmOutcome { converged, iterations: it }
+    }
+}

@@ -1,0 +1,142 @@
+//! Local search over pure(-ish) profiles that keeps CE feasibility (regime of slack CE
+//! constraints). A move puts one vehicle (or two vehicles sharing a risk point) on a vertex of its
+//! floored simplex (`1 - (k-1) eps` on one trajectory); a move is taken only if it lowers the
+//! objective and every CE slack stays `>= -FEAS_TOL`.
+
+use super::problem::{Problem, Work};
+
+/// Feasibility tolerance used inside the search (well inside the format's -1e-7).
+pub const FEAS_TOL: f64 = 1e-10;
+
+/// Storage of the pure search, reused between solves.
+#[derive(Debug, Clone, Default)]
+pub struct PureSearch {
+    work: Work,
+    slack: Vec<f64>,
+    delta: Vec<f64>,
+    cand: Vec<usize>,
+    x_try: Vec<f64>,
+    /// Moves evaluated in the last runs (for the iteration count).
+    pub evaluations: u64,
+}
+
+impl PureSearch {
+    /// Feasible at `x` (all slacks `>= -FEAS_TOL`)? Also returns the objective.
+    pub fn check(&mut self, pb: &Problem, x: &[f64]) -> (bool, f64) {
+        self.evaluations += 1;
+        let f = pb.eval(x, &mut self.work, &mut self.slack);
+        (self.slack.iter().all(|&g| g >= -FEAS_TOL), f)
+    }
+
+    /// Objective changes of putting vehicle `i` on each of its vertices (after `prepare`
+    /// of `self.work` at the current point), into `self.delta`.
+    fn vertex_deltas(&mut self, pb: &Problem, i: usize) {
+        let k = pb.off[i + 1] - pb.off[i];
+        let big = 1.0 - k as f64 * pb.eps;
+        self.delta.clear();
+        self.delta.resize(k, 0.0);
+        let mut base = 0.0;
+        for &e in pb.vmem(i) {
+            let r = self.work.rest[e];
+            let tr = pb.tr(e);
+            base += (tr.len() as f64 * pb.eps - self.work.psum[e]) * r;
+            for &g in tr {
+                self.delta[g - pb.off[i]] += big * r;
+            }
+        }
+        for d in &mut self.delta {
+            *d += base;
+        }
+    }
+
+    /// Coordinate descent over vertices from the feasible point `x` (modified in place), vehicles
+    /// visited in `order`; then pair moves within the budget. Returns the objective at `x`.
+    pub fn descend(&mut self, pb: &Problem, x: &mut Vec<f64>, order: &[usize], pair_budget: usize) -> f64 {
+        let (_, mut f) = self.check(pb, x);
+        for _sweep in 0..100 {
+            let mut improved = false;
+            for &i in order {
+                if self.single_move(pb, x, i, &mut f) {
+                    improved = true;
+                }
+            }
+            if !improved && pair_budget > 0 {
+                improved = self.pair_moves(pb, x, order, &mut f, pair_budget);
+            }
+            if !improved {
+                break;
+            }
+        }
+        f
+    }
+
+    fn single_move(&mut self, pb: &Problem, x: &mut [f64], i: usize, f: &mut f64) -> bool {
+        self.single_move_any(pb, x, i, f, false)
+    }
+
+    /// Move vehicle `i` to the best vertex that keeps feasibility and lowers the objective (below
+    /// `*f`, or just below the current point's objective if `from_current`).
+    fn single_move_any(&mut self, pb: &Problem, x: &mut [f64], i: usize, f: &mut f64, from_current: bool) -> bool {
+        pb.prepare(x, &mut self.work);
+        self.vertex_deltas(pb, i);
+        let thr = -1e-13 * f.abs().max(1e-12);
+        let accept = if from_current { pb.objective_prepared(&self.work) } else { *f };
+        self.cand.clear();
+        self.cand.extend((0..self.delta.len()).filter(|&n| self.delta[n] < thr));
+        let delta = std::mem::take(&mut self.delta);
+        self.cand.sort_by(|&a, &b| delta[a].total_cmp(&delta[b]).then(a.cmp(&b)));
+        self.delta = delta;
+        let lo = pb.off[i];
+        let hi = pb.off[i + 1];
+        self.x_try.clear();
+        self.x_try.extend_from_slice(&x[lo..hi]);
+        let cand = std::mem::take(&mut self.cand);
+        let mut moved = false;
+        for &n in &cand {
+            pb.set_pure(x, i, n);
+            let (ok, fnew) = self.check(pb, x);
+            if ok && fnew < accept - 1e-15 {
+                *f = fnew;
+                moved = true;
+                break;
+            }
+            x[lo..hi].copy_from_slice(&self.x_try);
+        }
+        self.cand = cand;
+        moved
+    }
+
+    fn pair_moves(&mut self, pb: &Problem, x: &mut [f64], order: &[usize], f: &mut f64, budget: usize) -> bool {
+        let mut spent = 0usize;
+        let saved = x.to_vec();
+        for &i in order {
+            for &e in pb.vmem(i) {
+                let m = pb.mem_rp[e];
+                for b in pb.rp_members(m) {
+                    let j = pb.mem_vehicle[b];
+                    if j <= i {
+                        continue;
+                    }
+                    let ki = pb.off[i + 1] - pb.off[i];
+                    for n in 0..ki {
+                        spent += 1;
+                        if spent > budget {
+                            return false;
+                        }
+                        pb.set_pure(x, i, n);
+                        let mut fj = *f;
+                        if self.single_move_any(pb, x, j, &mut fj, true) {
+                            let (ok, fnew) = self.check(pb, x);
+                            if ok && fnew < *f - 1e-15 {
+                                *f = fnew;
+                                return true;
+                            }
+                        }
+                        x.copy_from_slice(&saved);
+                    }
+                }
+            }
+        }
+        false
+    }
+}
