@@ -65,6 +65,8 @@ pub struct Ipm {
     tt: Vec<f64>,
     gt: Vec<f64>,
     last_delta: f64,
+    /// Per iteration of the last run: (mu, KKT error, step length, regularisation, objective).
+    pub trace: Vec<[f64; 5]>,
 }
 
 /// In-place Cholesky of the row-major `n x n` matrix `a` (lower triangle used and overwritten).
@@ -196,6 +198,7 @@ impl Ipm {
         }
         on_iterate(&self.x);
         let mut it = 0usize;
+        self.trace.clear();
         let mut converged = false;
         while it < opt.max_iter {
             pb.prepare(&self.x, &mut self.w);
@@ -292,8 +295,25 @@ impl Ipm {
                     self.rhs[gi] += row[gi] * coef;
                 }
             }
+            // Augmented-Lagrangian shift rho A^T A (block all-ones): K + rho A^T A is positive
+            // definite iff K is on the null space of A (for rho large), which is the inertia
+            // condition of the KKT system; the step is unchanged since A dx = -(A x - 1).
+            let kmax = self.kmat.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let rho = kmax.max(1.0);
+            for i in 0..nv {
+                let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+                let re: f64 = (lo..hi).map(|gi| self.x[gi]).sum::<f64>() - 1.0;
+                for a in lo..hi {
+                    self.rhs[a] -= rho * re;
+                    for b in lo..=a {
+                        self.kmat[a * n + b] += rho;
+                    }
+                }
+            }
             // Factorise with inertia correction.
-            let mut delta = 0.0;
+            // Ipopt's rule, except that delta = 0 is skipped while the last step needed a shift
+            // (the reverse-convex CE terms make W indefinite at almost every iterate).
+            let mut delta = if self.last_delta > 0.0 { (self.last_delta / 3.0).max(1e-20) } else { 0.0 };
             let factored = loop {
                 self.h.copy_from_slice(&self.kmat);
                 if delta > 0.0 {
@@ -305,7 +325,7 @@ impl Ipm {
                     break true;
                 }
                 delta = if delta == 0.0 {
-                    if self.last_delta == 0.0 { 1e-4 } else { (self.last_delta / 3.0).max(1e-20) }
+                    1e-4
                 } else if self.last_delta == 0.0 {
                     delta * 100.0
                 } else {
@@ -318,9 +338,7 @@ impl Ipm {
             if !factored {
                 break;
             }
-            if delta > 0.0 {
-                self.last_delta = delta;
-            }
+            self.last_delta = delta;
             // U = K^-1 A^T, S = A U, dy = S^-1 (-(A x - 1) - A K^-1 b), dx = K^-1 b + U dy.
             chol_solve(&self.h, n, &mut self.rhs);
             for i in 0..nv {
@@ -429,6 +447,7 @@ impl Ipm {
                 alpha *= 0.5;
             }
             it += 1;
+            self.trace.push([mu, err0, if accepted { alpha } else { -alpha }, delta, f]);
             if !accepted {
                 break;
             }

@@ -25,13 +25,16 @@ pub struct CeOptions {
     pub use_ipm: bool,
     /// Interior-point options.
     pub ipm: IpmOptions,
-    /// Largest number of variables of a component for the (dense) interior-point method.
+    /// Largest number of variables for the (dense) interior-point method; larger instances use
+    /// the pure-profile search only.
     pub ipm_max_dim: usize,
+    /// Iteration cap of the interior-point polish started from the pure-profile result.
+    pub polish_max_iter: usize,
 }
 
 impl Default for CeOptions {
     fn default() -> Self {
-        Self { random_orders: 4, pair_budget: 4000, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 1500 }
+        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 400, polish_max_iter: 60 }
     }
 }
 
@@ -58,6 +61,8 @@ pub struct CeSolver {
     slack: Vec<f64>,
     best: Vec<f64>,
     cur: Vec<f64>,
+    /// IPM traces of the last solve (diagnostics).
+    pub ipm_traces: Vec<Vec<[f64; 5]>>,
 }
 
 /// Verify a candidate: simplex and floor to [`SIMPLEX_TOL`], slacks `>= -SLACK_TOL`.
@@ -108,6 +113,7 @@ impl CeSolver {
             slack: Vec::new(),
             best: Vec::new(),
             cur: Vec::new(),
+            ipm_traces: Vec::new(),
         })
     }
 
@@ -123,6 +129,7 @@ impl CeSolver {
         let pb = &self.pb;
         let n = pb.dim();
         self.pure.evaluations = 0;
+        self.ipm_traces.clear();
         let f0 = pb.eval(&pb.p0, &mut self.work, &mut self.slack);
         let mut best_f = f0;
         self.best.clear();
@@ -185,12 +192,23 @@ impl CeSolver {
                     continue;
                 }
             }
-            let f = self.pure.descend(pb, &mut self.cur, order, self.opt.pair_budget);
+            let f = self.pure.descend(pb, &mut self.cur, order, 0);
             if f < pure_best {
                 if let Some(fv) = verify(pb, &self.cur, &mut self.work, &mut self.slack) {
                     pure_best = fv;
                     pure_x.clear();
                     pure_x.extend_from_slice(&self.cur);
+                }
+            }
+        }
+        if !pure_x.is_empty() && self.opt.pair_budget > 0 {
+            self.cur.clear();
+            self.cur.extend_from_slice(&pure_x);
+            let f = self.pure.descend(pb, &mut self.cur, &orders[0], self.opt.pair_budget);
+            if f < pure_best {
+                if let Some(fv) = verify(pb, &self.cur, &mut self.work, &mut self.slack) {
+                    pure_best = fv;
+                    pure_x.copy_from_slice(&self.cur);
                 }
             }
         }
@@ -206,13 +224,17 @@ impl CeSolver {
             if !pure_x.is_empty() {
                 starts.push(pure_x.clone());
             }
-            for st in &starts {
+            for (si, st) in starts.iter().enumerate() {
+                let mut iopt = self.opt.ipm;
+                if si > 0 {
+                    iopt.max_iter = iopt.max_iter.min(self.opt.polish_max_iter);
+                }
                 let mut cand_f = f64::INFINITY;
                 let mut cand: Vec<f64> = Vec::new();
                 let work = &mut self.work;
                 let slack = &mut self.slack;
                 let mut tmp = vec![0.0; n];
-                let out = self.ipm.run(pb, st, &self.opt.ipm, |x| {
+                let out = self.ipm.run(pb, st, &iopt, |x| {
                     tmp.copy_from_slice(x);
                     project(pb, &mut tmp);
                     if let Some(f) = verify(pb, &tmp, work, slack) {
@@ -224,6 +246,7 @@ impl CeSolver {
                     }
                 });
                 iterations += out.iterations as u64;
+                self.ipm_traces.push(self.ipm.trace.clone());
                 // Ipopt-like final point: prefer it when converged and verified.
                 if cand_f < best_f - 1e-15 * best_f.abs() {
                     best_f = cand_f;

@@ -1,0 +1,46 @@
+//! Property tests of the CE solver on random small instances: never worse than p0, always
+//! feasible to the format's tolerances, deterministic, and warm starts are safe.
+
+use ceim::core::ce::gen::{generate, GenParams, Regime};
+use ceim::core::ce::{CeInstance, CeOptions, CeSolution, CeSolver, CeStatus};
+use proptest::prelude::*;
+
+fn check(inst: &CeInstance, sol: &CeSolution) {
+    assert!(sol.objective <= sol.objective_at_p0 + 1e-15);
+    for (i, row) in sol.p.iter().enumerate() {
+        assert_eq!(row.len(), inst.vehicles[i].p0.len());
+        let s: f64 = row.iter().sum();
+        assert!((s - 1.0).abs() <= 1e-9, "vehicle {i} sums to {s}");
+        assert!(row.iter().all(|&q| q >= inst.epsilon - 1e-9));
+    }
+    assert!(sol.ce_slack.iter().all(|&g| g >= -1e-7), "{:?}", sol.ce_slack);
+    if sol.status == CeStatus::FallbackP0 {
+        assert_eq!(sol.p.iter().flatten().cloned().collect::<Vec<_>>(),
+                   inst.vehicles.iter().flat_map(|v| v.p0.clone()).collect::<Vec<_>>());
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+    #[test]
+    fn feasible_never_worse_deterministic(n in 1usize..6, k in 1usize..9, metres in any::<bool>(), seed in 0u64..10_000, eps_exp in 3i32..7) {
+        let mut inst = generate(&GenParams { vehicles: n, trajectories: k, regime: if metres { Regime::Metres } else { Regime::Cells }, seed });
+        // Random floor below the generated p0's minimum.
+        inst.epsilon = 10f64.powi(-eps_exp).min(inst.epsilon);
+        let mut solver = CeSolver::new(CeOptions::default()).unwrap();
+        let a = solver.solve(&inst, None).unwrap();
+        check(&inst, &a);
+        // Same answer from a fresh solver and from the reused one.
+        let b = CeSolver::new(CeOptions::default()).unwrap().solve(&inst, None).unwrap();
+        prop_assert_eq!(&a, &b);
+        let c = solver.solve(&inst, None).unwrap();
+        prop_assert_eq!(&a, &c);
+        // A warm start (even a bad one) never hurts feasibility.
+        let warm: Vec<Vec<f64>> = inst.vehicles.iter().map(|v| { let mut r = vec![inst.epsilon; v.p0.len()]; r[0] = 1.0 - (v.p0.len() as f64 - 1.0) * inst.epsilon; r }).collect();
+        let d = solver.solve(&inst, Some(&warm)).unwrap();
+        check(&inst, &d);
+        let e = solver.solve(&inst, Some(&a.p)).unwrap();
+        check(&inst, &e);
+        prop_assert!(e.objective <= a.objective + 1e-12);
+    }
+}
