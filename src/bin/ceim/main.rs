@@ -6,6 +6,8 @@ mod plan;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod solve_ce;
+
 #[derive(Parser)]
 #[command(name = "ceim", version, about = "Correlated-equilibrium intersection manager co-simulated with SUMO")]
 struct Cli {
@@ -21,6 +23,8 @@ enum Cmd {
     Plan(plan::Args),
     /// Medians of the planner's stages on synthetic crossroad snapshots.
     Bench(bench::Args),
+    /// Solve a ce-instance/1 JSON file (or - for stdin) and print ce-solution/1.
+    SolveCe(solve_ce::SolveCeArgs),
 }
 
 fn main() -> ExitCode {
@@ -29,6 +33,7 @@ fn main() -> ExitCode {
         Cmd::SumoInfo => Err(anyhow::anyhow!("sumo-info: not built yet")),
         Cmd::Plan(a) => plan::run(a),
         Cmd::Bench(a) => bench::run(a),
+        Cmd::SolveCe(a) => solve_ce::run(&a),
     };
     match result {
         Ok(code) => code,
