@@ -514,6 +514,19 @@ impl Client {
         res
     }
 
+    /// Sends `commands` (encoded command bytes, without the message header) as one message after
+    /// flushing any queued commands, and returns SUMO's raw reply message (with its header).
+    /// For capturing protocol fixtures and debugging; the client's own state is not updated.
+    pub fn raw_exchange(&mut self, commands: &[u8]) -> Result<Vec<u8>, TraciError> {
+        let errors = self.flush()?;
+        self.deferred_errors = errors;
+        self.out.extend_from_slice(commands);
+        let range = self.exchange("exchanging raw bytes");
+        self.reset_out();
+        let range = range?;
+        Ok(self.inbuf[..range.end].to_vec())
+    }
+
     // ---- basic commands ---------------------------------------------------------------------
 
     /// getVersion: SUMO's API version and identifier.
@@ -580,10 +593,21 @@ impl Client {
 
     /// Advances the simulation to `target` (0 or anything ≤ now: one step), sending every queued
     /// command first in the same message, and returns the step's results.
+    ///
+    /// SUMO 1.28 drops the replies of commands sent in the same message as a simulationStep that
+    /// spans several steps, so with a non-zero `target` queued commands go in a message of their
+    /// own first (one more round trip); `Seconds::ZERO` keeps everything in one message.
     pub fn step(&mut self, target: Seconds) -> Result<StepResult, TraciError> {
         if !self.sim_subscribed {
             proto::encode_subscribe(&mut self.out, c::CMD_SUBSCRIBE_SIM_VARIABLE, ALWAYS, ALWAYS, "", &SIM_VARS);
             self.queued.push(Pending::SimSubscribe);
+            let errors = self.flush()?;
+            self.deferred_errors = errors;
+            self.sim_subscribed = true;
+        }
+        if target.0 != 0.0 && !self.queued.is_empty() {
+            let errors = self.flush()?;
+            self.deferred_errors = errors;
         }
         proto::encode_simstep(&mut self.out, target.0);
         let queued = std::mem::take(&mut self.queued);
@@ -621,7 +645,6 @@ impl Client {
         self.inbuf = inbuf;
         self.reset_out();
         parsed?;
-        self.sim_subscribed = true;
         self.last_time = res.time;
         for a in &res.arrived {
             self.vehicle_ids.forget(a.as_str());
@@ -862,12 +885,57 @@ impl Client {
     /// Gets any variable: `cmd` a `CMD_GET_*_VARIABLE`, `var` its variable, `id` the object.
     /// A vehicle that is not known gives [`TraciError::VehicleNotKnown`].
     pub fn get(&mut self, cmd: u8, var: u8, id: &str) -> Result<Value, TraciError> {
-        let rep = self.request(|o| proto::encode_get(o, cmd, var, id), Expect::Get(cmd.wrapping_add(0x10)), "getting a variable")?;
-        check_ok(&rep, var, id)?;
-        match rep.payload {
-            Payload::Get { value, .. } => Ok(value),
-            _ => Err(TraciError::Closed("getting a variable")),
-        }
+        self.get_with(cmd, var, id, |r| Ok(r.value()?))
+    }
+
+    /// Gets a variable whose value `parse` reads off the reply (for values with a layout the
+    /// generic [`Value`] decoder does not cover, such as collisions).
+    pub fn get_with<T>(
+        &mut self,
+        cmd: u8,
+        var: u8,
+        id: &str,
+        parse: impl FnOnce(&mut Reader<'_>) -> Result<T, TraciError>,
+    ) -> Result<T, TraciError> {
+        proto::encode_get(&mut self.out, cmd, var, id);
+        let queued = std::mem::take(&mut self.queued);
+        let range = match self.exchange("getting a variable") {
+            Ok(r) => r,
+            Err(e) => {
+                self.reset_out();
+                return Err(e);
+            }
+        };
+        let inbuf = std::mem::take(&mut self.inbuf);
+        let mut r = Reader::new(&inbuf[range]);
+        let mut errors = Vec::new();
+        let res = (|| {
+            self.read_queued(&mut r, &queued, &mut errors)?;
+            let st = r.status(cmd)?;
+            if !st.is_ok() {
+                return Err(CommandError { command: cmd, var, object: id.to_string(), message: st.description }.into_error());
+            }
+            let at = r.pos();
+            let (resp, end) = r.command_header()?;
+            let expected = cmd.wrapping_add(0x10);
+            if resp != expected {
+                return Err(ProtoError { offset: at, kind: ProtoErrorKind::WrongCommand { expected, found: resp } }.into());
+            }
+            let _var = r.u8()?;
+            let _id = r.str()?;
+            let v = parse(&mut r)?;
+            if r.pos() != end {
+                return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::LengthMismatch { end: r.pos(), declared: end } }.into());
+            }
+            if r.remaining() > 0 {
+                return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::Trailing(r.remaining()) }.into());
+            }
+            Ok(v)
+        })();
+        self.inbuf = inbuf;
+        self.deferred_errors.extend(errors);
+        self.reset_out();
+        res
     }
 
     fn veh(&mut self, var: u8, id: &VehicleId) -> Result<Value, TraciError> {
@@ -1000,8 +1068,7 @@ impl Client {
     }
     /// Collisions of the last step.
     pub fn collisions(&mut self) -> Result<Vec<Collision>, TraciError> {
-        let v = self.get(c::CMD_GET_SIM_VARIABLE, c::VAR_COLLISIONS, "")?;
-        parse_collisions(v)
+        self.get_with(c::CMD_GET_SIM_VARIABLE, c::VAR_COLLISIONS, "", read_collisions)
     }
 }
 
@@ -1053,46 +1120,36 @@ fn typed_i32(r: &mut Reader<'_>) -> Result<i32, TraciError> {
     Ok(r.i32()?)
 }
 
-/// Interprets the compound of `simulation.getCollisions`.
-pub fn parse_collisions(v: Value) -> Result<Vec<Collision>, TraciError> {
-    let bad = |found: &Value| unexpected(c::VAR_COLLISIONS, "", "collision compound", found);
-    let items = match v {
-        Value::Compound(items) => items,
-        v => return Err(bad(&v)),
-    };
-    let mut it = items.into_iter();
-    let n = match it.next() {
-        Some(Value::Int(n)) if n >= 0 => n as usize,
-        Some(v) => return Err(bad(&v)),
-        None => return Ok(Vec::new()),
-    };
-    let rest: Vec<Value> = it.collect();
-    if rest.len() != n * 9 {
-        return Err(bad(&Value::Compound(rest)));
+/// Reads the value of `simulation.getCollisions`. SUMO 1.28 writes a compound whose item count
+/// is not the number of items that follow (seen in captured replies: 5 for one collision), then
+/// the number of collisions as a typed int, then 9 typed items per collision; like SUMO's own
+/// Python client, the count is skipped.
+pub fn read_collisions(r: &mut Reader<'_>) -> Result<Vec<Collision>, TraciError> {
+    r.expect_type(c::TYPE_COMPOUND)?;
+    let _count = r.i32()?;
+    let n = typed_i32(r)?;
+    if n < 0 || n as usize > r.remaining() / 9 {
+        return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::BadLength(n as i64) }.into());
     }
-    let s = |v: &Value| match v {
-        Value::String(s) => Ok(s.clone()),
-        v => Err(bad(v)),
+    let s = |r: &mut Reader<'_>| -> Result<String, TraciError> {
+        r.expect_type(c::TYPE_STRING)?;
+        Ok(r.string()?)
     };
-    let d = |v: &Value| match v {
-        Value::Double(x) => Ok(*x),
-        v => Err(bad(v)),
-    };
-    rest.chunks(9)
-        .map(|ch| {
-            Ok(Collision {
-                collider: VehicleId::new(s(&ch[0])?),
-                victim: VehicleId::new(s(&ch[1])?),
-                collider_type: s(&ch[2])?,
-                victim_type: s(&ch[3])?,
-                collider_speed: MetersPerSecond(d(&ch[4])?),
-                victim_speed: MetersPerSecond(d(&ch[5])?),
-                kind: s(&ch[6])?,
-                lane: s(&ch[7])?,
-                pos: Meters(d(&ch[8])?),
-            })
-        })
-        .collect()
+    let mut out = Vec::with_capacity(n as usize);
+    for _ in 0..n {
+        out.push(Collision {
+            collider: VehicleId::new(s(r)?),
+            victim: VehicleId::new(s(r)?),
+            collider_type: s(r)?,
+            victim_type: s(r)?,
+            collider_speed: MetersPerSecond(typed_f64(r)?),
+            victim_speed: MetersPerSecond(typed_f64(r)?),
+            kind: s(r)?,
+            lane: s(r)?,
+            pos: Meters(typed_f64(r)?),
+        });
+    }
+    Ok(out)
 }
 
 /// Interprets the compound of `lane.getLinks`.

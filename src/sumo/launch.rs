@@ -1,0 +1,496 @@
+//! Finding and launching SUMO, connecting the TraCI client, and never leaving an orphan process.
+//!
+//! Binary search order: `SUMO_BINARY`; the venv named by `CEIM_SUMO_VENV`; the checkout's own
+//! `.venv-sumo` (found from the current directory upwards and from the crate's build directory);
+//! `PATH`. The `eclipse-sumo` wheel puts a *Python wrapper* at `.venv-sumo/bin/sumo` which starts
+//! the real binary as a child process (`subprocess.call`); killing the wrapper would orphan SUMO
+//! and Python start-up costs time, so the launcher resolves and spawns the real binary
+//! (`…/site-packages/sumo/bin/sumo`) and sets `SUMO_HOME` for it.
+//!
+//! Every spawned SUMO is killed when its [`SumoProcess`] is dropped or launching fails; for
+//! Ctrl-C, binaries call [`kill_all`] from their signal handler (e.g. with the `ctrlc` crate).
+
+use crate::traci::{Client, TraciError};
+use std::ffi::OsString;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::net::{Ipv4Addr, SocketAddr, TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex, Weak};
+use std::time::{Duration, Instant};
+
+/// How to install SUMO, for error messages.
+pub const INSTALL_HINT: &str =
+    "install it with `bash scripts/setup-sumo` (pip eclipse-sumo==1.28.0 into .venv-sumo of the checkout), or set SUMO_BINARY to a sumo 1.28 binary";
+
+/// Errors of finding, starting and connecting to SUMO.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    /// No SUMO binary was found.
+    #[error("no `{name}` binary found (searched: {searched}); {hint}", hint = INSTALL_HINT)]
+    NotFound {
+        /// The binary looked for (`sumo` or `sumo-gui`).
+        name: &'static str,
+        /// Where the launcher looked.
+        searched: String,
+    },
+    /// The binary could not be started.
+    #[error("cannot start {binary}: {source}")]
+    Spawn {
+        /// The binary.
+        binary: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The log file could not be created.
+    #[error("cannot create SUMO log file {path}: {source}")]
+    Log {
+        /// The log path.
+        path: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// No free TCP port could be reserved.
+    #[error("cannot find a free TCP port: {0}")]
+    Port(#[source] std::io::Error),
+    /// SUMO exited before accepting the TraCI connection.
+    #[error("SUMO exited early ({status}) before accepting the TraCI connection; last lines of {log}:\n{tail}")]
+    EarlyExit {
+        /// Exit status.
+        status: String,
+        /// The log file.
+        log: PathBuf,
+        /// Its last lines.
+        tail: String,
+    },
+    /// SUMO did not accept the connection in time.
+    #[error("SUMO did not accept a TraCI connection on port {port} within {after:?}; last lines of {log}:\n{tail}")]
+    ConnectTimeout {
+        /// The port.
+        port: u16,
+        /// How long the launcher tried.
+        after: Duration,
+        /// The log file.
+        log: PathBuf,
+        /// Its last lines.
+        tail: String,
+    },
+    /// A TraCI error during start-up or close (e.g. a version mismatch).
+    #[error("{source}; last lines of {log}:\n{tail}")]
+    Traci {
+        /// The client error.
+        #[source]
+        source: TraciError,
+        /// The log file.
+        log: PathBuf,
+        /// Its last lines.
+        tail: String,
+    },
+}
+
+/// What to launch.
+#[derive(Debug, Clone)]
+pub struct LaunchOptions {
+    /// An explicit binary; `None` searches (see the module docs).
+    pub binary: Option<PathBuf>,
+    /// Launch `sumo-gui` instead of `sumo`.
+    pub gui: bool,
+    /// Arguments for SUMO (`-n net.xml -r routes.xml`, `-c x.sumocfg`, `--seed`, `--step-length`,
+    /// `--collision.check-junctions`, ...). The launcher adds `--remote-port <port>` itself.
+    pub args: Vec<OsString>,
+    /// File receiving SUMO's stdout and stderr (created or truncated).
+    pub log_path: PathBuf,
+    /// How long to keep retrying the TraCI connection.
+    pub connect_timeout: Duration,
+    /// Socket timeout for every later TraCI read and write.
+    pub io_timeout: Duration,
+}
+
+impl LaunchOptions {
+    /// Options with the given SUMO arguments and log file, searched binary and default timeouts
+    /// (30 s to connect, 60 s per TraCI reply).
+    pub fn new<I, S>(args: I, log_path: impl Into<PathBuf>) -> Self
+    where
+        I: IntoIterator<Item = S>,
+        S: Into<OsString>,
+    {
+        Self {
+            binary: None,
+            gui: false,
+            args: args.into_iter().map(Into::into).collect(),
+            log_path: log_path.into(),
+            connect_timeout: Duration::from_secs(30),
+            io_timeout: Duration::from_secs(60),
+        }
+    }
+}
+
+type SharedChild = Arc<Mutex<Option<Child>>>;
+
+/// Every live SUMO child of this process, for [`kill_all`].
+static REGISTRY: Mutex<Vec<Weak<Mutex<Option<Child>>>>> = Mutex::new(Vec::new());
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Kills every SUMO started by this process that is still running. Safe to call from a Ctrl-C
+/// handler thread (e.g. `ctrlc::set_handler(|| { ceim::sumo::launch::kill_all(); exit(130) })`).
+/// Returns how many processes were killed.
+pub fn kill_all() -> usize {
+    let mut reg = lock(&REGISTRY);
+    let mut n = 0;
+    for w in reg.drain(..) {
+        if let Some(child) = w.upgrade() {
+            if let Some(ch) = lock(&child).as_mut() {
+                if matches!(ch.try_wait(), Ok(None)) && ch.kill().is_ok() {
+                    n += 1;
+                }
+                let _ = ch.wait();
+            }
+        }
+    }
+    n
+}
+
+/// A running SUMO process, killed (and reaped) on drop.
+#[derive(Debug)]
+pub struct SumoProcess {
+    child: SharedChild,
+    pid: u32,
+    port: u16,
+    binary: PathBuf,
+    log_path: PathBuf,
+}
+
+impl SumoProcess {
+    /// The OS process id.
+    pub fn pid(&self) -> u32 {
+        self.pid
+    }
+    /// The TraCI port.
+    pub fn port(&self) -> u16 {
+        self.port
+    }
+    /// The binary that runs.
+    pub fn binary(&self) -> &Path {
+        &self.binary
+    }
+    /// SUMO's log file.
+    pub fn log_path(&self) -> &Path {
+        &self.log_path
+    }
+    /// The exit status if SUMO has exited.
+    pub fn try_wait(&self) -> Option<ExitStatus> {
+        lock(&self.child).as_mut().and_then(|c| c.try_wait().ok().flatten())
+    }
+    /// Whether SUMO still runs.
+    pub fn is_running(&self) -> bool {
+        lock(&self.child).is_some() && self.try_wait().is_none()
+    }
+    /// Kills SUMO (if running) and reaps it.
+    pub fn kill(&self) {
+        if let Some(mut c) = lock(&self.child).take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+    /// Waits up to `timeout` for SUMO to exit by itself; returns its status, or `None` if it
+    /// still runs.
+    pub fn wait_timeout(&self, timeout: Duration) -> Option<ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(s) = self.try_wait() {
+                return Some(s);
+            }
+            if Instant::now() >= deadline {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    /// The last `n` lines of SUMO's log.
+    pub fn log_tail(&self, n: usize) -> String {
+        log_tail(&self.log_path, n)
+    }
+}
+
+impl Drop for SumoProcess {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// A launched SUMO with its connected, version-checked TraCI client.
+#[derive(Debug)]
+pub struct Sumo {
+    /// The TraCI client.
+    pub client: Client,
+    /// The process (killed when dropped).
+    pub process: SumoProcess,
+    /// SUMO's identifier string from getVersion, e.g. "SUMO 1.28.0".
+    pub identifier: String,
+}
+
+impl Sumo {
+    /// Finds the binary, picks a free port, spawns SUMO with `opts.args` and `--remote-port`,
+    /// retries the connection until `opts.connect_timeout`, and checks the TraCI version.
+    /// Retries with a new port (up to 3 times) when the port was taken meanwhile.
+    pub fn launch(opts: &LaunchOptions) -> Result<Sumo, LaunchError> {
+        let binary = match &opts.binary {
+            Some(b) => resolve_wrapper(b),
+            None => find_sumo(opts.gui)?,
+        };
+        let mut attempt = 0;
+        loop {
+            attempt += 1;
+            match launch_once(&binary, opts) {
+                Err(LaunchError::EarlyExit { ref tail, .. }) if attempt < 3 && port_clash(tail) => continue,
+                r => return r,
+            }
+        }
+    }
+
+    /// Sends close (SUMO then writes its outputs and exits), waits up to 10 s for the exit and
+    /// kills SUMO if it is still running.
+    pub fn close(self) -> Result<(), LaunchError> {
+        let Sumo { client, process, .. } = self;
+        let res = client.close();
+        let exited = process.wait_timeout(Duration::from_secs(10));
+        let tail = process.log_tail(10);
+        let log = process.log_path.clone();
+        process.kill();
+        match res {
+            Ok(()) => Ok(()),
+            // SUMO may close the socket right after answering; if it exited cleanly that is fine
+            Err(TraciError::Closed(_)) if exited.map(|s| s.success()).unwrap_or(false) => Ok(()),
+            Err(source) => Err(LaunchError::Traci { source, log, tail }),
+        }
+    }
+
+    /// Wraps a client error with SUMO's last log lines (and whether it still runs).
+    pub fn annotate(&self, source: TraciError) -> LaunchError {
+        LaunchError::Traci { source, log: self.process.log_path.clone(), tail: self.process.log_tail(10) }
+    }
+}
+
+fn port_clash(tail: &str) -> bool {
+    let t = tail.to_ascii_lowercase();
+    t.contains("address already in use")
+}
+
+fn launch_once(binary: &Path, opts: &LaunchOptions) -> Result<Sumo, LaunchError> {
+    let port = free_port().map_err(LaunchError::Port)?;
+    let log = File::create(&opts.log_path).map_err(|source| LaunchError::Log { path: opts.log_path.clone(), source })?;
+    let log2 = log.try_clone().map_err(|source| LaunchError::Log { path: opts.log_path.clone(), source })?;
+    let mut cmd = Command::new(binary);
+    cmd.args(&opts.args)
+        .arg("--remote-port")
+        .arg(port.to_string())
+        .stdin(Stdio::null())
+        .stdout(Stdio::from(log))
+        .stderr(Stdio::from(log2));
+    if std::env::var_os("SUMO_HOME").is_none() {
+        if let Some(home) = sumo_home_of(binary) {
+            cmd.env("SUMO_HOME", home);
+        }
+    }
+    let child = cmd.spawn().map_err(|source| LaunchError::Spawn { binary: binary.to_path_buf(), source })?;
+    let pid = child.id();
+    let shared: SharedChild = Arc::new(Mutex::new(Some(child)));
+    {
+        let mut reg = lock(&REGISTRY);
+        reg.retain(|w| w.strong_count() > 0);
+        reg.push(Arc::downgrade(&shared));
+    }
+    // from here on, dropping `process` kills SUMO: every error path below is covered
+    let process = SumoProcess { child: shared, pid, port, binary: binary.to_path_buf(), log_path: opts.log_path.clone() };
+    let start = Instant::now();
+    let addr = SocketAddr::from((Ipv4Addr::LOCALHOST, port));
+    let stream = loop {
+        if let Some(status) = process.try_wait() {
+            // give the log a moment to be complete
+            return Err(LaunchError::EarlyExit {
+                status: status.to_string(),
+                log: opts.log_path.clone(),
+                tail: process.log_tail(15),
+            });
+        }
+        match TcpStream::connect_timeout(&addr, Duration::from_millis(200)) {
+            Ok(s) => break s,
+            Err(_) if start.elapsed() < opts.connect_timeout => std::thread::sleep(Duration::from_millis(10)),
+            Err(_) => {
+                return Err(LaunchError::ConnectTimeout {
+                    port,
+                    after: opts.connect_timeout,
+                    log: opts.log_path.clone(),
+                    tail: process.log_tail(15),
+                })
+            }
+        }
+    };
+    // SUMO accepts the connection before loading its inputs: when the handshake fails, wait a
+    // little for the exit so the error shows SUMO's own message
+    let traci = |source: TraciError, p: &SumoProcess| match p.wait_timeout(Duration::from_secs(3)) {
+        Some(status) => LaunchError::EarlyExit { status: status.to_string(), log: p.log_path.clone(), tail: p.log_tail(15) },
+        None => LaunchError::Traci { source, log: p.log_path.clone(), tail: p.log_tail(15) },
+    };
+    let mut client = match Client::from_stream(stream, opts.io_timeout) {
+        Ok(c) => c,
+        Err(e) => return Err(traci(e, &process)),
+    };
+    let identifier = match client.check_version() {
+        Ok(id) => id,
+        Err(e) => return Err(traci(e, &process)),
+    };
+    Ok(Sumo { client, process, identifier })
+}
+
+/// Reserves a free local TCP port (bind to port 0, read it, release it).
+pub fn free_port() -> std::io::Result<u16> {
+    let l = TcpListener::bind((Ipv4Addr::LOCALHOST, 0))?;
+    Ok(l.local_addr()?.port())
+}
+
+/// The last `n` lines of a log file (at most its last 64 KiB), or a note when unreadable.
+pub fn log_tail(path: &Path, n: usize) -> String {
+    let mut f = match File::open(path) {
+        Ok(f) => f,
+        Err(e) => return format!("(cannot read {}: {e})", path.display()),
+    };
+    let len = f.metadata().map(|m| m.len()).unwrap_or(0);
+    let _ = f.seek(SeekFrom::Start(len.saturating_sub(64 * 1024)));
+    let mut buf = Vec::new();
+    let _ = f.read_to_end(&mut buf);
+    let text = String::from_utf8_lossy(&buf);
+    let lines: Vec<&str> = text.lines().collect();
+    let tail = lines[lines.len().saturating_sub(n)..].join("\n");
+    if tail.trim().is_empty() {
+        "(log is empty)".to_string()
+    } else {
+        tail
+    }
+}
+
+// ---- binary search -------------------------------------------------------------------------
+
+/// Finds the `sumo` (or `sumo-gui`) binary; see the module docs for the order.
+pub fn find_sumo(gui: bool) -> Result<PathBuf, LaunchError> {
+    let name: &'static str = if gui { "sumo-gui" } else { "sumo" };
+    let mut searched = Vec::new();
+    if let Some(b) = std::env::var_os("SUMO_BINARY") {
+        let p = PathBuf::from(b);
+        if p.is_file() {
+            return Ok(resolve_wrapper(&p));
+        }
+        searched.push(format!("SUMO_BINARY={} (not a file)", p.display()));
+    } else {
+        searched.push("SUMO_BINARY (unset)".to_string());
+    }
+    for venv in candidate_venvs() {
+        if let Some(p) = venv_binary(&venv, name) {
+            return Ok(p);
+        }
+        searched.push(venv.display().to_string());
+    }
+    if let Some(path) = std::env::var_os("PATH") {
+        for dir in std::env::split_paths(&path) {
+            let p = dir.join(name);
+            if p.is_file() {
+                return Ok(resolve_wrapper(&p));
+            }
+        }
+    }
+    searched.push("PATH".to_string());
+    Err(LaunchError::NotFound { name, searched: searched.join(", ") })
+}
+
+/// Venvs to look in: `CEIM_SUMO_VENV`, then `.venv-sumo` in the current directory and its
+/// ancestors, then in the checkout this crate was built from.
+fn candidate_venvs() -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    if let Some(p) = std::env::var_os("CEIM_SUMO_VENV") {
+        v.push(PathBuf::from(p));
+    }
+    if let Ok(cwd) = std::env::current_dir() {
+        for a in cwd.ancestors() {
+            v.push(a.join(".venv-sumo"));
+        }
+    }
+    v.push(Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv-sumo"));
+    let mut seen = std::collections::HashSet::new();
+    v.retain(|p| seen.insert(p.clone()));
+    v
+}
+
+/// The real binary inside a venv with the `eclipse-sumo` wheel.
+fn venv_binary(venv: &Path, name: &str) -> Option<PathBuf> {
+    let lib = venv.join("lib");
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(&lib)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("python")))
+        .collect();
+    dirs.sort();
+    for d in dirs {
+        let p = d.join("site-packages").join("sumo").join("bin").join(name);
+        if p.is_file() {
+            return Some(p);
+        }
+    }
+    let w = venv.join("bin").join(name);
+    w.is_file().then(|| resolve_wrapper(&w))
+}
+
+/// If `p` is the wheel's Python wrapper script, the real binary it would start; else `p`.
+pub fn resolve_wrapper(p: &Path) -> PathBuf {
+    let mut head = [0u8; 512];
+    let n = File::open(p).and_then(|mut f| f.read(&mut head)).unwrap_or(0);
+    let head = &head[..n];
+    if !(head.starts_with(b"#!") && head.windows(15).any(|w| w == b"from sumo import")) {
+        return p.to_path_buf();
+    }
+    let name = p.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    // venv layout: <venv>/bin/sumo -> <venv>/lib/python3.*/site-packages/sumo/bin/sumo
+    if let Some(venv) = p.parent().and_then(Path::parent) {
+        if let Some(real) = venv_binary_real(venv, &name) {
+            return real;
+        }
+    }
+    p.to_path_buf()
+}
+
+fn venv_binary_real(venv: &Path, name: &std::ffi::OsStr) -> Option<PathBuf> {
+    let lib = venv.join("lib");
+    for e in std::fs::read_dir(lib).ok()?.flatten() {
+        let p = e.path().join("site-packages").join("sumo").join("bin").join(name);
+        if p.is_file() {
+            return Some(p);
+        }
+    }
+    None
+}
+
+/// `SUMO_HOME` for a binary inside the wheel (`…/sumo/bin/sumo` → `…/sumo`).
+fn sumo_home_of(binary: &Path) -> Option<PathBuf> {
+    let home = binary.parent()?.parent()?;
+    home.join("data").is_dir().then(|| home.to_path_buf())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn free_port_is_nonzero() {
+        assert_ne!(free_port().unwrap(), 0);
+    }
+
+    #[test]
+    fn log_tail_of_missing_file_says_so() {
+        assert!(log_tail(Path::new("/nonexistent/ceim.log"), 3).contains("cannot read"));
+    }
+}
