@@ -919,9 +919,10 @@ pub fn encode_status(out: &mut Vec<u8>, st: &Status) {
     finish_cmd(out, s);
 }
 
-/// Appends a subscription result.
+/// Appends a subscription result, in the long command form as SUMO always writes them.
 pub fn encode_subscription_result(out: &mut Vec<u8>, sub: &SubscriptionResult) {
-    let s = start_cmd(out, sub.response);
+    let s = out.len();
+    out.extend_from_slice(&[0, 0, 0, 0, 0, sub.response]);
     put_str(out, &sub.id);
     out.push(sub.vars.len().min(255) as u8);
     for v in sub.vars.iter().take(255) {
@@ -937,7 +938,8 @@ pub fn encode_subscription_result(out: &mut Vec<u8>, sub: &SubscriptionResult) {
             }
         }
     }
-    finish_cmd(out, s);
+    let total = (out.len() - s) as u32;
+    out[s + 1..s + 5].copy_from_slice(&total.to_be_bytes());
 }
 
 /// Appends a reply (status and payload) as SUMO would send it.
