@@ -307,3 +307,43 @@ fn lane_geometry_of_the_route() {
     assert!(east.iter().find(|l| l.direction == "s").unwrap().has_priority, "east-west is the major road");
     sumo.close().unwrap();
 }
+
+#[test]
+fn vehicles_really_cross_the_junction_box_on_internal_lanes() {
+    let dir = scratch("internal");
+    let routes = lab_routes(&dir, &four_straight());
+    let mut sumo = launch_lab(&dir, &routes, &[]);
+    sumo.client.set_auto_subscribe(&VehVar::ALL);
+    let mut seen_internal = std::collections::HashSet::new();
+    for _ in 0..400 {
+        let r = sumo.client.step(Seconds::ZERO).unwrap();
+        for v in &r.vehicles {
+            let lane = v.lane_id.as_deref().unwrap();
+            if lane.starts_with(":C_") {
+                let p = v.position.unwrap();
+                // the front bumper is inside the 0.6 m box (or just leaving it)
+                assert!(p.x.0.abs() <= 0.3 + 1e-6 && p.y.0.abs() <= 0.3 + 1e-6, "{} at {p:?} on {lane}", v.id);
+                seen_internal.insert(v.id.clone());
+            }
+        }
+        if r.min_expected == 0 {
+            break;
+        }
+    }
+    assert_eq!(seen_internal.len(), 4, "vehicles seen on internal lanes: {seen_internal:?}");
+    sumo.close().unwrap();
+}
+
+#[test]
+fn the_venv_wrapper_script_resolves_to_the_real_binary() {
+    let venv = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv-sumo");
+    let wrapper = venv.join("bin/sumo");
+    let real = ceim::sumo::launch::resolve_wrapper(&wrapper);
+    assert_ne!(real, wrapper);
+    assert!(real.ends_with("site-packages/sumo/bin/sumo"), "{}", real.display());
+    // the real binary is an executable, not a script
+    let head = std::fs::read(&real).unwrap();
+    assert_eq!(&head[..4], b"\x7fELF");
+    let found = ceim::sumo::launch::find_sumo(false).unwrap();
+    assert_eq!(std::fs::read(&found).unwrap()[..4], *b"\x7fELF", "{}", found.display());
+}

@@ -450,7 +450,8 @@ pub fn resolve_wrapper(p: &Path) -> PathBuf {
     let mut head = [0u8; 512];
     let n = File::open(p).and_then(|mut f| f.read(&mut head)).unwrap_or(0);
     let head = &head[..n];
-    if !(head.starts_with(b"#!") && head.windows(15).any(|w| w == b"from sumo import")) {
+    const MARK: &[u8] = b"from sumo import";
+    if !(head.starts_with(b"#!") && head.windows(MARK.len()).any(|w| w == MARK)) {
         return p.to_path_buf();
     }
     let name = p.file_name().map(|n| n.to_os_string()).unwrap_or_default();
