@@ -347,3 +347,53 @@ fn the_venv_wrapper_script_resolves_to_the_real_binary() {
     let found = ceim::sumo::launch::find_sumo(false).unwrap();
     assert_eq!(std::fs::read(&found).unwrap()[..4], *b"\x7fELF", "{}", found.display());
 }
+
+#[test]
+fn road_net_every_movement_crosses_without_collision_under_sumo_s_right_of_way() {
+    every_movement(&road_net(), ROAD_CAR, "road", 0.5);
+    every_movement(&road_net(), ROAD_CAR, "roaddense", 0.0);
+}
+
+#[test]
+fn lab_net_every_movement_crosses_without_collision_under_sumo_s_right_of_way() {
+    every_movement(&lab_net(), LAB_CAR, "labmoves", 0.5);
+    every_movement(&lab_net(), LAB_CAR, "labdense", 0.0);
+}
+
+/// One vehicle per movement (12), departing `gap` s apart, default speed mode: all arrive,
+/// nothing collides (junction check on), every movement's internal lane is used.
+fn every_movement(net: &std::path::Path, vtype: &str, name: &str, gap: f64) {
+    let dir = scratch(name);
+    let sides = ["north", "east", "south", "west"];
+    let mut owned = Vec::new();
+    for (i, s) in sides.iter().enumerate() {
+        for (j, o) in sides.iter().enumerate() {
+            if i != j {
+                owned.push((format!("{s}_{o}"), format!("{s}_in {o}_out"), (i * 4 + j) as f64 * gap));
+            }
+        }
+    }
+    let vehs: Vec<Veh> = owned.iter().map(|(id, e, d)| Veh { id, edges: e, depart: *d }).collect();
+    let routes = routes_with(&dir, vtype, &vehs);
+    let mut sumo = launch_net(net, &dir, &routes, &[]);
+    sumo.client.set_auto_subscribe(&[VehVar::LaneId]);
+    let mut arrived = 0;
+    let mut internal = std::collections::HashSet::new();
+    for _ in 0..4000 {
+        let r = sumo.client.step(Seconds::ZERO).unwrap();
+        assert!(r.colliding.is_empty(), "collision {:?} at t={}", r.colliding, r.time.0);
+        arrived += r.arrived.len();
+        for v in &r.vehicles {
+            if v.lane_id.as_deref().is_some_and(|l| l.starts_with(":C_")) {
+                internal.insert(v.lane_id.clone().unwrap());
+            }
+        }
+        if r.min_expected == 0 {
+            break;
+        }
+    }
+    assert_eq!(arrived, 12);
+    // all 12 movements used their internal lanes (major left turns use two pieces)
+    assert!(internal.len() >= 12, "{internal:?}");
+    sumo.close().unwrap();
+}
