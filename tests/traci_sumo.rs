@@ -51,7 +51,7 @@ fn version_and_stepping_until_the_scenario_ends() {
     }
     departed.sort();
     arrived.sort();
-    let all: Vec<VehicleId> = ["e0", "n0", "s0", "w0"].iter().map(|s| VehicleId::new(s)).collect();
+    let all: Vec<VehicleId> = ["e0", "n0", "s0", "w0"].iter().map(VehicleId::new).collect();
     assert_eq!(departed, all);
     assert_eq!(arrived, all);
     // stepping to a target time jumps several steps at once
@@ -396,4 +396,23 @@ fn every_movement(net: &std::path::Path, vtype: &str, name: &str, gap: f64) {
     // all 12 movements used their internal lanes (major left turns use two pieces)
     assert!(internal.len() >= 12, "{internal:?}");
     sumo.close().unwrap();
+}
+
+#[test]
+fn a_hung_sumo_times_out_instead_of_blocking() {
+    let dir = scratch("hung");
+    let routes = lab_routes(&dir, &four_straight());
+    let mut sumo = launch_lab(&dir, &routes, &[]);
+    sumo.client.step(Seconds::ZERO).unwrap();
+    sumo.client.set_timeout(Duration::from_millis(500)).unwrap();
+    let pid = sumo.process.pid().to_string();
+    let stopped = std::process::Command::new("kill").args(["-STOP", &pid]).status().unwrap();
+    assert!(stopped.success());
+    let t0 = Instant::now();
+    let e = sumo.client.step(Seconds::ZERO).unwrap_err();
+    let waited = t0.elapsed();
+    let _ = std::process::Command::new("kill").args(["-CONT", &pid]).status();
+    assert!(matches!(e, TraciError::Timeout(_)), "{e:?}");
+    assert!(waited >= Duration::from_millis(400) && waited < Duration::from_secs(5), "{waited:?}");
+    drop(sumo); // killed on drop
 }

@@ -249,6 +249,13 @@ pub struct StepResult {
     pub command_errors: Vec<CommandError>,
 }
 
+impl StepResult {
+    /// The state of vehicle `id`, if it is subscribed and still in the network.
+    pub fn vehicle(&self, id: &VehicleId) -> Option<&VehicleState> {
+        self.vehicles.iter().find(|v| v.id == *id)
+    }
+}
+
 /// One collision reported by `simulation.getCollisions`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Collision {

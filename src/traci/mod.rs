@@ -1,5 +1,34 @@
 //! TraCI: SUMO's socket protocol. `proto` is the pure (sans-IO) encoder/decoder; `client` is a
-//! thin blocking TCP layer on top.
+//! thin blocking TCP layer on top; `constants` holds the protocol numbers (API 22, SUMO 1.28).
+//!
+//! A closed loop with the launcher ([`crate::sumo::launch`]):
+//!
+//! ```no_run
+//! use ceim::core::units::{MetersPerSecond, Seconds};
+//! use ceim::sumo::launch::{LaunchOptions, Sumo};
+//! use ceim::traci::VehVar;
+//!
+//! let opts = LaunchOptions::new(
+//!     ["-n", "sumo-nets/lab/crossroad.net.xml", "-r", "routes.rou.xml", "--step-length", "0.05",
+//!      "--collision.check-junctions"],
+//!     "out/sumo.log",
+//! );
+//! let mut sumo = Sumo::launch(&opts)?;            // finds sumo, free port, version check
+//! sumo.client.set_auto_subscribe(&VehVar::ALL);   // every departing vehicle is subscribed
+//! loop {
+//!     let step = sumo.client.step(Seconds::ZERO)?; // queued commands + step: one round trip
+//!     for id in &step.departed {
+//!         sumo.client.set_speed_mode(id, 32);     // the IM is in charge inside the box
+//!     }
+//!     for v in &step.vehicles {
+//!         sumo.client.set_speed(&v.id, MetersPerSecond(0.5)); // sent with the next step
+//!     }
+//!     if !step.colliding.is_empty() { /* SUMO's own collision check fired */ }
+//!     if step.min_expected == 0 { break; }       // `--end` is ignored under TraCI
+//! }
+//! sumo.close()?;                                  // SUMO writes its outputs and exits
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod client;
 pub mod constants;
