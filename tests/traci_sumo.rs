@@ -416,3 +416,14 @@ fn a_hung_sumo_times_out_instead_of_blocking() {
     assert!(waited >= Duration::from_millis(400) && waited < Duration::from_secs(5), "{waited:?}");
     drop(sumo); // killed on drop
 }
+
+#[test]
+fn dropping_the_handle_kills_and_reaps_sumo() {
+    let dir = scratch("drop");
+    let routes = lab_routes(&dir, &four_straight());
+    let sumo = launch_lab(&dir, &routes, &[]);
+    let pid = sumo.process.pid();
+    assert!(std::path::Path::new(&format!("/proc/{pid}")).exists());
+    drop(sumo);
+    assert!(!std::path::Path::new(&format!("/proc/{pid}")).exists(), "SUMO {pid} still exists");
+}
