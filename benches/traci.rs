@@ -122,6 +122,9 @@ fn python_median(sumo: &Path, net: &Path, routes: &Path, steps: usize) -> Option
 }
 
 fn main() {
+    // `cargo bench` passes --bench; under `cargo test --all-targets` run a quick smoke version
+    let full = std::env::args().any(|a| a == "--bench");
+    let steps = if full { 1000 } else { 20 };
     let mut c = Criterion::default()
         .configure_from_args()
         .sample_size(20)
@@ -144,7 +147,6 @@ fn main() {
                 t0.elapsed()
             })
         });
-        let steps = 1000;
         let mut samples = Vec::with_capacity(steps);
         for _ in 0..steps {
             let t0 = Instant::now();
@@ -158,7 +160,7 @@ fn main() {
         summary.push((n, rust, py));
     }
     c.final_summary();
-    println!("\nTraCI closed-loop step (median of 1000 steps; setSpeed for every vehicle + step + 9 subscribed variables each):");
+    println!("\nTraCI closed-loop step (median of {steps} steps; setSpeed for every vehicle + step + 9 subscribed variables each):");
     for (n, rust, py) in summary {
         match py {
             Some(p) => println!("  {n:>3} vehicles: rust {rust:8.1} us   python-traci {p:8.1} us   python/rust {:.2}x", p / rust),
