@@ -836,17 +836,20 @@ impl<'a> Reader<'a> {
     }
 }
 
+/// The largest message accepted (256 MiB); a larger length header is treated as corruption.
+pub const MAX_MESSAGE_LEN: usize = 1 << 28;
+
 /// Splits one framed message off the front of `buf`.
 ///
 /// Returns `Ok(None)` when `buf` does not yet hold a whole message, `Ok(Some((body, consumed)))`
 /// with the body (without the 4-byte header) and the number of bytes the message took, or an
-/// error when the length header is impossible (less than 4).
+/// error when the length header is impossible (less than 4 or above [`MAX_MESSAGE_LEN`]).
 pub fn split_message(buf: &[u8]) -> Result<Option<(&[u8], usize)>, ProtoError> {
     if buf.len() < 4 {
         return Ok(None);
     }
     let len = u32::from_be_bytes([buf[0], buf[1], buf[2], buf[3]]) as usize;
-    if len < 4 {
+    if !(4..=MAX_MESSAGE_LEN).contains(&len) {
         return Err(ProtoError { offset: 0, kind: ProtoErrorKind::BadLength(len as i64) });
     }
     if buf.len() < len {
@@ -1004,6 +1007,13 @@ mod tests {
         let (body, used) = split_message(&msg).unwrap().unwrap();
         assert_eq!(used, msg.len());
         assert_eq!(decode_commands(body).unwrap(), vec![Command::SimStep(1.0)]);
+    }
+
+    #[test]
+    fn impossible_message_lengths_are_errors() {
+        assert!(split_message(&[0, 0, 0, 3]).is_err());
+        assert!(split_message(&[0xff, 0xff, 0xff, 0xff]).is_err());
+        assert_eq!(split_message(&[0, 0, 0, 4]).unwrap(), Some((&[][..], 4)));
     }
 
     #[test]
