@@ -51,7 +51,7 @@ fn version_and_stepping_until_the_scenario_ends() {
     }
     departed.sort();
     arrived.sort();
-    let all: Vec<VehicleId> = ["e0", "n0", "s0", "w0"].iter().map(|s| VehicleId::new(s)).collect();
+    let all: Vec<VehicleId> = ["e0", "n0", "s0", "w0"].iter().map(VehicleId::new).collect();
     assert_eq!(departed, all);
     assert_eq!(arrived, all);
     // stepping to a target time jumps several steps at once
@@ -306,4 +306,124 @@ fn lane_geometry_of_the_route() {
     let east = c.lane_links("east_in_0").unwrap();
     assert!(east.iter().find(|l| l.direction == "s").unwrap().has_priority, "east-west is the major road");
     sumo.close().unwrap();
+}
+
+#[test]
+fn vehicles_really_cross_the_junction_box_on_internal_lanes() {
+    let dir = scratch("internal");
+    let routes = lab_routes(&dir, &four_straight());
+    let mut sumo = launch_lab(&dir, &routes, &[]);
+    sumo.client.set_auto_subscribe(&VehVar::ALL);
+    let mut seen_internal = std::collections::HashSet::new();
+    for _ in 0..400 {
+        let r = sumo.client.step(Seconds::ZERO).unwrap();
+        for v in &r.vehicles {
+            let lane = v.lane_id.as_deref().unwrap();
+            if lane.starts_with(":C_") {
+                let p = v.position.unwrap();
+                // the front bumper is inside the 0.6 m box (or just leaving it)
+                assert!(p.x.0.abs() <= 0.3 + 1e-6 && p.y.0.abs() <= 0.3 + 1e-6, "{} at {p:?} on {lane}", v.id);
+                seen_internal.insert(v.id.clone());
+            }
+        }
+        if r.min_expected == 0 {
+            break;
+        }
+    }
+    assert_eq!(seen_internal.len(), 4, "vehicles seen on internal lanes: {seen_internal:?}");
+    sumo.close().unwrap();
+}
+
+#[test]
+fn the_venv_wrapper_script_resolves_to_the_real_binary() {
+    let venv = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv-sumo");
+    let wrapper = venv.join("bin/sumo");
+    let real = ceim::sumo::launch::resolve_wrapper(&wrapper);
+    assert_ne!(real, wrapper);
+    assert!(real.ends_with("site-packages/sumo/bin/sumo"), "{}", real.display());
+    // the real binary is an executable, not a script
+    let head = std::fs::read(&real).unwrap();
+    assert_eq!(&head[..4], b"\x7fELF");
+    let found = ceim::sumo::launch::find_sumo(false).unwrap();
+    assert_eq!(std::fs::read(&found).unwrap()[..4], *b"\x7fELF", "{}", found.display());
+}
+
+#[test]
+fn road_net_every_movement_crosses_without_collision_under_sumo_s_right_of_way() {
+    every_movement(&road_net(), ROAD_CAR, "road", 0.5);
+    every_movement(&road_net(), ROAD_CAR, "roaddense", 0.0);
+}
+
+#[test]
+fn lab_net_every_movement_crosses_without_collision_under_sumo_s_right_of_way() {
+    every_movement(&lab_net(), LAB_CAR, "labmoves", 0.5);
+    every_movement(&lab_net(), LAB_CAR, "labdense", 0.0);
+}
+
+/// One vehicle per movement (12), departing `gap` s apart, default speed mode: all arrive,
+/// nothing collides (junction check on), every movement's internal lane is used.
+fn every_movement(net: &std::path::Path, vtype: &str, name: &str, gap: f64) {
+    let dir = scratch(name);
+    let sides = ["north", "east", "south", "west"];
+    let mut owned = Vec::new();
+    for (i, s) in sides.iter().enumerate() {
+        for (j, o) in sides.iter().enumerate() {
+            if i != j {
+                owned.push((format!("{s}_{o}"), format!("{s}_in {o}_out"), (i * 4 + j) as f64 * gap));
+            }
+        }
+    }
+    let vehs: Vec<Veh> = owned.iter().map(|(id, e, d)| Veh { id, edges: e, depart: *d }).collect();
+    let routes = routes_with(&dir, vtype, &vehs);
+    let mut sumo = launch_net(net, &dir, &routes, &[]);
+    sumo.client.set_auto_subscribe(&[VehVar::LaneId]);
+    let mut arrived = 0;
+    let mut internal = std::collections::HashSet::new();
+    for _ in 0..4000 {
+        let r = sumo.client.step(Seconds::ZERO).unwrap();
+        assert!(r.colliding.is_empty(), "collision {:?} at t={}", r.colliding, r.time.0);
+        arrived += r.arrived.len();
+        for v in &r.vehicles {
+            if v.lane_id.as_deref().is_some_and(|l| l.starts_with(":C_")) {
+                internal.insert(v.lane_id.clone().unwrap());
+            }
+        }
+        if r.min_expected == 0 {
+            break;
+        }
+    }
+    assert_eq!(arrived, 12);
+    // all 12 movements used their internal lanes (major left turns use two pieces)
+    assert!(internal.len() >= 12, "{internal:?}");
+    sumo.close().unwrap();
+}
+
+#[test]
+fn a_hung_sumo_times_out_instead_of_blocking() {
+    let dir = scratch("hung");
+    let routes = lab_routes(&dir, &four_straight());
+    let mut sumo = launch_lab(&dir, &routes, &[]);
+    sumo.client.step(Seconds::ZERO).unwrap();
+    sumo.client.set_timeout(Duration::from_millis(500)).unwrap();
+    let pid = sumo.process.pid().to_string();
+    let stopped = std::process::Command::new("kill").args(["-STOP", &pid]).status().unwrap();
+    assert!(stopped.success());
+    let t0 = Instant::now();
+    let e = sumo.client.step(Seconds::ZERO).unwrap_err();
+    let waited = t0.elapsed();
+    let _ = std::process::Command::new("kill").args(["-CONT", &pid]).status();
+    assert!(matches!(e, TraciError::Timeout(_)), "{e:?}");
+    assert!(waited >= Duration::from_millis(400) && waited < Duration::from_secs(5), "{waited:?}");
+    drop(sumo); // killed on drop
+}
+
+#[test]
+fn dropping_the_handle_kills_and_reaps_sumo() {
+    let dir = scratch("drop");
+    let routes = lab_routes(&dir, &four_straight());
+    let sumo = launch_lab(&dir, &routes, &[]);
+    let pid = sumo.process.pid();
+    assert!(std::path::Path::new(&format!("/proc/{pid}")).exists());
+    drop(sumo);
+    assert!(!std::path::Path::new(&format!("/proc/{pid}")).exists(), "SUMO {pid} still exists");
 }
