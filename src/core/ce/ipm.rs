@@ -69,29 +69,43 @@ pub struct Ipm {
     pub trace: Vec<[f64; 5]>,
 }
 
+/// Dot product with independent accumulators (lets the compiler vectorise).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 8];
+    let ca = a.chunks_exact(8);
+    let cb = b.chunks_exact(8);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
 /// In-place Cholesky of the row-major `n x n` matrix `a` (lower triangle used and overwritten).
 fn cholesky(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
-        let (head, tail) = a.split_at_mut(j * n);
+        let (top, tail) = a.split_at_mut(j * n);
         let rowj = &mut tail[..n];
-        let mut d = rowj[j];
-        for k in 0..j {
-            d -= rowj[k] * rowj[k];
-        }
+        let d = rowj[j] - dot(&rowj[..j], &rowj[..j]);
         if !(d > 0.0) || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
         rowj[j] = d;
-        let _ = head;
+        let _ = top;
+        let rj: Vec<f64> = rowj[..j].to_vec();
         for i in (j + 1)..n {
-            let (top, bottom) = a.split_at_mut(i * n);
-            let rj = &top[j * n..j * n + j];
-            let ri = &mut bottom[..n];
-            let mut s = ri[j];
-            for k in 0..j {
-                s -= ri[k] * rj[k];
-            }
+            let ri = &mut a[i * n..i * n + n];
+            let s = ri[j] - dot(&ri[..j], &rj);
             ri[j] = s / d;
         }
     }
@@ -101,19 +115,16 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
 /// Solve `L L^T v = b` in place with the factor of [`cholesky`].
 fn chol_solve(l: &[f64], n: usize, b: &mut [f64]) {
     for i in 0..n {
-        let row = &l[i * n..i * n + i];
-        let mut s = b[i];
-        for k in 0..i {
-            s -= row[k] * b[k];
-        }
+        let s = b[i] - dot(&l[i * n..i * n + i], &b[..i]);
         b[i] = s / l[i * n + i];
     }
     for i in (0..n).rev() {
-        let mut s = b[i];
-        for k in (i + 1)..n {
-            s -= l[k * n + i] * b[k];
+        let bi = b[i] / l[i * n + i];
+        b[i] = bi;
+        let row = &l[i * n..i * n + i];
+        for (bk, lk) in b[..i].iter_mut().zip(row) {
+            *bk -= lk * bi;
         }
-        b[i] = s / l[i * n + i];
     }
 }
 

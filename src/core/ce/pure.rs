@@ -70,6 +70,25 @@ impl PureSearch {
         f
     }
 
+    /// Greedy construction: starting from `x`, vehicles in `order` each jump to the vertex with
+    /// the lowest objective given the others' current rows (ties: higher `p0`). No feasibility
+    /// check; the caller verifies the result.
+    pub fn greedy_profile(&mut self, pb: &Problem, x: &mut [f64], order: &[usize]) {
+        for &i in order {
+            pb.prepare(x, &mut self.work);
+            self.vertex_deltas(pb, i);
+            let lo = pb.off[i];
+            let mut best = 0usize;
+            for n in 1..self.delta.len() {
+                let (d, db) = (self.delta[n], self.delta[best]);
+                if d < db - 1e-15 || (d <= db + 1e-15 && pb.p0[lo + n] > pb.p0[lo + best]) {
+                    best = n;
+                }
+            }
+            pb.set_pure(x, i, best);
+        }
+    }
+
     fn single_move(&mut self, pb: &Problem, x: &mut [f64], i: usize, f: &mut f64) -> bool {
         self.single_move_any(pb, x, i, f, false)
     }

@@ -172,6 +172,42 @@ impl CeSolver {
         orders.dedup();
         let mut pure_best = f64::INFINITY;
         let mut pure_x: Vec<f64> = Vec::new();
+        // Whole pure profiles (every vehicle gains its entropy slack at once): favourites,
+        // most efficient, and greedy priority constructions.
+        let mut profiles: Vec<Vec<f64>> = Vec::new();
+        for key in 0..2 {
+            self.cur.clear();
+            self.cur.extend_from_slice(&pb.p0);
+            for i in 0..pb.nv {
+                let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+                let v = if key == 0 { &pb.p0 } else { &pb.s };
+                let best = (lo..hi).fold(lo, |b, g| if v[g] > v[b] { g } else { b }) - lo;
+                pb.set_pure(&mut self.cur, i, best);
+            }
+            profiles.push(self.cur.clone());
+        }
+        for order in &orders {
+            self.cur.clear();
+            self.cur.extend_from_slice(&pb.p0);
+            self.pure.greedy_profile(pb, &mut self.cur, order);
+            profiles.push(self.cur.clone());
+        }
+        for (pi, prof) in profiles.iter().enumerate() {
+            self.cur.clear();
+            self.cur.extend_from_slice(prof);
+            if !self.pure.check(pb, &self.cur).0 {
+                continue;
+            }
+            let order = &orders[pi.saturating_sub(2) % orders.len()];
+            let f = self.pure.descend(pb, &mut self.cur, order, 0);
+            if f < pure_best {
+                if let Some(fv) = verify(pb, &self.cur, &mut self.work, &mut self.slack) {
+                    pure_best = fv;
+                    pure_x.clear();
+                    pure_x.extend_from_slice(&self.cur);
+                }
+            }
+        }
         for (oi, order) in orders.iter().enumerate() {
             // Start A: from p0, vehicles move one by one to vertices.
             // Start B (odd orders): "leaders keep their favourite": vehicles in the order first put
@@ -256,7 +292,26 @@ impl CeSolver {
             }
         }
 
-        // 3. Final verification; fall back to p0.
+        // 3. Vertex moves from the best (possibly mixed) point: rounds vehicles whose CE
+        //    constraint leaves room.
+        if pure_best > best_f {
+            self.cur.clear();
+            self.cur.extend_from_slice(&self.best);
+            let before = self.pure.evaluations;
+            let f = self.pure.descend(pb, &mut self.cur, &orders[0], 0);
+            iterations += self.pure.evaluations - before;
+            if f < best_f {
+                if let Some(fv) = verify(pb, &self.cur, &mut self.work, &mut self.slack) {
+                    if fv < best_f {
+                        best_f = fv;
+                        self.best.copy_from_slice(&self.cur);
+                        best_is_kkt = false;
+                    }
+                }
+            }
+        }
+
+        // 4. Final verification; fall back to p0.
         let status;
         let p_flat: &[f64] = match verify(pb, &self.best, &mut self.work, &mut self.slack) {
             Some(f) if f < f0 => {

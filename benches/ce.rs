@@ -1,0 +1,114 @@
+//! CE solve benchmark: medians at 2, 4, 8, 16 vehicles x 13 and 89 trajectories, both regimes
+//! (generated instances, `ceim::core::ce::gen`).
+//!
+//! `cargo bench --bench ce` runs criterion and then prints a table of medians.
+//! `CE_IPOPT=1 cargo bench --bench ce` instead runs `scripts/ipopt-reference` (needs casadi;
+//! creates `.venv-ipopt`) on the same instances and prints the native and Ipopt medians side by
+//! side with their ratio and objectives. `CE_BENCH_MAX_VEHICLES=4` limits the sizes.
+
+use ceim::core::ce::gen::{generate, GenParams, Regime};
+use ceim::core::ce::{CeInstance, CeOptions, CeSolver};
+use criterion::{BenchmarkId, Criterion};
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+fn cases() -> Vec<(String, CeInstance, usize, usize)> {
+    let max_n: usize = std::env::var("CE_BENCH_MAX_VEHICLES").ok().and_then(|v| v.parse().ok()).unwrap_or(16);
+    let mut v = Vec::new();
+    for regime in [Regime::Cells, Regime::Metres] {
+        for &k in &[13usize, 89] {
+            for &n in &[2usize, 4, 8, 16] {
+                if n > max_n {
+                    continue;
+                }
+                let tag = if regime == Regime::Cells { "cells" } else { "metres" };
+                let inst = generate(&GenParams { vehicles: n, trajectories: k, regime, seed: 1000 + n as u64 * 10 + k as u64 });
+                v.push((format!("{tag}/{n}x{k}"), inst, n, k));
+            }
+        }
+    }
+    v
+}
+
+/// Median and p95 (ms) of `runs` solves, and the objective.
+fn time_native(inst: &CeInstance, runs: usize) -> (f64, f64, f64) {
+    let mut solver = CeSolver::new(CeOptions::default()).expect("options");
+    let mut t = Vec::with_capacity(runs);
+    let mut obj = 0.0;
+    for _ in 0..runs {
+        let s = Instant::now();
+        let sol = solver.solve(black_box(inst), None).expect("valid instance");
+        t.push(s.elapsed().as_secs_f64() * 1e3);
+        obj = sol.objective;
+    }
+    t.sort_by(f64::total_cmp);
+    (t[t.len() / 2], t[((t.len() as f64 * 0.95) as usize).min(t.len() - 1)], obj)
+}
+
+fn runs_for(n: usize, k: usize) -> usize {
+    match n * k {
+        0..=60 => 51,
+        61..=250 => 11,
+        _ => 3,
+    }
+}
+
+fn ipopt_compare() {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/ipopt-reference");
+    let dir = std::env::temp_dir().join(format!("ceim-ce-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    println!("{:<16} {:>12} {:>12} {:>8} {:>14} {:>14}", "instance", "native_ms", "ipopt_ms", "ratio", "native_obj", "ipopt_obj");
+    for (name, inst, n, k) in cases() {
+        let path = dir.join(format!("{}.json", name.replace('/', "_")));
+        std::fs::write(&path, serde_json::to_string(&inst).expect("json")).expect("write");
+        let runs = runs_for(n, k);
+        let (med, _, obj) = time_native(&inst, runs);
+        let out = std::process::Command::new(script).arg(&path).arg("--repeat").arg(runs.min(5).to_string()).output();
+        let (ims, iobj) = match out {
+            Ok(o) if o.status.success() => {
+                let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+                (v["solve_seconds"].as_f64().unwrap_or(f64::NAN) * 1e3, v["objective"].as_f64().unwrap_or(f64::NAN))
+            }
+            Ok(o) => {
+                eprintln!("ipopt-reference failed on {name}: {}", String::from_utf8_lossy(&o.stderr));
+                (f64::NAN, f64::NAN)
+            }
+            Err(e) => {
+                eprintln!("cannot run {script}: {e}");
+                return;
+            }
+        };
+        println!("{name:<16} {med:>12.3} {ims:>12.3} {:>8.1} {obj:>14.6} {iobj:>14.6}", ims / med);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn main() {
+    if std::env::var_os("CE_IPOPT").is_some() {
+        ipopt_compare();
+        return;
+    }
+    let cases = cases();
+    let mut c = Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2))
+        .configure_from_args();
+    {
+        let mut g = c.benchmark_group("ce_solve");
+        for (name, inst, _, _) in &cases {
+            let mut solver = CeSolver::new(CeOptions::default()).expect("options");
+            g.bench_with_input(BenchmarkId::from_parameter(name), inst, |b, inst| {
+                b.iter(|| solver.solve(black_box(inst), None).expect("valid instance"))
+            });
+        }
+        g.finish();
+    }
+    c.final_summary();
+    println!("{:<8} {:<16} {:>8} {:>12} {:>6} {:>11} {:>11}", "stage", "instance", "vehicles", "trajectories", "runs", "median_ms", "p95_ms");
+    for (name, inst, n, k) in &cases {
+        let runs = runs_for(*n, *k);
+        let (med, p95, _) = time_native(inst, runs);
+        println!("{:<8} {:<16} {:>8} {:>12} {:>6} {:>11.3} {:>11.3}", "ce", name, n, k, runs, med, p95);
+    }
+}
