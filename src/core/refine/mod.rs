@@ -212,8 +212,10 @@ impl std::fmt::Display for FallbackReason {
 pub enum RefineStatus {
     /// Clarabel solved the full QP (verified).
     Optimal {
-        /// Interior-point iterations.
+        /// Interior-point iterations (0 if the relaxed problem's fast path sufficed).
         iterations: u32,
+        /// The configured end condition made the QP fail and it was solved with a free end.
+        end_relaxed: bool,
     },
     /// The equality-constrained optimum already satisfied every bound (exactly optimal).
     FastPath,
@@ -541,6 +543,10 @@ fn local_rect(r: &Rect, o: Point2) -> [f64; 4] {
 
 /// Verification tolerance, relative to the corridor's scale.
 const VERIFY_TOL: f64 = 1e-9;
+/// Tolerance of the fast path's bound check (rounding only), relative.
+const FAST_TOL: f64 = 1e-10;
+/// Verification tolerance of the no-reversing sign bounds, relative to the speed radius.
+const SIGN_TOL: f64 = 1e-6;
 /// Tightening of bounds handed to Clarabel, relative.
 const TIGHTEN: f64 = 1e-6;
 
@@ -602,12 +608,38 @@ impl Refiner {
             return Err(RefineError::BadStep(step));
         }
         let n = self.degree;
-        let key = Key { pieces: np, degree: n, step, end: self.options.end };
+        let opts = self.options;
+        let key = Key { pieces: np, degree: n, step, end: opts.end };
+        let bounds = make_bounds(corridor, start, limits, n, opts.no_reverse);
+        let first = match self.attempt(key, corridor, &bounds, start.pos) {
+            Ok(r) => return Ok(r),
+            Err(e) => e,
+        };
+        let mut dumps: Vec<QpDump> = first.1.into_iter().collect();
+        if opts.end != EndCondition::Free {
+            // The end pin can make a QP degenerate (e.g. arriving exactly at the speed limit);
+            // relax it before giving up.
+            match self.attempt(Key { end: EndCondition::Free, ..key }, corridor, &bounds, start.pos) {
+                Ok(mut r) => {
+                    if let RefineStatus::Optimal { end_relaxed, .. } = &mut r.status {
+                        *end_relaxed = true;
+                    } else if r.status == RefineStatus::FastPath {
+                        r.status = RefineStatus::Optimal { iterations: 0, end_relaxed: true };
+                    }
+                    return Ok(r);
+                }
+                Err((_, d)) => dumps.extend(d),
+            }
+        }
+        Ok(fallback(corridor, start, limits, n, first.0, dumps))
+    }
+
+    /// One solve of the structure `key`: fast path, then Clarabel. On failure the reason and the
+    /// dump of the problem.
+    fn attempt(&mut self, key: Key, corridor: &Corridor, bounds: &Bounds, origin: Point2) -> Result<Refinement, (FallbackReason, Option<QpDump>)> {
         let opts = self.options;
         let si = self.structure(key);
         let st = &mut self.cache[si];
-        let origin = start.pos;
-        let bounds = make_bounds(corridor, start, limits, n, opts.no_reverse);
 
         // Fast path: equality-constrained optimum.
         if opts.fast_path {
@@ -615,12 +647,7 @@ impl Refiner {
                 let mut z = [vec![0.0; st.nv], vec![0.0; st.nv]];
                 for (rhs, col) in cols {
                     for (axis, za) in z.iter_mut().enumerate() {
-                        let v = match rhs {
-                            Rhs::StartVel => bounds.start_vel[axis],
-                            Rhs::StartAcc => bounds.start_acc[axis],
-                            Rhs::EndPos => bounds.end_pos[axis],
-                            Rhs::Zero => 0.0,
-                        };
+                        let v = rhs_value(*rhs, bounds, axis);
                         if v != 0.0 {
                             for (zi, ci) in za.iter_mut().zip(col) {
                                 *zi += v * ci;
@@ -628,7 +655,7 @@ impl Refiner {
                         }
                     }
                 }
-                if violation(&z, &bounds, key, 0.0).is_none() {
+                if violation(&z, bounds, key, FAST_TOL * bounds.scale, FAST_TOL * bounds.v_rad).is_none() {
                     return Ok(finish(corridor, key, &st.hess, &z, origin, RefineStatus::FastPath));
                 }
             }
@@ -641,31 +668,31 @@ impl Refiner {
         let eq = &st.eq;
         let nv = st.nv;
         let Some(qp) = st.qp.as_mut() else {
-            return Ok(fallback(corridor, start, limits, n, FallbackReason::SetupFailed { detail: "no QP data".into() }, Vec::new()));
+            return Err((FallbackReason::SetupFailed { detail: "no QP data".into() }, None));
         };
-        let b = clarabel_b(qp.layout, eq, nv, key, &bounds);
+        let b = clarabel_b(qp.layout, eq, nv, key, bounds);
         let q = vec![0.0; 2 * nv];
-        let settings = DefaultSettings { verbose: false, presolve_enable: false, max_iter: 100, ..DefaultSettings::default() };
-        let reuse = opts.reuse_solver && qp.solver.is_some();
-        if reuse {
+        if opts.reuse_solver {
             if let Some(s) = qp.solver.as_mut() {
                 if s.update_b(&b).is_err() {
                     qp.solver = None;
                 }
             }
+        } else {
+            qp.solver = None;
         }
-        if qp.solver.is_none() || !opts.reuse_solver {
-            match DefaultSolver::new(&qp.p, &q, &qp.a, &b, &qp.cones, settings) {
+        if qp.solver.is_none() {
+            match DefaultSolver::new(&qp.p, &q, &qp.a, &b, &qp.cones, clarabel_settings()) {
                 Ok(s) => qp.solver = Some(s),
                 Err(e) => {
                     let reason = FallbackReason::SetupFailed { detail: e.to_string() };
                     let dump = make_dump(qp, &q, &b, origin, &reason);
-                    return Ok(fallback(corridor, start, limits, n, reason, vec![dump]));
+                    return Err((reason, Some(dump)));
                 }
             }
         }
         let Some(solver) = qp.solver.as_mut() else {
-            return Ok(fallback(corridor, start, limits, n, FallbackReason::SetupFailed { detail: "no solver".into() }, Vec::new()));
+            return Err((FallbackReason::SetupFailed { detail: "no solver".into() }, None));
         };
         solver.solve();
         let status = solver.solution.status;
@@ -675,9 +702,10 @@ impl Refiner {
                 let x = &solver.solution.x;
                 let z = [x[..nv].to_vec(), x[nv..2 * nv].to_vec()];
                 let tol = VERIFY_TOL * bounds.scale;
-                match violation(&z, &bounds, key, tol).or_else(|| eq_violation(eq, &z, &bounds, tol)) {
+                match violation(&z, bounds, key, tol, SIGN_TOL * bounds.v_rad).or_else(|| eq_violation(eq, &z, bounds, tol)) {
                     None => {
-                        return Ok(finish(corridor, key, &self.cache[si].hess, &z, origin, RefineStatus::Optimal { iterations }));
+                        let status = RefineStatus::Optimal { iterations, end_relaxed: false };
+                        return Ok(finish(corridor, key, &st.hess, &z, origin, status));
                     }
                     Some(detail) => FallbackReason::Verification { detail: format!("{detail} (Clarabel {status:?})") },
                 }
@@ -685,13 +713,25 @@ impl Refiner {
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => FallbackReason::Infeasible { status: format!("{status:?}") },
             other => FallbackReason::SolverFailed { status: format!("{other:?}") },
         };
-        let Some(qp) = self.cache[si].qp.as_ref() else {
-            return Ok(fallback(corridor, start, limits, n, reason, Vec::new()));
-        };
         let dump = make_dump(qp, &q, &b, origin, &reason);
-        Ok(fallback(corridor, start, limits, n, reason, vec![dump]))
+        Err((reason, Some(dump)))
     }
 }
+
+fn clarabel_settings() -> DefaultSettings<f64> {
+    DefaultSettings {
+        verbose: false,
+        presolve_enable: false,
+        max_iter: 100,
+        tol_gap_abs: CLARABEL_TOL,
+        tol_gap_rel: CLARABEL_TOL,
+        tol_feas: CLARABEL_TOL,
+        ..DefaultSettings::default()
+    }
+}
+
+/// Clarabel's gap and feasibility tolerances.
+const CLARABEL_TOL: f64 = 1e-10;
 
 fn make_bounds(corridor: &Corridor, start: &StartState, limits: &VehicleLimits, n: usize, no_reverse: bool) -> Bounds {
     let o = start.pos;
@@ -750,7 +790,7 @@ fn vbox_bounds(b: &Bounds, i: usize, j: usize, axis: usize) -> (f64, f64) {
 }
 
 /// First constraint violated by more than `tol`, as text.
-fn violation(z: &[Vec<f64>; 2], b: &Bounds, key: Key, tol: f64) -> Option<String> {
+fn violation(z: &[Vec<f64>; 2], b: &Bounds, key: Key, tol: f64, sign_tol: f64) -> Option<String> {
     let n1 = key.degree + 1;
     let n = key.degree;
     for i in 0..key.pieces {
@@ -765,7 +805,8 @@ fn violation(z: &[Vec<f64>; 2], b: &Bounds, key: Key, tol: f64) -> Option<String
             let d = [z[0][i * n1 + j + 1] - z[0][i * n1 + j], z[1][i * n1 + j + 1] - z[1][i * n1 + j]];
             for (axis, dv) in d.iter().enumerate() {
                 let (lo, hi) = vbox_bounds(b, i, j, axis);
-                if *dv < lo - tol || *dv > hi + tol {
+                let (tlo, thi) = (if lo == 0.0 { sign_tol } else { tol }, if hi == 0.0 { sign_tol } else { tol });
+                if *dv < lo - tlo || *dv > hi + thi {
                     return Some(format!("piece {i} velocity point {j} axis {axis} outside [{lo}, {hi}]"));
                 }
             }
@@ -836,8 +877,11 @@ fn clarabel_b(l: Layout, eq: &[(Row, Rhs)], nv: usize, key: Key, b: &Bounds) -> 
                 let (lo, hi) = vbox_bounds(b, i, j, axis);
                 let row = l.vbox0 + 2 * ((axis * key.pieces + i) * n + j);
                 // a sign bound at 0 is tightened too (strictly forward), widened exempt rows not
-                out[row] = if is_exempt_vel(i, j) { hi } else { hi - dv };
-                out[row + 1] = if is_exempt_vel(i, j) { -lo } else { -(lo + dv) };
+                // sign bounds (0, no reversing) are not tightened: a rest-at-end must stay
+                // feasible; they are verified with a looser tolerance (shape, not safety)
+                let tight = |v: f64, d: f64| if is_exempt_vel(i, j) || v == 0.0 { v } else { v + d };
+                out[row] = tight(hi, -dv);
+                out[row + 1] = -tight(lo, dv);
             }
         }
     }
