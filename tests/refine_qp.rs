@@ -136,8 +136,36 @@ fn lab_moving_then_waiting_needs_the_bounds() {
     let cs = cells(&[(0, 0), (1, 0), (1, 0), (1, 0), (2, 0), (3, 0), (4, 0)]);
     let start = moving(&sc, cs[0], 0.4, 0.0);
     let res = run(&sc, &cs, start, RefineOptions::default(), 5);
-    assert!(matches!(res.status, RefineStatus::Optimal { .. }), "{:?}", res.status);
+    assert!(matches!(res.status, RefineStatus::ActiveSet { .. }), "{:?}", res.status);
     check(&sc, &res, &start);
+    // Clarabel on the same problem (exact discs, a superset of the active set's polygons)
+    let cl = run(&sc, &cs, start, RefineOptions { fast_path: false, ..RefineOptions::default() }, 5);
+    assert!(matches!(cl.status, RefineStatus::Optimal { .. }), "{:?}", cl.status);
+    check(&sc, &cl, &start);
+    assert!(res.jerk_cost >= cl.jerk_cost * (1.0 - 1e-4), "{} < {}", res.jerk_cost, cl.jerk_cost);
+    assert!(res.jerk_cost <= cl.jerk_cost * 1.05, "{} vs {}", res.jerk_cost, cl.jerk_cost);
+}
+
+#[test]
+fn active_set_matches_clarabel_on_constrained_cases() {
+    let lab = lab();
+    let road = road();
+    let cases: Vec<(&Scale, Vec<Cell>, StartState)> = vec![
+        (&lab, cells(&[(0, 0), (1, 0), (2, 0), (2, 1), (2, 2), (2, 3), (2, 4)]), moving(&lab, Cell::new(0, 0), 0.5, 0.0)),
+        (&lab, cells(&[(0, 0), (0, 0), (1, 0), (2, 0), (2, 0), (3, 0), (4, 0)]), StartState::at_rest(centre(&lab, Cell::new(0, 0)))),
+        (&road, cells(&[(0, 0), (0, 0), (1, 0), (1, 0), (2, 0), (2, 0), (2, 1), (2, 1), (2, 2), (2, 2), (2, 3), (2, 3), (2, 4)]), moving(&road, Cell::new(0, 0), 4.0, 0.0)),
+        (&road, cells(&[(0, 0), (1, 0), (1, 0), (2, 0), (2, 0), (3, 0), (3, 0)]), moving(&road, Cell::new(0, 0), 6.0, 0.0)),
+    ];
+    for (sc, cs, start) in cases {
+        let a = run(sc, &cs, start, RefineOptions::default(), 5);
+        let c = run(sc, &cs, start, RefineOptions { fast_path: false, ..RefineOptions::default() }, 5);
+        assert!(matches!(a.status, RefineStatus::ActiveSet { .. } | RefineStatus::FastPath), "{:?}", a.status);
+        assert!(matches!(c.status, RefineStatus::Optimal { end_relaxed: false, .. }), "{:?}", c.status);
+        check(sc, &a, &start);
+        check(sc, &c, &start);
+        assert!(a.jerk_cost >= c.jerk_cost * (1.0 - 1e-4), "{} < {}", a.jerk_cost, c.jerk_cost);
+        assert!(a.jerk_cost <= c.jerk_cost * 1.05 + 1e-9, "{} vs {} ({:?})", a.jerk_cost, c.jerk_cost, a.status);
+    }
 }
 
 #[test]

@@ -61,6 +61,11 @@ impl GridFrame {
         }
         Ok(Self { origin, cell_size })
     }
+    /// The frame of the planner's spatial grid (same cell indices and rectangles).
+    pub fn of_grid(grid: &super::grid::Grid) -> Self {
+        let r = grid.cell_rect(Cell::new(0, 0));
+        Self { origin: Point2 { x: r.x0, y: r.y0 }, cell_size: grid.cell_size() }
+    }
     /// Lower-left corner of cell (0, 0).
     pub fn origin(&self) -> Point2 { self.origin }
     /// Edge length of a cell.
@@ -256,6 +261,21 @@ mod tests {
         let r = frame().rect(Cell::new(2, 1));
         assert_eq!((r.x_min.0, r.x_max.0, r.y_min.0, r.y_max.0), (0.0, 0.5, -1.5, -1.0));
         assert_eq!(frame().cell_of(Point2::new(0.25, -1.25)), Cell::new(2, 1));
+    }
+
+    #[test]
+    fn frame_of_grid_matches_grid_rects() {
+        let g = crate::core::grid::Grid::new(
+            &crate::core::settings::CrossroadGeometry::default(),
+            &crate::core::settings::PlannerSettings::default(),
+        )
+        .unwrap();
+        let f = GridFrame::of_grid(&g);
+        for c in [Cell::new(0, 0), Cell::new(3, 7), Cell::new(15, 2)] {
+            let (a, b) = (f.rect(c), g.cell_rect(c));
+            assert!((a.x_min.0 - b.x0.0).abs() < 1e-12 && (a.x_max.0 - b.x1.0).abs() < 1e-12);
+            assert!((a.y_min.0 - b.y0.0).abs() < 1e-12 && (a.y_max.0 - b.y1.0).abs() < 1e-12);
+        }
     }
 
     #[test]

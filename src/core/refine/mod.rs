@@ -50,6 +50,7 @@
 //! Clarabel-format JSON in [`Refinement::dumps`] (loadable with
 //! `DefaultSolver::load_from_file`) for the adapter to write to the run folder.
 
+mod active;
 pub mod bezier;
 pub mod trajectory;
 
@@ -158,14 +159,17 @@ pub struct RefineOptions {
     pub end: EndCondition,
     /// Forbid velocity against the move direction in move segments.
     pub no_reverse: bool,
-    /// Try the equality-constrained fast path before Clarabel.
+    /// Try the equality-constrained fast path before anything else.
     pub fast_path: bool,
+    /// If the fast path violates a bound, try the active-set solver before Clarabel (only
+    /// with `fast_path`).
+    pub active_set: bool,
     /// Keep the Clarabel solver between calls and only update `b`.
     pub reuse_solver: bool,
 }
 
 impl Default for RefineOptions {
-    fn default() -> Self { Self { end: EndCondition::CellCentre, no_reverse: true, fast_path: true, reuse_solver: true } }
+    fn default() -> Self { Self { end: EndCondition::CellCentre, no_reverse: true, fast_path: true, active_set: true, reuse_solver: true } }
 }
 
 /// Why the QP result was not used.
@@ -219,6 +223,12 @@ pub enum RefineStatus {
     },
     /// The equality-constrained optimum already satisfied every bound (exactly optimal).
     FastPath,
+    /// The active-set solver on the cached KKT inverse found the optimum (speed and
+    /// acceleration discs as inscribed 32-gons; verified).
+    ActiveSet {
+        /// Constraints added or dropped.
+        iterations: u32,
+    },
     /// Braking fallback.
     Fallback {
         /// Why.
@@ -292,6 +302,8 @@ struct Structure {
     hess: Vec<f64>,
     /// For each data row (`Rhs != Zero`): the solution of the equality-only QP for a unit rhs.
     fast_cols: Option<Vec<(Rhs, Vec<f64>)>>,
+    /// Top-left `nv × nv` block of the KKT inverse (column-major), for the active-set solver.
+    m_inv: Option<Vec<f64>>,
     /// Clarabel data (built lazily).
     qp: Option<ClarabelData>,
 }
@@ -359,14 +371,18 @@ impl Structure {
             }
         }
         let hess = jerk_hessian(n);
-        let mut s = Structure { key, nv, eq, hess, fast_cols: None, qp: None };
-        s.fast_cols = s.factor_kkt();
+        let mut s = Structure { key, nv, eq, hess, fast_cols: None, m_inv: None, qp: None };
+        if let Some((cols, m)) = s.factor_kkt() {
+            s.fast_cols = Some(cols);
+            s.m_inv = Some(m);
+        }
         s
     }
 
     /// Factorises the equality-constrained KKT matrix once and returns the solution columns for
     /// the rows that carry data. `None` if singular.
-    fn factor_kkt(&self) -> Option<Vec<(Rhs, Vec<f64>)>> {
+    #[allow(clippy::type_complexity)]
+    fn factor_kkt(&self) -> Option<(Vec<(Rhs, Vec<f64>)>, Vec<f64>)> {
         let n1 = self.key.degree + 1;
         let m = self.eq.len();
         let dim = self.nv + m;
@@ -401,7 +417,17 @@ impl Structure {
             }
             cols.push((*rhs, z.as_slice()[..self.nv].to_vec()));
         }
-        Some(cols)
+        let mut m = vec![0.0; self.nv * self.nv];
+        for c in 0..self.nv {
+            let mut e = DVector::<f64>::zeros(dim);
+            e[c] = 1.0;
+            let z = lu.solve(&e)?;
+            m[c * self.nv..(c + 1) * self.nv].copy_from_slice(&z.as_slice()[..self.nv]);
+        }
+        if m.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        Some((cols, m))
     }
 
     fn build_clarabel(&self) -> ClarabelData {
@@ -623,7 +649,7 @@ impl Refiner {
                 Ok(mut r) => {
                     if let RefineStatus::Optimal { end_relaxed, .. } = &mut r.status {
                         *end_relaxed = true;
-                    } else if r.status == RefineStatus::FastPath {
+                    } else if matches!(r.status, RefineStatus::FastPath | RefineStatus::ActiveSet { .. }) {
                         r.status = RefineStatus::Optimal { iterations: 0, end_relaxed: true };
                     }
                     return Ok(r);
@@ -657,6 +683,19 @@ impl Refiner {
                 }
                 if violation(&z, bounds, key, FAST_TOL * bounds.scale, FAST_TOL * bounds.v_rad).is_none() {
                     return Ok(finish(corridor, key, &st.hess, &z, origin, RefineStatus::FastPath));
+                }
+                if opts.active_set {
+                    if let Some(m) = &st.m_inv {
+                        let z0: Vec<f64> = z[0].iter().chain(z[1].iter()).copied().collect();
+                        let cap = 20 * key.pieces * (key.degree + 1);
+                        if let Ok((zz, iterations)) = active::solve(&z0, m, st.nv, bounds, key, cap) {
+                            let z = [zz[..st.nv].to_vec(), zz[st.nv..].to_vec()];
+                            let tol = FAST_TOL * bounds.scale;
+                            if violation(&z, bounds, key, tol, FAST_TOL * bounds.v_rad).is_none() && eq_violation(&st.eq, &z, bounds, VERIFY_TOL * bounds.scale).is_none() {
+                                return Ok(finish(corridor, key, &st.hess, &z, origin, RefineStatus::ActiveSet { iterations }));
+                            }
+                        }
+                    }
                 }
             }
         }
