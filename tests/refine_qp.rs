@@ -3,7 +3,7 @@
 use ceim::core::corridor::{Corridor, GridFrame};
 use ceim::core::ids::Cell;
 use ceim::core::refine::{
-    quintic_bezier, EndCondition, RefineOptions, RefineStatus, Refinement, Refiner, StartState,
+    quintic_bezier, EndCondition, RefineOptions, RefineStatus, Refinement, Refiner, Relaxation, StartState,
 };
 use ceim::core::settings::{PlannerSettings, VehicleLimits};
 use ceim::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
@@ -94,7 +94,11 @@ fn check(sc: &Scale, res: &Refinement, start: &StartState) {
     assert!(s0.pos.dist(start.pos).0 < 1e-9);
     assert!((s0.vel_x.0 - start.vel_x.0).abs() < 1e-7 && (s0.vel_y.0 - start.vel_y.0).abs() < 1e-7);
     assert!((s0.acc_x.0 - start.acc_x.0).abs() < 1e-6 && (s0.acc_y.0 - start.acc_y.0).abs() < 1e-6);
-    let total = res.corridor.duration().0;
+    let factor = match res.relaxed {
+        Some(Relaxation::TimeStretch { factor }) => factor,
+        _ => 1.0,
+    };
+    let total = res.corridor.duration().0 * factor;
     assert!((tr.duration().0 - total).abs() < 1e-9);
 }
 
@@ -160,7 +164,8 @@ fn active_set_matches_clarabel_on_constrained_cases() {
         let a = run(sc, &cs, start, RefineOptions::default(), 5);
         let c = run(sc, &cs, start, RefineOptions { fast_path: false, ..RefineOptions::default() }, 5);
         assert!(matches!(a.status, RefineStatus::ActiveSet { .. } | RefineStatus::FastPath), "{:?}", a.status);
-        assert!(matches!(c.status, RefineStatus::Optimal { end_relaxed: false, .. }), "{:?}", c.status);
+        assert!(matches!(c.status, RefineStatus::Optimal { .. }), "{:?}", c.status);
+        assert_eq!((a.relaxed, c.relaxed), (None, None));
         check(sc, &a, &start);
         check(sc, &c, &start);
         assert!(a.jerk_cost >= c.jerk_cost * (1.0 - 1e-4), "{} < {}", a.jerk_cost, c.jerk_cost);
@@ -208,6 +213,23 @@ fn road_straight_at_speed_and_turn() {
     assert!(!res.status.is_fallback(), "{:?}", res.status);
     check(&sc, &res, &start);
     assert_eq!(res.trajectory.pieces.len(), 12);
+}
+
+#[test]
+fn start_from_rest_that_cannot_make_the_next_cell_in_time_is_stretched() {
+    // from rest at 0.165 m into a 0.3 m cell, the next cell by t = 0.6 s needs more than the
+    // Bézier hull allows at 1 m/s²: the configured problem is infeasible, the stretched one not
+    let sc = lab();
+    let cs = cells(&[(0, 0), (1, 0), (2, 0), (3, 0), (4, 0)]);
+    let mut p = centre(&sc, cs[0]);
+    p.x = p.x + Meters(0.015);
+    let start = StartState::at_rest(p);
+    let strict = run(&sc, &cs, start, RefineOptions { relax: false, ..RefineOptions::default() }, 5);
+    assert!(strict.status.is_fallback(), "{:?}", strict.status);
+    let res = run(&sc, &cs, start, RefineOptions::default(), 5);
+    assert!(!res.status.is_fallback(), "{:?}", res.status);
+    assert!(matches!(res.relaxed, Some(Relaxation::TimeStretch { .. })), "{:?}", res.relaxed);
+    check(&sc, &res, &start);
 }
 
 #[test]
@@ -345,8 +367,8 @@ fn infeasible_start_falls_back_reports_and_dumps() {
     };
     assert!(!stays_in_cell, "3 m/s cannot stop within half a 0.3 m cell at 2 m/s²");
     assert!(reason.to_string().contains("infeasible"), "{reason}");
-    // one dump per attempt (configured end, then free end)
-    assert_eq!(res.dumps.len(), 2);
+    // the configured problem's dump
+    assert_eq!(res.dumps.len(), 1);
     // the fallback brakes from the real state along the heading and then stands
     let tr = &res.trajectory;
     assert!(tr.eval(Seconds(0.0)).pos.dist(start.pos).0 < 1e-12);

@@ -139,11 +139,28 @@ impl Rect {
     }
 }
 
+/// How grid steps that repeat a cell ("wait") become corridor segments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WaitPolicy {
+    /// A wait step's rectangle is the cell itself: while the plan waits, the vehicle stays in
+    /// the cell it reserved (strict; at every grid time the vehicle is in the intersection of the
+    /// adjacent boxes, i.e. its reserved cell for 4-neighbour moves).
+    #[default]
+    StayInCell,
+    /// The paper's reading: one rectangle per pair of consecutive *distinct* cells (their
+    /// bounding box), lasting `stays × step` of the first cell; only waiting in the final cell
+    /// is a cell-only segment. Looser: during a wait the vehicle may already creep into the
+    /// next cell.
+    MergeIntoMove,
+}
+
 /// What the vehicle does in a corridor segment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SegmentKind {
-    /// Moves from `from` to the neighbouring `to` (one time step).
+    /// Moves from `from` to the neighbouring `to` (one step, or `stays` steps under
+    /// [`WaitPolicy::MergeIntoMove`]).
     Move,
     /// Waits in `from` (= `to`) for `steps` time steps.
     Wait,
@@ -193,8 +210,13 @@ const START_MARGIN_REL: f64 = 1e-4;
 
 impl Corridor {
     /// Builds the corridor of `cells` (`N + 1` cells, one per grid time step of `step`), with
-    /// the vehicle really at `start`.
+    /// the vehicle really at `start`, with the default [`WaitPolicy::StayInCell`].
     pub fn build(cells: &[Cell], frame: &GridFrame, step: Seconds, start: Point2) -> Result<Corridor, CorridorError> {
+        Self::build_with(cells, frame, step, start, WaitPolicy::default())
+    }
+
+    /// Builds the corridor with an explicit [`WaitPolicy`].
+    pub fn build_with(cells: &[Cell], frame: &GridFrame, step: Seconds, start: Point2, policy: WaitPolicy) -> Result<Corridor, CorridorError> {
         if !(step.0.is_finite() && step.0 > 0.0) {
             return Err(CorridorError::BadStep(step.0));
         }
@@ -205,27 +227,59 @@ impl Corridor {
             return Err(CorridorError::BadStart);
         }
         let mut segments: Vec<CorridorSegment> = Vec::with_capacity(cells.len() - 1);
-        for (k, w) in cells.windows(2).enumerate() {
-            let (a, b) = (w[0], w[1]);
-            let kind = if a == b { SegmentKind::Wait } else { SegmentKind::Move };
-            let rect = frame.rect(a).union(&frame.rect(b));
-            if let Some(last) = segments.last_mut() {
-                if kind == SegmentKind::Wait && last.kind == SegmentKind::Wait && last.from == a {
-                    last.steps += 1;
-                    last.duration = step * last.steps as f64;
-                    continue;
+        match policy {
+            WaitPolicy::StayInCell => {
+                for (k, w) in cells.windows(2).enumerate() {
+                    let (a, b) = (w[0], w[1]);
+                    let kind = if a == b { SegmentKind::Wait } else { SegmentKind::Move };
+                    let rect = frame.rect(a).union(&frame.rect(b));
+                    if let Some(last) = segments.last_mut() {
+                        if kind == SegmentKind::Wait && last.kind == SegmentKind::Wait && last.from == a {
+                            last.steps += 1;
+                            last.duration = step * last.steps as f64;
+                            continue;
+                        }
+                    }
+                    segments.push(CorridorSegment { rect, kind, from: a, to: b, first_step: k as u32, steps: 1, start_time: step * k as f64, duration: step });
                 }
             }
-            segments.push(CorridorSegment {
-                rect,
-                kind,
-                from: a,
-                to: b,
-                first_step: k as u32,
-                steps: 1,
-                start_time: step * k as f64,
-                duration: step,
-            });
+            WaitPolicy::MergeIntoMove => {
+                // runs of equal cells: (cell, first index, stays)
+                let mut runs: Vec<(Cell, usize, usize)> = Vec::new();
+                for (k, &c) in cells.iter().enumerate() {
+                    match runs.last_mut() {
+                        Some(r) if r.0 == c => r.2 += 1,
+                        _ => runs.push((c, k, 1)),
+                    }
+                }
+                for w in runs.windows(2) {
+                    let ((a, k, stays), (b, _, _)) = (w[0], w[1]);
+                    segments.push(CorridorSegment {
+                        rect: frame.rect(a).union(&frame.rect(b)),
+                        kind: SegmentKind::Move,
+                        from: a,
+                        to: b,
+                        first_step: k as u32,
+                        steps: stays as u32,
+                        start_time: step * k as f64,
+                        duration: step * stays as f64,
+                    });
+                }
+                if let Some(&(c, k, stays)) = runs.last() {
+                    if stays > 1 {
+                        segments.push(CorridorSegment {
+                            rect: frame.rect(c),
+                            kind: SegmentKind::Wait,
+                            from: c,
+                            to: c,
+                            first_step: k as u32,
+                            steps: (stays - 1) as u32,
+                            start_time: step * k as f64,
+                            duration: step * (stays - 1) as f64,
+                        });
+                    }
+                }
+            }
         }
         let first = &mut segments[0];
         let start_outside_by = first.rect.outside_by(start);
@@ -291,6 +345,21 @@ mod tests {
         assert_eq!(c.segment_of_step(1), Some(0));
         assert_eq!(c.segment_of_step(3), Some(2));
         assert_eq!(c.start_outside_by, Meters(0.0));
+    }
+
+    #[test]
+    fn merge_policy_follows_the_paper() {
+        let cells = [Cell::new(0, 0), Cell::new(0, 0), Cell::new(1, 0), Cell::new(2, 0), Cell::new(2, 0), Cell::new(2, 0)];
+        let c = Corridor::build_with(&cells, &frame(), Seconds(0.5), frame().centre(cells[0]), WaitPolicy::MergeIntoMove).unwrap();
+        assert_eq!(c.segments.len(), 3);
+        assert_eq!((c.segments[0].steps, c.segments[0].kind), (2, SegmentKind::Move));
+        assert_eq!(c.segments[0].rect, frame().rect(Cell::new(0, 0)).union(&frame().rect(Cell::new(1, 0))));
+        assert_eq!((c.segments[1].first_step, c.segments[1].steps), (2, 1));
+        assert_eq!((c.segments[2].first_step, c.segments[2].steps, c.segments[2].kind), (3, 2, SegmentKind::Wait));
+        assert_eq!(c.segment_of_step(4), Some(2));
+        let all_wait = Corridor::build_with(&[Cell::new(1, 1); 4], &frame(), Seconds(0.5), frame().centre(Cell::new(1, 1)), WaitPolicy::MergeIntoMove).unwrap();
+        assert_eq!(all_wait.segments.len(), 1);
+        assert_eq!(all_wait.segments[0].steps, 3);
     }
 
     #[test]

@@ -166,10 +166,13 @@ pub struct RefineOptions {
     pub active_set: bool,
     /// Keep the Clarabel solver between calls and only update `b`.
     pub reuse_solver: bool,
+    /// When the configured problem fails, try a free end, then time-stretched pieces
+    /// ([`STRETCH_FACTORS`]) before falling back to braking.
+    pub relax: bool,
 }
 
 impl Default for RefineOptions {
-    fn default() -> Self { Self { end: EndCondition::CellCentre, no_reverse: true, fast_path: true, active_set: true, reuse_solver: true } }
+    fn default() -> Self { Self { end: EndCondition::CellCentre, no_reverse: true, fast_path: true, active_set: true, reuse_solver: true, relax: true } }
 }
 
 /// Why the QP result was not used.
@@ -216,10 +219,8 @@ impl std::fmt::Display for FallbackReason {
 pub enum RefineStatus {
     /// Clarabel solved the full QP (verified).
     Optimal {
-        /// Interior-point iterations (0 if the relaxed problem's fast path sufficed).
+        /// Interior-point iterations.
         iterations: u32,
-        /// The configured end condition made the QP fail and it was solved with a free end.
-        end_relaxed: bool,
     },
     /// The equality-constrained optimum already satisfied every bound (exactly optimal).
     FastPath,
@@ -256,6 +257,25 @@ pub struct QpDump {
     pub clarabel_json: String,
 }
 
+/// How the problem was relaxed after the configured one failed (the trajectory is still inside
+/// the corridor and within the limits).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Relaxation {
+    /// Solved with [`EndCondition::Free`] instead of the configured end condition.
+    FreeEnd,
+    /// Solved with a free end and every piece lasting `factor × step_s`: the vehicle follows
+    /// the corridor's rectangles in order but later than the grid plan's times (typically a
+    /// start from rest that cannot reach the next cell within one step).
+    TimeStretch {
+        /// Duration factor (> 1).
+        factor: f64,
+    },
+}
+
+/// Time-stretch factors tried, in order, after the free-end relaxation.
+pub const STRETCH_FACTORS: [f64; 2] = [1.5, 2.0];
+
 /// Result of refining one vehicle's corridor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Refinement {
@@ -268,8 +288,11 @@ pub struct Refinement {
     /// Integrated squared jerk of `trajectory` over both axes, m²/s⁵ (NaN-free; 0 for the
     /// fallback's piecewise quadratic).
     pub jerk_cost: f64,
-    /// Failed problems, for the adapter to write to the run folder (empty unless fallback).
+    /// Failed problems, for the adapter to write to the run folder: the configured problem's,
+    /// when every attempt failed (empty otherwise).
     pub dumps: Vec<QpDump>,
+    /// Set when the configured problem failed and a relaxation succeeded.
+    pub relaxed: Option<Relaxation>,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -635,29 +658,35 @@ impl Refiner {
         }
         let n = self.degree;
         let opts = self.options;
-        let key = Key { pieces: np, degree: n, step, end: opts.end };
-        let bounds = make_bounds(corridor, start, limits, n, opts.no_reverse);
-        let first = match self.attempt(key, corridor, &bounds, start.pos) {
-            Ok(r) => return Ok(r),
-            Err(e) => e,
-        };
-        let mut dumps: Vec<QpDump> = first.1.into_iter().collect();
-        if opts.end != EndCondition::Free {
-            // The end pin can make a QP degenerate (e.g. arriving exactly at the speed limit);
-            // relax it before giving up.
-            match self.attempt(Key { end: EndCondition::Free, ..key }, corridor, &bounds, start.pos) {
-                Ok(mut r) => {
-                    if let RefineStatus::Optimal { end_relaxed, .. } = &mut r.status {
-                        *end_relaxed = true;
-                    } else if matches!(r.status, RefineStatus::FastPath | RefineStatus::ActiveSet { .. }) {
-                        r.status = RefineStatus::Optimal { iterations: 0, end_relaxed: true };
-                    }
-                    return Ok(r);
-                }
-                Err((_, d)) => dumps.extend(d),
+        // the configured problem, then (if allowed) relaxations in order
+        let mut ladder: Vec<(EndCondition, f64, Option<Relaxation>)> = vec![(opts.end, 1.0, None)];
+        if opts.relax {
+            if opts.end != EndCondition::Free {
+                ladder.push((EndCondition::Free, 1.0, Some(Relaxation::FreeEnd)));
+            }
+            for f in STRETCH_FACTORS {
+                ladder.push((EndCondition::Free, f, Some(Relaxation::TimeStretch { factor: f })));
             }
         }
-        Ok(fallback(corridor, start, limits, n, first.0, dumps))
+        let mut first: Option<(FallbackReason, Option<QpDump>)> = None;
+        for (end, factor, relaxed) in ladder {
+            let t = step * factor;
+            let key = Key { pieces: np, degree: n, step: t, end };
+            let bounds = make_bounds(corridor, start, limits, n, t, opts.no_reverse);
+            match self.attempt(key, corridor, &bounds, start.pos) {
+                Ok(mut r) => {
+                    r.relaxed = relaxed;
+                    return Ok(r);
+                }
+                Err(e) => {
+                    if first.is_none() {
+                        first = Some(e);
+                    }
+                }
+            }
+        }
+        let (reason, dump) = first.unwrap_or((FallbackReason::SetupFailed { detail: "no attempt".into() }, None));
+        Ok(fallback(corridor, start, limits, n, reason, dump.into_iter().collect()))
     }
 
     /// One solve of the structure `key`: fast path, then Clarabel. On failure the reason and the
@@ -743,7 +772,7 @@ impl Refiner {
                 let tol = VERIFY_TOL * bounds.scale;
                 match violation(&z, bounds, key, tol, SIGN_TOL * bounds.v_rad).or_else(|| eq_violation(eq, &z, bounds, tol)) {
                     None => {
-                        let status = RefineStatus::Optimal { iterations, end_relaxed: false };
+                        let status = RefineStatus::Optimal { iterations };
                         return Ok(finish(corridor, key, &st.hess, &z, origin, status));
                     }
                     Some(detail) => FallbackReason::Verification { detail: format!("{detail} (Clarabel {status:?})") },
@@ -772,9 +801,8 @@ fn clarabel_settings() -> DefaultSettings<f64> {
 /// Clarabel's gap and feasibility tolerances.
 const CLARABEL_TOL: f64 = 1e-10;
 
-fn make_bounds(corridor: &Corridor, start: &StartState, limits: &VehicleLimits, n: usize, no_reverse: bool) -> Bounds {
+fn make_bounds(corridor: &Corridor, start: &StartState, limits: &VehicleLimits, n: usize, t: f64, no_reverse: bool) -> Bounds {
     let o = start.pos;
-    let t = corridor.step.0;
     let nf = n as f64;
     let v_rad = limits.max_speed_mps.0 * t / nf;
     let a_lim = limits.max_accel_mps2.0.min(limits.max_decel_mps2.0);
@@ -983,6 +1011,7 @@ fn finish(corridor: &Corridor, key: Key, hess: &[f64], z: &[Vec<f64>; 2], origin
         status,
         jerk_cost: jerk_cost(hess, z, key),
         dumps: Vec::new(),
+        relaxed: None,
     }
 }
 
@@ -1025,6 +1054,7 @@ fn fallback(corridor: &Corridor, start: &StartState, limits: &VehicleLimits, n: 
         status: RefineStatus::Fallback { reason, stays_in_cell },
         jerk_cost: 0.0,
         dumps,
+        relaxed: None,
     }
 }
 
