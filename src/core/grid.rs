@@ -100,6 +100,12 @@ impl Grid {
     /// Edge length of a cell.
     pub fn cell_size(&self) -> Meters { Meters(self.cell) }
 
+    /// The lower-left (south-west) corner of cell (0, 0) in the world frame.
+    pub fn origin(&self) -> Point2 {
+        let o = -(self.half as f64) * self.cell;
+        Point2::new(o, o)
+    }
+
     /// Number of cells per axis.
     pub fn cells_per_axis(&self) -> u32 { self.size as u32 }
 

@@ -9,13 +9,18 @@
 //! 3. *risk*: the space-time risk map and the `ce-instance/1` (`core::risk`);
 //! 4. *ce*: the CE recommendation `p` (`core::ce`); a solver error falls back to `p0` (status);
 //! 5. *sample*: seeded joint sample and the safety layer (`core::sample`);
-//! 6. *refine*: (continuous refinement, see `Plan` — added by `core::refine`).
+//! 6. *refine*: each vehicle's sampled grid trajectory becomes a safety corridor
+//!    (`core::corridor`, built from the vehicle's real position) and a minimum-jerk Bézier
+//!    trajectory from its real state (`core::refine`); a QP failure gives the refiner's braking
+//!    fallback (its status), bad input an error string in the vehicle's plan.
 //!
 //! The core never reads a clock: stage timings come from the injected [`StageClock`]. Vehicles
 //! whose along-route distance lies before the grid (not yet in the control zone) or past it
 //! (left) are reported but not planned.
 
 use super::ce::{CeInstance, CeSolution, CeStatus, CeVehicle};
+use super::corridor::{Corridor, GridFrame};
+use super::refine::{RefineOptions, Refinement, Refiner, StartState};
 use super::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
 use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
@@ -55,6 +60,9 @@ pub enum PlannerError {
     /// The CE solver could not be set up.
     #[error("ce solver: {0}")]
     Solver(String),
+    /// The refiner could not be set up.
+    #[error("refiner: {0}")]
+    Refiner(String),
 }
 
 /// One vehicle's state as the adapters observe it.
@@ -194,6 +202,11 @@ pub struct VehiclePlan {
     pub path_indices: Vec<u32>,
     /// The sampled grid trajectory: `N` cells, `t = 0` now.
     pub trajectory: Vec<Cell>,
+    /// The refined trajectory in its safety corridor, with the refiner's status (optimal, fast
+    /// path or braking fallback); `None` if refinement could not start (see `refine_error`).
+    pub refinement: Option<Refinement>,
+    /// Why refinement could not start (bad corridor or start state), if so.
+    pub refine_error: Option<String>,
 }
 
 /// The CE stage's outcome.
@@ -266,6 +279,8 @@ pub struct Planner {
     cycle: u64,
     paths: HashMap<VehicleId, CachedPath>,
     solver: ce_placeholder::CeSolver,
+    refiner: Refiner,
+    frame: GridFrame,
     libs: Vec<TrajectoryLibrary>,
     prefs: Vec<Preferences>,
     cells: Vec<Vec<Cell>>,
@@ -289,6 +304,8 @@ impl Planner {
         }
         let grid = Grid::new(&geometry, &settings).map_err(PlannerError::Grid)?;
         let solver = ce_placeholder::CeSolver::new().map_err(PlannerError::Solver)?;
+        let refiner = Refiner::new(&settings, RefineOptions::default()).map_err(|e| PlannerError::Refiner(e.to_string()))?;
+        let frame = GridFrame::new(grid.origin(), grid.cell_size()).map_err(|e| PlannerError::Refiner(e.to_string()))?;
         Ok(Planner {
             settings,
             geometry,
@@ -297,6 +314,8 @@ impl Planner {
             cycle: 0,
             paths: HashMap::new(),
             solver,
+            refiner,
+            frame,
             libs: Vec::new(),
             prefs: Vec::new(),
             cells: Vec::new(),
@@ -386,6 +405,8 @@ impl Planner {
                 sample_kind: None,
                 path_indices: Vec::new(),
                 trajectory: Vec::new(),
+                refinement: None,
+                refine_error: None,
             };
             match self.path_for(v) {
                 Err(e) => vp.status = VehicleStatus::NoPath(e.to_string()),
@@ -489,10 +510,6 @@ impl Planner {
         let mut rng = cycle_rng(self.seed, self.cycle);
         let outcome = sample_profile(&sv, &mut rng, self.settings.safety_layer);
         drop(sv);
-        let t_sample = clock.now();
-
-        // 6. Refinement: not yet part of the cycle.
-        let t_refine = clock.now();
 
         for (j, &i) in planned.iter().enumerate() {
             let vp = &mut out[i];
@@ -517,6 +534,22 @@ impl Planner {
                 }
             }
         }
+        let t_sample = clock.now();
+
+        // 6. Refinement from each vehicle's real state.
+        for &i in &planned {
+            let v = &snapshot.vehicles[i];
+            let vp = &mut out[i];
+            let start = StartState::from_speed_heading(v.position, v.speed, v.heading, v.accel);
+            let refined = Corridor::build(&vp.trajectory, &self.frame, self.settings.step_s, v.position)
+                .map_err(|e| e.to_string())
+                .and_then(|c| self.refiner.refine(&c, &start, &v.limits).map_err(|e| e.to_string()));
+            match refined {
+                Ok(r) => vp.refinement = Some(r),
+                Err(e) => vp.refine_error = Some(e),
+            }
+        }
+        let t_refine = clock.now();
         let plan = Plan {
             time: snapshot.time,
             cycle: self.cycle,

@@ -127,6 +127,24 @@ pub fn run(args: Args) -> Result<ExitCode> {
         let chosen = vp.chosen.map_or("hold".to_string(), |k| format!("#{k}"));
         println!("  sampled {chosen} ({:?}): path indices {:?}", vp.sample_kind, vp.path_indices);
         println!("    cells t=0..: {}", fmt_cells(&vp.trajectory));
+        match (&vp.refinement, &vp.refine_error) {
+            (Some(r), _) => {
+                let tr = &r.trajectory;
+                let d = tr.duration();
+                let samples: Vec<String> =
+                    (0..=4).map(|k| format!("{:.3}", tr.speed_at(Seconds(d.0 * k as f64 / 4.0)).0)).collect();
+                println!(
+                    "  refined: {}, {} corridor segments, {:.2} s, jerk cost {:.4}, speed (m/s) at 0..end: {}",
+                    serde_json::to_value(&r.status).ok().and_then(|v| v.get("status").and_then(|s| s.as_str()).map(str::to_string)).unwrap_or_default(),
+                    r.corridor.segments.len(),
+                    d.0,
+                    r.jerk_cost,
+                    samples.join(" ")
+                );
+            }
+            (None, Some(e)) => println!("  refinement failed: {e}"),
+            _ => {}
+        }
     }
     println!("\nrisk points: {}", plan.risk_points);
     if let Some(inst) = planner.last_instance() {
