@@ -2,7 +2,7 @@
 //! risk map (+ CE instance), and the whole `Planner::step` cycle, at 2/4/8/16 vehicles with 13
 //! (m = 2, N = 6) and 89 (m = 2, N = 10) trajectories, on synthetic lab-scale crossroad snapshots.
 //! After criterion's own report a table of medians (from `Planner::step`'s stage timings) is
-//! printed. Run: `cargo bench --bench core`.
+//! printed (`core` = the cycle without refinement). Run: `cargo bench --bench core`.
 
 use ceim::core::grid::{Grid, Projection};
 use ceim::core::library::{preferences, TrajectoryLibrary};
@@ -103,22 +103,27 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn print_medians() {
     let geom = CrossroadGeometry::default();
-    println!("\nmedian stage times of Planner::step (ms), 200 cycles each");
-    println!("{:>8} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9}", "vehicles", "traj", "library", "risk", "ce", "sample", "cycle");
+    println!("\nmedian stage times of Planner::step (ms), 50 cycles each");
+    println!(
+        "{:>8} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "vehicles", "traj", "library", "risk", "ce", "sample", "refine", "core", "cycle"
+    );
     for (horizon, k) in CONFIGS {
         for n in FLEETS {
             let s = settings(horizon);
             let snap = Snapshot::synthetic(&geom, &s, n).unwrap();
             let mut planner = Planner::new(s, geom.clone()).unwrap().with_seed(1);
             let clock = Clock(Instant::now());
-            let plans: Vec<_> = (0..200).map(|_| planner.step(&snap, &clock).unwrap()).collect();
+            let plans: Vec<_> = (0..50).map(|_| planner.step(&snap, &clock).unwrap()).collect();
             let m = |f: fn(&ceim::core::planner::Plan) -> f64| median(plans.iter().map(|p| f(p) * 1e3).collect());
             println!(
-                "{n:>8} {k:>6} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4}",
+                "{n:>8} {k:>6} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4}",
                 m(|p| p.timings.library.0),
                 m(|p| p.timings.risk.0),
                 m(|p| p.timings.ce.0),
                 m(|p| p.timings.sample.0),
+                m(|p| p.timings.refine.0),
+                m(|p| p.timings.cycle.0 - p.timings.refine.0),
                 m(|p| p.timings.cycle.0)
             );
         }

@@ -2,7 +2,8 @@
 //! CE solve, sampling, whole cycle) on synthetic crossroad snapshots (`Snapshot::synthetic`:
 //! vehicles on all four approaches) at 2, 4, 8 and 16 vehicles with 13 (m = 2, N = 6) and 89
 //! (m = 2, N = 10) trajectories each, lab-scale geometry. Stage times come from the planner's
-//! own per-stage timings of `Planner::step` with an `Instant` clock; `cycle` is the whole step.
+//! own per-stage timings of `Planner::step` with an `Instant` clock; `cycle` is the whole step
+//! (refinement included), `core` the cycle without refinement (library + risk + CE + sampling).
 
 use crate::plan::InstantClock;
 use anyhow::Result;
@@ -60,11 +61,13 @@ pub fn run(args: Args) -> Result<ExitCode> {
             while plans.len() < 20 || (start.elapsed().as_secs_f64() < args.budget_s && plans.len() < 5000) {
                 plans.push(planner.step(&snap, &clock)?);
             }
-            let stages: [(&'static str, fn(&Plan) -> f64); 5] = [
+            let stages: [(&'static str, fn(&Plan) -> f64); 7] = [
                 ("library", |p| p.timings.library.0),
                 ("risk", |p| p.timings.risk.0),
                 ("ce", |p| p.timings.ce.0),
                 ("sample", |p| p.timings.sample.0),
+                ("refine", |p| p.timings.refine.0),
+                ("core", |p| p.timings.cycle.0 - p.timings.refine.0),
                 ("cycle", |p| p.timings.cycle.0),
             ];
             for (stage, f) in stages {
