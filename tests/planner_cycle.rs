@@ -135,15 +135,70 @@ fn safety_layer_holds_the_farther_vehicle_when_the_library_cannot_avoid() {
     assert_eq!(out.choices[1].trajectory, Some(0));
 }
 
+/// Sampler inputs for the vehicles of a synthetic snapshot, with random distributions
+/// (`concentration` small = nearly pure, as CE recommendations typically are).
+fn synthetic_libs(n: usize, horizon: u32, rng: &mut rand_chacha::ChaCha8Rng, concentration: f64) -> Vec<Lib> {
+    let geom = CrossroadGeometry::default();
+    let settings = PlannerSettings { horizon_steps: horizon, ..Default::default() };
+    let g = Grid::new(&geom, &settings).unwrap();
+    let snap = Snapshot::synthetic(&geom, &settings, n).unwrap();
+    snap.vehicles
+        .iter()
+        .map(|v| {
+            let path = g.path_along(&v.route).unwrap();
+            let ceim::core::grid::Projection::At(l) = path.project(v.along) else { panic!() };
+            let lib = TrajectoryLibrary::generate(l, path.len() - 1, 2, horizon).unwrap();
+            let w: Vec<f64> = (0..lib.len()).map(|_| rng.random::<f64>().powf(1.0 / concentration)).collect();
+            let z: f64 = w.iter().sum();
+            Lib {
+                approach: v.approach,
+                cells: lib.flat().iter().map(|&i| path.cells()[i as usize]).collect(),
+                offsets: lib.flat().iter().map(|&i| i - l as u32).collect(),
+                p: w.iter().map(|x| x / z).collect(),
+                n: horizon as usize,
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn safety_layer_removes_all_conflicts_on_random_fleets() {
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(11);
+    let (mut conflicted, mut interventions, mut holds) = (0, 0, 0);
+    for (n, horizon) in [(4usize, 6u32), (8, 6), (16, 6), (8, 10), (16, 10)] {
+        for round in 0..30u64 {
+            let libs = synthetic_libs(n, horizon, &mut rng, if round % 2 == 0 { 1.0 } else { 0.05 });
+            let vs = views(&libs);
+            let off = sample_profile(&vs, &mut cycle_rng(round, 0), false);
+            let on = sample_profile(&vs, &mut cycle_rng(round, 0), true);
+            assert_eq!(off.safety.final_conflicts as usize, find_conflicts(&vs, &off.choices).len());
+            conflicted += (off.safety.final_conflicts > 0) as u32;
+            assert_eq!(on.safety.final_conflicts, 0, "{n} vehicles, round {round}");
+            assert!(find_conflicts(&vs, &on.choices).is_empty());
+            if off.safety.final_conflicts > 0 {
+                assert!(on.safety.intervened());
+            }
+            interventions += on.safety.changed_vehicles;
+            holds += on.safety.holds;
+            for (c, l) in on.choices.iter().zip(&libs) {
+                if c.kind == SampleKind::Hold {
+                    assert_eq!(c.trajectory, None);
+                    assert!(l.cells.len() >= l.n);
+                }
+            }
+        }
+    }
+    assert!(conflicted > 20 && interventions > 20, "conflicted {conflicted}, interventions {interventions}, holds {holds}");
+}
+
 #[test]
 fn safety_off_reproduces_independent_sampling() {
     let settings = PlannerSettings { safety_layer: false, ..Default::default() };
     let geom = CrossroadGeometry::default();
-    let snap = Snapshot::synthetic(&geom, &settings, 8).unwrap();
+    let snap = Snapshot::synthetic(&geom, &settings, 4).unwrap();
     let mut planner = Planner::new(settings, geom).unwrap().with_seed(77);
     let clock = FakeClock::new();
-    let mut conflicted = 0;
-    for cycle in 0..40 {
+    for cycle in 0..3 {
         let plan = planner.step(&snap, &clock).unwrap();
         let mut rng = cycle_rng(77, cycle);
         for v in plan.vehicles.iter().filter(|v| v.status == VehicleStatus::Planned) {
@@ -160,54 +215,43 @@ fn safety_off_reproduces_independent_sampling() {
             assert_eq!(v.chosen, Some(k), "cycle {cycle} vehicle {}", v.id);
             assert_eq!(v.sample_kind, Some(SampleKind::Sampled));
         }
-        let c = count_conflicts(&plan, &snap);
-        assert_eq!(c, plan.safety.final_conflicts);
-        conflicted += (c > 0) as u32;
+        assert_eq!(count_conflicts(&plan, &snap), plan.safety.final_conflicts);
     }
-    assert!(conflicted > 0, "independent sampling of 8 vehicles should conflict sometimes");
 }
 
 #[test]
 fn safety_on_leaves_no_conflicts_in_planner_cycles() {
     let geom = CrossroadGeometry::default();
-    let mut interventions = 0;
-    for (n, horizon) in [(4usize, 6u32), (8, 6), (16, 6), (8, 10)] {
-        let settings = PlannerSettings { horizon_steps: horizon, ..Default::default() };
-        let snap = Snapshot::synthetic(&geom, &settings, n).unwrap();
-        let mut planner = Planner::new(settings, geom.clone()).unwrap().with_seed(5);
-        let clock = FakeClock::new();
-        for _ in 0..25 {
-            let plan = planner.step(&snap, &clock).unwrap();
-            assert_eq!(count_conflicts(&plan, &snap), 0, "{n} vehicles, cycle {}", plan.cycle);
-            assert_eq!(plan.safety.final_conflicts, 0);
-            interventions += plan.safety.changed_vehicles;
-            for v in &plan.vehicles {
-                if v.sample_kind == Some(SampleKind::Hold) {
-                    assert!(v.trajectory.iter().all(|&c| c == v.trajectory[0]));
-                }
+    let settings = PlannerSettings::default();
+    let snap = Snapshot::synthetic(&geom, &settings, 4).unwrap();
+    let mut planner = Planner::new(settings, geom).unwrap().with_seed(5);
+    let clock = FakeClock::new();
+    for _ in 0..3 {
+        let plan = planner.step(&snap, &clock).unwrap();
+        assert_eq!(count_conflicts(&plan, &snap), 0, "cycle {}", plan.cycle);
+        assert_eq!(plan.safety.final_conflicts, 0);
+        for v in &plan.vehicles {
+            if v.sample_kind == Some(SampleKind::Hold) {
+                assert!(v.trajectory.iter().all(|&c| c == v.trajectory[0]));
             }
+            assert!(v.refinement.is_some() || v.refine_error.is_some());
         }
     }
-    assert!(interventions > 0);
 }
 
 #[test]
 fn planner_is_deterministic_for_a_seed_and_caches_paths() {
     let geom = CrossroadGeometry::default();
     let settings = PlannerSettings::default();
-    let snap = Snapshot::synthetic(&geom, &settings, 8).unwrap();
+    let snap = Snapshot::synthetic(&geom, &settings, 4).unwrap();
     let mut a = Planner::new(settings.clone(), geom.clone()).unwrap().with_seed(3);
-    let mut b = Planner::new(settings.clone(), geom.clone()).unwrap().with_seed(3);
-    let mut c = Planner::new(settings, geom).unwrap().with_seed(4);
-    let (ca, cb, cc) = (FakeClock::new(), FakeClock::new(), FakeClock::new());
-    let mut differs = false;
+    let mut b = Planner::new(settings, geom).unwrap().with_seed(3);
+    let (ca, cb) = (FakeClock::new(), FakeClock::new());
     let mut prev: Option<Plan> = None;
-    for _ in 0..10 {
+    for _ in 0..3 {
         let pa = a.step(&snap, &ca).unwrap();
         let pb = b.step(&snap, &cb).unwrap();
-        let pc = c.step(&snap, &cc).unwrap();
         assert_eq!(pa, pb);
-        differs |= pa.vehicles.iter().zip(&pc.vehicles).any(|(x, y)| x.chosen != y.chosen);
         if let Some(p) = &prev {
             for (x, y) in p.vehicles.iter().zip(&pa.vehicles) {
                 assert!(Arc::ptr_eq(x.path.as_ref().unwrap(), y.path.as_ref().unwrap()), "path recomputed");
@@ -219,7 +263,13 @@ fn planner_is_deterministic_for_a_seed_and_caches_paths() {
         assert!((t.cycle.0 - 6e-3).abs() < 1e-9, "{t:?}");
         prev = Some(pa);
     }
-    assert!(differs, "another seed should sample differently");
+    // Another seed samples differently in some cycle (sampler level: cheap and certain).
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(2);
+    let libs = synthetic_libs(8, 6, &mut rng, 1.0);
+    let vs = views(&libs);
+    let same = (0..20u64).all(|c| sample_profile(&vs, &mut cycle_rng(3, c), true) == sample_profile(&vs, &mut cycle_rng(3, c), true));
+    let differs = (0..20u64).any(|c| sample_profile(&vs, &mut cycle_rng(3, c), true).choices != sample_profile(&vs, &mut cycle_rng(4, c), true).choices);
+    assert!(same && differs);
 }
 
 #[test]
