@@ -103,7 +103,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn print_medians() {
     let geom = CrossroadGeometry::default();
-    println!("\nmedian stage times of Planner::step (ms), 50 cycles each");
+    println!("\nmedian stage times of Planner::step (ms), 20 cycles each");
     println!(
         "{:>8} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "vehicles", "traj", "library", "risk", "ce", "sample", "refine", "core", "cycle"
@@ -114,7 +114,7 @@ fn print_medians() {
             let snap = Snapshot::synthetic(&geom, &s, n).unwrap();
             let mut planner = Planner::new(s, geom.clone()).unwrap().with_seed(1);
             let clock = Clock(Instant::now());
-            let plans: Vec<_> = (0..50).map(|_| planner.step(&snap, &clock).unwrap()).collect();
+            let plans: Vec<_> = (0..20).map(|_| planner.step(&snap, &clock).unwrap()).collect();
             let m = |f: fn(&ceim::core::planner::Plan) -> f64| median(plans.iter().map(|p| f(p) * 1e3).collect());
             println!(
                 "{n:>8} {k:>6} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4}",
@@ -134,7 +134,7 @@ fn main() {
     let mut c = Criterion::default()
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_millis(800))
-        .sample_size(20)
+        .sample_size(10)
         .configure_from_args();
     bench(&mut c);
     c.final_summary();

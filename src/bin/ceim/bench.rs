@@ -22,6 +22,9 @@ pub struct Args {
     /// Time budget per configuration, in seconds.
     #[arg(long, default_value_t = 0.5)]
     budget_s: f64,
+    /// Fewest cycles per configuration (whatever the budget).
+    #[arg(long, default_value_t = 5)]
+    min_runs: usize,
 }
 
 #[derive(Serialize)]
@@ -53,12 +56,11 @@ pub fn run(args: Args) -> Result<ExitCode> {
             let snap = Snapshot::synthetic(&geometry, &settings, n)?;
             let mut planner = Planner::new(settings, geometry.clone())?.with_seed(1);
             let clock = InstantClock::new();
-            for _ in 0..3 {
-                planner.step(&snap, &clock)?;
-            }
+            planner.step(&snap, &clock)?;
             let mut plans: Vec<Plan> = Vec::new();
             let start = Instant::now();
-            while plans.len() < 20 || (start.elapsed().as_secs_f64() < args.budget_s && plans.len() < 5000) {
+            // At least `min_runs`, then until the time budget is spent.
+            while plans.len() < args.min_runs || (start.elapsed().as_secs_f64() < args.budget_s && plans.len() < 5000) {
                 plans.push(planner.step(&snap, &clock)?);
             }
             let stages: [(&'static str, fn(&Plan) -> f64); 7] = [
