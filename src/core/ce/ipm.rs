@@ -478,6 +478,16 @@ impl Ipm {
                 self.lam[c] = self.lam[c].clamp(mu / (1e10 * tc), 1e10 * mu / tc);
             }
             on_iterate(&self.x);
+            // Stall test: at a small barrier parameter, stop when ten iterations gained less
+            // than 1e-4 relative in the objective (tiny steps near a degenerate local optimum).
+            let nt = self.trace.len();
+            if mu <= 1e-5 && nt > 10 {
+                let (fa, fb) = (self.trace[nt - 11][4], self.trace[nt - 1][4]);
+
+                if fa - fb <= 1e-4 * fb.abs() + 1e-12 {
+                    break;
+                }
+            }
         }
         IpmOutcome { converged, iterations: it }
     }

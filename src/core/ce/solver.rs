@@ -256,15 +256,19 @@ impl CeSolver {
 
         // 2. Interior-point method from p0 and from the pure-profile result.
         if self.opt.use_ipm && n <= self.opt.ipm_max_dim {
-            let mut starts: Vec<Vec<f64>> = vec![pb.p0.clone()];
-            if !pure_x.is_empty() {
-                starts.push(pure_x.clone());
+            // From p0 with two initial barrier parameters (the configured one and Ipopt's 0.1:
+            // they often reach different local optima), then a capped polish from the pure result.
+            let mut starts: Vec<(Vec<f64>, f64, usize)> = vec![(pb.p0.clone(), self.opt.ipm.mu0, self.opt.ipm.max_iter)];
+            if self.opt.ipm.mu0 != 0.1 {
+                starts.push((pb.p0.clone(), 0.1, self.opt.ipm.max_iter));
             }
-            for (si, st) in starts.iter().enumerate() {
+            if !pure_x.is_empty() {
+                starts.push((pure_x.clone(), self.opt.ipm.mu0, self.opt.polish_max_iter));
+            }
+            for (st, mu0, max_iter) in starts.iter() {
                 let mut iopt = self.opt.ipm;
-                if si > 0 {
-                    iopt.max_iter = iopt.max_iter.min(self.opt.polish_max_iter);
-                }
+                iopt.mu0 = *mu0;
+                iopt.max_iter = *max_iter;
                 let mut cand_f = f64::INFINITY;
                 let mut cand: Vec<f64> = Vec::new();
                 let work = &mut self.work;
