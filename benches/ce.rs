@@ -4,7 +4,8 @@
 //! `cargo bench --bench ce` runs criterion and then prints a table of medians.
 //! `CE_IPOPT=1 cargo bench --bench ce` instead runs `scripts/ipopt-reference` (needs casadi;
 //! creates `.venv-ipopt`) on the same instances and prints the native and Ipopt medians side by
-//! side with their ratio and objectives. `CE_BENCH_MAX_VEHICLES=4` limits the sizes.
+//! side with their ratio and objectives. `CE_BENCH_MAX_VEHICLES=4` and
+//! `CE_BENCH_MAX_TRAJECTORIES=13` limit the sizes.
 
 use ceim::core::ce::gen::{generate, GenParams, Regime};
 use ceim::core::ce::{CeInstance, CeOptions, CeSolver};
@@ -14,11 +15,12 @@ use std::time::{Duration, Instant};
 
 fn cases() -> Vec<(String, CeInstance, usize, usize)> {
     let max_n: usize = std::env::var("CE_BENCH_MAX_VEHICLES").ok().and_then(|v| v.parse().ok()).unwrap_or(16);
+    let max_k: usize = std::env::var("CE_BENCH_MAX_TRAJECTORIES").ok().and_then(|v| v.parse().ok()).unwrap_or(89);
     let mut v = Vec::new();
     for regime in [Regime::Cells, Regime::Metres] {
         for &k in &[13usize, 89] {
             for &n in &[2usize, 4, 8, 16] {
-                if n > max_n {
+                if n > max_n || k > max_k {
                     continue;
                 }
                 let tag = if regime == Regime::Cells { "cells" } else { "metres" };
