@@ -307,7 +307,6 @@ impl CeSolver {
             if f < best_f {
                 if let Some(fv) = verify(pb, &self.cur, &mut self.work, &mut self.slack) {
                     if fv < best_f {
-                        best_f = fv;
                         self.best.copy_from_slice(&self.cur);
                         best_is_kkt = false;
                     }
