@@ -130,6 +130,14 @@ fn main() {
         .sample_size(20)
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(3));
+    // the pure decoder on a real SUMO 1.28 step reply (fixture with a long-form subscription)
+    let fixture = std::fs::read(root().join("tests/fixtures/traci/step_long_form.bin")).expect("fixture");
+    c.bench_function("proto_decode_step_reply_fixture", |b| {
+        b.iter(|| {
+            let (body, _) = ceim::traci::proto::split_message(&fixture).unwrap().unwrap();
+            std::hint::black_box(ceim::traci::proto::decode_reply(body, &[ceim::traci::proto::Expect::Step]).unwrap())
+        })
+    });
     let dir = std::env::temp_dir().join(format!("ceim-bench-traci-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("bench dir");
     let net = root().join("sumo-nets/road/crossroad.net.xml");
