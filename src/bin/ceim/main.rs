@@ -1,7 +1,12 @@
 //! The `ceim` command-line interface. Each subcommand lives in its own file of this folder.
 
+mod bench;
+mod plan;
+
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
+
+mod solve_ce;
 
 #[derive(Parser)]
 #[command(name = "ceim", version, about = "Correlated-equilibrium intersection manager co-simulated with SUMO")]
@@ -14,12 +19,21 @@ struct Cli {
 enum Cmd {
     /// Print the SUMO binary that would be used and its version.
     SumoInfo,
+    /// One planning cycle from a scenario's initial states (no SUMO).
+    Plan(plan::Args),
+    /// Medians of the planner's stages on synthetic crossroad snapshots.
+    Bench(bench::Args),
+    /// Solve a ce-instance/1 JSON file (or - for stdin) and print ce-solution/1.
+    SolveCe(solve_ce::SolveCeArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<ExitCode> = match cli.cmd {
         Cmd::SumoInfo => Err(anyhow::anyhow!("sumo-info: not built yet")),
+        Cmd::Plan(a) => plan::run(a),
+        Cmd::Bench(a) => bench::run(a),
+        Cmd::SolveCe(a) => solve_ce::run(&a),
     };
     match result {
         Ok(code) => code,
