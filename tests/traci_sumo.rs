@@ -427,3 +427,42 @@ fn dropping_the_handle_kills_and_reaps_sumo() {
     drop(sumo);
     assert!(!std::path::Path::new(&format!("/proc/{pid}")).exists(), "SUMO {pid} still exists");
 }
+
+/// Returns the gap (m) between follower `b` and leader `a` when SUMO first reports them colliding.
+fn rear_end_gap(extra: &[&str], name: &str) -> f64 {
+    let dir = scratch(name);
+    let vt = "<vType id=\"car\" length=\"0.3\" width=\"0.15\" minGap=\"0.5\" accel=\"1.0\" decel=\"2.0\" emergencyDecel=\"4.0\" maxSpeed=\"1.0\" sigma=\"0\"/>";
+    let routes = routes_with(
+        &dir,
+        vt,
+        &[Veh { id: "a", edges: "west_in east_out", depart: 0.0 }, Veh { id: "b", edges: "west_in east_out", depart: 1.2 }],
+    );
+    let mut sumo = launch_net(&lab_net(), &dir, &routes, extra);
+    let (a, b) = (VehicleId::new("a"), VehicleId::new("b"));
+    for _ in 0..200 {
+        let r = sumo.client.step(Seconds::ZERO).unwrap();
+        if r.departed.contains(&b) {
+            // the follower ignores its leader and catches up
+            sumo.client.set_speed_mode(&a, 32);
+            sumo.client.set_speed(&a, MetersPerSecond(0.5));
+            sumo.client.set_speed_mode(&b, 32);
+            sumo.client.set_speed(&b, MetersPerSecond(1.0));
+        }
+        if !r.colliding.is_empty() {
+            let pa = sumo.client.vehicle_lane_position(&a).unwrap().0;
+            let pb = sumo.client.vehicle_lane_position(&b).unwrap().0;
+            return pa - 0.3 - pb;
+        }
+    }
+    panic!("no collision reported");
+}
+
+#[test]
+fn rear_end_collisions_count_from_min_gap_unless_the_factor_is_zero() {
+    // SUMO's default registers a collision as soon as the gap is below the follower's minGap
+    // (0.5 m here): at lab scale use a small minGap or `--collision.mingap-factor 0`
+    let g = rear_end_gap(&[], "mingap1");
+    assert!(g > 0.0 && g < 0.5, "gap {g}");
+    let g0 = rear_end_gap(&["--collision.mingap-factor", "0"], "mingap0");
+    assert!(g0 <= 0.0 && g0 > -0.1, "gap {g0}");
+}
