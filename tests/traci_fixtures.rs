@@ -310,3 +310,28 @@ fn every_truncation_of_every_fixture_is_an_error_not_a_panic() {
         }
     }
 }
+
+#[test]
+fn the_client_step_decoder_reads_the_real_step_replies() {
+    use ceim::traci::{StepDecoder, StepResult};
+    let mut d = StepDecoder::new();
+    // first step: both vehicles departed
+    let (_, rep) = load("step_departures");
+    let mut res = StepResult::default();
+    let mut r = proto::Reader::new(&rep[4..]);
+    d.read_step(&mut r, &mut res).unwrap();
+    assert_eq!(r.remaining(), 0);
+    assert_eq!(res.time.0, 0.05);
+    let dep: Vec<&str> = res.departed.iter().map(|v| v.as_str()).collect();
+    assert_eq!(dep, ["minor", "major"]);
+    assert_eq!(res.min_expected, 3);
+    // the long-form step: every subscribed vehicle with all nine variables
+    let (_, rep) = load("step_long_form");
+    let mut res = StepResult::default();
+    let mut r = proto::Reader::new(&rep[4..]);
+    d.read_step(&mut r, &mut res).unwrap();
+    assert_eq!(r.remaining(), 0);
+    let long = res.vehicle(&ceim::core::ids::VehicleId::new(long_id())).expect("long-id vehicle");
+    assert_eq!(long.road_id.as_deref(), Some("east_in"));
+    assert!(long.position.is_some() && long.speed.is_some() && long.lane_index == Some(0));
+}

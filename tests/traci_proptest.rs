@@ -192,3 +192,142 @@ fn huge_declared_counts_do_not_allocate_or_panic() {
     }
     assert!(Reader::new(&deep).value().is_err());
 }
+
+mod step_decoder {
+    use super::*;
+    use ceim::core::ids::VehicleId;
+    use ceim::traci::{StepDecoder, StepResult};
+
+    #[derive(Debug, Clone)]
+    struct Veh {
+        id: String,
+        pos: (f64, f64),
+        speed: f64,
+        angle: f64,
+        lane: String,
+        lane_pos: f64,
+        road: String,
+        accel: f64,
+        route_index: i32,
+        lane_index: i32,
+    }
+
+    fn veh() -> impl Strategy<Value = Veh> {
+        (
+            "[a-z0-9_.]{1,20}",
+            (finite(), finite()),
+            (finite(), finite(), finite()),
+            ("[a-z_:0-9]{1,12}", "[a-z_:0-9]{1,12}"),
+            (finite(), any::<i32>(), any::<i32>()),
+        )
+            .prop_map(|(id, pos, (speed, angle, lane_pos), (lane, road), (accel, route_index, lane_index))| Veh {
+                id,
+                pos,
+                speed,
+                angle,
+                lane,
+                lane_pos,
+                road,
+                accel,
+                route_index,
+                lane_index,
+            })
+    }
+
+    fn encode_step(time: f64, departed: &[String], min_expected: i32, vehs: &[Veh]) -> Vec<u8> {
+        let sim = SubscriptionResult {
+            response: c::RESPONSE_SUBSCRIBE_SIM_VARIABLE,
+            id: String::new(),
+            vars: vec![
+                SubVar { var: c::VAR_TIME, value: Ok(Value::Double(time)) },
+                SubVar { var: c::VAR_DEPARTED_VEHICLES_IDS, value: Ok(Value::StringList(departed.to_vec())) },
+                SubVar { var: c::VAR_ARRIVED_VEHICLES_IDS, value: Ok(Value::StringList(vec![])) },
+                SubVar { var: c::VAR_MIN_EXPECTED_VEHICLES, value: Ok(Value::Int(min_expected)) },
+                SubVar { var: c::VAR_COLLIDING_VEHICLES_IDS, value: Ok(Value::StringList(departed.iter().take(2).cloned().collect())) },
+            ],
+        };
+        let mut subs = vec![sim];
+        for v in vehs {
+            subs.push(SubscriptionResult {
+                response: c::RESPONSE_SUBSCRIBE_VEHICLE_VARIABLE,
+                id: v.id.clone(),
+                vars: vec![
+                    SubVar { var: c::VAR_POSITION, value: Ok(Value::Pos2D(v.pos.0, v.pos.1)) },
+                    SubVar { var: c::VAR_SPEED, value: Ok(Value::Double(v.speed)) },
+                    SubVar { var: c::VAR_ANGLE, value: Ok(Value::Double(v.angle)) },
+                    SubVar { var: c::VAR_LANE_ID, value: Ok(Value::String(v.lane.clone())) },
+                    SubVar { var: c::VAR_LANEPOSITION, value: Ok(Value::Double(v.lane_pos)) },
+                    SubVar { var: c::VAR_ROAD_ID, value: Ok(Value::String(v.road.clone())) },
+                    SubVar { var: c::VAR_ACCELERATION, value: Ok(Value::Double(v.accel)) },
+                    SubVar { var: c::VAR_ROUTE_INDEX, value: Ok(Value::Int(v.route_index)) },
+                    SubVar { var: c::VAR_LANE_INDEX, value: Ok(Value::Int(v.lane_index)) },
+                    // a variable SUMO could not compute stays None, it does not fail the step
+                    SubVar { var: c::VAR_LENGTH, value: Err("not available".into()) },
+                ],
+            });
+        }
+        let mut body = Vec::new();
+        proto::encode_reply(
+            &mut body,
+            &Reply {
+                status: Status { command: c::CMD_SIMSTEP, result: c::RTYPE_OK, description: String::new() },
+                payload: Payload::Subscriptions(subs),
+            },
+        );
+        body
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+        #[test]
+        fn the_client_step_decoder_reads_what_was_encoded(
+            time in finite(), min_expected in any::<i32>(),
+            departed in prop::collection::vec("[a-z0-9]{1,8}", 0..5),
+            vehs in prop::collection::vec(veh(), 0..20),
+        ) {
+            let body = encode_step(time, &departed, min_expected, &vehs);
+            let mut d = StepDecoder::new();
+            let mut res = StepResult::default();
+            let mut r = Reader::new(&body);
+            d.read_step(&mut r, &mut res).unwrap();
+            prop_assert_eq!(r.remaining(), 0);
+            prop_assert_eq!(res.time.0, time);
+            prop_assert_eq!(res.min_expected, min_expected);
+            let dep: Vec<VehicleId> = departed.iter().map(VehicleId::new).collect();
+            prop_assert_eq!(&res.departed, &dep);
+            prop_assert_eq!(res.colliding.len(), departed.len().min(2));
+            prop_assert_eq!(res.vehicles.len(), vehs.len());
+            for (s, v) in res.vehicles.iter().zip(&vehs) {
+                prop_assert_eq!(s.id.as_str(), v.id.as_str());
+                let p = s.position.unwrap();
+                prop_assert_eq!((p.x.0, p.y.0), v.pos);
+                prop_assert_eq!(s.speed.unwrap().0, v.speed);
+                prop_assert_eq!(s.angle.unwrap().0, v.angle.to_radians());
+                prop_assert_eq!(s.lane_id.as_deref(), Some(v.lane.as_str()));
+                prop_assert_eq!(s.lane_position.unwrap().0, v.lane_pos);
+                prop_assert_eq!(s.road_id.as_deref(), Some(v.road.as_str()));
+                prop_assert_eq!(s.acceleration.unwrap().0, v.accel);
+                prop_assert_eq!(s.route_index, Some(v.route_index));
+                prop_assert_eq!(s.lane_index, Some(v.lane_index));
+            }
+        }
+
+        #[test]
+        fn the_client_step_decoder_never_panics(bytes in prop::collection::vec(any::<u8>(), 0..400),
+                                                 flips in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 0..4),
+                                                 vehs in prop::collection::vec(veh(), 0..3)) {
+            let mut d = StepDecoder::new();
+            let mut res = StepResult::default();
+            let _ = d.read_step(&mut Reader::new(&bytes), &mut res);
+            let mut body = encode_step(1.0, &[], 1, &vehs);
+            for (i, b) in flips { let i = i.index(body.len()); body[i] = b; }
+            let mut res = StepResult::default();
+            let _ = d.read_step(&mut Reader::new(&body), &mut res);
+            for cut in 0..body.len() {
+                let mut res = StepResult::default();
+                let _ = d.read_step(&mut Reader::new(&body[..cut]), &mut res);
+            }
+        }
+    }
+}

@@ -337,6 +337,138 @@ const SIM_VARS: [u8; 5] = [
     c::VAR_COLLIDING_VEHICLES_IDS,
 ];
 
+/// The pure decoder of subscription results into [`StepResult`]s that [`Client`] uses (no
+/// I/O; ids are interned, so known vehicle, lane and edge ids cost no allocation).
+#[derive(Debug, Default)]
+pub struct StepDecoder {
+    vehicle_ids: Interner,
+    strings: Interner,
+}
+
+impl StepDecoder {
+    /// A decoder with empty intern tables.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Forgets an interned vehicle id (after the vehicle left).
+    pub fn forget_vehicle(&mut self, id: &str) {
+        self.vehicle_ids.forget(id);
+    }
+
+    /// Reads a whole simulationStep reply (status, count, subscription results) off `r` into
+    /// `res`: simulation variables into its fields, vehicle states into `res.vehicles`.
+    pub fn read_step(&mut self, r: &mut Reader<'_>, res: &mut StepResult) -> Result<(), TraciError> {
+        let st = r.status(c::CMD_SIMSTEP)?;
+        if !st.is_ok() {
+            return Err(TraciError::Sumo { command: c::CMD_SIMSTEP, var: 0, object: String::new(), message: st.description });
+        }
+        let at = r.pos();
+        let n = r.i32()?;
+        if n < 0 || n as usize > r.remaining() / 7 {
+            return Err(ProtoError { offset: at, kind: ProtoErrorKind::BadLength(n as i64) }.into());
+        }
+        res.vehicles.reserve(n as usize);
+        for _ in 0..n {
+            self.read_subscription(r, res)?;
+        }
+        Ok(())
+    }
+
+    /// Reads one subscription result off `r` into `res` without allocating for known ids.
+    pub fn read_subscription(&mut self, r: &mut Reader<'_>, res: &mut StepResult) -> Result<(), TraciError> {
+        let (response, end) = r.command_header()?;
+        let id = r.str()?;
+        let n = r.u8()?;
+        match response {
+            c::RESPONSE_SUBSCRIBE_SIM_VARIABLE => {
+                for _ in 0..n {
+                    let var = r.u8()?;
+                    let st = r.u8()?;
+                    if st != c::RTYPE_OK {
+                        let msg = match r.value()? {
+                            Value::String(s) => s,
+                            v => v.type_name().to_string(),
+                        };
+                        return Err(TraciError::Sumo { command: c::CMD_SUBSCRIBE_SIM_VARIABLE, var, object: String::new(), message: msg });
+                    }
+                    match var {
+                        c::VAR_TIME => res.time = Seconds(typed_f64(r)?),
+                        c::VAR_MIN_EXPECTED_VEHICLES => res.min_expected = typed_i32(r)?,
+                        c::VAR_DEPARTED_VEHICLES_IDS => self.id_list(r, &mut res.departed)?,
+                        c::VAR_ARRIVED_VEHICLES_IDS => self.id_list(r, &mut res.arrived)?,
+                        c::VAR_COLLIDING_VEHICLES_IDS => self.id_list(r, &mut res.colliding)?,
+                        _ => {
+                            r.value()?;
+                        }
+                    }
+                }
+            }
+            c::RESPONSE_SUBSCRIBE_VEHICLE_VARIABLE => {
+                let mut v = VehicleState::new(VehicleId(self.vehicle_ids.get(id)));
+                for _ in 0..n {
+                    let var = r.u8()?;
+                    let st = r.u8()?;
+                    if st != c::RTYPE_OK {
+                        r.value()?; // error text; the field stays None
+                        continue;
+                    }
+                    match var {
+                        c::VAR_POSITION => {
+                            r.expect_type(c::POSITION_2D)?;
+                            v.position = Some(Point2::new(r.f64()?, r.f64()?));
+                        }
+                        c::VAR_SPEED => v.speed = Some(MetersPerSecond(typed_f64(r)?)),
+                        c::VAR_ANGLE => v.angle = Some(Radians(typed_f64(r)?.to_radians())),
+                        c::VAR_LANE_ID => v.lane_id = Some(self.typed_interned(r)?),
+                        c::VAR_LANEPOSITION => v.lane_position = Some(Meters(typed_f64(r)?)),
+                        c::VAR_ROAD_ID => v.road_id = Some(self.typed_interned(r)?),
+                        c::VAR_ACCELERATION => v.acceleration = Some(MetersPerSecond2(typed_f64(r)?)),
+                        c::VAR_ROUTE_INDEX => v.route_index = Some(typed_i32(r)?),
+                        c::VAR_LANE_INDEX => v.lane_index = Some(typed_i32(r)?),
+                        _ => {
+                            r.value()?;
+                        }
+                    }
+                }
+                res.vehicles.push(v);
+            }
+            _ => {
+                // a subscription of another domain made elsewhere: skip its variables
+                for _ in 0..n {
+                    r.u8()?;
+                    r.u8()?;
+                    r.value()?;
+                }
+            }
+        }
+        if r.pos() != end {
+            return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::LengthMismatch { end: r.pos(), declared: end } }.into());
+        }
+        Ok(())
+    }
+
+    fn id_list(&mut self, r: &mut Reader<'_>, out: &mut Vec<VehicleId>) -> Result<(), TraciError> {
+        r.expect_type(c::TYPE_STRINGLIST)?;
+        let at = r.pos();
+        let n = r.i32()?;
+        if n < 0 || n as usize > r.remaining() / 4 {
+            return Err(ProtoError { offset: at, kind: ProtoErrorKind::BadLength(n as i64) }.into());
+        }
+        out.reserve(n as usize);
+        for _ in 0..n {
+            out.push(VehicleId(self.vehicle_ids.get(r.str()?)));
+        }
+        Ok(())
+    }
+
+    fn typed_interned(&mut self, r: &mut Reader<'_>) -> Result<Arc<str>, TraciError> {
+        r.expect_type(c::TYPE_STRING)?;
+        Ok(self.strings.get(r.str()?))
+    }
+
+}
+
 /// A blocking TraCI connection to one SUMO.
 #[derive(Debug)]
 pub struct Client {
@@ -348,8 +480,7 @@ pub struct Client {
     inbuf: Vec<u8>,
     sim_subscribed: bool,
     auto_vars: Vec<u8>,
-    vehicle_ids: Interner,
-    strings: Interner,
+    decoder: StepDecoder,
     deferred_errors: Vec<CommandError>,
     last_time: Seconds,
 }
@@ -388,8 +519,7 @@ impl Client {
             inbuf: Vec::with_capacity(64 * 1024),
             sim_subscribed: false,
             auto_vars: Vec::new(),
-            vehicle_ids: Interner::default(),
-            strings: Interner::default(),
+            decoder: StepDecoder::new(),
             deferred_errors: Vec::new(),
             last_time: Seconds::ZERO,
         };
@@ -631,19 +761,7 @@ impl Client {
         let parsed = (|| -> Result<(), TraciError> {
             let mut r = Reader::new(&inbuf[range.clone()]);
             self.read_queued(&mut r, &queued, &mut res.command_errors)?;
-            let st = r.status(c::CMD_SIMSTEP)?;
-            if !st.is_ok() {
-                return Err(TraciError::Sumo { command: c::CMD_SIMSTEP, var: 0, object: String::new(), message: st.description });
-            }
-            let at = r.pos();
-            let n = r.i32()?;
-            if n < 0 {
-                return Err(ProtoError { offset: at, kind: ProtoErrorKind::BadLength(n as i64) }.into());
-            }
-            res.vehicles.reserve(n as usize);
-            for _ in 0..n {
-                self.read_subscription(&mut r, &mut res)?;
-            }
+            self.decoder.read_step(&mut r, &mut res)?;
             if r.remaining() > 0 {
                 return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::Trailing(r.remaining()) }.into());
             }
@@ -654,7 +772,7 @@ impl Client {
         parsed?;
         self.last_time = res.time;
         for a in &res.arrived {
-            self.vehicle_ids.forget(a.as_str());
+            self.decoder.forget_vehicle(a.as_str());
         }
         if !self.auto_vars.is_empty() && !res.departed.is_empty() {
             self.subscribe_departed(&mut res)?;
@@ -682,7 +800,7 @@ impl Client {
             for i in 0..res.departed.len() {
                 let st = r.status(c::CMD_SUBSCRIBE_VEHICLE_VARIABLE)?;
                 if st.is_ok() {
-                    self.read_subscription(&mut r, res)?;
+                    self.decoder.read_subscription(&mut r, res)?;
                 } else {
                     let id = &res.departed[i];
                     // a vehicle that departed and arrived in the same step is simply gone
@@ -706,98 +824,6 @@ impl Client {
         parsed
     }
 
-    /// Decodes one subscription result into `res` without allocating for known ids.
-    fn read_subscription(&mut self, r: &mut Reader<'_>, res: &mut StepResult) -> Result<(), TraciError> {
-        let (response, end) = r.command_header()?;
-        let id = r.str()?;
-        let n = r.u8()?;
-        match response {
-            c::RESPONSE_SUBSCRIBE_SIM_VARIABLE => {
-                for _ in 0..n {
-                    let var = r.u8()?;
-                    let st = r.u8()?;
-                    if st != c::RTYPE_OK {
-                        let msg = match r.value()? {
-                            Value::String(s) => s,
-                            v => v.type_name().to_string(),
-                        };
-                        return Err(TraciError::Sumo { command: c::CMD_SUBSCRIBE_SIM_VARIABLE, var, object: String::new(), message: msg });
-                    }
-                    match var {
-                        c::VAR_TIME => res.time = Seconds(typed_f64(r)?),
-                        c::VAR_MIN_EXPECTED_VEHICLES => res.min_expected = typed_i32(r)?,
-                        c::VAR_DEPARTED_VEHICLES_IDS => self.id_list(r, &mut res.departed)?,
-                        c::VAR_ARRIVED_VEHICLES_IDS => self.id_list(r, &mut res.arrived)?,
-                        c::VAR_COLLIDING_VEHICLES_IDS => self.id_list(r, &mut res.colliding)?,
-                        _ => {
-                            r.value()?;
-                        }
-                    }
-                }
-            }
-            c::RESPONSE_SUBSCRIBE_VEHICLE_VARIABLE => {
-                let mut v = VehicleState::new(VehicleId(self.vehicle_ids.get(id)));
-                for _ in 0..n {
-                    let var = r.u8()?;
-                    let st = r.u8()?;
-                    if st != c::RTYPE_OK {
-                        r.value()?; // error text; the field stays None
-                        continue;
-                    }
-                    match var {
-                        c::VAR_POSITION => {
-                            r.expect_type(c::POSITION_2D)?;
-                            v.position = Some(Point2::new(r.f64()?, r.f64()?));
-                        }
-                        c::VAR_SPEED => v.speed = Some(MetersPerSecond(typed_f64(r)?)),
-                        c::VAR_ANGLE => v.angle = Some(Radians(typed_f64(r)?.to_radians())),
-                        c::VAR_LANE_ID => v.lane_id = Some(self.typed_interned(r)?),
-                        c::VAR_LANEPOSITION => v.lane_position = Some(Meters(typed_f64(r)?)),
-                        c::VAR_ROAD_ID => v.road_id = Some(self.typed_interned(r)?),
-                        c::VAR_ACCELERATION => v.acceleration = Some(MetersPerSecond2(typed_f64(r)?)),
-                        c::VAR_ROUTE_INDEX => v.route_index = Some(typed_i32(r)?),
-                        c::VAR_LANE_INDEX => v.lane_index = Some(typed_i32(r)?),
-                        _ => {
-                            r.value()?;
-                        }
-                    }
-                }
-                res.vehicles.push(v);
-            }
-            _ => {
-                // a subscription of another domain made elsewhere: skip its variables
-                for _ in 0..n {
-                    r.u8()?;
-                    r.u8()?;
-                    r.value()?;
-                }
-            }
-        }
-        if r.pos() != end {
-            return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::LengthMismatch { end: r.pos(), declared: end } }.into());
-        }
-        Ok(())
-    }
-
-    fn id_list(&mut self, r: &mut Reader<'_>, out: &mut Vec<VehicleId>) -> Result<(), TraciError> {
-        r.expect_type(c::TYPE_STRINGLIST)?;
-        let at = r.pos();
-        let n = r.i32()?;
-        if n < 0 || n as usize > r.remaining() / 4 {
-            return Err(ProtoError { offset: at, kind: ProtoErrorKind::BadLength(n as i64) }.into());
-        }
-        out.reserve(n as usize);
-        for _ in 0..n {
-            out.push(VehicleId(self.vehicle_ids.get(r.str()?)));
-        }
-        Ok(())
-    }
-
-    fn typed_interned(&mut self, r: &mut Reader<'_>) -> Result<Arc<str>, TraciError> {
-        r.expect_type(c::TYPE_STRING)?;
-        Ok(self.strings.get(r.str()?))
-    }
-
     // ---- subscriptions -------------------------------------------------------------------------
 
     /// Subscribes vehicle `id` to `vars` now (one round trip) and returns its current state.
@@ -818,7 +844,7 @@ impl Client {
         }
         let mut res = StepResult::default();
         let mut r = Reader::new(&buf);
-        self.read_subscription(&mut r, &mut res)?;
+        self.decoder.read_subscription(&mut r, &mut res)?;
         res.vehicles.pop().ok_or(TraciError::Closed("subscribing a vehicle"))
     }
 

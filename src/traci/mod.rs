@@ -34,4 +34,4 @@ pub mod client;
 pub mod constants;
 pub mod proto;
 
-pub use client::{Client, Collision, CommandError, LaneLink, StepResult, TraciError, VehVar, VehicleState};
+pub use client::{Client, Collision, CommandError, LaneLink, StepDecoder, StepResult, TraciError, VehVar, VehicleState};
