@@ -50,4 +50,8 @@ fuzz_target!(|data: &[u8]| {
     }
     let mut r = Reader::new(bytes);
     while r.value().is_ok() {}
+    // the client's own step decoder
+    let mut d = ceim::traci::StepDecoder::new();
+    let mut res = ceim::traci::StepResult::default();
+    let _ = d.read_step(&mut Reader::new(bytes), &mut res);
 });
