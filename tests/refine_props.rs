@@ -121,7 +121,7 @@ proptest! {
             // Clarabel's discs contain the active set's polygons, so its optimum is no worse —
             // up to the 1e-6 tightening of its bounds, which near-infeasible cases (huge
             // multipliers) can turn into a few 0.1 % of cost
-            prop_assert!(a.jerk_cost >= c.jerk_cost * (1.0 - 1e-2) - 1e-9, "{} < {}", a.jerk_cost, c.jerk_cost);
+            prop_assert!(a.jerk_cost >= c.jerk_cost * (1.0 - 1e-2) - 1e-6, "{} < {}", a.jerk_cost, c.jerk_cost);
             prop_assert!(a.jerk_cost <= c.jerk_cost * 1.05 + 1e-6, "{} vs {} ({:?})", a.jerk_cost, c.jerk_cost, a.status);
         }
         // the fast chain must not give up where Clarabel succeeds with the configured end

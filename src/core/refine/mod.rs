@@ -35,18 +35,32 @@
 //! # Solve
 //!
 //! The QP's equality part depends only on `(N, n, T, end condition)`, so its KKT matrix is
-//! factorised once per structure and cached in the [`Refiner`]; the equality-only optimum is then
-//! a few scaled columns (**fast path**). If that optimum satisfies every inequality it is the
-//! optimum of the full QP ([`RefineStatus::FastPath`]). Otherwise Clarabel solves the full
-//! problem ([`RefineStatus::Optimal`]); its solver object is cached and only `b` is updated
-//! between calls. Clarabel gets bounds tightened by a relative 1e-6 so its interior-point
-//! tolerance cannot push the result outside; the result is verified against the original bounds
-//! (1e-9) before it is accepted.
+//! factorised once per structure and cached in the [`Refiner`] (with the top-left block of its
+//! inverse). Then, in order:
 //!
-//! If Clarabel reports infeasibility or trouble, or verification fails, the result is a
-//! **fallback**: braking at `max_decel` along the current heading from the real start
+//! 1. **Fast path**: the equality-only optimum is a few scaled columns; if it satisfies every
+//!    inequality it is the optimum of the full QP ([`RefineStatus::FastPath`]).
+//! 2. **Active set** (`active` module): a dual active-set method on the cached inverse (Schur
+//!    complement of the working set), with the speed/acceleration discs replaced by inscribed
+//!    32-gons (sound, 0.5 % of the limit lost); it stops only at a KKT point, so its result is
+//!    optimal for that polygonal problem ([`RefineStatus::ActiveSet`]); it gives up on dependent
+//!    working sets or an iteration cap.
+//! 3. **Clarabel** on the full QP with exact second-order cones ([`RefineStatus::Optimal`]); its
+//!    solver object is cached per structure and only `b` is updated between calls. Clarabel gets
+//!    bounds tightened by a relative 1e-6 so its interior-point tolerance cannot push the result
+//!    outside; the result is verified against the original bounds (1e-9) before it is accepted.
+//!
+//! If the configured problem fails, a **relaxation ladder** is tried (option `relax`, on by
+//! default): free end ([`Relaxation::FreeEnd`]), then pieces stretched to 1.5× and 2× the step
+//! ([`Relaxation::TimeStretch`]: same rectangles in the same order, later than the grid plan —
+//! typically a start from rest that cannot reach the next cell within one step under the
+//! Bézier hull's conservative acceleration bound). The relaxation used is in
+//! [`Refinement::relaxed`].
+//!
+//! If all fail (Clarabel reports infeasibility or trouble, or verification fails), the result
+//! is a **fallback**: braking at `max_decel` along the current heading from the real start
 //! position and velocity, then standing still ([`RefineStatus::Fallback`], with the reason and
-//! whether the stop lies inside the current cell), and the failed problem is returned as
+//! whether the stop lies inside the current cell), and the configured problem is returned as
 //! Clarabel-format JSON in [`Refinement::dumps`] (loadable with
 //! `DefaultSolver::load_from_file`) for the adapter to write to the run folder.
 
