@@ -65,8 +65,8 @@ fn check(res: &Refinement, limits: &VehicleLimits, start: &StartState) -> Result
 fn trajectory(n: usize, turn_at: usize, waits: &[bool]) -> Vec<Cell> {
     let mut c = Cell::new(0, 0);
     let mut out = vec![c];
-    for k in 0..n {
-        if !waits[k] {
+    for (k, &wait) in waits.iter().enumerate().take(n) {
+        if !wait {
             c = if k >= turn_at { Cell::new(c.x, c.y + 1) } else { Cell::new(c.x + 1, c.y) };
         }
         out.push(c);

@@ -222,7 +222,7 @@ fn start_from_rest_that_cannot_make_the_next_cell_in_time_is_stretched() {
     let sc = lab();
     let cs = cells(&[(0, 0), (1, 0), (2, 0), (3, 0), (4, 0)]);
     let mut p = centre(&sc, cs[0]);
-    p.x = p.x + Meters(0.015);
+    p.x += Meters(0.015);
     let start = StartState::at_rest(p);
     let strict = run(&sc, &cs, start, RefineOptions { relax: false, ..RefineOptions::default() }, 5);
     assert!(strict.status.is_fallback(), "{:?}", strict.status);
@@ -237,7 +237,7 @@ fn start_slightly_outside_first_cell_is_contained_and_reported() {
     let sc = lab();
     let cs = cells(&[(0, 0), (1, 0), (2, 0), (3, 0)]);
     let mut p = centre(&sc, cs[0]);
-    p.y = p.y - Meters(0.17); // 2 cm below the cell
+    p.y -= Meters(0.17); // 2 cm below the cell
     let start = StartState::from_speed_heading(p, MetersPerSecond(0.5), Radians(0.0), MetersPerSecond2(0.0));
     let res = run(&sc, &cs, start, RefineOptions::default(), 5);
     assert!((res.corridor.start_outside_by.0 - 0.02).abs() < 1e-9);

@@ -213,7 +213,7 @@ fn multipliers(work: &[Active], z0: &[f64]) -> Option<Vec<f64>> {
     let ch = Cholesky::new(s)?;
     let l = ch.l_dirty();
     let lmin = (0..k).map(|i| l[(i, i)]).fold(f64::INFINITY, f64::min);
-    if !(lmin * lmin > 1e-10 * dmax) {
+    if lmin.is_nan() || lmin * lmin <= 1e-10 * dmax {
         return None;
     }
     let x = ch.solve(&r);

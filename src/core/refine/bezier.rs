@@ -37,7 +37,7 @@ pub fn gram(m: usize) -> Vec<f64> {
 
 /// Coefficients of the `k`-th forward difference `Δ^k p_j = Σ_l c_l p_{j+l}`, `l = 0..=k`.
 pub fn diff_coeffs(k: usize) -> Vec<f64> {
-    (0..=k).map(|l| if (k - l) % 2 == 0 { binom(k, l) } else { -binom(k, l) }).collect()
+    (0..=k).map(|l| if (k - l).is_multiple_of(2) { binom(k, l) } else { -binom(k, l) }).collect()
 }
 
 /// Hessian `H` (row-major `(n+1)²`) of `∫_0^1 |d³B/ds³|² ds = (n(n-1)(n-2))² pᵀ H p`, i.e.
