@@ -40,6 +40,9 @@ fn cases() -> Vec<Case> {
         case("lab6_straight", 0.3, 0.6, VehicleLimits::default(), &[(0, 0), (1, 0), (2, 0), (3, 0), (4, 0), (5, 0), (6, 0)], 0.45),
         // lab, 6 segments, L-shaped turn: bounds become active
         case("lab6_turn", 0.3, 0.6, VehicleLimits::default(), &[(0, 0), (1, 0), (2, 0), (2, 1), (2, 2), (2, 3), (2, 4)], 0.5),
+        // lab, 6 segments, from rest at a cell centre: the configured problem is infeasible,
+        // solved after the relaxation ladder (time stretch) — the worst case of the chain
+        case("lab6_from_rest", 0.3, 0.6, VehicleLimits::default(), &[(0, 0), (1, 0), (2, 0), (3, 0), (4, 0), (5, 0), (6, 0)], 0.0),
         // road, 12 segments, straight
         case(
             "road12_straight",
@@ -95,7 +98,7 @@ fn print_medians() {
             let us = median_us(|| {
                 black_box(r.refine(&c.corridor, &c.start, &c.limits).ok());
             }, 300);
-            println!("  {:<16} {:<15} {:>9.1} µs  pieces {:>2}  status {status}", c.name, vname, us, res.trajectory.pieces.len());
+            println!("  {:<16} {:<15} {:>9.1} µs  pieces {:>2}  status {status} relaxed {:?}", c.name, vname, us, res.trajectory.pieces.len(), res.relaxed);
         }
         let us = median_us(|| {
             let mut r = Refiner::new(&c.settings, RefineOptions::default()).expect("refiner");

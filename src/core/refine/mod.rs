@@ -682,19 +682,27 @@ impl Refiner {
                 ladder.push((EndCondition::Free, f, Some(Relaxation::TimeStretch { factor: f })));
             }
         }
+        // Pass 1: the cheap solvers (fast path, active set) on every rung; pass 2: Clarabel on
+        // every rung. A rung that the cheap solvers miss but Clarabel would solve may thus be
+        // skipped for a relaxed one — still a valid trajectory, and reported as relaxed — in
+        // exchange for not paying Clarabel's slow infeasibility certificates on the common
+        // "start from rest" case.
+        let passes: &[bool] = if opts.fast_path { &[false, true] } else { &[true] };
         let mut first: Option<(FallbackReason, Option<QpDump>)> = None;
-        for (end, factor, relaxed) in ladder {
-            let t = step * factor;
-            let key = Key { pieces: np, degree: n, step: t, end };
-            let bounds = make_bounds(corridor, start, limits, n, t, opts.no_reverse);
-            match self.attempt(key, corridor, &bounds, start.pos) {
-                Ok(mut r) => {
-                    r.relaxed = relaxed;
-                    return Ok(r);
-                }
-                Err(e) => {
-                    if first.is_none() {
-                        first = Some(e);
+        for &use_clarabel in passes {
+            for &(end, factor, relaxed) in &ladder {
+                let t = step * factor;
+                let key = Key { pieces: np, degree: n, step: t, end };
+                let bounds = make_bounds(corridor, start, limits, n, t, opts.no_reverse);
+                match self.attempt(key, corridor, &bounds, start.pos, use_clarabel) {
+                    Ok(mut r) => {
+                        r.relaxed = relaxed;
+                        return Ok(r);
+                    }
+                    Err(e) => {
+                        if use_clarabel && first.is_none() {
+                            first = Some(e);
+                        }
                     }
                 }
             }
@@ -705,13 +713,13 @@ impl Refiner {
 
     /// One solve of the structure `key`: fast path, then Clarabel. On failure the reason and the
     /// dump of the problem.
-    fn attempt(&mut self, key: Key, corridor: &Corridor, bounds: &Bounds, origin: Point2) -> Result<Refinement, (FallbackReason, Option<QpDump>)> {
+    fn attempt(&mut self, key: Key, corridor: &Corridor, bounds: &Bounds, origin: Point2, use_clarabel: bool) -> Result<Refinement, (FallbackReason, Option<QpDump>)> {
         let opts = self.options;
         let si = self.structure(key);
         let st = &mut self.cache[si];
 
         // Fast path: equality-constrained optimum.
-        if opts.fast_path {
+        if opts.fast_path && !use_clarabel {
             if let Some(cols) = &st.fast_cols {
                 let mut z = [vec![0.0; st.nv], vec![0.0; st.nv]];
                 for (rhs, col) in cols {
@@ -741,6 +749,10 @@ impl Refiner {
                     }
                 }
             }
+        }
+
+        if !use_clarabel {
+            return Err((FallbackReason::SolverFailed { status: "cheap solvers gave up".into() }, None));
         }
 
         // Full QP with Clarabel.
