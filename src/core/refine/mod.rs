@@ -738,7 +738,7 @@ impl Refiner {
                 if opts.active_set {
                     if let Some(m) = &st.m_inv {
                         let z0: Vec<f64> = z[0].iter().chain(z[1].iter()).copied().collect();
-                        let cap = 20 * key.pieces * (key.degree + 1);
+                        let cap = 12 + 2 * key.pieces;
                         if let Ok((zz, iterations)) = active::solve(&z0, m, st.nv, bounds, key, cap) {
                             let z = [zz[..st.nv].to_vec(), zz[st.nv..].to_vec()];
                             let tol = FAST_TOL * bounds.scale;
