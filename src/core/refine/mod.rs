@@ -35,18 +35,32 @@
 //! # Solve
 //!
 //! The QP's equality part depends only on `(N, n, T, end condition)`, so its KKT matrix is
-//! factorised once per structure and cached in the [`Refiner`]; the equality-only optimum is then
-//! a few scaled columns (**fast path**). If that optimum satisfies every inequality it is the
-//! optimum of the full QP ([`RefineStatus::FastPath`]). Otherwise Clarabel solves the full
-//! problem ([`RefineStatus::Optimal`]); its solver object is cached and only `b` is updated
-//! between calls. Clarabel gets bounds tightened by a relative 1e-6 so its interior-point
-//! tolerance cannot push the result outside; the result is verified against the original bounds
-//! (1e-9) before it is accepted.
+//! factorised once per structure and cached in the [`Refiner`] (with the top-left block of its
+//! inverse). Then, in order:
 //!
-//! If Clarabel reports infeasibility or trouble, or verification fails, the result is a
-//! **fallback**: braking at `max_decel` along the current heading from the real start
+//! 1. **Fast path**: the equality-only optimum is a few scaled columns; if it satisfies every
+//!    inequality it is the optimum of the full QP ([`RefineStatus::FastPath`]).
+//! 2. **Active set** (`active` module): a dual active-set method on the cached inverse (Schur
+//!    complement of the working set), with the speed/acceleration discs replaced by inscribed
+//!    32-gons (sound, 0.5 % of the limit lost); it stops only at a KKT point, so its result is
+//!    optimal for that polygonal problem ([`RefineStatus::ActiveSet`]); it gives up on dependent
+//!    working sets or an iteration cap.
+//! 3. **Clarabel** on the full QP with exact second-order cones ([`RefineStatus::Optimal`]); its
+//!    solver object is cached per structure and only `b` is updated between calls. Clarabel gets
+//!    bounds tightened by a relative 1e-6 so its interior-point tolerance cannot push the result
+//!    outside; the result is verified against the original bounds (1e-9) before it is accepted.
+//!
+//! If the configured problem fails, a **relaxation ladder** is tried (option `relax`, on by
+//! default): free end ([`Relaxation::FreeEnd`]), then pieces stretched to 1.5× and 2× the step
+//! ([`Relaxation::TimeStretch`]: same rectangles in the same order, later than the grid plan —
+//! typically a start from rest that cannot reach the next cell within one step under the
+//! Bézier hull's conservative acceleration bound). The relaxation used is in
+//! [`Refinement::relaxed`].
+//!
+//! If all fail (Clarabel reports infeasibility or trouble, or verification fails), the result
+//! is a **fallback**: braking at `max_decel` along the current heading from the real start
 //! position and velocity, then standing still ([`RefineStatus::Fallback`], with the reason and
-//! whether the stop lies inside the current cell), and the failed problem is returned as
+//! whether the stop lies inside the current cell), and the configured problem is returned as
 //! Clarabel-format JSON in [`Refinement::dumps`] (loadable with
 //! `DefaultSolver::load_from_file`) for the adapter to write to the run folder.
 
@@ -668,19 +682,27 @@ impl Refiner {
                 ladder.push((EndCondition::Free, f, Some(Relaxation::TimeStretch { factor: f })));
             }
         }
+        // Pass 1: the cheap solvers (fast path, active set) on every rung; pass 2: Clarabel on
+        // every rung. A rung that the cheap solvers miss but Clarabel would solve may thus be
+        // skipped for a relaxed one — still a valid trajectory, and reported as relaxed — in
+        // exchange for not paying Clarabel's slow infeasibility certificates on the common
+        // "start from rest" case.
+        let passes: &[bool] = if opts.fast_path { &[false, true] } else { &[true] };
         let mut first: Option<(FallbackReason, Option<QpDump>)> = None;
-        for (end, factor, relaxed) in ladder {
-            let t = step * factor;
-            let key = Key { pieces: np, degree: n, step: t, end };
-            let bounds = make_bounds(corridor, start, limits, n, t, opts.no_reverse);
-            match self.attempt(key, corridor, &bounds, start.pos) {
-                Ok(mut r) => {
-                    r.relaxed = relaxed;
-                    return Ok(r);
-                }
-                Err(e) => {
-                    if first.is_none() {
-                        first = Some(e);
+        for &use_clarabel in passes {
+            for &(end, factor, relaxed) in &ladder {
+                let t = step * factor;
+                let key = Key { pieces: np, degree: n, step: t, end };
+                let bounds = make_bounds(corridor, start, limits, n, t, opts.no_reverse);
+                match self.attempt(key, corridor, &bounds, start.pos, use_clarabel) {
+                    Ok(mut r) => {
+                        r.relaxed = relaxed;
+                        return Ok(r);
+                    }
+                    Err(e) => {
+                        if use_clarabel && first.is_none() {
+                            first = Some(e);
+                        }
                     }
                 }
             }
@@ -691,13 +713,13 @@ impl Refiner {
 
     /// One solve of the structure `key`: fast path, then Clarabel. On failure the reason and the
     /// dump of the problem.
-    fn attempt(&mut self, key: Key, corridor: &Corridor, bounds: &Bounds, origin: Point2) -> Result<Refinement, (FallbackReason, Option<QpDump>)> {
+    fn attempt(&mut self, key: Key, corridor: &Corridor, bounds: &Bounds, origin: Point2, use_clarabel: bool) -> Result<Refinement, (FallbackReason, Option<QpDump>)> {
         let opts = self.options;
         let si = self.structure(key);
         let st = &mut self.cache[si];
 
         // Fast path: equality-constrained optimum.
-        if opts.fast_path {
+        if opts.fast_path && !use_clarabel {
             if let Some(cols) = &st.fast_cols {
                 let mut z = [vec![0.0; st.nv], vec![0.0; st.nv]];
                 for (rhs, col) in cols {
@@ -716,7 +738,7 @@ impl Refiner {
                 if opts.active_set {
                     if let Some(m) = &st.m_inv {
                         let z0: Vec<f64> = z[0].iter().chain(z[1].iter()).copied().collect();
-                        let cap = 20 * key.pieces * (key.degree + 1);
+                        let cap = 12 + 2 * key.pieces;
                         if let Ok((zz, iterations)) = active::solve(&z0, m, st.nv, bounds, key, cap) {
                             let z = [zz[..st.nv].to_vec(), zz[st.nv..].to_vec()];
                             let tol = FAST_TOL * bounds.scale;
@@ -727,6 +749,10 @@ impl Refiner {
                     }
                 }
             }
+        }
+
+        if !use_clarabel {
+            return Err((FallbackReason::SolverFailed { status: "cheap solvers gave up".into() }, None));
         }
 
         // Full QP with Clarabel.
