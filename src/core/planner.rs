@@ -18,7 +18,7 @@
 //! whose along-route distance lies before the grid (not yet in the control zone) or past it
 //! (left) are reported but not planned.
 
-use super::ce::{CeInstance, CeSolution, CeStatus, CeVehicle};
+use super::ce::{CeInstance, CeOptions, CeSolution, CeSolver, CeStatus, CeVehicle};
 use super::corridor::{Corridor, GridFrame};
 use super::refine::{RefineOptions, Refinement, Refiner, StartState};
 use super::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
@@ -278,7 +278,7 @@ pub struct Planner {
     seed: u64,
     cycle: u64,
     paths: HashMap<VehicleId, CachedPath>,
-    solver: ce_placeholder::CeSolver,
+    solver: CeSolver,
     refiner: Refiner,
     frame: GridFrame,
     libs: Vec<TrajectoryLibrary>,
@@ -303,7 +303,7 @@ impl Planner {
             return Err(InvalidSetting::new("planner.epsilon", format!("{k} trajectories * epsilon >= 1")).into());
         }
         let grid = Grid::new(&geometry, &settings).map_err(PlannerError::Grid)?;
-        let solver = ce_placeholder::CeSolver::new().map_err(PlannerError::Solver)?;
+        let solver = CeSolver::new(CeOptions::default()).map_err(|e| PlannerError::Solver(e.to_string()))?;
         let refiner = Refiner::new(&settings, RefineOptions::default()).map_err(|e| PlannerError::Refiner(e.to_string()))?;
         let frame = GridFrame::new(grid.origin(), grid.cell_size()).map_err(|e| PlannerError::Refiner(e.to_string()))?;
         Ok(Planner {
@@ -471,7 +471,6 @@ impl Planner {
         let t_risk = clock.now();
 
         // 4. CE recommendation.
-        let objective_at_p0 = ce_placeholder::objective_at_p0(&instance);
         let (p, ce) = match self.solver.solve(&instance, None) {
             Ok(sol) if solution_fits(&sol, &instance) => {
                 let rep = CeReport {
@@ -485,10 +484,11 @@ impl Planner {
             }
             other => {
                 let error = match other {
-                    Err(e) => e,
+                    Err(e) => e.to_string(),
                     Ok(_) => "solution does not match the instance".to_string(),
                 };
-                let p = instance.vehicles.iter().map(|v| v.p0.clone()).collect();
+                let p: Vec<Vec<f64>> = instance.vehicles.iter().map(|v| v.p0.clone()).collect();
+                let objective_at_p0 = objective_at(&instance, &p);
                 let rep = CeReport { status: CeStatus::FallbackP0, objective_at_p0, objective: objective_at_p0, iterations: 0, error: Some(error) };
                 (p, rep)
             }
@@ -579,41 +579,15 @@ fn solution_fits(sol: &CeSolution, inst: &CeInstance) -> bool {
         && sol.p.iter().zip(&inst.vehicles).all(|(p, v)| p.len() == v.p0.len() && p.iter().all(|x| x.is_finite()))
 }
 
-/// PLACEHOLDER until `core::ce::CeSolver` is on main: returns `p0` with status `fallback_p0`.
-/// To be replaced by the real solver (and this module deleted) as soon as it is merged.
-mod ce_placeholder {
-    use super::super::ce::{CeInstance, CeSolution, CeStatus};
-
-    /// `sum_m prod_i p^{i,m}` at `p0`.
-    pub fn objective_at_p0(inst: &CeInstance) -> f64 {
-        inst.risk_points
-            .iter()
-            .map(|rp| {
-                rp.members
-                    .iter()
-                    .map(|m| m.trajectories.iter().map(|&k| inst.vehicles[m.vehicle].p0[k]).sum::<f64>())
-                    .product::<f64>()
-            })
-            .sum()
-    }
-
-    pub struct CeSolver;
-
-    impl CeSolver {
-        pub fn new() -> Result<CeSolver, String> { Ok(CeSolver) }
-
-        pub fn solve(&mut self, inst: &CeInstance, _warm: Option<&[Vec<f64>]>) -> Result<CeSolution, String> {
-            let obj = objective_at_p0(inst);
-            Ok(CeSolution {
-                format: "ce-solution/1".into(),
-                status: CeStatus::FallbackP0,
-                p: inst.vehicles.iter().map(|v| v.p0.clone()).collect(),
-                objective: obj,
-                objective_at_p0: obj,
-                ce_slack: vec![0.0; inst.vehicles.len()],
-                iterations: 0,
-                solve_seconds: 0.0,
-            })
-        }
-    }
+/// `sum_m prod_{i in I_m} p^{i,m}` (eq. 8) at `p`, for the fallback report.
+fn objective_at(inst: &CeInstance, p: &[Vec<f64>]) -> f64 {
+    inst.risk_points
+        .iter()
+        .map(|rp| {
+            rp.members
+                .iter()
+                .map(|m| m.trajectories.iter().map(|&k| p.get(m.vehicle).and_then(|v| v.get(k)).copied().unwrap_or(0.0)).sum::<f64>())
+                .product::<f64>()
+        })
+        .sum()
 }
