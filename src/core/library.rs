@@ -136,7 +136,7 @@ impl TrajectoryLibrary {
         loop {
             if descending {
                 if t == n {
-                    self.idx.extend_from_slice(&pos);
+                    self.idx.extend_from_slice(pos);
                     // Backtrack.
                     descending = false;
                     t -= 1;
@@ -148,7 +148,7 @@ impl TrajectoryLibrary {
                     for q in pos.iter_mut().skip(t) {
                         *q = last;
                     }
-                    self.idx.extend_from_slice(&pos);
+                    self.idx.extend_from_slice(pos);
                     descending = false;
                     t -= 1;
                     continue;
@@ -179,7 +179,7 @@ impl TrajectoryLibrary {
     }
 
     /// Number of trajectories.
-    pub fn len(&self) -> usize { if self.horizon == 0 { 0 } else { self.idx.len() / self.horizon } }
+    pub fn len(&self) -> usize { self.idx.len().checked_div(self.horizon).unwrap_or(0) }
 
     /// Whether the library is empty.
     pub fn is_empty(&self) -> bool { self.len() == 0 }

@@ -220,7 +220,7 @@ pub fn sample_profile(vs: &[SampleVehicle<'_>], rng: &mut ChaCha8Rng, safety: bo
     let mut rep = SafetyReport { enabled: safety, ..Default::default() };
     for a in 0..vs.len() {
         for b in a + 1..vs.len() {
-            if vs[a].cells.first().is_some() && vs[a].cells.first() == vs[b].cells.first() {
+            if !vs[a].cells.is_empty() && vs[a].cells.first() == vs[b].cells.first() {
                 rep.unavoidable += 1;
             }
         }
@@ -246,8 +246,7 @@ pub fn sample_profile(vs: &[SampleVehicle<'_>], rng: &mut ChaCha8Rng, safety: bo
         // Deterministic resolution.
         let mut ignored: Vec<(usize, usize)> = Vec::new();
         let mut guard = 4 * vs.len() + 4;
-        loop {
-            let Some(c) = conflicts.iter().find(|c| !ignored.contains(&(c.a, c.b))).copied() else { break };
+        while let Some(c) = conflicts.iter().find(|c| !ignored.contains(&(c.a, c.b))).copied() {
             if guard == 0 {
                 break;
             }
