@@ -152,7 +152,7 @@ impl Ipm {
         for i in 0..nv {
             let (lo, hi) = (pb.off[i], pb.off[i + 1]);
             let k = (hi - lo) as f64;
-            let room = 1.0 - k * eps;
+            let room = pb.row_tot[i] - k * eps;
             if room <= 0.0 {
                 continue;
             }
@@ -313,7 +313,7 @@ impl Ipm {
             let rho = kmax.max(1.0);
             for i in 0..nv {
                 let (lo, hi) = (pb.off[i], pb.off[i + 1]);
-                let re: f64 = (lo..hi).map(|gi| self.x[gi]).sum::<f64>() - 1.0;
+                let re: f64 = (lo..hi).map(|gi| self.x[gi]).sum::<f64>() - pb.row_tot[i];
                 for a in lo..hi {
                     self.rhs[a] -= rho * re;
                     for b in lo..=a {
@@ -367,7 +367,7 @@ impl Ipm {
                 }
             }
             for a in 0..nv {
-                let re: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.x[gi]).sum::<f64>() - 1.0;
+                let re: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.x[gi]).sum::<f64>() - pb.row_tot[a];
                 let akb: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.rhs[gi]).sum();
                 self.dy[a] = -re - akb;
             }

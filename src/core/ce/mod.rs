@@ -25,16 +25,21 @@
 //! 3. **Verification**: simplex and floor to 1e-9, CE slack >= -1e-7; otherwise fall back to the
 //!    best verified point, at worst `p0` (status `fallback_p0`).
 //!
+//! Before all this, the vehicles are split into connected components of the vehicle–risk-point
+//! graph (each solved on its own; vehicles without risk points keep `p0`), and each component is
+//! reduced exactly: trajectories of a vehicle with the same risk-point membership only matter
+//! through their total, and for a given total the vehicle's CE constraint is best served by
+//! putting it on the group's largest-`s` trajectory (see [`Problem::reduce`]). Generated
+//! 89-trajectory libraries shrink to ~8 variables per vehicle, 13 to ~5.
+//!
 //! The interior-point method runs from `p0` with two initial barrier parameters (ours and
 //! Ipopt's 0.1) and, capped, from the pure-profile result; afterwards vertex moves are tried from
-//! the best point. It is dense (Cholesky of `dim x dim`), so it is skipped above
-//! `CeOptions::ipm_max_dim` variables (default 400: 8 x 89 and 16 x 89 get the pure search only).
+//! the best point. It is dense (Cholesky of `dim x dim`, `dim` the reduced dimension), so it is
+//! skipped above `CeOptions::ipm_max_dim` reduced variables.
 //!
-//! Known limitations: speed (4 x 13 takes ~8 ms CPU, not the 0.5 ms target: ~100 IPM
-//! iterations of a 52 x 52 factorisation with several inertia-correction attempts); our IPM
-//! sometimes stalls with tiny steps near degenerate optima where Ipopt converges (2-vehicle
-//! instances with binding constraints, one 16-vehicle instance: up to ~40% above Ipopt there,
-//! see `tests/ce_fixtures.rs` `KNOWN_GAPS`).
+//! Known limitations: our IPM sometimes stalls with tiny steps near degenerate optima where
+//! Ipopt converges (2-vehicle instances with binding constraints, one 16-vehicle instance: up to
+//! ~35% above Ipopt there, see `tests/ce_fixtures.rs` `KNOWN_GAPS`).
 //!
 //! Differences from the paper: the paper solved eqs. (6)-(11) with Ipopt from `p0` only; we use
 //! our own interior-point method plus structure-aware pure-profile starts, which finds much lower
@@ -47,7 +52,7 @@ pub mod problem;
 pub mod pure;
 pub mod solver;
 
-pub use problem::{CeError, Problem, Work};
+pub use problem::{CeError, Problem, Reduction, Work};
 pub use solver::{CeOptions, CeSolver, SIMPLEX_TOL, SLACK_TOL};
 
 use serde::{Deserialize, Serialize};

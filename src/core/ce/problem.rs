@@ -53,6 +53,12 @@ pub struct Problem {
     pub eps: f64,
     /// Flat `p0`.
     pub p0: Vec<f64>,
+    /// Simplex total of each vehicle's row (1 for a compiled instance; less in a reduced
+    /// problem, where fixed mass sits on trajectories outside the problem).
+    pub row_tot: Vec<f64>,
+    /// Constant mass added to each member sum (0 for a compiled instance; the fixed `eps` of the
+    /// trajectories folded into a group in a reduced problem).
+    pub mem_c: Vec<f64>,
     /// Flat `s`.
     pub s: Vec<f64>,
     /// `rp_start[m]..rp_start[m+1]` are risk point `m`'s members.
@@ -117,6 +123,8 @@ impl Problem {
         self.p0.clear();
         self.s.clear();
         self.own0.clear();
+        self.row_tot.clear();
+        self.row_tot.resize(nv, 1.0);
         self.off.push(0);
         for (i, v) in inst.vehicles.iter().enumerate() {
             let k = v.p0.len();
@@ -167,6 +175,7 @@ impl Problem {
         self.mem_tr_start.clear();
         self.mem_tr.clear();
         self.mem_p0.clear();
+        self.mem_c.clear();
         self.rp_start.push(0);
         self.mem_tr_start.push(0);
         for (m, rp) in inst.risk_points.iter().enumerate() {
@@ -217,6 +226,7 @@ impl Problem {
                 self.mem_rp.push(m);
                 self.mem_sigma.push(if mem.d <= inst.d_tor { -1.0 } else { 1.0 });
                 self.mem_p0.push(p0sum);
+                self.mem_c.push(0.0);
             }
             self.rp_start.push(self.mem_vehicle.len());
         }
@@ -276,7 +286,7 @@ impl Problem {
     pub fn prepare(&self, x: &[f64], w: &mut Work) {
         let ne = self.n_mem();
         w.psum.clear();
-        w.psum.extend((0..ne).map(|e| self.tr(e).iter().map(|&g| x[g]).sum::<f64>()));
+        w.psum.extend((0..ne).map(|e| self.mem_c[e] + self.tr(e).iter().map(|&g| x[g]).sum::<f64>()));
         w.prod.clear();
         w.rest.clear();
         w.rest.resize(ne, 0.0);
@@ -421,6 +431,196 @@ impl Problem {
         for g in self.off[i]..self.off[i + 1] {
             x[g] = self.eps;
         }
-        x[self.off[i] + n] = 1.0 - (k as f64 - 1.0) * self.eps;
+        x[self.off[i] + n] = self.row_tot[i] - (k as f64 - 1.0) * self.eps;
+    }
+
+    /// The exact reduction of the vehicles `veh` (a union of connected components of the
+    /// vehicle–risk-point graph, so no risk point links them to other vehicles) to a smaller
+    /// problem of the same form.
+    ///
+    /// Trajectories of a vehicle with the same risk-point membership are interchangeable for the
+    /// objective and for every vehicle's risk terms: only their total `Q` matters there. For a
+    /// fixed total, the vehicle's own term `sum q log q + q s` (which its CE constraint wants
+    /// large) is convex, so its maximum over the group's floored simplex sits at a vertex: all
+    /// but `eps` on the group's largest-`s` trajectory (the representative). The reduced problem
+    /// has one variable per group (the representative), the others fixed at `eps`; its optimum
+    /// is the original's and its points expand to original points with the same objective and
+    /// CE slacks ([`Reduction::expand`]).
+    pub fn reduce(&self, veh: &[usize]) -> (Problem, Reduction) {
+        let eps = self.eps;
+        let mut r = Problem { nv: veh.len(), eps, ..Problem::default() };
+        let mut red = Reduction::default();
+        let mut grp_of = vec![usize::MAX; self.dim()];
+        let mut veh_new = vec![usize::MAX; self.nv];
+        let mut sig: Vec<Vec<usize>> = Vec::new();
+        let mut map: std::collections::HashMap<Vec<usize>, usize> = std::collections::HashMap::new();
+        r.off.push(0);
+        for (ni, &i) in veh.iter().enumerate() {
+            veh_new[i] = ni;
+            let (lo, hi) = (self.off[i], self.off[i + 1]);
+            sig.clear();
+            sig.resize(hi - lo, Vec::new());
+            for &e in self.vmem(i) {
+                for &g in self.tr(e) {
+                    sig[g - lo].push(e);
+                }
+            }
+            map.clear();
+            let first = r.p0.len();
+            let mut fixed = 0usize;
+            let mut own_c = 0.0;
+            let mut totals: Vec<f64> = Vec::new();
+            let mut sizes: Vec<usize> = Vec::new();
+            for g in lo..hi {
+                let next = first + map.len();
+                let v = *map.entry(std::mem::take(&mut sig[g - lo])).or_insert(next);
+                grp_of[g] = v;
+                if v == next {
+                    red.rep.push(g);
+                    totals.push(0.0);
+                    sizes.push(0);
+                } else {
+                    let rg = red.rep[v];
+                    let better = self.s[g] > self.s[rg] || (self.s[g] == self.s[rg] && self.p0[g] > self.p0[rg]);
+                    if better {
+                        red.rep[v] = g;
+                    }
+                }
+                totals[v - first] += self.p0[g];
+                sizes[v - first] += 1;
+                red.full.push(g);
+                red.var.push(v);
+            }
+            for (t, &v) in (first..first + totals.len()).zip(&red.rep[first..]) {
+                let sz = sizes[t - first];
+                fixed += sz - 1;
+                r.p0.push((totals[t - first] - (sz as f64 - 1.0) * eps).max(eps));
+                r.s.push(self.s[v]);
+            }
+            for g in lo..hi {
+                if red.rep[grp_of[g]] != g {
+                    own_c += eps * eps.ln() + eps * self.s[g];
+                }
+            }
+            r.row_tot.push(1.0 - fixed as f64 * eps);
+            r.own0.push(self.own0[i] - own_c);
+            r.off.push(r.p0.len());
+        }
+        // Risk points of these vehicles.
+        r.rp_start.push(0);
+        r.mem_tr_start.push(0);
+        for m in 0..self.n_rp() {
+            let rg = self.rp_members(m);
+            if veh_new[self.mem_vehicle[rg.start]] == usize::MAX {
+                continue;
+            }
+            for e in rg {
+                let start = r.mem_tr.len();
+                let mut cnt = 0usize;
+                for &g in self.tr(e) {
+                    let v = grp_of[g];
+                    cnt += 1;
+                    if !r.mem_tr[start..].contains(&v) {
+                        r.mem_tr.push(v);
+                    }
+                }
+                let reps = r.mem_tr.len() - start;
+                r.mem_tr_start.push(r.mem_tr.len());
+                r.mem_vehicle.push(veh_new[self.mem_vehicle[e]]);
+                r.mem_rp.push(r.rp_start.len() - 1);
+                r.mem_sigma.push(self.mem_sigma[e]);
+                r.mem_p0.push(self.mem_p0[e]);
+                r.mem_c.push((cnt - reps) as f64 * eps);
+            }
+            r.rp_start.push(r.mem_vehicle.len());
+        }
+        let nv = r.nv;
+        r.veh_mem_start.resize(nv + 1, 0);
+        for &i in &r.mem_vehicle {
+            r.veh_mem_start[i + 1] += 1;
+        }
+        for i in 0..nv {
+            r.veh_mem_start[i + 1] += r.veh_mem_start[i];
+        }
+        r.veh_mem.resize(r.mem_vehicle.len(), 0);
+        let mut fill: Vec<usize> = r.veh_mem_start[..nv].to_vec();
+        for (e, &i) in r.mem_vehicle.iter().enumerate() {
+            r.veh_mem[fill[i]] = e;
+            fill[i] += 1;
+        }
+        (r, red)
+    }
+
+    /// Connected components of the vehicle–risk-point graph that contain at least one risk
+    /// point, each a sorted list of vehicles (ordered by their smallest vehicle).
+    pub fn components(&self) -> Vec<Vec<usize>> {
+        let mut parent: Vec<usize> = (0..self.nv).collect();
+        fn find(p: &mut [usize], mut a: usize) -> usize {
+            while p[a] != a {
+                p[a] = p[p[a]];
+                a = p[a];
+            }
+            a
+        }
+        for m in 0..self.n_rp() {
+            let rg = self.rp_members(m);
+            let first = self.mem_vehicle[rg.start];
+            for e in rg {
+                let a = find(&mut parent, first);
+                let b = find(&mut parent, self.mem_vehicle[e]);
+                if a != b {
+                    parent[a.max(b)] = a.min(b);
+                }
+            }
+        }
+        let mut out: Vec<Vec<usize>> = Vec::new();
+        let mut idx = vec![usize::MAX; self.nv];
+        for i in 0..self.nv {
+            if self.vmem(i).is_empty() {
+                continue;
+            }
+            let root = find(&mut parent, i);
+            if idx[root] == usize::MAX {
+                idx[root] = out.len();
+                out.push(Vec::new());
+            }
+            out[idx[root]].push(i);
+        }
+        out
+    }
+}
+
+/// The map between a problem and its reduction ([`Problem::reduce`]).
+#[derive(Debug, Clone, Default)]
+pub struct Reduction {
+    /// Full flat index of each reduced variable's representative trajectory.
+    pub rep: Vec<usize>,
+    /// Full flat indices of the reduced vehicles' trajectories.
+    pub full: Vec<usize>,
+    /// Reduced variable (group) of each entry of `full`.
+    pub var: Vec<usize>,
+}
+
+impl Reduction {
+    /// Write the reduced point `y` into the full point `x` (only the reduced vehicles' entries).
+    pub fn expand(&self, y: &[f64], eps: f64, x: &mut [f64]) {
+        for (&g, &v) in self.full.iter().zip(&self.var) {
+            x[g] = if self.rep[v] == g { y[v] } else { eps };
+        }
+    }
+
+    /// Map the full point `x` to the reduced point `y` with the same group totals (its CE
+    /// slacks are no smaller, its objective the same). `y` gets the reduced dimension.
+    pub fn project(&self, x: &[f64], eps: f64, y: &mut Vec<f64>) {
+        y.clear();
+        y.resize(self.rep.len(), 0.0);
+        let mut cnt = vec![0usize; self.rep.len()];
+        for (&g, &v) in self.full.iter().zip(&self.var) {
+            y[v] += x[g];
+            cnt[v] += 1;
+        }
+        for (q, c) in y.iter_mut().zip(cnt) {
+            *q = (*q - (c as f64 - 1.0) * eps).max(eps);
+        }
     }
 }

@@ -32,14 +32,14 @@ impl PureSearch {
     /// of `self.work` at the current point), into `self.delta`.
     fn vertex_deltas(&mut self, pb: &Problem, i: usize) {
         let k = pb.off[i + 1] - pb.off[i];
-        let big = 1.0 - k as f64 * pb.eps;
+        let big = pb.row_tot[i] - k as f64 * pb.eps;
         self.delta.clear();
         self.delta.resize(k, 0.0);
         let mut base = 0.0;
         for &e in pb.vmem(i) {
             let r = self.work.rest[e];
             let tr = pb.tr(e);
-            base += (tr.len() as f64 * pb.eps - self.work.psum[e]) * r;
+            base += (pb.mem_c[e] + tr.len() as f64 * pb.eps - self.work.psum[e]) * r;
             for &g in tr {
                 self.delta[g - pb.off[i]] += big * r;
             }

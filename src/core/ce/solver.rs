@@ -50,19 +50,226 @@ impl CeOptions {
     }
 }
 
-/// Reusable CE solver. Deterministic: the same instance gives the same solution.
-#[derive(Debug, Clone)]
-pub struct CeSolver {
-    opt: CeOptions,
-    pb: Problem,
+/// Scratch storage of the solver, reused between solves.
+#[derive(Debug, Clone, Default)]
+struct Scratch {
     work: Work,
     pure: PureSearch,
     ipm: Ipm,
     slack: Vec<f64>,
     best: Vec<f64>,
     cur: Vec<f64>,
-    /// IPM traces of the last solve (diagnostics).
-    pub ipm_traces: Vec<Vec<[f64; 5]>>,
+    ipm_traces: Vec<Vec<[f64; 5]>>,
+}
+
+/// What [`solve_core`] reached on one (reduced) problem; the point is `sc.best`.
+struct CoreOut {
+    /// A verified point better than the problem's `p0` was found.
+    improved: bool,
+    /// That point is a local optimum (KKT or pure-profile local minimum).
+    optimal: bool,
+    iterations: u64,
+}
+
+/// Pure-profile search, interior point and vertex rounding on one problem; the best verified
+/// point (at worst `pb.p0`) is left in `sc.best`.
+fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scratch) -> CoreOut {
+        let n = pb.dim();
+        sc.pure.evaluations = 0;
+        sc.ipm_traces.clear();
+        let f0 = pb.eval(&pb.p0, &mut sc.work, &mut sc.slack);
+        let mut best_f = f0;
+        sc.best.clear();
+        sc.best.extend_from_slice(&pb.p0);
+        let mut iterations: u64 = 0;
+        let mut best_is_kkt = false;
+
+        // Warm start (already mapped to this problem).
+        if let Some(ws) = warm {
+            if ws.len() == n {
+                sc.cur.clear();
+                sc.cur.extend_from_slice(ws);
+                project(pb, &mut sc.cur);
+                if let Some(f) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
+                    if f < best_f {
+                        best_f = f;
+                        sc.best.copy_from_slice(&sc.cur);
+                    }
+                }
+            }
+        }
+
+        // 1. Pure-profile local search from several structure-aware starts.
+        let mut orders: Vec<Vec<usize>> = Vec::new();
+        let ident: Vec<usize> = (0..pb.nv).collect();
+        orders.push(ident.clone());
+        orders.push(ident.iter().rev().cloned().collect());
+        let mut by_deg = ident.clone();
+        by_deg.sort_by_key(|&i| (std::cmp::Reverse(pb.vmem(i).len()), i));
+        orders.push(by_deg.clone());
+        orders.push(by_deg.iter().rev().cloned().collect());
+        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_ce00 ^ (pb.nv as u64) << 20 ^ n as u64);
+        for _ in 0..opt.random_orders {
+            let mut o = ident.clone();
+            o.shuffle(&mut rng);
+            orders.push(o);
+        }
+        orders.dedup();
+        let mut pure_best = f64::INFINITY;
+        let mut pure_x: Vec<f64> = Vec::new();
+        // Whole pure profiles (every vehicle gains its entropy slack at once): favourites,
+        // most efficient, and greedy priority constructions.
+        let mut profiles: Vec<Vec<f64>> = Vec::new();
+        for key in 0..2 {
+            sc.cur.clear();
+            sc.cur.extend_from_slice(&pb.p0);
+            for i in 0..pb.nv {
+                let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+                let v = if key == 0 { &pb.p0 } else { &pb.s };
+                let best = (lo..hi).fold(lo, |b, g| if v[g] > v[b] { g } else { b }) - lo;
+                pb.set_pure(&mut sc.cur, i, best);
+            }
+            profiles.push(sc.cur.clone());
+        }
+        for order in &orders {
+            sc.cur.clear();
+            sc.cur.extend_from_slice(&pb.p0);
+            sc.pure.greedy_profile(pb, &mut sc.cur, order);
+            profiles.push(sc.cur.clone());
+        }
+        for (pi, prof) in profiles.iter().enumerate() {
+            sc.cur.clear();
+            sc.cur.extend_from_slice(prof);
+            if !sc.pure.check(pb, &sc.cur).0 {
+                continue;
+            }
+            let order = &orders[pi.saturating_sub(2) % orders.len()];
+            let f = sc.pure.descend(pb, &mut sc.cur, order, 0);
+            if f < pure_best {
+                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
+                    pure_best = fv;
+                    pure_x.clear();
+                    pure_x.extend_from_slice(&sc.cur);
+                }
+            }
+        }
+        for (oi, order) in orders.iter().enumerate() {
+            // Start A: from p0, vehicles move one by one to vertices.
+            // Start B (odd orders): "leaders keep their favourite": vehicles in the order first put
+            // on their most preferred trajectory if that stays feasible.
+            sc.cur.clear();
+            sc.cur.extend_from_slice(&pb.p0);
+            if oi % 2 == 1 {
+                for &i in order {
+                    let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+                    let fav = (lo..hi).max_by(|&a, &b| pb.p0[a].total_cmp(&pb.p0[b]).then(b.cmp(&a))).unwrap_or(lo) - lo;
+                    let saved: Vec<f64> = sc.cur[lo..hi].to_vec();
+                    pb.set_pure(&mut sc.cur, i, fav);
+                    if !sc.pure.check(pb, &sc.cur).0 {
+                        sc.cur[lo..hi].copy_from_slice(&saved);
+                    }
+                }
+                if !sc.pure.check(pb, &sc.cur).0 {
+                    continue;
+                }
+            }
+            let f = sc.pure.descend(pb, &mut sc.cur, order, 0);
+            if f < pure_best {
+                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
+                    pure_best = fv;
+                    pure_x.clear();
+                    pure_x.extend_from_slice(&sc.cur);
+                }
+            }
+        }
+        if !pure_x.is_empty() && opt.pair_budget > 0 {
+            sc.cur.clear();
+            sc.cur.extend_from_slice(&pure_x);
+            let f = sc.pure.descend(pb, &mut sc.cur, &orders[0], opt.pair_budget);
+            if f < pure_best {
+                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
+                    pure_best = fv;
+                    pure_x.copy_from_slice(&sc.cur);
+                }
+            }
+        }
+        iterations += sc.pure.evaluations;
+        if pure_best < best_f {
+            best_f = pure_best;
+            sc.best.copy_from_slice(&pure_x);
+        }
+
+        // 2. Interior-point method from p0 and from the pure-profile result.
+        if opt.use_ipm && n <= opt.ipm_max_dim {
+            // From p0 with two initial barrier parameters (the configured one and Ipopt's 0.1:
+            // they often reach different local optima), then a capped polish from the pure result.
+            let mut starts: Vec<(Vec<f64>, f64, usize)> = vec![(pb.p0.clone(), opt.ipm.mu0, opt.ipm.max_iter)];
+            if opt.ipm.mu0 != 0.1 {
+                starts.push((pb.p0.clone(), 0.1, opt.ipm.max_iter));
+            }
+            if !pure_x.is_empty() {
+                starts.push((pure_x.clone(), opt.ipm.mu0, opt.polish_max_iter));
+            }
+            for (st, mu0, max_iter) in starts.iter() {
+                let mut iopt = opt.ipm;
+                iopt.mu0 = *mu0;
+                iopt.max_iter = *max_iter;
+                let mut cand_f = f64::INFINITY;
+                let mut cand: Vec<f64> = Vec::new();
+                let work = &mut sc.work;
+                let slack = &mut sc.slack;
+                let mut tmp = vec![0.0; n];
+                let out = sc.ipm.run(pb, st, &iopt, |x| {
+                    tmp.copy_from_slice(x);
+                    project(pb, &mut tmp);
+                    if let Some(f) = verify(pb, &tmp, work, slack) {
+                        if f < cand_f {
+                            cand_f = f;
+                            cand.clear();
+                            cand.extend_from_slice(&tmp);
+                        }
+                    }
+                });
+                iterations += out.iterations as u64;
+                sc.ipm_traces.push(sc.ipm.trace.clone());
+                // Ipopt-like final point: prefer it when converged and verified.
+                if cand_f < best_f - 1e-15 * best_f.abs() {
+                    best_f = cand_f;
+                    sc.best.copy_from_slice(&cand);
+                    best_is_kkt = out.converged;
+                }
+            }
+        }
+
+        // 3. Vertex moves from the best (possibly mixed) point: rounds vehicles whose CE
+        //    constraint leaves room.
+        if pure_best > best_f {
+            sc.cur.clear();
+            sc.cur.extend_from_slice(&sc.best);
+            let before = sc.pure.evaluations;
+            let f = sc.pure.descend(pb, &mut sc.cur, &orders[0], 0);
+            iterations += sc.pure.evaluations - before;
+            if f < best_f {
+                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
+                    if fv < best_f {
+                        best_f = fv;
+                        sc.best.copy_from_slice(&sc.cur);
+                        best_is_kkt = false;
+                    }
+                }
+            }
+        }
+
+        let improved = best_f < f0;
+        CoreOut { improved, optimal: improved && (best_is_kkt || pure_best <= best_f), iterations }
+}
+
+/// Reusable CE solver. Deterministic: the same instance gives the same solution.
+#[derive(Debug, Clone)]
+pub struct CeSolver {
+    opt: CeOptions,
+    pb: Problem,
+    sc: Scratch,
 }
 
 /// Verify a candidate: simplex and floor to [`SIMPLEX_TOL`], slacks `>= -SLACK_TOL`.
@@ -71,7 +278,7 @@ fn verify(pb: &Problem, x: &[f64], w: &mut Work, slack: &mut Vec<f64>) -> Option
     for i in 0..pb.nv {
         let row = &x[pb.off[i]..pb.off[i + 1]];
         let sum: f64 = row.iter().sum();
-        if (sum - 1.0).abs() > SIMPLEX_TOL || row.iter().any(|&q| !(q >= pb.eps - SIMPLEX_TOL)) {
+        if (sum - pb.row_tot[i]).abs() > SIMPLEX_TOL || row.iter().any(|&q| !(q >= pb.eps - SIMPLEX_TOL)) {
             return None;
         }
     }
@@ -88,7 +295,7 @@ fn project(pb: &Problem, x: &mut [f64]) {
     for i in 0..pb.nv {
         let row = &mut x[pb.off[i]..pb.off[i + 1]];
         let k = row.len() as f64;
-        let room = 1.0 - k * pb.eps;
+        let room = pb.row_tot[i] - k * pb.eps;
         let mut s = 0.0;
         for q in row.iter_mut() {
             *q = (*q - pb.eps).max(0.0);
@@ -107,13 +314,7 @@ impl CeSolver {
         Ok(Self {
             opt: options,
             pb: Problem::default(),
-            work: Work::default(),
-            pure: PureSearch::default(),
-            ipm: Ipm::default(),
-            slack: Vec::new(),
-            best: Vec::new(),
-            cur: Vec::new(),
-            ipm_traces: Vec::new(),
+            sc: Scratch::default(),
         })
     }
 
@@ -124,220 +325,66 @@ impl CeSolver {
 
     /// Solve `inst`. `warm_start` (one row per vehicle) is an extra start, used only if it
     /// passes verification. Never returns a point worse than `p0` nor an infeasible one.
+    ///
+    /// Vehicles are split into connected components of the vehicle–risk-point graph (vehicles
+    /// without risk points keep `p0`), each component is reduced exactly by grouping
+    /// interchangeable trajectories ([`Problem::reduce`]) and solved on its own.
     pub fn solve(&mut self, inst: &CeInstance, warm_start: Option<&[Vec<f64>]>) -> Result<CeSolution, CeError> {
         self.pb.compile_from(inst)?;
         let pb = &self.pb;
-        let n = pb.dim();
-        self.pure.evaluations = 0;
-        self.ipm_traces.clear();
-        let f0 = pb.eval(&pb.p0, &mut self.work, &mut self.slack);
-        let mut best_f = f0;
-        self.best.clear();
-        self.best.extend_from_slice(&pb.p0);
-        let mut iterations: u64 = 0;
-        let mut best_is_kkt = false;
-
-        // Warm start.
+        let sc = &mut self.sc;
+        sc.ipm_traces.clear();
+        let f0 = pb.eval(&pb.p0, &mut sc.work, &mut sc.slack);
+        let mut warm: Option<Vec<f64>> = None;
         if let Some(ws) = warm_start {
             if ws.len() == pb.nv && ws.iter().enumerate().all(|(i, r)| r.len() == pb.off[i + 1] - pb.off[i]) {
-                self.cur.clear();
-                for r in ws {
-                    self.cur.extend_from_slice(r);
-                }
-                project(pb, &mut self.cur);
-                if let Some(f) = verify(pb, &self.cur, &mut self.work, &mut self.slack) {
-                    if f < best_f {
-                        best_f = f;
-                        self.best.copy_from_slice(&self.cur);
-                    }
+                let mut w: Vec<f64> = ws.iter().flatten().cloned().collect();
+                project(pb, &mut w);
+                if verify(pb, &w, &mut sc.work, &mut sc.slack).is_some() {
+                    warm = Some(w);
                 }
             }
         }
-
-        // 1. Pure-profile local search from several structure-aware starts.
-        let mut orders: Vec<Vec<usize>> = Vec::new();
-        let ident: Vec<usize> = (0..pb.nv).collect();
-        orders.push(ident.clone());
-        orders.push(ident.iter().rev().cloned().collect());
-        let mut by_deg = ident.clone();
-        by_deg.sort_by_key(|&i| (std::cmp::Reverse(pb.vmem(i).len()), i));
-        orders.push(by_deg.clone());
-        orders.push(by_deg.iter().rev().cloned().collect());
-        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_ce00 ^ (pb.nv as u64) << 20 ^ n as u64);
-        for _ in 0..self.opt.random_orders {
-            let mut o = ident.clone();
-            o.shuffle(&mut rng);
-            orders.push(o);
-        }
-        orders.dedup();
-        let mut pure_best = f64::INFINITY;
-        let mut pure_x: Vec<f64> = Vec::new();
-        // Whole pure profiles (every vehicle gains its entropy slack at once): favourites,
-        // most efficient, and greedy priority constructions.
-        let mut profiles: Vec<Vec<f64>> = Vec::new();
-        for key in 0..2 {
-            self.cur.clear();
-            self.cur.extend_from_slice(&pb.p0);
-            for i in 0..pb.nv {
-                let (lo, hi) = (pb.off[i], pb.off[i + 1]);
-                let v = if key == 0 { &pb.p0 } else { &pb.s };
-                let best = (lo..hi).fold(lo, |b, g| if v[g] > v[b] { g } else { b }) - lo;
-                pb.set_pure(&mut self.cur, i, best);
-            }
-            profiles.push(self.cur.clone());
-        }
-        for order in &orders {
-            self.cur.clear();
-            self.cur.extend_from_slice(&pb.p0);
-            self.pure.greedy_profile(pb, &mut self.cur, order);
-            profiles.push(self.cur.clone());
-        }
-        for (pi, prof) in profiles.iter().enumerate() {
-            self.cur.clear();
-            self.cur.extend_from_slice(prof);
-            if !self.pure.check(pb, &self.cur).0 {
-                continue;
-            }
-            let order = &orders[pi.saturating_sub(2) % orders.len()];
-            let f = self.pure.descend(pb, &mut self.cur, order, 0);
-            if f < pure_best {
-                if let Some(fv) = verify(pb, &self.cur, &mut self.work, &mut self.slack) {
-                    pure_best = fv;
-                    pure_x.clear();
-                    pure_x.extend_from_slice(&self.cur);
+        let mut x = pb.p0.clone();
+        let mut iterations = 0u64;
+        let mut all_optimal = true;
+        let mut ywarm: Vec<f64> = Vec::new();
+        for comp in pb.components() {
+            let (rpb, red) = pb.reduce(&comp);
+            let wr = match &warm {
+                Some(w) => {
+                    red.project(w, pb.eps, &mut ywarm);
+                    Some(ywarm.as_slice())
                 }
+                None => None,
+            };
+            let out = solve_core(&self.opt, &rpb, wr, sc);
+            iterations += out.iterations;
+            all_optimal &= out.optimal;
+            if out.improved {
+                red.expand(&sc.best, pb.eps, &mut x);
             }
         }
-        for (oi, order) in orders.iter().enumerate() {
-            // Start A: from p0, vehicles move one by one to vertices.
-            // Start B (odd orders): "leaders keep their favourite": vehicles in the order first put
-            // on their most preferred trajectory if that stays feasible.
-            self.cur.clear();
-            self.cur.extend_from_slice(&pb.p0);
-            if oi % 2 == 1 {
-                for &i in order {
-                    let (lo, hi) = (pb.off[i], pb.off[i + 1]);
-                    let fav = (lo..hi).max_by(|&a, &b| pb.p0[a].total_cmp(&pb.p0[b]).then(b.cmp(&a))).unwrap_or(lo) - lo;
-                    let saved: Vec<f64> = self.cur[lo..hi].to_vec();
-                    pb.set_pure(&mut self.cur, i, fav);
-                    if !self.pure.check(pb, &self.cur).0 {
-                        self.cur[lo..hi].copy_from_slice(&saved);
-                    }
-                }
-                if !self.pure.check(pb, &self.cur).0 {
-                    continue;
-                }
-            }
-            let f = self.pure.descend(pb, &mut self.cur, order, 0);
-            if f < pure_best {
-                if let Some(fv) = verify(pb, &self.cur, &mut self.work, &mut self.slack) {
-                    pure_best = fv;
-                    pure_x.clear();
-                    pure_x.extend_from_slice(&self.cur);
-                }
-            }
-        }
-        if !pure_x.is_empty() && self.opt.pair_budget > 0 {
-            self.cur.clear();
-            self.cur.extend_from_slice(&pure_x);
-            let f = self.pure.descend(pb, &mut self.cur, &orders[0], self.opt.pair_budget);
-            if f < pure_best {
-                if let Some(fv) = verify(pb, &self.cur, &mut self.work, &mut self.slack) {
-                    pure_best = fv;
-                    pure_x.copy_from_slice(&self.cur);
-                }
-            }
-        }
-        iterations += self.pure.evaluations;
-        if pure_best < best_f {
-            best_f = pure_best;
-            self.best.copy_from_slice(&pure_x);
-        }
-
-        // 2. Interior-point method from p0 and from the pure-profile result.
-        if self.opt.use_ipm && n <= self.opt.ipm_max_dim {
-            // From p0 with two initial barrier parameters (the configured one and Ipopt's 0.1:
-            // they often reach different local optima), then a capped polish from the pure result.
-            let mut starts: Vec<(Vec<f64>, f64, usize)> = vec![(pb.p0.clone(), self.opt.ipm.mu0, self.opt.ipm.max_iter)];
-            if self.opt.ipm.mu0 != 0.1 {
-                starts.push((pb.p0.clone(), 0.1, self.opt.ipm.max_iter));
-            }
-            if !pure_x.is_empty() {
-                starts.push((pure_x.clone(), self.opt.ipm.mu0, self.opt.polish_max_iter));
-            }
-            for (st, mu0, max_iter) in starts.iter() {
-                let mut iopt = self.opt.ipm;
-                iopt.mu0 = *mu0;
-                iopt.max_iter = *max_iter;
-                let mut cand_f = f64::INFINITY;
-                let mut cand: Vec<f64> = Vec::new();
-                let work = &mut self.work;
-                let slack = &mut self.slack;
-                let mut tmp = vec![0.0; n];
-                let out = self.ipm.run(pb, st, &iopt, |x| {
-                    tmp.copy_from_slice(x);
-                    project(pb, &mut tmp);
-                    if let Some(f) = verify(pb, &tmp, work, slack) {
-                        if f < cand_f {
-                            cand_f = f;
-                            cand.clear();
-                            cand.extend_from_slice(&tmp);
-                        }
-                    }
-                });
-                iterations += out.iterations as u64;
-                self.ipm_traces.push(self.ipm.trace.clone());
-                // Ipopt-like final point: prefer it when converged and verified.
-                if cand_f < best_f - 1e-15 * best_f.abs() {
-                    best_f = cand_f;
-                    self.best.copy_from_slice(&cand);
-                    best_is_kkt = out.converged;
-                }
-            }
-        }
-
-        // 3. Vertex moves from the best (possibly mixed) point: rounds vehicles whose CE
-        //    constraint leaves room.
-        if pure_best > best_f {
-            self.cur.clear();
-            self.cur.extend_from_slice(&self.best);
-            let before = self.pure.evaluations;
-            let f = self.pure.descend(pb, &mut self.cur, &orders[0], 0);
-            iterations += self.pure.evaluations - before;
-            if f < best_f {
-                if let Some(fv) = verify(pb, &self.cur, &mut self.work, &mut self.slack) {
-                    if fv < best_f {
-                        self.best.copy_from_slice(&self.cur);
-                        best_is_kkt = false;
-                    }
-                }
-            }
-        }
-
-        // 4. Final verification; fall back to p0.
         let status;
-        let p_flat: &[f64] = match verify(pb, &self.best, &mut self.work, &mut self.slack) {
+        let p_flat: &[f64] = match verify(pb, &x, &mut sc.work, &mut sc.slack) {
             Some(f) if f < f0 => {
-                best_f = f;
-                status = if best_is_kkt || pure_best <= best_f { CeStatus::Optimal } else { CeStatus::Feasible };
-                &self.best
+                status = if all_optimal { CeStatus::Optimal } else { CeStatus::Feasible };
+                &x
             }
             _ => {
-                best_f = f0;
                 status = CeStatus::FallbackP0;
                 &pb.p0
             }
         };
         let p: Vec<Vec<f64>> = (0..pb.nv).map(|i| p_flat[pb.off[i]..pb.off[i + 1]].to_vec()).collect();
-        let objective = pb.eval(p_flat, &mut self.work, &mut self.slack);
-        let _ = best_f;
+        let objective = pb.eval(p_flat, &mut sc.work, &mut sc.slack);
         Ok(CeSolution {
             format: "ce-solution/1".into(),
             status,
             p,
             objective,
             objective_at_p0: f0,
-            ce_slack: self.slack.clone(),
+            ce_slack: sc.slack.clone(),
             iterations,
             solve_seconds: 0.0,
         })
