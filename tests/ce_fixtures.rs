@@ -32,10 +32,10 @@ fn cases() -> Vec<(String, GenParams)> {
 }
 
 /// Instances on which the native solver is still worse than Ipopt-from-p0 (our interior-point
-/// run stalls there): held to 1.4x Ipopt's objective so regressions still fail, and listed in the
-/// solver's known limitations (measured: 1.18x, 1.35x, 1.021x). All others: no worse than Ipopt
-/// + 1e-3 relative.
-const KNOWN_GAPS: [&str; 3] = ["metres_n2_k13", "metres_n2_k89", "metres_n16_k13"];
+/// runs from `p0` reach a worse local optimum there): held to 1.03x Ipopt's objective so
+/// regressions still fail, and listed in the solver's known limitations (measured: 1.021x).
+/// All others: no worse than Ipopt + 1e-3 relative.
+const KNOWN_GAPS: [&str; 1] = ["metres_n16_k13"];
 
 #[derive(serde::Serialize, serde::Deserialize)]
 struct Reference {
@@ -99,7 +99,7 @@ fn native_no_worse_than_ipopt_from_p0() {
             "{:<18} p0 {:>10.4e} ipopt {:>10.4e} native {:>10.4e} ({:?})\n",
             r.name, r.objective_at_p0, r.ipopt_objective, sol.objective, sol.status
         ));
-        let limit = if KNOWN_GAPS.contains(&r.name.as_str()) { 1.4 } else { 1.0 + 1e-3 };
+        let limit = if KNOWN_GAPS.contains(&r.name.as_str()) { 1.03 } else { 1.0 + 1e-3 };
         if sol.objective > r.ipopt_objective * limit + 1e-12 {
             failures.push(r.name.clone());
         }

@@ -22,11 +22,13 @@ pub struct IpmOptions {
     pub tol: f64,
     /// Initial barrier parameter.
     pub mu0: f64,
+    /// Put the CE slacks at their merit-optimal value at each trial point.
+    pub slack_reset: bool,
 }
 
 impl Default for IpmOptions {
     fn default() -> Self {
-        Self { max_iter: 150, tol: 1e-9, mu0: 1e-2 }
+        Self { max_iter: 150, tol: 1e-9, mu0: 1e-2, slack_reset: true }
     }
 }
 
@@ -449,6 +451,16 @@ impl Ipm {
                 self.tt.clear();
                 self.tt.extend(self.t.iter().zip(&self.dt).map(|(t, d)| t + alpha * d));
                 let ft = pb.eval(&self.xt, &mut self.w, &mut self.gt);
+                // Merit-optimal slacks at the trial point: for `g > 0` the minimiser of
+                // `-mu log t + nu |g - t|` is `t = g` (when `nu g >= mu`), which removes the
+                // linearisation error of `g` from the merit (no Maratos-type stalls).
+                if opt.slack_reset {
+                    for c in 0..nv {
+                        if self.gt[c] > 0.0 && nu * self.gt[c] >= mu {
+                            self.tt[c] = self.gt[c];
+                        }
+                    }
+                }
                 let rg: f64 = self.gt.iter().zip(&self.tt).map(|(g, t)| (g - t).abs()).sum();
                 let phi = ft + barrier(&self.xt, &self.tt) + nu * rg;
                 if phi.is_finite() && phi <= phi0 + 1e-4 * alpha * dmerit.min(0.0) + 1e-14 * phi0.abs() {

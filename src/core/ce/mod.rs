@@ -37,9 +37,12 @@
 //! the best point. It is dense (Cholesky of `dim x dim`, `dim` the reduced dimension), so it is
 //! skipped above `CeOptions::ipm_max_dim` reduced variables.
 //!
-//! Known limitations: our IPM sometimes stalls with tiny steps near degenerate optima where
-//! Ipopt converges (2-vehicle instances with binding constraints, one 16-vehicle instance: up to
-//! ~35% above Ipopt there, see `tests/ce_fixtures.rs` `KNOWN_GAPS`).
+//! At every line-search trial point the CE slacks `t` are set to their merit-optimal value
+//! `t = g(x)` (where `g > 0`), so the linearisation error of the curved CE constraints does not
+//! enter the merit; this removed the tiny-step stalls of the plain l1-merit line search.
+//!
+//! Known limitation: on one 16-vehicle instance with binding constraints our runs from `p0`
+//! reach a local optimum ~2% above Ipopt's (`tests/ce_fixtures.rs` `KNOWN_GAPS`).
 //!
 //! Differences from the paper: the paper solved eqs. (6)-(11) with Ipopt from `p0` only; we use
 //! our own interior-point method plus structure-aware pure-profile starts, which finds much lower
