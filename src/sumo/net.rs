@@ -1,0 +1,317 @@
+//! The parts of a SUMO network file (`.net.xml`) the co-simulation needs: lanes with their
+//! lengths and shapes, and the connections (with the internal `via` lanes) through junctions.
+//! Parsed with `quick-xml`.
+//!
+//! Used to place vehicles at insertion (`departPos` from a distance to the junction box) and to
+//! build each vehicle's world polyline: incoming lane, the internal junction lanes SUMO really
+//! drives, outgoing lane.
+
+use crate::core::units::{Meters, Point2};
+use quick_xml::events::{BytesStart, Event};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// Why a network could not be read or does not have what a scenario needs.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// The network file.
+        file: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The XML is malformed or an attribute is missing / not a number.
+    #[error("{file}: {message}")]
+    Parse {
+        /// The network file.
+        file: PathBuf,
+        /// What is wrong (element, attribute).
+        message: String,
+    },
+    /// A lane or connection the scenario needs is not in the network.
+    #[error("network: {0}")]
+    Missing(String),
+}
+
+/// One lane of the network.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lane {
+    /// SUMO lane id, e.g. `north_in_0` or `:C_1_0`.
+    pub id: String,
+    /// Lane length as SUMO uses it for positions, in metres.
+    pub length: Meters,
+    /// Lane width, in metres.
+    pub width: Meters,
+    /// Centre-line polyline in network coordinates.
+    pub shape: Vec<Point2>,
+}
+
+/// A lane-to-lane connection (`<connection>` element).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Connection {
+    /// Edge the connection starts on (may be internal, `:C_2`).
+    pub from: String,
+    /// Edge it leads to.
+    pub to: String,
+    /// Lane index on `from`.
+    pub from_lane: u32,
+    /// Lane index on `to`.
+    pub to_lane: u32,
+    /// The internal lane driven on the way, if any.
+    pub via: Option<String>,
+}
+
+/// A parsed network: lanes by id and all connections.
+#[derive(Debug, Clone, Default)]
+pub struct Network {
+    /// Lanes by id (normal and internal).
+    pub lanes: HashMap<String, Lane>,
+    /// All connections in file order.
+    pub connections: Vec<Connection>,
+}
+
+/// A vehicle's path through the network: the lanes in driving order and the concatenated
+/// centre line.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LanePath {
+    /// Lane ids in driving order (incoming, internal…, outgoing).
+    pub lanes: Vec<String>,
+    /// The world polyline (consecutive duplicate points removed).
+    pub polyline: Vec<Point2>,
+    /// Cumulative distance along `polyline` at the start of each lane, in metres, measured on the
+    /// polyline (not SUMO's lane lengths).
+    pub lane_start: Vec<Meters>,
+}
+
+fn attr(e: &BytesStart, name: &str) -> Option<String> {
+    e.attributes().flatten().find(|a| AsRef::<str>::as_ref(&a.key) == name).map(|a| a.value.into_owned())
+}
+
+fn parse_shape(s: &str) -> Option<Vec<Point2>> {
+    s.split_whitespace()
+        .map(|pair| {
+            let mut it = pair.split(',');
+            let x = it.next()?.parse::<f64>().ok()?;
+            let y = it.next()?.parse::<f64>().ok()?;
+            Some(Point2::new(x, y))
+        })
+        .collect()
+}
+
+/// Length of a polyline, in metres.
+pub fn polyline_length(p: &[Point2]) -> Meters {
+    Meters(p.windows(2).map(|w| w[0].dist(w[1]).0).sum())
+}
+
+impl Network {
+    /// Read and parse a `.net.xml` file.
+    pub fn load(path: &Path) -> Result<Network, NetError> {
+        let text = std::fs::read_to_string(path).map_err(|source| NetError::Io { file: path.to_path_buf(), source })?;
+        Network::parse(&text).map_err(|message| NetError::Parse { file: path.to_path_buf(), message })
+    }
+
+    /// Parse network XML text. The error names the element and attribute.
+    pub fn parse(text: &str) -> Result<Network, String> {
+        let mut reader = quick_xml::Reader::from_str(text);
+        let mut net = Network::default();
+        loop {
+            let ev = reader.read_event().map_err(|e| format!("XML error at byte {}: {e}", reader.buffer_position()))?;
+            match ev {
+                Event::Start(e) | Event::Empty(e) => match e.name().as_ref() {
+                    "lane" => {
+                        let id = attr(&e, "id").ok_or("<lane> without id")?;
+                        let num = |n: &str| -> Result<f64, String> {
+                            attr(&e, n)
+                                .ok_or_else(|| format!("lane {id}: missing {n}"))?
+                                .parse::<f64>()
+                                .map_err(|_| format!("lane {id}: {n} is not a number"))
+                        };
+                        let length = Meters(num("length")?);
+                        // SUMO omits width when it is the default 3.2 m.
+                        let width = Meters(attr(&e, "width").and_then(|w| w.parse().ok()).unwrap_or(3.2));
+                        let shape = attr(&e, "shape")
+                            .and_then(|s| parse_shape(&s))
+                            .filter(|s| s.len() >= 2)
+                            .ok_or_else(|| format!("lane {id}: missing or bad shape"))?;
+                        net.lanes.insert(id.clone(), Lane { id, length, width, shape });
+                    }
+                    "connection" => {
+                        let get = |n: &str| attr(&e, n).ok_or_else(|| format!("<connection> without {n}"));
+                        let idx = |n: &str| -> Result<u32, String> {
+                            get(n)?.parse::<u32>().map_err(|_| format!("<connection> {n} is not an index"))
+                        };
+                        net.connections.push(Connection {
+                            from: get("from")?,
+                            to: get("to")?,
+                            from_lane: idx("fromLane")?,
+                            to_lane: idx("toLane")?,
+                            via: attr(&e, "via"),
+                        });
+                    }
+                    _ => {}
+                },
+                Event::Eof => break,
+                _ => {}
+            }
+        }
+        if net.lanes.is_empty() {
+            return Err("no <lane> elements: not a SUMO network".to_string());
+        }
+        Ok(net)
+    }
+
+    /// A lane by id.
+    pub fn lane(&self, id: &str) -> Result<&Lane, NetError> {
+        self.lanes.get(id).ok_or_else(|| NetError::Missing(format!("no lane {id:?}")))
+    }
+
+    /// The lanes a vehicle drives from `from_edge` lane `from_lane` to `to_edge`: the incoming
+    /// lane, the chain of internal `via` lanes of the connection, and the outgoing lane.
+    pub fn lane_path(&self, from_edge: &str, from_lane: u32, to_edge: &str) -> Result<LanePath, NetError> {
+        let first = format!("{from_edge}_{from_lane}");
+        self.lane(&first)?;
+        let conn = self
+            .connections
+            .iter()
+            .find(|c| c.from == from_edge && c.from_lane == from_lane && c.to == to_edge)
+            .ok_or_else(|| NetError::Missing(format!("no connection from {first} to edge {to_edge}")))?;
+        let mut lanes = vec![first];
+        let to_lane = conn.to_lane;
+        let mut via = conn.via.clone();
+        let mut guard = 0;
+        while let Some(v) = via {
+            self.lane(&v)?;
+            lanes.push(v.clone());
+            // Internal lane ids are `<edge>_<index>`.
+            let (edge, idx) = v.rsplit_once('_').ok_or_else(|| NetError::Missing(format!("bad internal lane id {v:?}")))?;
+            let idx: u32 = idx.parse().map_err(|_| NetError::Missing(format!("bad internal lane id {v:?}")))?;
+            via = self
+                .connections
+                .iter()
+                .find(|c| c.from == edge && c.from_lane == idx && c.to == to_edge)
+                .ok_or_else(|| NetError::Missing(format!("internal lane {v} does not lead to {to_edge}")))?
+                .via
+                .clone();
+            guard += 1;
+            if guard > 16 {
+                return Err(NetError::Missing(format!("internal lane chain to {to_edge} does not end")));
+            }
+        }
+        let last = format!("{to_edge}_{to_lane}");
+        self.lane(&last)?;
+        lanes.push(last);
+        let mut polyline: Vec<Point2> = Vec::new();
+        let mut lane_start = Vec::new();
+        for id in &lanes {
+            let lane = &self.lanes[id];
+            let start = polyline_length(&polyline);
+            lane_start.push(start);
+            for &p in &lane.shape {
+                if polyline.last().is_none_or(|q: &Point2| q.dist(p).0 > 1e-9) {
+                    polyline.push(p);
+                }
+            }
+        }
+        Ok(LanePath { lanes, polyline, lane_start })
+    }
+}
+
+impl LanePath {
+    /// Distance along the polyline of the point where the incoming lane ends (the vehicle enters
+    /// the junction), in metres.
+    pub fn junction_entry(&self) -> Meters {
+        self.lane_start.get(1).copied().unwrap_or(Meters::ZERO)
+    }
+    /// Distance along the polyline where the outgoing lane begins (the vehicle leaves the
+    /// junction), in metres.
+    pub fn junction_exit(&self) -> Meters {
+        self.lane_start.last().copied().unwrap_or(Meters::ZERO)
+    }
+    /// Total length, in metres.
+    pub fn length(&self) -> Meters { polyline_length(&self.polyline) }
+}
+
+/// The point at distance `s` along a polyline (clamped to its ends) and the heading there
+/// (radians, counter-clockwise from east).
+pub fn point_at(p: &[Point2], s: Meters) -> (Point2, f64) {
+    let mut acc = 0.0;
+    for w in p.windows(2) {
+        let l = w[0].dist(w[1]).0;
+        let h = (w[1].y.0 - w[0].y.0).atan2(w[1].x.0 - w[0].x.0);
+        if acc + l >= s.0 {
+            let f = if l > 0.0 { ((s.0 - acc) / l).clamp(0.0, 1.0) } else { 0.0 };
+            return (Point2::new(w[0].x.0 + f * (w[1].x.0 - w[0].x.0), w[0].y.0 + f * (w[1].y.0 - w[0].y.0)), h);
+        }
+        acc += l;
+    }
+    match p {
+        [.., a, b] => (*b, (b.y.0 - a.y.0).atan2(b.x.0 - a.x.0)),
+        [a] => (*a, 0.0),
+        [] => (Point2::default(), 0.0),
+    }
+}
+
+/// Distance along a polyline of the point of it closest to `q`, in metres (projection).
+pub fn project(p: &[Point2], q: Point2) -> Meters {
+    let mut best = (f64::INFINITY, 0.0);
+    let mut acc = 0.0;
+    for w in p.windows(2) {
+        let (ax, ay) = (w[0].x.0, w[0].y.0);
+        let (dx, dy) = (w[1].x.0 - ax, w[1].y.0 - ay);
+        let l2 = dx * dx + dy * dy;
+        let f = if l2 > 0.0 { (((q.x.0 - ax) * dx + (q.y.0 - ay) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+        let (px, py) = (ax + f * dx, ay + f * dy);
+        let d = (q.x.0 - px).hypot(q.y.0 - py);
+        if d < best.0 {
+            best = (d, acc + f * l2.sqrt());
+        }
+        acc += l2.sqrt();
+    }
+    Meters(best.1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const NET: &str = r#"<net>
+    <edge id=":C_2" function="internal">
+        <lane id=":C_2_0" index="0" speed="2.29" length="0.42" width="0.30" shape="-0.15,0.60 -0.08,0.33 0.00,0.22"/>
+    </edge>
+    <edge id=":C_12" function="internal">
+        <lane id=":C_12_0" index="0" speed="2.29" length="0.73" width="0.30" shape="0.00,0.22 0.09,0.09 0.33,-0.08 0.60,-0.15"/>
+    </edge>
+    <edge id="north_in" from="north" to="C"><lane id="north_in_0" index="0" speed="13.89" length="2.70" width="0.30" shape="-0.15,3.30 -0.15,0.60"/></edge>
+    <edge id="east_out" from="C" to="east"><lane id="east_out_0" index="0" speed="13.89" length="2.70" width="0.30" shape="0.60,-0.15 3.30,-0.15"/></edge>
+    <connection from="north_in" to="east_out" fromLane="0" toLane="0" via=":C_2_0" dir="l" state="m"/>
+    <connection from=":C_2" to="east_out" fromLane="0" toLane="0" via=":C_12_0" dir="l" state="m"/>
+    <connection from=":C_12" to="east_out" fromLane="0" toLane="0" dir="l" state="M"/>
+    </net>"#;
+
+    #[test]
+    fn left_turn_follows_both_internal_lanes() {
+        let net = Network::parse(NET).unwrap();
+        let p = net.lane_path("north_in", 0, "east_out").unwrap();
+        assert_eq!(p.lanes, vec!["north_in_0", ":C_2_0", ":C_12_0", "east_out_0"]);
+        assert_eq!(p.polyline.len(), 2 + 2 + 3 + 1);
+        assert!((p.junction_entry().0 - 2.7).abs() < 1e-9);
+        let (pt, h) = point_at(&p.polyline, Meters(1.0));
+        assert!((pt.y.0 - 2.30).abs() < 1e-9 && (h + std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+        assert!((project(&p.polyline, Point2::new(-0.1, 2.3)).0 - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn missing_connection_is_named() {
+        let net = Network::parse(NET).unwrap();
+        let e = net.lane_path("north_in", 0, "west_out").unwrap_err().to_string();
+        assert!(e.contains("north_in_0") && e.contains("west_out"), "{e}");
+    }
+
+    #[test]
+    fn bad_lane_is_named() {
+        let e = Network::parse(r#"<net><lane id="a" length="x" shape="0,0 1,1"/></net>"#).unwrap_err();
+        assert!(e.contains("lane a") && e.contains("length"), "{e}");
+    }
+}
