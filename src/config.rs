@@ -165,14 +165,41 @@ impl Scenario {
             let msg = e.message().trim().to_string();
             match e.span() {
                 Some(span) => {
-                    let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
-                    format!("line {line}: {msg}")
+                    let before = &text[..span.start.min(text.len())];
+                    let line = before.matches('\n').count() + 1;
+                    match field_at(before) {
+                        Some(field) if !msg.contains(&field) => format!("line {line}: {field}: {msg}"),
+                        _ => format!("line {line}: {msg}"),
+                    }
                 }
                 None => msg,
             }
         })
     }
 
+}
+
+/// The dotted field (`table.key`) whose value starts where `before` ends, for type errors whose
+/// message does not name it (e.g. `geometry.lane_width_m`).
+fn field_at(before: &str) -> Option<String> {
+    let line = before.rsplit('\n').next()?;
+    let key = line.split_once('=')?.0.trim().trim_matches('"').to_string();
+    if key.is_empty() {
+        return None;
+    }
+    let table = before
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    Some(match table {
+        Some(t) => format!("{t}.{key}"),
+        None => key,
+    })
+}
+
+impl Scenario {
     /// Check every value and cross-reference; the error names the field.
     pub fn validate(&self) -> Result<(), InvalidSetting> {
         self.geometry.validate("geometry")?;
