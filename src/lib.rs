@@ -5,6 +5,8 @@
 
 pub mod config;
 pub mod metrics;
+pub mod output;
+pub mod plot;
 pub mod core;
 pub mod sumo;
 pub mod traci;

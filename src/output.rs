@@ -1,0 +1,327 @@
+//! A run's result folder: `summary.json`, `vehicles.csv` (per step and vehicle), `plans.csv`
+//! (per planning cycle and vehicle) and `sumo/` (SUMO's own outputs and log).
+//!
+//! The CSV files are written incrementally and flushed after every step / cycle, so a run that
+//! dies keeps everything up to the failure. Every row carries the run's seed.
+
+use crate::metrics::{ClosestPair, CollisionEvent};
+use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+/// Why an output file could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// File system error.
+    #[error("{file}: {source}")]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// CSV error.
+    #[error("{file}: {source}")]
+    Csv {
+        /// The file.
+        file: PathBuf,
+        /// The error.
+        source: csv::Error,
+    },
+    /// JSON error.
+    #[error("{file}: {source}")]
+    Json {
+        /// The file.
+        file: PathBuf,
+        /// The error.
+        source: serde_json::Error,
+    },
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunStatus {
+    /// Every vehicle arrived (collisions, if any, are reported separately).
+    Ok,
+    /// Still running (the summary is rewritten at the end; seen only if the process was killed).
+    Running,
+    /// The scenario or network could not be prepared.
+    SetupError,
+    /// SUMO could not be started or connected.
+    LaunchFailed,
+    /// SUMO died or the TraCI connection broke mid-run.
+    SumoDied,
+    /// The planner failed.
+    PlannerError,
+    /// `sumo.max_sim_time_s` passed before every vehicle arrived.
+    Timeout,
+    /// Interrupted by the user (Ctrl-C).
+    Interrupted,
+}
+
+impl RunStatus {
+    /// Whether this status means success (exit code 0).
+    pub fn is_ok(self) -> bool { self == RunStatus::Ok }
+}
+
+/// Versions of the programs involved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Versions {
+    /// ceim's crate version.
+    pub ceim: String,
+    /// SUMO's version string (empty when SUMO did not start).
+    pub sumo: String,
+}
+
+/// Median and 95th percentile of a duration sample, in seconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Stat {
+    /// Median, in seconds.
+    pub median_s: f64,
+    /// 95th percentile, in seconds.
+    pub p95_s: f64,
+}
+
+impl Stat {
+    /// From a sample (seconds); zeros when empty.
+    pub fn of(xs: &[f64]) -> Stat {
+        crate::metrics::median_p95(xs).map(|(m, p)| Stat { median_s: m, p95_s: p }).unwrap_or_default()
+    }
+}
+
+/// Wall time per planner stage over all cycles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct StageStats {
+    /// Paths, libraries and preferences.
+    pub library: Stat,
+    /// Risk map and CE instance.
+    pub risk: Stat,
+    /// CE solve.
+    pub ce: Stat,
+    /// Sampling and safety layer.
+    pub sample: Stat,
+    /// Refinement.
+    pub refine: Stat,
+    /// Whole planning cycle.
+    pub cycle: Stat,
+}
+
+/// Per-vehicle summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehicleSummary {
+    /// Vehicle id.
+    pub id: String,
+    /// Approach arm.
+    pub approach: String,
+    /// Movement.
+    pub turn: String,
+    /// Length, in metres.
+    pub length_m: f64,
+    /// Whether it reached the end of its route.
+    pub arrived: bool,
+    /// Stops after moving (see `crate::metrics`).
+    pub brakes: u32,
+    /// When its centre entered the control zone, in seconds (simulation time).
+    pub zone_entry_s: Option<f64>,
+    /// When its centre left the control zone, in seconds.
+    pub zone_exit_s: Option<f64>,
+    /// Distance along its route polyline where it enters the junction box, in metres.
+    pub box_in_m: f64,
+    /// Distance along its route polyline where it leaves the junction box, in metres.
+    pub box_out_m: f64,
+    /// SUMO lanes of its route (incoming, internal…, outgoing).
+    pub lanes: Vec<String>,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Scenario file.
+    pub scenario_file: String,
+    /// Planning method (`ce`).
+    pub method: String,
+    /// Seed (SUMO `--seed` and the planner's RNG).
+    pub seed: u64,
+    /// Program versions.
+    pub versions: Versions,
+    /// How the run ended.
+    pub status: RunStatus,
+    /// Details when `status` is not `ok`.
+    pub message: Option<String>,
+    /// Start until the last vehicle leaves the control zone, in seconds (`None` if one never did).
+    pub t_total_s: Option<f64>,
+    /// Minimum centre-to-centre distance between vehicles of different approaches, in metres.
+    pub d_min_m: Option<f64>,
+    /// Where and between whom `d_min_m` happened.
+    pub d_min_at: Option<ClosestPair>,
+    /// Number of SUMO-reported collisions.
+    pub collisions: usize,
+    /// SUMO's collision output entries.
+    pub collision_events: Vec<CollisionEvent>,
+    /// Planning cycles run.
+    pub planning_cycles: u64,
+    /// Planning frequency: cycles per wall second spent planning (1 / mean cycle time), in hertz.
+    pub planning_hz: f64,
+    /// Cycles in which the CE solver fell back to `p0` or failed.
+    pub ce_fallbacks: u64,
+    /// Wall time per planner stage.
+    pub stages: StageStats,
+    /// Controller overhead per SUMO step (everything but the step round trip), in seconds.
+    pub controller_step: Stat,
+    /// SUMO step round trip (TraCI message and SUMO's own step), in seconds.
+    pub sumo_step: Stat,
+    /// Simulated time, in seconds.
+    pub sim_time_s: f64,
+    /// Wall time of the whole run (launch to close), in seconds.
+    pub wall_time_s: f64,
+    /// Simulated over wall time.
+    pub real_time_factor: f64,
+    /// Per-vehicle summaries.
+    pub vehicles: Vec<VehicleSummary>,
+}
+
+impl Summary {
+    /// Write `summary.json` (pretty, trailing newline) atomically (temp file + rename).
+    pub fn write(&self, dir: &Path) -> Result<(), OutputError> {
+        let file = dir.join("summary.json");
+        let tmp = dir.join("summary.json.tmp");
+        let mut text = serde_json::to_string_pretty(self).map_err(|source| OutputError::Json { file: file.clone(), source })?;
+        text.push('\n');
+        std::fs::write(&tmp, text).map_err(|source| OutputError::Io { file: tmp.clone(), source })?;
+        std::fs::rename(&tmp, &file).map_err(|source| OutputError::Io { file, source })
+    }
+    /// Read a `summary.json`.
+    pub fn read(dir: &Path) -> Result<Summary, OutputError> {
+        let file = dir.join("summary.json");
+        let text = std::fs::read_to_string(&file).map_err(|source| OutputError::Io { file: file.clone(), source })?;
+        serde_json::from_str(&text).map_err(|source| OutputError::Json { file, source })
+    }
+}
+
+/// One row of `vehicles.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehicleRow {
+    /// Run seed.
+    pub seed: u64,
+    /// Simulation time, in seconds.
+    pub t: f64,
+    /// Vehicle id.
+    pub id: String,
+    /// Centre x, in metres.
+    pub x: f64,
+    /// Centre y, in metres.
+    pub y: f64,
+    /// Distance along its route polyline, in metres.
+    pub along_m: f64,
+    /// Speed, in metres per second.
+    pub speed: f64,
+    /// Acceleration, in metres per second squared.
+    pub accel: f64,
+    /// Speed commanded by the IM for the coming step (empty when not controlled), in m/s.
+    pub cmd_speed: Option<f64>,
+    /// Whether the centre is in the control zone (IM-controlled).
+    pub in_zone: bool,
+}
+
+/// One row of `plans.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanRow {
+    /// Run seed.
+    pub seed: u64,
+    /// Planning cycle.
+    pub cycle: u64,
+    /// Simulation time of the snapshot, in seconds.
+    pub t: f64,
+    /// Vehicle id.
+    pub id: String,
+    /// Planner status of the vehicle (`planned`, `not_yet_in_grid`, …).
+    pub status: String,
+    /// Current path index `l`.
+    pub l: Option<usize>,
+    /// Library size.
+    pub library_size: usize,
+    /// Index of the chosen trajectory (empty for the safety layer's hold).
+    pub chosen: Option<usize>,
+    /// How it was chosen.
+    pub sample_kind: String,
+    /// `p0` of the chosen trajectory.
+    pub p0_chosen: Option<f64>,
+    /// Recommended `p` of the chosen trajectory.
+    pub p_chosen: Option<f64>,
+    /// CE objective at `p0`.
+    pub ce_objective_p0: f64,
+    /// CE objective at the recommendation.
+    pub ce_objective: f64,
+    /// CE solver status.
+    pub ce_status: String,
+    /// The chosen grid trajectory: path indices, `;`-separated.
+    pub path_indices: String,
+    /// The chosen grid trajectory: cells `x:y`, `;`-separated.
+    pub cells: String,
+    /// All `p0`, `;`-separated.
+    pub p0: String,
+    /// All recommended `p`, `;`-separated.
+    pub p: String,
+}
+
+/// An incrementally written CSV file (header once, flushed after each batch).
+pub struct CsvLog {
+    file: PathBuf,
+    w: csv::Writer<File>,
+}
+
+impl CsvLog {
+    /// Create (truncate) a CSV file.
+    pub fn create(file: &Path) -> Result<CsvLog, OutputError> {
+        let w = csv::Writer::from_path(file).map_err(|source| OutputError::Csv { file: file.to_path_buf(), source })?;
+        Ok(CsvLog { file: file.to_path_buf(), w })
+    }
+    /// Append one row.
+    pub fn row<T: Serialize>(&mut self, r: &T) -> Result<(), OutputError> {
+        self.w.serialize(r).map_err(|source| OutputError::Csv { file: self.file.clone(), source })
+    }
+    /// Flush to the file.
+    pub fn flush(&mut self) -> Result<(), OutputError> {
+        self.w.flush().map_err(|source| OutputError::Io { file: self.file.clone(), source })
+    }
+}
+
+/// Read every row of a CSV file.
+pub fn read_csv<T: for<'de> Deserialize<'de>>(file: &Path) -> Result<Vec<T>, OutputError> {
+    let mut r = csv::Reader::from_path(file).map_err(|source| OutputError::Csv { file: file.to_path_buf(), source })?;
+    r.deserialize().collect::<Result<Vec<T>, _>>().map_err(|source| OutputError::Csv { file: file.to_path_buf(), source })
+}
+
+/// Join numbers with `;` (6 significant decimals).
+pub fn join_f64(xs: &[f64]) -> String {
+    xs.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(";")
+}
+
+/// Split a `;`-joined list of numbers (empty string → empty list; bad entries skipped).
+pub fn split_f64(s: &str) -> Vec<f64> {
+    s.split(';').filter(|x| !x.is_empty()).filter_map(|x| x.parse().ok()).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_round_trip_and_flush() {
+        let dir = std::env::temp_dir().join(format!("ceim-output-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("v.csv");
+        let mut log = CsvLog::create(&f).unwrap();
+        let r = VehicleRow { seed: 7, t: 0.05, id: "a".into(), x: 1.0, y: -0.15, along_m: 0.5, speed: 0.5, accel: 0.0, cmd_speed: None, in_zone: false };
+        log.row(&r).unwrap();
+        log.flush().unwrap();
+        // Readable while the writer is still open (a killed run keeps its rows).
+        let back: Vec<VehicleRow> = read_csv(&f).unwrap();
+        assert_eq!(back, vec![r]);
+        assert_eq!(split_f64(&join_f64(&[0.25, 0.75])), vec![0.25, 0.75]);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
