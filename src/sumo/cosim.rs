@@ -1,0 +1,512 @@
+//! The closed-loop controller: from each SUMO step's vehicle states to the planner and back to
+//! speed commands. No I/O of its own: [`Controller::on_step`] takes the step's [`StepResult`]
+//! and fills a [`StepOutput`] with the TraCI commands to send with the next step and the rows to
+//! log; the run loop (`crate::sumo::run`) does the sockets and files, and the benchmark feeds it
+//! recorded steps.
+//!
+//! Control zone and hand-over:
+//! - a vehicle is *in the zone* while its centre is within `geometry.control_zone_m` of the
+//!   junction centre along both axes;
+//! - it becomes IM-controlled at the first planning cycle that plans it while it is in the zone:
+//!   speed mode [`SPEED_MODE_IM`] and, every step, `setSpeed` from its refined speed profile;
+//! - when its centre leaves the zone (or it arrives) it is handed back: speed mode
+//!   [`SPEED_MODE_SUMO`] and `setSpeed -1`.
+//!
+//! Positions: TraCI reports the front bumper; the controller converts to the centre with the
+//! heading and half the length. The along-route distance comes from the lane SUMO reports and
+//! the position on it (mapped onto the route polyline lane by lane), so it is exact on curves.
+
+use crate::config::{Scenario, VehicleSpec};
+use crate::core::geometry::RoutePolyline;
+use crate::core::ids::VehicleId;
+use crate::core::planner::{Plan, Planner, PlannerError, Snapshot, StageClock, VehiclePlan, VehicleState, VehicleStatus};
+use crate::core::settings::{Approach, Turn, VehicleLimits};
+use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
+use crate::metrics::{in_zone, BrakeCounter, MinDistance};
+use crate::output::{join_f64, PlanRow, VehicleRow};
+use crate::sumo::inputs::route_edges;
+use crate::sumo::net::{polyline_length, LanePath, NetError, Network};
+use crate::traci::{sumo_angle_to_heading, StepResult};
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// Speed mode while the IM controls a vehicle: bit 0 (1, keep a safe speed to the leader on its
+/// own lane: car following stays safe), bit 1 (2, respect max acceleration) and bit 2 (4, respect
+/// max deceleration) on, so an out-of-limit command is clipped rather than executed; bit 3 (8,
+/// yield to foes approaching the junction) and bit 4 (16, brake for red lights) off, and bit 5
+/// (32) on: disregard right of way to foes already inside the junction. SUMO's junction logic
+/// therefore never overrides the IM, while SUMO's collision check still judges the result.
+/// (32 alone would also drop the car-following safety and the dynamic limits.)
+pub const SPEED_MODE_IM: i32 = 1 + 2 + 4 + 32;
+/// SUMO's default speed mode, restored at hand-back.
+pub const SPEED_MODE_SUMO: i32 = 31;
+
+/// Why the controller could not be set up or run.
+#[derive(Debug, thiserror::Error)]
+pub enum CosimError {
+    /// The network lacks a lane or connection a vehicle needs.
+    #[error(transparent)]
+    Net(#[from] NetError),
+    /// A route polyline is unusable.
+    #[error("vehicle {vehicle}: route geometry: {reason}")]
+    Route {
+        /// The vehicle.
+        vehicle: String,
+        /// Why.
+        reason: String,
+    },
+    /// The planner failed.
+    #[error("planner: {0}")]
+    Planner(#[from] PlannerError),
+}
+
+/// A TraCI command the run loop sends with the next step.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    /// `vehicle.setSpeedMode`.
+    SpeedMode(VehicleId, i32),
+    /// `vehicle.setSpeed` (negative: hand back to SUMO's car-following model).
+    Speed(VehicleId, MetersPerSecond),
+}
+
+/// What one step produced.
+#[derive(Debug, Default)]
+pub struct StepOutput {
+    /// Commands to send before the next step.
+    pub commands: Vec<Command>,
+    /// `vehicles.csv` rows of this step.
+    pub rows: Vec<VehicleRow>,
+    /// `plans.csv` rows, when a planning cycle ran in this step.
+    pub plan_rows: Vec<PlanRow>,
+    /// The plan of this step's cycle, if one ran.
+    pub plan: Option<Plan>,
+}
+
+impl StepOutput {
+    fn clear(&mut self) {
+        self.commands.clear();
+        self.rows.clear();
+        self.plan_rows.clear();
+        self.plan = None;
+    }
+}
+
+/// A speed profile: commanded speeds sampled every `dt` from `t0` (simulation time).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpeedProfile {
+    /// Simulation time of the first sample, in seconds.
+    pub t0: Seconds,
+    /// Sampling step, in seconds.
+    pub dt: Seconds,
+    /// Speeds, m/s.
+    pub speeds: Vec<MetersPerSecond>,
+}
+
+impl SpeedProfile {
+    /// The speed at simulation time `t` (linear interpolation; held after the last sample).
+    pub fn at(&self, t: Seconds) -> Option<MetersPerSecond> {
+        let n = self.speeds.len();
+        if n == 0 {
+            return None;
+        }
+        let u = ((t.0 - self.t0.0) / self.dt.0).max(0.0);
+        let i = u.floor() as usize;
+        if i + 1 >= n {
+            return Some(self.speeds[n - 1]);
+        }
+        let f = u - i as f64;
+        Some(MetersPerSecond(self.speeds[i].0 * (1.0 - f) + self.speeds[i + 1].0 * f))
+    }
+}
+
+/// Per-vehicle state of the loop.
+#[derive(Debug)]
+struct Tracked {
+    id: VehicleId,
+    approach: Approach,
+    turn: Turn,
+    limits: VehicleLimits,
+    preference: crate::core::settings::Preference,
+    path: LanePath,
+    /// Shape length / SUMO length per lane of `path` (maps lane positions onto the polyline).
+    scale: Vec<f64>,
+    route: Arc<RoutePolyline>,
+    present: bool,
+    arrived: bool,
+    controlled: bool,
+    left_zone: bool,
+    zone_entry: Option<Seconds>,
+    zone_exit: Option<Seconds>,
+    brakes: BrakeCounter,
+    profile: Option<SpeedProfile>,
+    centre: Point2,
+    heading: Radians,
+    speed: MetersPerSecond,
+    accel: MetersPerSecond2,
+    along: Meters,
+}
+
+/// Per-vehicle results at the end of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleOutcome {
+    /// Vehicle id.
+    pub id: VehicleId,
+    /// Approach.
+    pub approach: Approach,
+    /// Movement.
+    pub turn: Turn,
+    /// Length.
+    pub length: Meters,
+    /// Whether it arrived.
+    pub arrived: bool,
+    /// Stops after moving.
+    pub brakes: u32,
+    /// Zone entry time.
+    pub zone_entry: Option<Seconds>,
+    /// Zone exit time.
+    pub zone_exit: Option<Seconds>,
+    /// Along-route distance of the box entry and exit.
+    pub box_in_out: (Meters, Meters),
+    /// SUMO lanes of its route.
+    pub lanes: Vec<String>,
+}
+
+/// The controller (see the module docs).
+pub struct Controller {
+    planner: Planner,
+    vehicles: Vec<Tracked>,
+    index: HashMap<VehicleId, usize>,
+    zone: Meters,
+    period: Seconds,
+    sumo_step: Seconds,
+    next_plan: Seconds,
+    seed: u64,
+    /// Running `d_min` (centres, vehicles of different approaches).
+    pub min_distance: MinDistance,
+    /// Planning cycles run.
+    pub cycles: u64,
+    /// Cycles whose CE stage fell back to `p0`.
+    pub ce_fallbacks: u64,
+    /// Wall time per stage and cycle, seconds: library, risk, ce, sample, refine, cycle.
+    pub stage_samples: [Vec<f64>; 6],
+    snapshot: Snapshot,
+}
+
+fn lane_scale(net: &Network, path: &LanePath) -> Vec<f64> {
+    path.lanes
+        .iter()
+        .map(|id| {
+            let lane = &net.lanes[id];
+            let shape = polyline_length(&lane.shape).0;
+            if lane.length.0 > 1e-9 { shape / lane.length.0 } else { 1.0 }
+        })
+        .collect()
+}
+
+impl Controller {
+    /// A controller for `scenario` on `net` with `seed`.
+    pub fn new(scenario: &Scenario, net: &Network, seed: u64) -> Result<Controller, CosimError> {
+        let planner = Planner::new(scenario.planner.clone(), scenario.geometry.clone())?.with_seed(seed);
+        let mut vehicles = Vec::new();
+        let mut index = HashMap::new();
+        for v in &scenario.vehicles {
+            let t = Self::track(scenario, net, v)?;
+            index.insert(t.id.clone(), vehicles.len());
+            vehicles.push(t);
+        }
+        Ok(Controller {
+            planner,
+            vehicles,
+            index,
+            zone: scenario.geometry.control_zone_m,
+            period: scenario.planner.planning_period_s,
+            sumo_step: scenario.sumo.step_length_s,
+            next_plan: Seconds::ZERO,
+            seed,
+            min_distance: MinDistance::default(),
+            cycles: 0,
+            ce_fallbacks: 0,
+            stage_samples: Default::default(),
+            snapshot: Snapshot::default(),
+        })
+    }
+
+    fn track(scenario: &Scenario, net: &Network, v: &VehicleSpec) -> Result<Tracked, CosimError> {
+        let (from, to) = route_edges(v);
+        let path = net.lane_path(&from, v.lane, &to)?;
+        let route = RoutePolyline::new(path.polyline.clone())
+            .map_err(|e| CosimError::Route { vehicle: v.id.clone(), reason: e.to_string() })?;
+        let limits = scenario.limits(v);
+        Ok(Tracked {
+            id: v.vehicle_id(),
+            approach: v.approach,
+            turn: v.turn,
+            limits,
+            preference: v.preference(),
+            scale: lane_scale(net, &path),
+            path,
+            route: Arc::new(route),
+            present: false,
+            arrived: false,
+            controlled: false,
+            left_zone: false,
+            zone_entry: None,
+            zone_exit: None,
+            brakes: BrakeCounter::new(limits.max_speed_mps.0),
+            profile: None,
+            centre: Point2::default(),
+            heading: Radians::ZERO,
+            speed: MetersPerSecond::ZERO,
+            accel: MetersPerSecond2::ZERO,
+            along: Meters::ZERO,
+        })
+    }
+
+    /// The route polyline of a vehicle (world frame), as handed to the planner.
+    pub fn route_of(&self, id: &VehicleId) -> Option<&Arc<RoutePolyline>> {
+        self.index.get(id).map(|&i| &self.vehicles[i].route)
+    }
+
+    /// The planner (grid, settings).
+    pub fn planner(&self) -> &Planner { &self.planner }
+
+    /// Whether every scenario vehicle has arrived.
+    pub fn all_arrived(&self) -> bool { self.vehicles.iter().all(|v| v.arrived) }
+
+    /// Process one step: update states from `res` (time `res.time`), run a planning cycle when one
+    /// is due, and fill `out` with the commands for the next step and the rows to log.
+    pub fn on_step(&mut self, res: &StepResult, clock: &dyn StageClock, out: &mut StepOutput) -> Result<(), CosimError> {
+        out.clear();
+        let now = res.time;
+        for id in &res.arrived {
+            if let Some(&i) = self.index.get(id) {
+                let v = &mut self.vehicles[i];
+                v.present = false;
+                v.arrived = true;
+                v.controlled = false;
+                if v.zone_entry.is_some() && v.zone_exit.is_none() {
+                    v.zone_exit = Some(now);
+                }
+            }
+        }
+        // 1. Observe.
+        for s in &res.vehicles {
+            let Some(&i) = self.index.get(&s.id) else { continue };
+            let v = &mut self.vehicles[i];
+            let (Some(front), Some(angle)) = (s.position, s.angle) else { continue };
+            let heading = sumo_angle_to_heading(angle);
+            let half = v.limits.length_m.0 * 0.5;
+            v.centre = Point2::new(front.x.0 - half * heading.0.cos(), front.y.0 - half * heading.0.sin());
+            v.heading = heading;
+            v.speed = s.speed.unwrap_or(v.speed);
+            v.accel = s.acceleration.unwrap_or(MetersPerSecond2::ZERO);
+            let lane_k = s.lane_id.as_deref().and_then(|l| v.path.lanes.iter().position(|p| p == l));
+            v.along = match (lane_k, s.lane_position) {
+                (Some(k), Some(pos)) => Meters((v.path.lane_start[k].0 + pos.0 * v.scale[k] - half).max(0.0)),
+                _ => v.route.project(v.centre),
+            };
+            v.present = true;
+            v.brakes.step(v.speed.0);
+            let inside = in_zone(v.centre, self.zone);
+            if inside && v.zone_entry.is_none() {
+                v.zone_entry = Some(now);
+            }
+            if !inside && v.zone_entry.is_some() && !v.left_zone {
+                v.left_zone = true;
+                v.zone_exit = Some(now);
+                if v.controlled {
+                    v.controlled = false;
+                    v.profile = None;
+                    out.commands.push(Command::SpeedMode(v.id.clone(), SPEED_MODE_SUMO));
+                    out.commands.push(Command::Speed(v.id.clone(), MetersPerSecond(-1.0)));
+                }
+            }
+        }
+        let group: Vec<(&str, Approach, Point2)> =
+            self.vehicles.iter().filter(|v| v.present).map(|v| (v.id.as_str(), v.approach, v.centre)).collect();
+        self.min_distance.step(now, &group);
+
+        // 2. Plan when due.
+        if now.0 + 1e-9 >= self.next_plan.0 {
+            while self.next_plan.0 <= now.0 + 1e-9 {
+                self.next_plan += self.period;
+            }
+            self.plan(now, clock, out)?;
+        }
+
+        // 3. Commands and rows.
+        for v in &mut self.vehicles {
+            if !v.present {
+                continue;
+            }
+            let mut cmd = None;
+            if v.controlled {
+                // Euler integration: over the coming step the vehicle moves by v_cmd · dt, so
+                // command the profile's speed at the middle of the step.
+                let speed = v.profile.as_ref().and_then(|p| p.at(now + self.sumo_step * 0.5)).unwrap_or(v.speed);
+                let speed = MetersPerSecond(speed.0.clamp(0.0, v.limits.max_speed_mps.0));
+                out.commands.push(Command::Speed(v.id.clone(), speed));
+                cmd = Some(speed.0);
+            }
+            out.rows.push(VehicleRow {
+                seed: self.seed,
+                t: now.0,
+                id: v.id.to_string(),
+                x: v.centre.x.0,
+                y: v.centre.y.0,
+                along_m: v.along.0,
+                speed: v.speed.0,
+                accel: v.accel.0,
+                cmd_speed: cmd,
+                in_zone: in_zone(v.centre, self.zone),
+            });
+        }
+        Ok(())
+    }
+
+    fn plan(&mut self, now: Seconds, clock: &dyn StageClock, out: &mut StepOutput) -> Result<(), CosimError> {
+        self.snapshot.time = now;
+        self.snapshot.vehicles.clear();
+        for v in &self.vehicles {
+            if v.present && !v.left_zone {
+                self.snapshot.vehicles.push(VehicleState {
+                    id: v.id.clone(),
+                    approach: v.approach,
+                    position: v.centre,
+                    heading: v.heading,
+                    speed: v.speed,
+                    accel: v.accel,
+                    along: v.along,
+                    route: v.route.clone(),
+                    preference: v.preference,
+                    limits: v.limits,
+                });
+            }
+        }
+        if self.snapshot.vehicles.is_empty() {
+            return Ok(());
+        }
+        let plan = self.planner.step(&self.snapshot, clock)?;
+        self.cycles += 1;
+        if plan.ce.status == crate::core::ce::CeStatus::FallbackP0 && plan.ce.error.is_some() {
+            self.ce_fallbacks += 1;
+        }
+        let t = &plan.timings;
+        for (k, d) in [t.library, t.risk, t.ce, t.sample, t.refine, t.cycle].into_iter().enumerate() {
+            self.stage_samples[k].push(d.0);
+        }
+        for vp in &plan.vehicles {
+            let Some(&i) = self.index.get(&vp.id) else { continue };
+            let step_s = self.planner.settings().step_s;
+            let v = &mut self.vehicles[i];
+            if vp.status == VehicleStatus::Planned {
+                v.profile = profile_of(vp, v, now, step_s, self.sumo_step);
+                if !v.controlled && in_zone(v.centre, self.zone) && v.profile.is_some() {
+                    v.controlled = true;
+                    out.commands.push(Command::SpeedMode(v.id.clone(), SPEED_MODE_IM));
+                }
+            }
+            out.plan_rows.push(plan_row(self.seed, &plan, vp));
+        }
+        out.plan = Some(plan);
+        Ok(())
+    }
+
+    /// Per-vehicle outcomes (for the summary).
+    pub fn outcomes(&self) -> Vec<VehicleOutcome> {
+        self.vehicles
+            .iter()
+            .map(|v| VehicleOutcome {
+                id: v.id.clone(),
+                approach: v.approach,
+                turn: v.turn,
+                length: v.limits.length_m,
+                arrived: v.arrived,
+                brakes: v.brakes.count,
+                zone_entry: v.zone_entry,
+                zone_exit: v.zone_exit,
+                box_in_out: (v.path.junction_entry(), v.path.junction_exit()),
+                lanes: v.path.lanes.clone(),
+            })
+            .collect()
+    }
+}
+
+/// The speed profile of a planned vehicle: from the grid trajectory, the target along-route
+/// distance at each grid time step is the middle of the path cell's along-route range (the
+/// current position at `t = 0`); the speed on each step is the distance over the step.
+fn profile_of(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds, _sumo_step: Seconds) -> Option<SpeedProfile> {
+    let path = vp.path.as_ref()?;
+    if vp.path_indices.is_empty() {
+        return None;
+    }
+    let mut targets = vec![v.along.0];
+    for &ix in vp.path_indices.iter().skip(1) {
+        let (a, b) = path.along_range(ix as usize);
+        targets.push(0.5 * (a.0 + b.0));
+    }
+    let speeds: Vec<MetersPerSecond> = targets
+        .windows(2)
+        .map(|w| MetersPerSecond(((w[1] - w[0]) / step_s.0).max(0.0)))
+        .collect();
+    if speeds.is_empty() {
+        return Some(SpeedProfile { t0: now, dt: step_s, speeds: vec![MetersPerSecond::ZERO] });
+    }
+    // Sample speeds at step midpoints so linear interpolation follows the step averages.
+    Some(SpeedProfile { t0: now + step_s * 0.5, dt: step_s, speeds })
+}
+
+fn plan_row(seed: u64, plan: &Plan, vp: &VehiclePlan) -> PlanRow {
+    let status = match &vp.status {
+        VehicleStatus::Planned => "planned".to_string(),
+        VehicleStatus::NotYetInGrid => "not_yet_in_grid".to_string(),
+        VehicleStatus::LeftGrid => "left_grid".to_string(),
+        VehicleStatus::NoPath(r) => format!("no_path: {r}"),
+    };
+    let ce_status = serde_json::to_value(plan.ce.status).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
+    let kind = vp
+        .sample_kind
+        .and_then(|k| serde_json::to_value(k).ok())
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default();
+    PlanRow {
+        seed,
+        cycle: plan.cycle,
+        t: plan.time.0,
+        id: vp.id.to_string(),
+        status,
+        l: vp.l,
+        library_size: vp.library_size,
+        chosen: vp.chosen,
+        sample_kind: kind,
+        p0_chosen: vp.chosen.and_then(|c| vp.p0.get(c).copied()),
+        p_chosen: vp.chosen.and_then(|c| vp.p.get(c).copied()),
+        ce_objective_p0: plan.ce.objective_at_p0,
+        ce_objective: plan.ce.objective,
+        ce_status,
+        path_indices: vp.path_indices.iter().map(u32::to_string).collect::<Vec<_>>().join(";"),
+        cells: vp.trajectory.iter().map(|c| format!("{}:{}", c.x, c.y)).collect::<Vec<_>>().join(";"),
+        p0: join_f64(&vp.p0),
+        p: join_f64(&vp.p),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn profile_interpolates_and_holds() {
+        let p = SpeedProfile { t0: Seconds(1.0), dt: Seconds(0.5), speeds: vec![MetersPerSecond(0.0), MetersPerSecond(1.0)] };
+        assert_eq!(p.at(Seconds(0.0)), Some(MetersPerSecond(0.0)));
+        assert_eq!(p.at(Seconds(1.25)), Some(MetersPerSecond(0.5)));
+        assert_eq!(p.at(Seconds(9.0)), Some(MetersPerSecond(1.0)));
+    }
+
+    #[test]
+    fn im_speed_mode_ignores_junction_keeps_following() {
+        assert_eq!(SPEED_MODE_IM & 1, 1, "safe speed to the leader");
+        assert_eq!(SPEED_MODE_IM & 8, 0, "no yielding to approaching foes");
+        assert_eq!(SPEED_MODE_IM & 32, 32, "disregard foes inside the junction");
+    }
+}

@@ -1,0 +1,282 @@
+//! One co-simulation run: scenario → SUMO inputs → launch SUMO → step/plan/actuate until every
+//! vehicle has left → close SUMO → parse its outputs → `summary.json`.
+//!
+//! A run that fails part-way (SUMO died, planner error, Ctrl-C, timeout) still closes its files
+//! and writes a summary whose `status` says why; [`run`] returns that summary and the caller
+//! turns a non-ok status into a non-zero exit code.
+
+use crate::config::Scenario;
+use crate::core::planner::StageClock;
+use crate::core::units::Seconds;
+use crate::metrics::{parse_collisions, parse_tripinfo};
+use crate::output::{CsvLog, OutputError, RunStatus, Stat, StageStats, Summary, VehicleSummary, Versions};
+use crate::sumo::cosim::{Command, Controller, StepOutput};
+use crate::sumo::inputs::{prepare, SumoFiles};
+use crate::sumo::launch::{LaunchOptions, Sumo};
+use crate::sumo::net::Network;
+use crate::traci::{StepResult, VehVar};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The scenario file.
+    pub scenario: PathBuf,
+    /// Planning method; only `ce` so far.
+    pub method: String,
+    /// Seed override (default: the scenario's).
+    pub seed: Option<u64>,
+    /// Result folder (created; existing files are overwritten).
+    pub out: PathBuf,
+    /// Run `sumo-gui`.
+    pub gui: bool,
+    /// Set by a Ctrl-C handler: the run stops, SUMO is closed, the summary says `interrupted`.
+    pub interrupt: Option<Arc<AtomicBool>>,
+}
+
+/// Why a run could not even write its summary.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The result folder or a result file could not be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+/// Wall clock for the planner's stage timings.
+pub struct WallClock(Instant);
+
+impl WallClock {
+    /// A clock starting now.
+    pub fn new() -> Self { WallClock(Instant::now()) }
+}
+
+impl Default for WallClock {
+    fn default() -> Self { Self::new() }
+}
+
+impl StageClock for WallClock {
+    fn now(&self) -> Seconds { Seconds(self.0.elapsed().as_secs_f64()) }
+}
+
+/// The methods `ceim run` knows.
+pub const METHODS: &[&str] = &["ce"];
+
+/// The vehicle variables subscribed for every vehicle.
+pub const SUBSCRIBED: [VehVar; 6] =
+    [VehVar::Position, VehVar::Speed, VehVar::Angle, VehVar::LaneId, VehVar::LanePosition, VehVar::Acceleration];
+
+struct Failure {
+    status: RunStatus,
+    message: String,
+}
+
+fn fail(status: RunStatus, message: impl std::fmt::Display) -> Failure {
+    Failure { status, message: message.to_string() }
+}
+
+/// Run one co-simulation (see the module docs). `Err` only when the result folder cannot be
+/// written; every other failure is a summary with a non-ok status.
+pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
+    let wall0 = Instant::now();
+    std::fs::create_dir_all(&opts.out).map_err(|source| OutputError::Io { file: opts.out.clone(), source })?;
+    let mut summary = Summary {
+        scenario: String::new(),
+        scenario_file: opts.scenario.display().to_string(),
+        method: opts.method.clone(),
+        seed: opts.seed.unwrap_or(0),
+        versions: Versions { ceim: env!("CARGO_PKG_VERSION").to_string(), sumo: String::new() },
+        status: RunStatus::Running,
+        message: None,
+        t_total_s: None,
+        d_min_m: None,
+        d_min_at: None,
+        collisions: 0,
+        collision_events: Vec::new(),
+        planning_cycles: 0,
+        planning_hz: 0.0,
+        ce_fallbacks: 0,
+        stages: StageStats::default(),
+        controller_step: Stat::default(),
+        sumo_step: Stat::default(),
+        sim_time_s: 0.0,
+        wall_time_s: 0.0,
+        real_time_factor: 0.0,
+        vehicles: Vec::new(),
+    };
+    let result = run_inner(opts, &mut summary);
+    if let Err(f) = result {
+        summary.status = f.status;
+        summary.message = Some(f.message);
+    } else {
+        summary.status = RunStatus::Ok;
+    }
+    summary.wall_time_s = wall0.elapsed().as_secs_f64();
+    summary.real_time_factor = if summary.wall_time_s > 0.0 { summary.sim_time_s / summary.wall_time_s } else { 0.0 };
+    summary.write(&opts.out)?;
+    Ok(summary)
+}
+
+fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
+    if !METHODS.contains(&opts.method.as_str()) {
+        return Err(fail(RunStatus::SetupError, format!("unknown method {:?} (known: {})", opts.method, METHODS.join(", "))));
+    }
+    let scenario = Scenario::load(&opts.scenario).map_err(|e| fail(RunStatus::SetupError, e))?;
+    let seed = opts.seed.unwrap_or(scenario.seed);
+    summary.scenario = scenario.name.clone();
+    summary.seed = seed;
+    let net = Network::load(&scenario.sumo.net).map_err(|e| fail(RunStatus::SetupError, e))?;
+    let files = SumoFiles::in_dir(&opts.out.join("sumo"));
+    let args = prepare(&net, &scenario, seed, &files).map_err(|e| fail(RunStatus::SetupError, e))?;
+    let mut ctl = Controller::new(&scenario, &net, seed).map_err(|e| fail(RunStatus::SetupError, e))?;
+    let out_err = |e: OutputError| fail(RunStatus::SetupError, e);
+    let mut vlog = CsvLog::create(&opts.out.join("vehicles.csv")).map_err(out_err)?;
+    let mut plog = CsvLog::create(&opts.out.join("plans.csv")).map_err(out_err)?;
+    // A summary exists from the start: a run killed hard still leaves one saying `running`.
+    summary.write(&opts.out).map_err(out_err)?;
+
+    let mut launch = LaunchOptions::new(args, files.log.clone());
+    launch.gui = opts.gui;
+    let mut sumo = Sumo::launch(&launch).map_err(|e| fail(RunStatus::LaunchFailed, e))?;
+    summary.versions.sumo = sumo.identifier.clone();
+    sumo.client.set_auto_subscribe(&SUBSCRIBED);
+
+    let clock = WallClock::new();
+    let mut out = StepOutput::default();
+    let mut ctrl_times: Vec<f64> = Vec::new();
+    let mut step_times: Vec<f64> = Vec::new();
+    let mut loop_result: Result<(), Failure> = Ok(());
+    let mut last_time = 0.0;
+    loop {
+        if opts.interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst)) {
+            loop_result = Err(fail(RunStatus::Interrupted, "interrupted by the user"));
+            break;
+        }
+        let t_step = Instant::now();
+        let res: StepResult = match sumo.client.step(Seconds(0.0)) {
+            Ok(r) => r,
+            Err(e) => {
+                let err = sumo.annotate(e);
+                loop_result = Err(fail(RunStatus::SumoDied, format!("SUMO stopped answering at t = {last_time:.2} s: {err}")));
+                break;
+            }
+        };
+        step_times.push(t_step.elapsed().as_secs_f64());
+        let t_ctrl = Instant::now();
+        last_time = res.time.0;
+        summary.sim_time_s = res.time.0;
+        if let Err(e) = ctl.on_step(&res, &clock, &mut out) {
+            loop_result = Err(fail(RunStatus::PlannerError, format!("at t = {:.2} s: {e}", res.time.0)));
+            break;
+        }
+        for c in &out.commands {
+            match c {
+                Command::SpeedMode(id, m) => sumo.client.set_speed_mode(id, *m),
+                Command::Speed(id, v) => sumo.client.set_speed(id, *v),
+            }
+        }
+        let logged = (|| -> Result<(), OutputError> {
+            for r in &out.rows {
+                vlog.row(r)?;
+            }
+            vlog.flush()?;
+            if !out.plan_rows.is_empty() {
+                for r in &out.plan_rows {
+                    plog.row(r)?;
+                }
+                plog.flush()?;
+            }
+            Ok(())
+        })();
+        if let Err(e) = logged {
+            loop_result = Err(fail(RunStatus::SetupError, e));
+            break;
+        }
+        ctrl_times.push(t_ctrl.elapsed().as_secs_f64());
+        if res.min_expected <= 0 {
+            break;
+        }
+        if res.time.0 >= scenario.sumo.max_sim_time_s.0 {
+            loop_result = Err(fail(
+                RunStatus::Timeout,
+                format!("sumo.max_sim_time_s = {} s passed with {} vehicles not arrived", scenario.sumo.max_sim_time_s.0, res.min_expected),
+            ));
+            break;
+        }
+    }
+    // Close SUMO so it writes its outputs (on a dead SUMO this only reaps it).
+    let close = sumo.close();
+    if loop_result.is_ok() {
+        if let Err(e) = close {
+            loop_result = Err(fail(RunStatus::SumoDied, format!("closing SUMO: {e}")));
+        }
+    }
+
+    // Metrics.
+    summary.planning_cycles = ctl.cycles;
+    summary.ce_fallbacks = ctl.ce_fallbacks;
+    let s = &ctl.stage_samples;
+    summary.stages = StageStats {
+        library: Stat::of(&s[0]),
+        risk: Stat::of(&s[1]),
+        ce: Stat::of(&s[2]),
+        sample: Stat::of(&s[3]),
+        refine: Stat::of(&s[4]),
+        cycle: Stat::of(&s[5]),
+    };
+    let total_plan: f64 = s[5].iter().sum();
+    summary.planning_hz = if total_plan > 0.0 { s[5].len() as f64 / total_plan } else { 0.0 };
+    summary.controller_step = Stat::of(&ctrl_times);
+    summary.sumo_step = Stat::of(&step_times);
+    if let Some(p) = ctl.min_distance.result() {
+        summary.d_min_m = Some(p.d_m);
+        summary.d_min_at = Some(p.clone());
+    }
+    let outcomes = ctl.outcomes();
+    summary.t_total_s = outcomes.iter().map(|o| o.zone_exit.map(|t| t.0)).collect::<Option<Vec<f64>>>().map(|v| v.into_iter().fold(0.0, f64::max));
+    summary.vehicles = outcomes
+        .iter()
+        .map(|o| VehicleSummary {
+            id: o.id.to_string(),
+            approach: o.approach.name().to_string(),
+            turn: o.turn.name().to_string(),
+            length_m: o.length.0,
+            arrived: o.arrived,
+            brakes: o.brakes,
+            zone_entry_s: o.zone_entry.map(|t| t.0),
+            zone_exit_s: o.zone_exit.map(|t| t.0),
+            box_in_m: o.box_in_out.0 .0,
+            box_out_m: o.box_in_out.1 .0,
+            lanes: o.lanes.clone(),
+        })
+        .collect();
+    match parse_collisions(&files.collisions) {
+        Ok(c) => {
+            summary.collisions = c.len();
+            summary.collision_events = c;
+        }
+        Err(e) if loop_result.is_ok() => loop_result = Err(fail(RunStatus::SumoDied, e)),
+        Err(_) => {}
+    }
+    // Tripinfo confirms arrivals independently of TraCI.
+    if let Ok(trips) = parse_tripinfo(&files.tripinfo) {
+        for v in &mut summary.vehicles {
+            if trips.iter().any(|t| t.id == v.id) {
+                v.arrived = true;
+            }
+        }
+    }
+    loop_result?;
+    if let Some(v) = summary.vehicles.iter().find(|v| !v.arrived) {
+        return Err(fail(RunStatus::Timeout, format!("vehicle {} never arrived", v.id)));
+    }
+    Ok(())
+}
+
+/// The default result folder for a scenario file: `results/<scenario file stem>`.
+pub fn default_out(scenario: &Path) -> PathBuf {
+    let stem = scenario.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
+    PathBuf::from("results").join(stem)
+}
