@@ -26,7 +26,8 @@ use crate::metrics::{in_zone, BrakeCounter, MinDistance};
 use crate::output::{join_f64, PlanRow, VehicleRow};
 use crate::sumo::inputs::route_edges;
 use crate::sumo::net::{polyline_length, LanePath, NetError, Network};
-use crate::traci::{sumo_angle_to_heading, StepResult};
+use crate::traci::client::sumo_angle_to_heading;
+use crate::traci::StepResult;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -440,10 +441,19 @@ fn profile_of(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds, _sum
     if vp.path_indices.is_empty() {
         return None;
     }
+    let last = path.len().saturating_sub(1);
     let mut targets = vec![v.along.0];
+    let mut beyond = 0.0;
     for &ix in vp.path_indices.iter().skip(1) {
         let (a, b) = path.along_range(ix as usize);
-        targets.push(0.5 * (a.0 + b.0));
+        if ix as usize >= last {
+            // The end of the grid path is the way out of the control zone: the library can only
+            // "stay" there, but the vehicle leaves at one cell per step.
+            beyond += (b.0 - a.0).max(1e-3);
+            targets.push(0.5 * (a.0 + b.0) + beyond);
+        } else {
+            targets.push(0.5 * (a.0 + b.0));
+        }
     }
     let speeds: Vec<MetersPerSecond> = targets
         .windows(2)

@@ -1,5 +1,8 @@
 //! The `ceim` command-line interface. Each subcommand lives in its own file of this folder.
 
+mod plot;
+mod run;
+
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
@@ -14,12 +17,18 @@ struct Cli {
 enum Cmd {
     /// Print the SUMO binary that would be used and its version.
     SumoInfo,
+    /// Closed loop: drive a scenario's vehicles through a real SUMO crossroad.
+    Run(run::Args),
+    /// Redraw the SVG figures of a result folder.
+    Plot(plot::Args),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<ExitCode> = match cli.cmd {
         Cmd::SumoInfo => Err(anyhow::anyhow!("sumo-info: not built yet")),
+        Cmd::Run(a) => run::run(a),
+        Cmd::Plot(a) => plot::run(a),
     };
     match result {
         Ok(code) => code,

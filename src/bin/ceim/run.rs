@@ -1,0 +1,74 @@
+//! `ceim run SCENARIO.toml [--method ce] [--seed S] [--out DIR] [--gui]`: one closed-loop
+//! co-simulation with SUMO; writes `summary.json`, `vehicles.csv`, `plans.csv`, `sumo/` and the
+//! SVG figures into DIR. Exits non-zero when the run did not finish (`status` in the summary).
+
+use anyhow::Context;
+use ceim::sumo::run::{default_out, run as run_once, RunOptions};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Arguments of `ceim run`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The scenario file (TOML).
+    scenario: PathBuf,
+    /// Planning method.
+    #[arg(long, default_value = "ce")]
+    method: String,
+    /// Seed (default: the scenario's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Result folder (default: results/<scenario file name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Run sumo-gui so the run can be watched.
+    #[arg(long)]
+    gui: bool,
+    /// Do not draw the SVG figures.
+    #[arg(long)]
+    no_plots: bool,
+}
+
+/// Run the subcommand.
+pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    let out = a.out.clone().unwrap_or_else(|| default_out(&a.scenario));
+    let interrupt = Arc::new(AtomicBool::new(false));
+    {
+        let flag = interrupt.clone();
+        // First Ctrl-C: stop after the current step and write the summary; second: kill SUMO now.
+        let _ = ctrlc::set_handler(move || {
+            if flag.swap(true, Ordering::SeqCst) {
+                ceim::sumo::launch::kill_all();
+                std::process::exit(130);
+            }
+        });
+    }
+    let opts = RunOptions { scenario: a.scenario, method: a.method, seed: a.seed, out: out.clone(), gui: a.gui, interrupt: Some(interrupt) };
+    let s = run_once(&opts).with_context(|| format!("writing results into {}", out.display()))?;
+    if !a.no_plots && out.join("vehicles.csv").exists() && !s.vehicles.is_empty() {
+        if let Err(e) = ceim::plot::plot_dir(&out) {
+            eprintln!("ceim: plots: {e}");
+        }
+    }
+    let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
+    println!(
+        "{}: status {:?}, t_total {} s, d_min {} m, collisions {}, {} cycles at {:.1} Hz, real-time factor {:.0}x -> {}",
+        s.scenario,
+        s.status,
+        f(s.t_total_s),
+        f(s.d_min_m),
+        s.collisions,
+        s.planning_cycles,
+        s.planning_hz,
+        s.real_time_factor,
+        out.display()
+    );
+    if s.status.is_ok() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        eprintln!("ceim: run {:?}: {}", s.status, s.message.as_deref().unwrap_or(""));
+        Ok(ExitCode::from(2))
+    }
+}
