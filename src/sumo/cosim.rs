@@ -92,31 +92,44 @@ impl StepOutput {
     }
 }
 
-/// A speed profile: commanded speeds sampled every `dt` from `t0` (simulation time).
+/// A vehicle's planned motion along its route: target along-route distances sampled every `dt`
+/// from `t0` (simulation time), linearly interpolated and held after the last sample.
+///
+/// Tracking: each SUMO step the vehicle is commanded the speed that brings it from where it is
+/// to the target one step later, `v = (s*(t + Δt) − s(t)) / Δt`, clipped to `[0, v_max]`. SUMO
+/// applies the acceleration limits (speed mode bits 1 and 2). Position feedback keeps the
+/// vehicle on its planned cells instead of letting the error of an open-loop speed profile
+/// accumulate.
 #[derive(Debug, Clone, PartialEq)]
-pub struct SpeedProfile {
+pub struct Profile {
     /// Simulation time of the first sample, in seconds.
     pub t0: Seconds,
     /// Sampling step, in seconds.
     pub dt: Seconds,
-    /// Speeds, m/s.
-    pub speeds: Vec<MetersPerSecond>,
+    /// Target along-route distances, in metres.
+    pub along: Vec<Meters>,
 }
 
-impl SpeedProfile {
-    /// The speed at simulation time `t` (linear interpolation; held after the last sample).
-    pub fn at(&self, t: Seconds) -> Option<MetersPerSecond> {
-        let n = self.speeds.len();
+impl Profile {
+    /// The target along-route distance at simulation time `t`.
+    pub fn target(&self, t: Seconds) -> Option<Meters> {
+        let n = self.along.len();
         if n == 0 {
             return None;
         }
         let u = ((t.0 - self.t0.0) / self.dt.0).max(0.0);
         let i = u.floor() as usize;
         if i + 1 >= n {
-            return Some(self.speeds[n - 1]);
+            return Some(self.along[n - 1]);
         }
         let f = u - i as f64;
-        Some(MetersPerSecond(self.speeds[i].0 * (1.0 - f) + self.speeds[i + 1].0 * f))
+        Some(Meters(self.along[i].0 * (1.0 - f) + self.along[i + 1].0 * f))
+    }
+
+    /// The speed command at time `now` for a vehicle at `along`, over a step of `step`.
+    pub fn command(&self, now: Seconds, step: Seconds, along: Meters, v_max: MetersPerSecond) -> Option<MetersPerSecond> {
+        let target = self.target(now + step)?;
+        Some(MetersPerSecond(((target.0 - along.0) / step.0).clamp(0.0, v_max.0)))
     }
 }
 
@@ -139,7 +152,7 @@ struct Tracked {
     zone_entry: Option<Seconds>,
     zone_exit: Option<Seconds>,
     brakes: BrakeCounter,
-    profile: Option<SpeedProfile>,
+    profile: Option<Profile>,
     centre: Point2,
     heading: Radians,
     speed: MetersPerSecond,
@@ -342,10 +355,12 @@ impl Controller {
             }
             let mut cmd = None;
             if v.controlled {
-                // Euler integration: over the coming step the vehicle moves by v_cmd · dt, so
-                // command the profile's speed at the middle of the step.
-                let speed = v.profile.as_ref().and_then(|p| p.at(now + self.sumo_step * 0.5)).unwrap_or(v.speed);
-                let speed = MetersPerSecond(speed.0.clamp(0.0, v.limits.max_speed_mps.0));
+                // Euler integration: over the coming step the vehicle moves by v_cmd · dt.
+                let speed = v
+                    .profile
+                    .as_ref()
+                    .and_then(|p| p.command(now, self.sumo_step, v.along, v.limits.max_speed_mps))
+                    .unwrap_or(v.speed);
                 out.commands.push(Command::Speed(v.id.clone(), speed));
                 cmd = Some(speed.0);
             }
@@ -433,37 +448,36 @@ impl Controller {
     }
 }
 
-/// The speed profile of a planned vehicle: from the grid trajectory, the target along-route
-/// distance at each grid time step is the middle of the path cell's along-route range (the
-/// current position at `t = 0`); the speed on each step is the distance over the step.
-fn profile_of(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds, _sumo_step: Seconds) -> Option<SpeedProfile> {
+/// The target profile of a planned vehicle from its grid trajectory: at grid time step `k` the
+/// vehicle is to be at the middle of path cell `path_indices[k]` (now: where it is).
+fn profile_of(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds, _sumo_step: Seconds) -> Option<Profile> {
     let path = vp.path.as_ref()?;
     if vp.path_indices.is_empty() {
         return None;
     }
     let last = path.len().saturating_sub(1);
-    let mut targets = vec![v.along.0];
+    let mut along = vec![v.along];
     let mut beyond = 0.0;
     for &ix in vp.path_indices.iter().skip(1) {
         let (a, b) = path.along_range(ix as usize);
+        let mid = 0.5 * (a.0 + b.0);
         if ix as usize >= last {
             // The end of the grid path is the way out of the control zone: the library can only
             // "stay" there, but the vehicle leaves at one cell per step.
             beyond += (b.0 - a.0).max(1e-3);
-            targets.push(0.5 * (a.0 + b.0) + beyond);
+            along.push(Meters(mid + beyond));
         } else {
-            targets.push(0.5 * (a.0 + b.0));
+            // Never ask a vehicle to back up (it may already be past the cell middle).
+            along.push(Meters(mid.max(v.along.0)));
         }
     }
-    let speeds: Vec<MetersPerSecond> = targets
-        .windows(2)
-        .map(|w| MetersPerSecond(((w[1] - w[0]) / step_s.0).max(0.0)))
-        .collect();
-    if speeds.is_empty() {
-        return Some(SpeedProfile { t0: now, dt: step_s, speeds: vec![MetersPerSecond::ZERO] });
+    // Monotone targets: a vehicle does not reverse.
+    for k in 1..along.len() {
+        if along[k].0 < along[k - 1].0 {
+            along[k] = along[k - 1];
+        }
     }
-    // Sample speeds at step midpoints so linear interpolation follows the step averages.
-    Some(SpeedProfile { t0: now + step_s * 0.5, dt: step_s, speeds })
+    Some(Profile { t0: now, dt: step_s, along })
 }
 
 fn plan_row(seed: u64, plan: &Plan, vp: &VehiclePlan) -> PlanRow {
@@ -506,11 +520,17 @@ mod tests {
     use super::*;
 
     #[test]
-    fn profile_interpolates_and_holds() {
-        let p = SpeedProfile { t0: Seconds(1.0), dt: Seconds(0.5), speeds: vec![MetersPerSecond(0.0), MetersPerSecond(1.0)] };
-        assert_eq!(p.at(Seconds(0.0)), Some(MetersPerSecond(0.0)));
-        assert_eq!(p.at(Seconds(1.25)), Some(MetersPerSecond(0.5)));
-        assert_eq!(p.at(Seconds(9.0)), Some(MetersPerSecond(1.0)));
+    fn profile_interpolates_holds_and_tracks() {
+        let p = Profile { t0: Seconds(1.0), dt: Seconds(0.5), along: vec![Meters(0.0), Meters(1.0)] };
+        assert_eq!(p.target(Seconds(0.0)), Some(Meters(0.0)));
+        assert_eq!(p.target(Seconds(1.25)), Some(Meters(0.5)));
+        assert_eq!(p.target(Seconds(9.0)), Some(Meters(1.0)));
+        // At 1.0 s and 0.1 m, the target 0.1 s later is 0.2 m: 1 m/s, capped at v_max.
+        let v = p.command(Seconds(1.0), Seconds(0.1), Meters(0.1), MetersPerSecond(5.0)).unwrap();
+        assert!((v.0 - 1.0).abs() < 1e-9);
+        assert_eq!(p.command(Seconds(1.0), Seconds(0.1), Meters(0.1), MetersPerSecond(0.5)), Some(MetersPerSecond(0.5)));
+        // Ahead of the target: stop, never reverse.
+        assert_eq!(p.command(Seconds(1.0), Seconds(0.1), Meters(0.9), MetersPerSecond(5.0)), Some(MetersPerSecond(0.0)));
     }
 
     #[test]
