@@ -1,7 +1,8 @@
 //! The `ceim` command-line interface. Each subcommand lives in its own file of this folder.
 
+mod bench;
+mod plan;
 mod plot;
-mod run;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -17,8 +18,10 @@ struct Cli {
 enum Cmd {
     /// Print the SUMO binary that would be used and its version.
     SumoInfo,
-    /// Closed loop: drive a scenario's vehicles through a real SUMO crossroad.
-    Run(run::Args),
+    /// One planning cycle from a scenario's initial states (no SUMO).
+    Plan(plan::Args),
+    /// Medians of the planner's stages on synthetic crossroad snapshots.
+    Bench(bench::Args),
     /// Redraw the SVG figures of a result folder.
     Plot(plot::Args),
 }
@@ -27,7 +30,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<ExitCode> = match cli.cmd {
         Cmd::SumoInfo => Err(anyhow::anyhow!("sumo-info: not built yet")),
-        Cmd::Run(a) => run::run(a),
+        Cmd::Plan(a) => plan::run(a),
+        Cmd::Bench(a) => bench::run(a),
         Cmd::Plot(a) => plot::run(a),
     };
     match result {
