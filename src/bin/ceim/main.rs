@@ -3,9 +3,12 @@
 mod bench;
 mod plan;
 mod plot;
+mod run;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
+
+mod solve_ce;
 
 #[derive(Parser)]
 #[command(name = "ceim", version, about = "Correlated-equilibrium intersection manager co-simulated with SUMO")]
@@ -22,6 +25,10 @@ enum Cmd {
     Plan(plan::Args),
     /// Medians of the planner's stages on synthetic crossroad snapshots.
     Bench(bench::Args),
+    /// Solve a ce-instance/1 JSON file (or - for stdin) and print ce-solution/1.
+    SolveCe(solve_ce::SolveCeArgs),
+    /// Closed loop: drive a scenario's vehicles through a real SUMO crossroad.
+    Run(run::Args),
     /// Redraw the SVG figures of a result folder.
     Plot(plot::Args),
 }
@@ -32,6 +39,8 @@ fn main() -> ExitCode {
         Cmd::SumoInfo => Err(anyhow::anyhow!("sumo-info: not built yet")),
         Cmd::Plan(a) => plan::run(a),
         Cmd::Bench(a) => bench::run(a),
+        Cmd::SolveCe(a) => solve_ce::run(&a),
+        Cmd::Run(a) => run::run(a),
         Cmd::Plot(a) => plot::run(a),
     };
     match result {
