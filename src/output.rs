@@ -239,6 +239,8 @@ pub struct PlanRow {
     pub id: String,
     /// Planner status of the vehicle (`planned`, `not_yet_in_grid`, …).
     pub status: String,
+    /// Its along-route distance in the snapshot, in metres.
+    pub along_m: f64,
     /// Current path index `l`.
     pub l: Option<usize>,
     /// Library size.

@@ -346,6 +346,7 @@ mod tests {
             t: cycle as f64 * 0.2,
             id: id.into(),
             status: "planned".into(),
+            along_m: 0.0,
             l: Some(0),
             library_size: 2,
             chosen: Some(1),

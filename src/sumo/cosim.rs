@@ -287,11 +287,13 @@ impl Controller {
     /// Whether every scenario vehicle has arrived.
     pub fn all_arrived(&self) -> bool { self.vehicles.iter().all(|v| v.arrived) }
 
-    /// Process one step: update states from `res` (time `res.time`), run a planning cycle when one
+    /// Process one step: update states from `res` (time `res.time` − step length), run a planning cycle when one
     /// is due, and fill `out` with the commands for the next step and the rows to log.
     pub fn on_step(&mut self, res: &StepResult, clock: &dyn StageClock, out: &mut StepOutput) -> Result<(), CosimError> {
         out.clear();
-        let now = res.time;
+        // TraCI's time after a step is the start of the next one; SUMO labels the states it
+        // reached (fcd, tripinfo, collisions) with the step's own time. Use SUMO's label.
+        let now = Seconds((res.time.0 - self.sumo_step.0).max(0.0));
         for id in &res.arrived {
             if let Some(&i) = self.index.get(id) {
                 let v = &mut self.vehicles[i];
@@ -422,7 +424,7 @@ impl Controller {
                     out.commands.push(Command::SpeedMode(v.id.clone(), SPEED_MODE_IM));
                 }
             }
-            out.plan_rows.push(plan_row(self.seed, &plan, vp));
+            out.plan_rows.push(plan_row(self.seed, &plan, vp, v.along));
         }
         out.plan = Some(plan);
         Ok(())
@@ -480,7 +482,7 @@ fn profile_of(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds, _sum
     Some(Profile { t0: now, dt: step_s, along })
 }
 
-fn plan_row(seed: u64, plan: &Plan, vp: &VehiclePlan) -> PlanRow {
+fn plan_row(seed: u64, plan: &Plan, vp: &VehiclePlan, along: Meters) -> PlanRow {
     let status = match &vp.status {
         VehicleStatus::Planned => "planned".to_string(),
         VehicleStatus::NotYetInGrid => "not_yet_in_grid".to_string(),
@@ -499,6 +501,7 @@ fn plan_row(seed: u64, plan: &Plan, vp: &VehiclePlan) -> PlanRow {
         t: plan.time.0,
         id: vp.id.to_string(),
         status,
+        along_m: along.0,
         l: vp.l,
         library_size: vp.library_size,
         chosen: vp.chosen,

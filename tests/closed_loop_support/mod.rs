@@ -1,0 +1,31 @@
+//! Shared helpers of the closed-loop tests: run a scenario with the real `sumo` into a fresh
+//! temporary folder.
+#![allow(dead_code)]
+
+use ceim::output::Summary;
+use ceim::sumo::run::{run, RunOptions};
+use std::path::{Path, PathBuf};
+
+/// The crate root.
+pub fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
+
+/// A fresh, empty temporary folder for one test.
+pub fn tmp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ceim-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Run `scenario` (path relative to the crate root) with CE into `out`.
+pub fn run_scenario(scenario: &str, out: &Path, seed: Option<u64>) -> Summary {
+    let opts = RunOptions {
+        scenario: root().join(scenario),
+        method: "ce".into(),
+        seed,
+        out: out.to_path_buf(),
+        gui: false,
+        interrupt: None,
+    };
+    run(&opts).unwrap_or_else(|e| panic!("{scenario}: {e}"))
+}
