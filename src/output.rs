@@ -259,6 +259,9 @@ pub struct PlanRow {
     pub ce_objective: f64,
     /// CE solver status.
     pub ce_status: String,
+    /// Refinement: `optimal`, `fast_path`, `active_set`, `fallback: <reason>`, `relaxed …`, or
+    /// `error: <why>` (empty when the vehicle was not planned).
+    pub refine_status: String,
     /// The chosen grid trajectory: path indices, `;`-separated.
     pub path_indices: String,
     /// The chosen grid trajectory: cells `x:y`, `;`-separated.

@@ -356,6 +356,7 @@ mod tests {
             ce_objective_p0: obj0,
             ce_objective: obj,
             ce_status: "optimal".into(),
+            refine_status: "optimal".into(),
             path_indices: "0;1".into(),
             cells: "0:0;1:0".into(),
             p0: "0.6;0.4".into(),

@@ -19,6 +19,7 @@
 use crate::config::{Scenario, VehicleSpec};
 use crate::core::geometry::RoutePolyline;
 use crate::core::ids::VehicleId;
+use crate::core::refine::RefineStatus;
 use crate::core::planner::{Plan, Planner, PlannerError, Snapshot, StageClock, VehiclePlan, VehicleState, VehicleStatus};
 use crate::core::settings::{Approach, Turn, VehicleLimits};
 use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
@@ -450,9 +451,55 @@ impl Controller {
     }
 }
 
-/// The target profile of a planned vehicle from its grid trajectory: at grid time step `k` the
-/// vehicle is to be at the middle of path cell `path_indices[k]` (now: where it is).
-fn profile_of(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds, _sumo_step: Seconds) -> Option<Profile> {
+/// The target profile of a planned vehicle: from its refined trajectory when the planner
+/// produced one (the trajectory's position every SUMO step, projected onto the route), else from
+/// its grid trajectory (see [`grid_profile`]).
+///
+/// The grid path ends at the edge of the control zone, where the library can only "stay"; a
+/// vehicle whose trajectory reaches the last path cell is leaving, so from that moment on its
+/// target keeps advancing at its speed there (at least one cell per grid step, at most `v_max`).
+fn profile_of(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds, sumo_step: Seconds) -> Option<Profile> {
+    let path = vp.path.as_ref()?;
+    let Some(refined) = vp.refinement.as_ref() else { return grid_profile(vp, v, now, step_s) };
+    let traj = &refined.trajectory;
+    let last = path.len().saturating_sub(1);
+    let k_exit = vp.path_indices.iter().position(|&ix| ix as usize >= last);
+    let t_exit = k_exit.map(|k| step_s.0 * k as f64);
+    let horizon = traj.duration().0;
+    let n = ((horizon / sumo_step.0).ceil() as usize).clamp(1, 100_000);
+    let cell = (path.along_range(last).1 .0 - path.along_range(last).0 .0).max(1e-3);
+    let v_max = v.limits.max_speed_mps.0;
+    let mut along = Vec::with_capacity(n + 1);
+    along.push(v.along);
+    let mut exit: Option<(f64, f64)> = None; // (time, speed) from which the target extrapolates
+    let s0 = v.route.project(traj.eval(Seconds(0.0)).pos).0;
+    for k in 1..=n {
+        let t = (sumo_step.0 * k as f64).min(horizon);
+        let prev = along[k - 1].0;
+        let a = match (t_exit, exit) {
+            (_, Some((te, ve))) => prev + ve * (t - te).min(sumo_step.0),
+            (Some(te), None) if t >= te => {
+                let ve = traj.speed_at(Seconds(te)).0.max(cell / step_s.0).min(v_max);
+                exit = Some((te, ve));
+                prev + ve * sumo_step.0
+            }
+            // Displacement along the route relative to the trajectory's start, so that the
+            // vehicle's centre being off the centre line (chord of a turn) cancels out.
+            _ => (v.along.0 + v.route.project(traj.eval(Seconds(t)).pos).0 - s0).max(prev),
+        };
+        along.push(Meters(a));
+    }
+    if std::env::var_os("CEIM_DEBUG_PROFILE").is_some() {
+        let p0 = traj.eval(Seconds(0.0)).pos;
+        let p1 = traj.eval(Seconds(0.3)).pos;
+        eprintln!("{} t={} along={:.4} pos={:?} traj0={:?} traj0.3={:?} targets={:?}", vp.id, now.0, v.along.0, v.centre, p0, p1, along.iter().take(8).map(|a| a.0).collect::<Vec<_>>());
+    }
+    Some(Profile { t0: now, dt: sumo_step, along })
+}
+
+/// The target profile from the grid trajectory alone: at grid time step `k` the vehicle is to
+/// be at the middle of path cell `path_indices[k]` (now: where it is).
+fn grid_profile(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds) -> Option<Profile> {
     let path = vp.path.as_ref()?;
     if vp.path_indices.is_empty() {
         return None;
@@ -464,8 +511,6 @@ fn profile_of(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds, _sum
         let (a, b) = path.along_range(ix as usize);
         let mid = 0.5 * (a.0 + b.0);
         if ix as usize >= last {
-            // The end of the grid path is the way out of the control zone: the library can only
-            // "stay" there, but the vehicle leaves at one cell per step.
             beyond += (b.0 - a.0).max(1e-3);
             along.push(Meters(mid + beyond));
         } else {
@@ -473,7 +518,6 @@ fn profile_of(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds, _sum
             along.push(Meters(mid.max(v.along.0)));
         }
     }
-    // Monotone targets: a vehicle does not reverse.
     for k in 1..along.len() {
         if along[k].0 < along[k - 1].0 {
             along[k] = along[k - 1];
@@ -495,6 +539,22 @@ fn plan_row(seed: u64, plan: &Plan, vp: &VehiclePlan, along: Meters) -> PlanRow 
         .and_then(|k| serde_json::to_value(k).ok())
         .and_then(|v| v.as_str().map(str::to_string))
         .unwrap_or_default();
+    let refine_status = match (&vp.refinement, &vp.refine_error) {
+        (Some(r), _) => {
+            let base = match &r.status {
+                RefineStatus::Optimal { .. } => "optimal".to_string(),
+                RefineStatus::FastPath => "fast_path".to_string(),
+                RefineStatus::ActiveSet { .. } => "active_set".to_string(),
+                RefineStatus::Fallback { reason, .. } => format!("fallback: {reason}"),
+            };
+            match &r.relaxed {
+                Some(x) => format!("{base} (relaxed: {x:?})"),
+                None => base,
+            }
+        }
+        (None, Some(e)) => format!("error: {e}"),
+        (None, None) => String::new(),
+    };
     PlanRow {
         seed,
         cycle: plan.cycle,
@@ -511,6 +571,7 @@ fn plan_row(seed: u64, plan: &Plan, vp: &VehiclePlan, along: Meters) -> PlanRow 
         ce_objective_p0: plan.ce.objective_at_p0,
         ce_objective: plan.ce.objective,
         ce_status,
+        refine_status,
         path_indices: vp.path_indices.iter().map(u32::to_string).collect::<Vec<_>>().join(";"),
         cells: vp.trajectory.iter().map(|c| format!("{}:{}", c.x, c.y)).collect::<Vec<_>>().join(";"),
         p0: join_f64(&vp.p0),
