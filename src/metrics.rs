@@ -15,6 +15,12 @@
 //!   moving vehicle counts once, however long it stands.
 //! - **collisions**: the entries of SUMO's collision output (`--collision-output`), which SUMO
 //!   writes with `--collision.check-junctions` on, so crossings inside the junction count.
+//! - **overlaps**: a second, geometric judge. SUMO checks junction collisions only between
+//!   vehicles on *foe* internal lanes; two lanes SUMO does not consider foes (e.g. opposite left
+//!   turns, which at lab scale pass through the same spot at the junction centre) can overlap
+//!   unseen. Every step, each pair of vehicle bodies (rectangles length × width around the
+//!   centre, along the heading) is tested for intersection; each episode of a pair overlapping
+//!   counts once.
 
 use crate::core::units::{Meters, Point2, Seconds};
 use quick_xml::events::{BytesStart, Event};
@@ -276,6 +282,87 @@ impl BrakeCounter {
     }
 }
 
+/// A vehicle body: a rectangle around its centre, oriented along its heading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Body {
+    /// Centre.
+    pub centre: Point2,
+    /// Heading, radians counter-clockwise from east.
+    pub heading: f64,
+    /// Length, in metres.
+    pub length: f64,
+    /// Width, in metres.
+    pub width: f64,
+}
+
+impl Body {
+    fn corners(&self) -> [(f64, f64); 4] {
+        let (c, s) = (self.heading.cos(), self.heading.sin());
+        let (hl, hw) = (0.5 * self.length, 0.5 * self.width);
+        let (x, y) = (self.centre.x.0, self.centre.y.0);
+        [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw)].map(|(a, b)| (x + a * c - b * s, y + a * s + b * c))
+    }
+
+    /// Whether two bodies intersect (separating-axis test; touching does not count).
+    pub fn overlaps(&self, o: &Body) -> bool {
+        let (ca, cb) = (self.corners(), o.corners());
+        for h in [self.heading, o.heading] {
+            for (ax, ay) in [(h.cos(), h.sin()), (-h.sin(), h.cos())] {
+                let proj = |cs: &[(f64, f64); 4]| {
+                    cs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (x, y)| {
+                        let p = x * ax + y * ay;
+                        (lo.min(p), hi.max(p))
+                    })
+                };
+                let (a0, a1) = proj(&ca);
+                let (b0, b1) = proj(&cb);
+                if a1 <= b0 + 1e-9 || b1 <= a0 + 1e-9 {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+}
+
+/// One episode of two vehicle bodies overlapping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OverlapEvent {
+    /// When the overlap began, in seconds.
+    pub time_s: f64,
+    /// The two vehicles (sorted).
+    pub a: String,
+    /// The two vehicles (sorted).
+    pub b: String,
+}
+
+/// Detects body overlaps step by step (see the module docs).
+#[derive(Debug, Clone, Default)]
+pub struct OverlapDetector {
+    active: std::collections::HashSet<(String, String)>,
+    /// Every overlap episode so far.
+    pub events: Vec<OverlapEvent>,
+}
+
+impl OverlapDetector {
+    /// Feed one step: every vehicle present with its body.
+    pub fn step(&mut self, time: Seconds, bodies: &[(&str, Body)]) {
+        let mut now = std::collections::HashSet::new();
+        for (i, (ia, ba)) in bodies.iter().enumerate() {
+            for (ib, bb) in &bodies[i + 1..] {
+                if ba.overlaps(bb) {
+                    let key = if ia <= ib { (ia.to_string(), ib.to_string()) } else { (ib.to_string(), ia.to_string()) };
+                    if !self.active.contains(&key) {
+                        self.events.push(OverlapEvent { time_s: time.0, a: key.0.clone(), b: key.1.clone() });
+                    }
+                    now.insert(key);
+                }
+            }
+        }
+        self.active = now;
+    }
+}
+
 /// Whether a centre lies in the control zone (|x| ≤ z and |y| ≤ z).
 pub fn in_zone(c: Point2, zone: Meters) -> bool {
     c.x.0.abs() <= zone.0 && c.y.0.abs() <= zone.0
@@ -354,6 +441,29 @@ mod tests {
         m.step(Seconds(0.1), &[("a", 1, Point2::new(0.0, 0.0)), ("c", 2, Point2::new(0.0, 2.0))]);
         let r = m.result().unwrap();
         assert_eq!((r.d_m, r.time_s, r.a.as_str(), r.b.as_str()), (2.0, 0.1, "a", "c"));
+    }
+
+    #[test]
+    fn bodies_overlap() {
+        let car = |x: f64, y: f64, h: f64| Body { centre: Point2::new(x, y), heading: h, length: 0.3, width: 0.15 };
+        // Crossing at right angles through the same point.
+        assert!(car(0.0, 0.0, 0.0).overlaps(&car(0.0, 0.0, 1.57)));
+        // One ahead of the other on a lane: touching is not overlapping.
+        assert!(!car(0.0, 0.0, 0.0).overlaps(&car(0.3, 0.0, 0.0)));
+        assert!(car(0.0, 0.0, 0.0).overlaps(&car(0.29, 0.0, 0.0)));
+        // Side by side on adjacent 0.3 m lanes.
+        assert!(!car(0.0, 0.0, 0.0).overlaps(&car(0.0, 0.3, std::f64::consts::PI)));
+        // Diagonal bodies whose bounding boxes intersect but bodies do not.
+        let d = std::f64::consts::FRAC_PI_4;
+        assert!(!car(0.0, 0.0, d).overlaps(&car(0.16, -0.16, d)));
+        let mut det = OverlapDetector::default();
+        for t in 0..3 {
+            det.step(Seconds(t as f64), &[("a", car(0.0, 0.0, 0.0)), ("b", car(0.1, 0.0, 1.57))]);
+        }
+        det.step(Seconds(3.0), &[("a", car(0.0, 0.0, 0.0)), ("b", car(1.0, 0.0, 1.57))]);
+        det.step(Seconds(4.0), &[("b", car(0.1, 0.0, 1.57)), ("a", car(0.0, 0.0, 0.0))]);
+        assert_eq!(det.events.len(), 2);
+        assert_eq!((det.events[1].a.as_str(), det.events[1].time_s), ("a", 4.0));
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! The CSV files are written incrementally and flushed after every step / cycle, so a run that
 //! dies keeps everything up to the failure. Every row carries the run's seed.
 
-use crate::metrics::{ClosestPair, CollisionEvent};
+use crate::metrics::{ClosestPair, CollisionEvent, OverlapEvent};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -161,6 +161,10 @@ pub struct Summary {
     pub collisions: usize,
     /// SUMO's collision output entries.
     pub collision_events: Vec<CollisionEvent>,
+    /// Episodes of two vehicle bodies overlapping (geometric check, see `crate::metrics`).
+    pub overlaps: usize,
+    /// The overlap episodes.
+    pub overlap_events: Vec<OverlapEvent>,
     /// Planning cycles run.
     pub planning_cycles: u64,
     /// Planning frequency: cycles per wall second spent planning (1 / mean cycle time), in hertz.

@@ -381,6 +381,8 @@ mod tests {
             d_min_at: None,
             collisions: 0,
             collision_events: vec![],
+            overlaps: 0,
+            overlap_events: vec![],
             planning_cycles: 0,
             planning_hz: 0.0,
             ce_fallbacks: 0,

@@ -1,5 +1,6 @@
 //! The paper scenarios (two vehicles, four four-vehicle cases) at lab and road scale, each run
-//! through a real SUMO: every vehicle arrives, SUMO reports no collision, and the summary's
+//! through a real SUMO: every vehicle arrives, SUMO reports no collision, no two vehicle bodies
+//! ever overlap (the geometric check of `ceim::metrics`), and the summary's
 //! `d_min_m` equals the value recomputed from SUMO's own fcd output.
 
 mod closed_loop_support;
@@ -16,6 +17,8 @@ fn check(scenario: &str) {
     let s = run_scenario(scenario, &out, None);
     assert_eq!(s.status, RunStatus::Ok, "{scenario}: {:?}", s.message);
     assert_eq!(s.collisions, 0, "{scenario}: SUMO collisions {:?}", s.collision_events);
+    // SUMO checks only foe lanes; the geometric body check covers the rest.
+    assert_eq!(s.overlaps, 0, "{scenario}: body overlaps {:?}", s.overlap_events);
     assert!(s.vehicles.iter().all(|v| v.arrived), "{scenario}: {:?}", s.vehicles);
     let sc = Scenario::load(&root().join(scenario)).unwrap();
     // Every vehicle appears in SUMO's tripinfo (arrived by SUMO's own account).

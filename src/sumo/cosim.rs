@@ -23,7 +23,7 @@ use crate::core::refine::RefineStatus;
 use crate::core::planner::{Plan, Planner, PlannerError, Snapshot, StageClock, VehiclePlan, VehicleState, VehicleStatus};
 use crate::core::settings::{Approach, Turn, VehicleLimits};
 use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
-use crate::metrics::{in_zone, BrakeCounter, MinDistance};
+use crate::metrics::{in_zone, Body, BrakeCounter, MinDistance, OverlapDetector};
 use crate::output::{join_f64, PlanRow, VehicleRow};
 use crate::sumo::inputs::route_edges;
 use crate::sumo::net::{polyline_length, LanePath, NetError, Network};
@@ -198,6 +198,8 @@ pub struct Controller {
     seed: u64,
     /// Running `d_min` (centres, vehicles of different approaches).
     pub min_distance: MinDistance,
+    /// Body overlaps (geometric collision check).
+    pub overlaps: OverlapDetector,
     /// Planning cycles run.
     pub cycles: u64,
     /// Cycles whose CE stage fell back to `p0`.
@@ -239,6 +241,7 @@ impl Controller {
             next_plan: Seconds::ZERO,
             seed,
             min_distance: MinDistance::default(),
+            overlaps: OverlapDetector::default(),
             cycles: 0,
             ce_fallbacks: 0,
             stage_samples: Default::default(),
@@ -342,6 +345,16 @@ impl Controller {
         let group: Vec<(&str, Approach, Point2)> =
             self.vehicles.iter().filter(|v| v.present).map(|v| (v.id.as_str(), v.approach, v.centre)).collect();
         self.min_distance.step(now, &group);
+        let bodies: Vec<(&str, Body)> = self
+            .vehicles
+            .iter()
+            .filter(|v| v.present)
+            .map(|v| {
+                let body = Body { centre: v.centre, heading: v.heading.0, length: v.limits.length_m.0, width: v.limits.width_m.0 };
+                (v.id.as_str(), body)
+            })
+            .collect();
+        self.overlaps.step(now, &bodies);
 
         // 2. Plan when due.
         if now.0 + 1e-9 >= self.next_plan.0 {
@@ -488,11 +501,6 @@ fn profile_of(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds, sumo
             _ => (v.along.0 + v.route.project(traj.eval(Seconds(t)).pos).0 - s0).max(prev),
         };
         along.push(Meters(a));
-    }
-    if std::env::var_os("CEIM_DEBUG_PROFILE").is_some() {
-        let p0 = traj.eval(Seconds(0.0)).pos;
-        let p1 = traj.eval(Seconds(0.3)).pos;
-        eprintln!("{} t={} along={:.4} pos={:?} traj0={:?} traj0.3={:?} targets={:?}", vp.id, now.0, v.along.0, v.centre, p0, p1, along.iter().take(8).map(|a| a.0).collect::<Vec<_>>());
     }
     Some(Profile { t0: now, dt: sumo_step, along })
 }

@@ -95,6 +95,8 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         d_min_at: None,
         collisions: 0,
         collision_events: Vec::new(),
+        overlaps: 0,
+        overlap_events: Vec::new(),
         planning_cycles: 0,
         planning_hz: 0.0,
         ce_fallbacks: 0,
@@ -230,6 +232,8 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     summary.planning_hz = if total_plan > 0.0 { s[5].len() as f64 / total_plan } else { 0.0 };
     summary.controller_step = Stat::of(&ctrl_times);
     summary.sumo_step = Stat::of(&step_times);
+    summary.overlaps = ctl.overlaps.events.len();
+    summary.overlap_events = ctl.overlaps.events.clone();
     if let Some(p) = ctl.min_distance.result() {
         summary.d_min_m = Some(p.d_m);
         summary.d_min_at = Some(p.clone());

@@ -54,12 +54,13 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     }
     let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     println!(
-        "{}: status {:?}, t_total {} s, d_min {} m, collisions {}, {} cycles at {:.1} Hz, real-time factor {:.0}x -> {}",
+        "{}: status {:?}, t_total {} s, d_min {} m, collisions {} (SUMO) / {} (body overlaps), {} cycles at {:.1} Hz, real-time factor {:.0}x -> {}",
         s.scenario,
         s.status,
         f(s.t_total_s),
         f(s.d_min_m),
         s.collisions,
+        s.overlaps,
         s.planning_cycles,
         s.planning_hz,
         s.real_time_factor,
