@@ -58,10 +58,10 @@ struct Figure {
     y: Axis,
 }
 
-const W: f64 = 720.0;
+const W: f64 = 780.0;
 const H: f64 = 440.0;
 const L: f64 = 70.0;
-const R: f64 = 150.0;
+const R: f64 = 200.0;
 const T: f64 = 40.0;
 const B: f64 = 55.0;
 

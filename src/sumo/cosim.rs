@@ -9,8 +9,12 @@
 //!   junction centre along both axes;
 //! - it becomes IM-controlled at the first planning cycle that plans it while it is in the zone:
 //!   speed mode [`SPEED_MODE_IM`] and, every step, `setSpeed` from its refined speed profile;
-//! - when its centre leaves the zone (or it arrives) it is handed back: speed mode
-//!   [`SPEED_MODE_SUMO`] and `setSpeed -1`.
+//! - when its body has cleared the junction box on its outgoing lane, or its centre leaves the
+//!   zone (or it arrives), it is handed back: speed mode [`SPEED_MODE_SUMO`] and `setSpeed -1`.
+//!   Past the box no crossing conflict is left, only car following on the exit lane, which
+//!   SUMO does; and the grid path ends at the zone edge, where the planner's library can only
+//!   "stay", so an IM-driven vehicle would creep out of the zone. It stays in the snapshot (the
+//!   others' plans see it) until it leaves the zone.
 //!
 //! Positions: TraCI reports the front bumper; the controller converts to the centre with the
 //! heading and half the length. The along-route distance comes from the lane SUMO reports and
@@ -150,6 +154,8 @@ struct Tracked {
     arrived: bool,
     controlled: bool,
     left_zone: bool,
+    /// Handed back after clearing the box: never taken over again.
+    released: bool,
     zone_entry: Option<Seconds>,
     zone_exit: Option<Seconds>,
     brakes: BrakeCounter,
@@ -268,6 +274,7 @@ impl Controller {
             arrived: false,
             controlled: false,
             left_zone: false,
+            released: false,
             zone_entry: None,
             zone_exit: None,
             brakes: BrakeCounter::new(limits.max_speed_mps.0),
@@ -327,6 +334,13 @@ impl Controller {
             };
             v.present = true;
             v.brakes.step(v.speed.0);
+            if v.controlled && v.along.0 - half > v.path.junction_exit().0 {
+                v.controlled = false;
+                v.released = true;
+                v.profile = None;
+                out.commands.push(Command::SpeedMode(v.id.clone(), SPEED_MODE_SUMO));
+                out.commands.push(Command::Speed(v.id.clone(), MetersPerSecond(-1.0)));
+            }
             let inside = in_zone(v.centre, self.zone);
             if inside && v.zone_entry.is_none() {
                 v.zone_entry = Some(now);
@@ -433,7 +447,7 @@ impl Controller {
             let v = &mut self.vehicles[i];
             if vp.status == VehicleStatus::Planned {
                 v.profile = profile_of(vp, v, now, step_s, self.sumo_step);
-                if !v.controlled && in_zone(v.centre, self.zone) && v.profile.is_some() {
+                if !v.controlled && !v.released && in_zone(v.centre, self.zone) && v.profile.is_some() {
                     v.controlled = true;
                     out.commands.push(Command::SpeedMode(v.id.clone(), SPEED_MODE_IM));
                 }
