@@ -181,6 +181,10 @@ pub struct Summary {
     pub sim_time_s: f64,
     /// Wall time of the whole run (launch to close), in seconds.
     pub wall_time_s: f64,
+    /// Wall time to start SUMO and connect (part of `wall_time_s`), in seconds.
+    pub sumo_launch_s: f64,
+    /// Wall time spent in planning cycles (part of `wall_time_s`), in seconds.
+    pub planning_wall_s: f64,
     /// Simulated over wall time.
     pub real_time_factor: f64,
     /// Per-vehicle summaries.

@@ -391,6 +391,8 @@ mod tests {
             sumo_step: Default::default(),
             sim_time_s: 0.0,
             wall_time_s: 0.0,
+            sumo_launch_s: 0.0,
+            planning_wall_s: 0.0,
             real_time_factor: 0.0,
             vehicles: vec![],
         };

@@ -1,14 +1,14 @@
 //! A fixed-seed run's summary matches the stored golden file `tests/golden/two-vehicle.summary.json`
 //! (regenerate with `CEIM_UPDATE_GOLDEN=1 cargo test --release --test closed_loop_golden`).
 //! Simulation results must match to 1e-6; wall-clock fields (stage timings, planning frequency,
-//! step overheads, wall time, real-time factor) only need to be positive and finite.
+//! step overheads, wall, launch and planning time, real-time factor) only need to be positive and finite.
 
 mod closed_loop_support;
 
 use closed_loop_support::{root, run_scenario, tmp_dir};
 use serde_json::Value;
 
-const WALL_CLOCK: &[&str] = &["stages", "planning_hz", "controller_step", "sumo_step", "wall_time_s", "real_time_factor"];
+const WALL_CLOCK: &[&str] = &["stages", "planning_hz", "controller_step", "sumo_step", "wall_time_s", "sumo_launch_s", "planning_wall_s", "real_time_factor"];
 
 fn close(path: &str, a: &Value, b: &Value, diffs: &mut Vec<String>) {
     match (a, b) {

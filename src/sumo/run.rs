@@ -105,6 +105,8 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         sumo_step: Stat::default(),
         sim_time_s: 0.0,
         wall_time_s: 0.0,
+        sumo_launch_s: 0.0,
+        planning_wall_s: 0.0,
         real_time_factor: 0.0,
         vehicles: Vec::new(),
     };
@@ -141,7 +143,9 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
 
     let mut launch = LaunchOptions::new(args, files.log.clone());
     launch.gui = opts.gui;
+    let t_launch = Instant::now();
     let mut sumo = Sumo::launch(&launch).map_err(|e| fail(RunStatus::LaunchFailed, e))?;
+    summary.sumo_launch_s = t_launch.elapsed().as_secs_f64();
     summary.versions.sumo = sumo.identifier.clone();
     sumo.client.set_auto_subscribe(&SUBSCRIBED);
 
@@ -229,6 +233,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         cycle: Stat::of(&s[5]),
     };
     let total_plan: f64 = s[5].iter().sum();
+    summary.planning_wall_s = total_plan;
     summary.planning_hz = if total_plan > 0.0 { s[5].len() as f64 / total_plan } else { 0.0 };
     summary.controller_step = Stat::of(&ctrl_times);
     summary.sumo_step = Stat::of(&step_times);
