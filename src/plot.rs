@@ -203,7 +203,7 @@ pub fn speed_svg(summary: &Summary, rows: &[VehicleRow]) -> String {
             }
         }
         f.line(&run, c, true);
-        legend.push((format!("{id}"), c.to_string(), false));
+        legend.push((id.to_string(), c.to_string(), false));
     }
     legend.push(("commanded".to_string(), "#444".to_string(), true));
     f.legend(&legend);
