@@ -4,6 +4,9 @@
 #![forbid(unsafe_code)]
 
 pub mod config;
+pub mod metrics;
+pub mod output;
+pub mod plot;
 pub mod core;
 pub mod sumo;
 pub mod traci;

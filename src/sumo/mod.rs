@@ -1,3 +1,7 @@
-//! SUMO adapter: launching the binary and (later) observing and actuating vehicles.
+//! SUMO adapter: launching the binary, generating a run's inputs, and the closed loop.
 
+pub mod cosim;
+pub mod inputs;
 pub mod launch;
+pub mod net;
+pub mod run;

@@ -2,6 +2,8 @@
 
 mod bench;
 mod plan;
+mod plot;
+mod run;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -25,6 +27,10 @@ enum Cmd {
     Bench(bench::Args),
     /// Solve a ce-instance/1 JSON file (or - for stdin) and print ce-solution/1.
     SolveCe(solve_ce::SolveCeArgs),
+    /// Closed loop: drive a scenario's vehicles through a real SUMO crossroad.
+    Run(run::Args),
+    /// Redraw the SVG figures of a result folder.
+    Plot(plot::Args),
 }
 
 fn main() -> ExitCode {
@@ -34,6 +40,8 @@ fn main() -> ExitCode {
         Cmd::Plan(a) => plan::run(a),
         Cmd::Bench(a) => bench::run(a),
         Cmd::SolveCe(a) => solve_ce::run(&a),
+        Cmd::Run(a) => run::run(a),
+        Cmd::Plot(a) => plot::run(a),
     };
     match result {
         Ok(code) => code,
