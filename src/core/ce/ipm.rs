@@ -95,19 +95,17 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// In-place Cholesky of the row-major `n x n` matrix `a` (lower triangle used and overwritten).
 fn cholesky(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
-        let (top, tail) = a.split_at_mut(j * n);
-        let rowj = &mut tail[..n];
+        let (head, tail) = a.split_at_mut((j + 1) * n);
+        let rowj = &mut head[j * n..];
         let d = rowj[j] - dot(&rowj[..j], &rowj[..j]);
         if !(d > 0.0) || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
         rowj[j] = d;
-        let _ = top;
-        let rj: Vec<f64> = rowj[..j].to_vec();
-        for i in (j + 1)..n {
-            let ri = &mut a[i * n..i * n + n];
-            let s = ri[j] - dot(&ri[..j], &rj);
+        let rj = &rowj[..j];
+        for ri in tail.chunks_exact_mut(n) {
+            let s = ri[j] - dot(&ri[..j], rj);
             ri[j] = s / d;
         }
     }

@@ -285,16 +285,29 @@ impl Problem {
     /// Fill member sums, products and rests at `x`. Cost linear in the instance size.
     pub fn prepare(&self, x: &[f64], w: &mut Work) {
         let ne = self.n_mem();
-        w.psum.clear();
-        w.psum.extend((0..ne).map(|e| self.mem_c[e] + self.tr(e).iter().map(|&g| x[g]).sum::<f64>()));
-        w.prod.clear();
-        w.rest.clear();
+        w.psum.resize(ne, 0.0);
+        for (e, ps) in w.psum.iter_mut().enumerate() {
+            let mut acc = self.mem_c[e];
+            for &g in &self.mem_tr[self.mem_tr_start[e]..self.mem_tr_start[e + 1]] {
+                acc += x[g];
+            }
+            *ps = acc;
+        }
+        let nrp = self.n_rp();
+        w.prod.resize(nrp, 0.0);
         w.rest.resize(ne, 0.0);
-        for m in 0..self.n_rp() {
-            let r = self.rp_members(m);
-            w.prod.push(prod_except(&w.psum, r.start, r.end, &[]));
-            for e in r.clone() {
-                w.rest[e] = prod_except(&w.psum, r.start, r.end, &[e]);
+        for m in 0..nrp {
+            let (lo, hi) = (self.rp_start[m], self.rp_start[m + 1]);
+            if hi - lo == 2 {
+                let (a, b) = (w.psum[lo], w.psum[lo + 1]);
+                w.prod[m] = a * b;
+                w.rest[lo] = b;
+                w.rest[lo + 1] = a;
+            } else {
+                w.prod[m] = prod_except(&w.psum, lo, hi, &[]);
+                for e in lo..hi {
+                    w.rest[e] = prod_except(&w.psum, lo, hi, &[e]);
+                }
             }
         }
     }

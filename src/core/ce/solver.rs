@@ -138,6 +138,9 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
             profiles.push(sc.cur.clone());
         }
         for (pi, prof) in profiles.iter().enumerate() {
+            if profiles[..pi].contains(prof) {
+                continue;
+            }
             sc.cur.clear();
             sc.cur.extend_from_slice(prof);
             if !sc.pure.check(pb, &sc.cur).0 {
