@@ -47,6 +47,30 @@ fn time_native(inst: &CeInstance, runs: usize) -> (f64, f64, f64) {
     (t[t.len() / 2], t[((t.len() as f64 * 0.95) as usize).min(t.len() - 1)], obj)
 }
 
+/// CPU time (user + system) of the calling thread in seconds, from `/proc/thread-self/stat`
+/// (clock ticks of 10 ms); `None` off Linux.
+fn thread_cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let f: Vec<&str> = s.rsplit(')').next()?.split_whitespace().collect();
+    Some((f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / 100.0)
+}
+
+/// Mean CPU ms per solve over repeated solves until at least 0.3 s of CPU time (the machine is
+/// shared, so wall-clock medians include waiting; CPU time does not).
+fn cpu_native(inst: &CeInstance) -> f64 {
+    let mut solver = CeSolver::new(CeOptions::default()).expect("options");
+    let Some(c0) = thread_cpu_seconds() else { return f64::NAN };
+    let mut runs = 0usize;
+    loop {
+        solver.solve(black_box(inst), None).expect("valid instance");
+        runs += 1;
+        let c = thread_cpu_seconds().unwrap_or(c0) - c0;
+        if c >= 0.3 || runs >= 20000 {
+            return c * 1e3 / runs as f64;
+        }
+    }
+}
+
 fn runs_for(n: usize, k: usize) -> usize {
     match n * k {
         0..=60 => 51,
@@ -107,10 +131,14 @@ fn main() {
         g.finish();
     }
     c.final_summary();
-    println!("{:<8} {:<16} {:>8} {:>12} {:>6} {:>11} {:>11}", "stage", "instance", "vehicles", "trajectories", "runs", "median_ms", "p95_ms");
+    println!(
+        "{:<8} {:<16} {:>8} {:>12} {:>6} {:>11} {:>11} {:>11}",
+        "stage", "instance", "vehicles", "trajectories", "runs", "median_ms", "p95_ms", "cpu_mean_ms"
+    );
     for (name, inst, n, k) in &cases {
         let runs = runs_for(*n, *k);
         let (med, p95, _) = time_native(inst, runs);
-        println!("{:<8} {:<16} {:>8} {:>12} {:>6} {:>11.3} {:>11.3}", "ce", name, n, k, runs, med, p95);
+        let cpu = cpu_native(inst);
+        println!("{:<8} {:<16} {:>8} {:>12} {:>6} {:>11.3} {:>11.3} {:>11.3}", "ce", name, n, k, runs, med, p95, cpu);
     }
 }

@@ -42,5 +42,15 @@ proptest! {
         let e = solver.solve(&inst, Some(&a.p)).unwrap();
         check(&inst, &e);
         prop_assert!(e.objective <= a.objective + 1e-12);
+        // An iteration budget keeps the guarantees; a zero budget is the pure search alone.
+        for budget in [0usize, 7] {
+            let opt = CeOptions { ipm_iteration_budget: budget, ..CeOptions::default() };
+            let f = CeSolver::new(opt).unwrap().solve(&inst, None).unwrap();
+            check(&inst, &f);
+            if budget == 0 {
+                let g = CeSolver::new(CeOptions { use_ipm: false, ..CeOptions::default() }).unwrap().solve(&inst, None).unwrap();
+                prop_assert_eq!(&f, &g);
+            }
+        }
     }
 }

@@ -30,11 +30,15 @@ pub struct CeOptions {
     pub ipm_max_dim: usize,
     /// Iteration cap of the interior-point polish started from the pure-profile result.
     pub polish_max_iter: usize,
+    /// Budget of interior-point iterations per solve, shared by all runs and components (for a
+    /// real-time closed loop); when it runs out the remaining runs are cut or skipped and the
+    /// status is `feasible` unless a local optimum was certified. `usize::MAX`: no budget.
+    pub ipm_iteration_budget: usize,
 }
 
 impl Default for CeOptions {
     fn default() -> Self {
-        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 400, polish_max_iter: 60 }
+        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 400, polish_max_iter: 60, ipm_iteration_budget: usize::MAX }
     }
 }
 
@@ -53,6 +57,8 @@ impl CeOptions {
 /// Scratch storage of the solver, reused between solves.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
+    /// Interior-point iterations left in this solve.
+    ipm_left: usize,
     work: Work,
     pure: PureSearch,
     ipm: Ipm,
@@ -214,9 +220,12 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
                 starts.push((pure_x.clone(), opt.ipm.mu0, opt.polish_max_iter));
             }
             for (st, mu0, max_iter) in starts.iter() {
+                if sc.ipm_left == 0 {
+                    break;
+                }
                 let mut iopt = opt.ipm;
                 iopt.mu0 = *mu0;
-                iopt.max_iter = *max_iter;
+                iopt.max_iter = (*max_iter).min(sc.ipm_left);
                 let mut cand_f = f64::INFINITY;
                 let mut cand: Vec<f64> = Vec::new();
                 let work = &mut sc.work;
@@ -234,6 +243,7 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
                     }
                 });
                 iterations += out.iterations as u64;
+                sc.ipm_left = sc.ipm_left.saturating_sub(out.iterations.max(1));
                 sc.ipm_traces.push(sc.ipm.trace.clone());
                 // Ipopt-like final point: prefer it when converged and verified.
                 if cand_f < best_f - 1e-15 * best_f.abs() {
@@ -337,6 +347,7 @@ impl CeSolver {
         let pb = &self.pb;
         let sc = &mut self.sc;
         sc.ipm_traces.clear();
+        sc.ipm_left = self.opt.ipm_iteration_budget;
         let f0 = pb.eval(&pb.p0, &mut sc.work, &mut sc.slack);
         let mut warm: Option<Vec<f64>> = None;
         if let Some(ws) = warm_start {
