@@ -33,7 +33,7 @@ fn cases() -> Vec<(String, GenParams)> {
 
 /// Instances on which the native solver is still worse than Ipopt-from-p0 (our interior-point
 /// runs from `p0` reach a worse local optimum there): held to 1.03x Ipopt's objective so
-/// regressions still fail, and listed in the solver's known limitations (measured: 1.021x).
+/// regressions still fail, and listed in the solver's known limitations (measured: 1.027x).
 /// All others: no worse than Ipopt + 1e-3 relative.
 const KNOWN_GAPS: [&str; 1] = ["metres_n16_k13"];
 

@@ -28,7 +28,7 @@ pub struct IpmOptions {
 
 impl Default for IpmOptions {
     fn default() -> Self {
-        Self { max_iter: 150, tol: 1e-9, mu0: 1e-2, slack_reset: true }
+        Self { max_iter: 150, tol: 1e-9, mu0: 0.1, slack_reset: true }
     }
 }
 

@@ -32,8 +32,9 @@
 //! putting it on the group's largest-`s` trajectory (see [`Problem::reduce`]). Generated
 //! 89-trajectory libraries shrink to ~8 variables per vehicle, 13 to ~5.
 //!
-//! The interior-point method runs from `p0` with two initial barrier parameters (ours and
-//! Ipopt's 0.1) and, capped, from the pure-profile result; afterwards vertex moves are tried from
+//! The interior-point method runs from `p0` with the initial barrier parameter `ipm.mu0`
+//! (default Ipopt's 0.1; any other value adds a second run with 0.1) and, capped, from the
+//! pure-profile result; afterwards vertex moves are tried from
 //! the best point. It is dense (Cholesky of `dim x dim`, `dim` the reduced dimension), so it is
 //! skipped above `CeOptions::ipm_max_dim` reduced variables.
 //!

@@ -210,8 +210,9 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
 
         // 2. Interior-point method from p0 and from the pure-profile result.
         if opt.use_ipm && n <= opt.ipm_max_dim {
-            // From p0 with two initial barrier parameters (the configured one and Ipopt's 0.1:
-            // they often reach different local optima), then a capped polish from the pure result.
+            // From p0 with the configured initial barrier parameter (plus Ipopt's 0.1 if that
+            // differs: they may reach different local optima), then a capped polish from the pure
+            // result.
             let mut starts: Vec<(Vec<f64>, f64, usize)> = vec![(pb.p0.clone(), opt.ipm.mu0, opt.ipm.max_iter)];
             if opt.ipm.mu0 != 0.1 {
                 starts.push((pb.p0.clone(), 0.1, opt.ipm.max_iter));
