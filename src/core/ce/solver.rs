@@ -30,11 +30,15 @@ pub struct CeOptions {
     pub ipm_max_dim: usize,
     /// Iteration cap of the interior-point polish started from the pure-profile result.
     pub polish_max_iter: usize,
+    /// Budget of interior-point iterations per solve, shared by all runs and components (for a
+    /// real-time closed loop); when it runs out the remaining runs are cut or skipped and the
+    /// status is `feasible` unless a local optimum was certified. `usize::MAX`: no budget.
+    pub ipm_iteration_budget: usize,
 }
 
 impl Default for CeOptions {
     fn default() -> Self {
-        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 400, polish_max_iter: 60 }
+        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 400, polish_max_iter: 60, ipm_iteration_budget: usize::MAX }
     }
 }
 
@@ -53,6 +57,8 @@ impl CeOptions {
 /// Scratch storage of the solver, reused between solves.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
+    /// Interior-point iterations left in this solve.
+    ipm_left: usize,
     work: Work,
     pure: PureSearch,
     ipm: Ipm,
@@ -138,6 +144,9 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
             profiles.push(sc.cur.clone());
         }
         for (pi, prof) in profiles.iter().enumerate() {
+            if profiles[..pi].contains(prof) {
+                continue;
+            }
             sc.cur.clear();
             sc.cur.extend_from_slice(prof);
             if !sc.pure.check(pb, &sc.cur).0 {
@@ -201,8 +210,9 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
 
         // 2. Interior-point method from p0 and from the pure-profile result.
         if opt.use_ipm && n <= opt.ipm_max_dim {
-            // From p0 with two initial barrier parameters (the configured one and Ipopt's 0.1:
-            // they often reach different local optima), then a capped polish from the pure result.
+            // From p0 with the configured initial barrier parameter (plus Ipopt's 0.1 if that
+            // differs: they may reach different local optima), then a capped polish from the pure
+            // result.
             let mut starts: Vec<(Vec<f64>, f64, usize)> = vec![(pb.p0.clone(), opt.ipm.mu0, opt.ipm.max_iter)];
             if opt.ipm.mu0 != 0.1 {
                 starts.push((pb.p0.clone(), 0.1, opt.ipm.max_iter));
@@ -211,9 +221,12 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
                 starts.push((pure_x.clone(), opt.ipm.mu0, opt.polish_max_iter));
             }
             for (st, mu0, max_iter) in starts.iter() {
+                if sc.ipm_left == 0 {
+                    break;
+                }
                 let mut iopt = opt.ipm;
                 iopt.mu0 = *mu0;
-                iopt.max_iter = *max_iter;
+                iopt.max_iter = (*max_iter).min(sc.ipm_left);
                 let mut cand_f = f64::INFINITY;
                 let mut cand: Vec<f64> = Vec::new();
                 let work = &mut sc.work;
@@ -231,6 +244,7 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
                     }
                 });
                 iterations += out.iterations as u64;
+                sc.ipm_left = sc.ipm_left.saturating_sub(out.iterations.max(1));
                 sc.ipm_traces.push(sc.ipm.trace.clone());
                 // Ipopt-like final point: prefer it when converged and verified.
                 if cand_f < best_f - 1e-15 * best_f.abs() {
@@ -334,6 +348,7 @@ impl CeSolver {
         let pb = &self.pb;
         let sc = &mut self.sc;
         sc.ipm_traces.clear();
+        sc.ipm_left = self.opt.ipm_iteration_budget;
         let f0 = pb.eval(&pb.p0, &mut sc.work, &mut sc.slack);
         let mut warm: Option<Vec<f64>> = None;
         if let Some(ws) = warm_start {
