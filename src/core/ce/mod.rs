@@ -43,7 +43,7 @@
 //! enter the merit; this removed the tiny-step stalls of the plain l1-merit line search.
 //!
 //! Known limitation: on one 16-vehicle instance with binding constraints our runs from `p0`
-//! reach a local optimum ~2% above Ipopt's (`tests/ce_fixtures.rs` `KNOWN_GAPS`).
+//! reach a local optimum ~3% above Ipopt's (`tests/ce_fixtures.rs` `KNOWN_GAPS`).
 //!
 //! Differences from the paper: the paper solved eqs. (6)-(11) with Ipopt from `p0` only; we use
 //! our own interior-point method plus structure-aware pure-profile starts, which finds much lower
