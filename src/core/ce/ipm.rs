@@ -114,14 +114,8 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
 
 /// Solve `L L^T v = b` in place with the factor of [`cholesky`].
 fn chol_solve(l: &[f64], n: usize, b: &mut [f64]) {
-    chol_solve_from(l, n, b, 0);
-}
-
-/// [`chol_solve`] for a right-hand side that is zero before `start` (the forward substitution
-/// keeps those entries zero).
-fn chol_solve_from(l: &[f64], n: usize, b: &mut [f64], start: usize) {
-    for i in start..n {
-        let s = b[i] - dot(&l[i * n + start..i * n + i], &b[start..i]);
+    for i in 0..n {
+        let s = b[i] - dot(&l[i * n..i * n + i], &b[..i]);
         b[i] = s / l[i * n + i];
     }
     for i in (0..n).rev() {
@@ -364,7 +358,7 @@ impl Ipm {
                 for gi in pb.off[i]..pb.off[i + 1] {
                     col[gi] = 1.0;
                 }
-                chol_solve_from(&self.h, n, col, pb.off[i]);
+                chol_solve(&self.h, n, col);
             }
             for a in 0..nv {
                 for b in 0..nv {
