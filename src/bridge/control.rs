@@ -1,0 +1,472 @@
+//! Tracking control and the safety state machine, pure (no sockets, no clock: time is an
+//! argument).
+//!
+//! * [`Reference`]: a car's refined 2-D trajectory from one plan, sampled in time, with each
+//!   sample's distance along the car's route.
+//! * [`track`]: pure pursuit on the reference (steering) and speed feed-forward from the
+//!   reference speed plus feedback on the along-route error, clamped to the car's limits.
+//! * [`cruise`]: pure pursuit on the route itself at a given speed (outside the control zone).
+//! * [`decide`] / [`CarSafety`]: the watchdog: which stop cause, if any, overrides the
+//!   controller for a car, and the transitions to log.
+
+use super::config::{wrap_angle, CarConfig, ControlConfig};
+use crate::core::corridor::{Corridor, GridFrame};
+use crate::core::geometry::RoutePolyline;
+use crate::core::grid::Grid;
+use crate::core::ids::Cell;
+use crate::core::planner::VehiclePlan;
+use crate::core::refine::{RefinedTrajectory, Refiner, StartState};
+use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
+
+/// A command for one car.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Forward speed.
+    pub speed: MetersPerSecond,
+    /// Steering angle (positive = left).
+    pub steer: Radians,
+}
+
+impl Command {
+    /// Stand still, wheels as they are.
+    pub fn stop(steer: Radians) -> Command { Command { speed: MetersPerSecond::ZERO, steer } }
+}
+
+/// The limits of a car that the controller clamps to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CarModel {
+    /// Wheelbase.
+    pub wheelbase: Meters,
+    /// Largest steering angle (symmetric).
+    pub max_steer: Radians,
+    /// Largest speed.
+    pub max_speed: MetersPerSecond,
+}
+
+impl CarModel {
+    /// From a car's config.
+    pub fn of(car: &CarConfig) -> CarModel {
+        CarModel { wheelbase: Meters(car.wheelbase_m), max_steer: Radians(car.max_steer_rad), max_speed: MetersPerSecond(car.max_speed_mps) }
+    }
+}
+
+/// The car's observed state (crossroad frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observed {
+    /// Centre position.
+    pub pos: Point2,
+    /// Heading.
+    pub heading: Radians,
+    /// Speed estimate.
+    pub speed: MetersPerSecond,
+    /// Projection of the centre onto the route.
+    pub along: Meters,
+}
+
+/// One sample of a [`Reference`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RefSample {
+    /// Time since the plan's snapshot.
+    pub t: Seconds,
+    /// Position.
+    pub pos: Point2,
+    /// Heading.
+    pub heading: Radians,
+    /// Speed.
+    pub speed: MetersPerSecond,
+    /// Projection onto the car's route.
+    pub along: Meters,
+}
+
+/// A car's reference from one plan: samples at `t = 0, dt, 2dt, …` of the refined trajectory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    /// Snapshot time of the plan (the bridge's clock).
+    pub t0: Seconds,
+    /// The samples (at least one).
+    pub samples: Vec<RefSample>,
+}
+
+/// Why no reference could be made from a plan.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReferenceError {
+    /// The plan's grid trajectory is too short for a corridor.
+    #[error("grid trajectory has {0} cells (need at least 2)")]
+    TooShort(usize),
+    /// Corridor or refinement failed.
+    #[error("{0}")]
+    Refine(String),
+}
+
+/// Refine one planned vehicle: corridor from its sampled grid trajectory (`t = 0` now), start at
+/// its observed state, minimum-jerk QP of the core refiner. A braking fallback of the refiner is
+/// still a trajectory (it is tracked: it stops the car).
+pub fn refine_plan(
+    refiner: &mut Refiner,
+    grid: &Grid,
+    step: Seconds,
+    vp: &VehiclePlan,
+    obs: &Observed,
+    limits: &crate::core::settings::VehicleLimits,
+) -> Result<RefinedTrajectory, ReferenceError> {
+    if vp.trajectory.len() < 2 {
+        return Err(ReferenceError::TooShort(vp.trajectory.len()));
+    }
+    let r = grid.cell_rect(Cell::new(0, 0));
+    let frame = GridFrame::new(Point2 { x: r.x0, y: r.y0 }, grid.cell_size()).map_err(|e| ReferenceError::Refine(e.to_string()))?;
+    let corridor = Corridor::build(&vp.trajectory, &frame, step, obs.pos).map_err(|e| ReferenceError::Refine(e.to_string()))?;
+    let start = StartState::from_speed_heading(obs.pos, obs.speed, obs.heading, MetersPerSecond2::ZERO);
+    let out = refiner.refine(&corridor, &start, limits).map_err(|e| ReferenceError::Refine(e.to_string()))?;
+    Ok(out.trajectory)
+}
+
+impl Reference {
+    /// Sample a refined trajectory every `dt` over its duration; `route` gives each sample's
+    /// along-route distance, `heading` is carried while the trajectory is at rest.
+    pub fn from_refined(traj: &RefinedTrajectory, t0: Seconds, dt: Seconds, route: &RoutePolyline, heading: Radians) -> Reference {
+        let dur = traj.duration().0.max(0.0);
+        let n = if dt.0 > 0.0 { (dur / dt.0).ceil() as usize } else { 0 };
+        let mut samples = Vec::with_capacity(n + 1);
+        let mut h = heading;
+        for k in 0..=n.min(100_000) {
+            let t = Seconds((k as f64 * dt.0).min(dur));
+            let st = traj.eval(t);
+            if let Some(hh) = st.heading() {
+                h = hh;
+            }
+            samples.push(RefSample { t, pos: st.pos, heading: h, speed: st.speed(), along: route.project(st.pos) });
+        }
+        Reference { t0, samples }
+    }
+
+    /// A reference standing at `pos` (used for tests and holds).
+    pub fn standing(t0: Seconds, pos: Point2, heading: Radians, route: &RoutePolyline) -> Reference {
+        Reference { t0, samples: vec![RefSample { t: Seconds::ZERO, pos, heading, speed: MetersPerSecond::ZERO, along: route.project(pos) }] }
+    }
+
+    /// Linear interpolation at time `tau` since the plan (clamped to the samples).
+    pub fn at(&self, tau: Seconds) -> RefSample {
+        let s = &self.samples;
+        let last = s[s.len() - 1];
+        if tau.0 <= s[0].t.0 {
+            return s[0];
+        }
+        if tau.0 >= last.t.0 {
+            return last;
+        }
+        let k = s.partition_point(|x| x.t.0 <= tau.0).clamp(1, s.len() - 1);
+        let (a, b) = (s[k - 1], s[k]);
+        let span = b.t.0 - a.t.0;
+        let f = if span > 0.0 { (tau.0 - a.t.0) / span } else { 0.0 };
+        let lerp = |x: f64, y: f64| x + f * (y - x);
+        RefSample {
+            t: tau,
+            pos: Point2::new(lerp(a.pos.x.0, b.pos.x.0), lerp(a.pos.y.0, b.pos.y.0)),
+            heading: Radians(a.heading.0 + f * wrap_angle(b.heading.0 - a.heading.0)),
+            speed: MetersPerSecond(lerp(a.speed.0, b.speed.0)),
+            along: Meters(lerp(a.along.0, b.along.0)),
+        }
+    }
+
+    /// The reference positions from `tau` on (for the published path).
+    pub fn points_from(&self, tau: Seconds) -> Vec<(Point2, Radians)> {
+        let mut v = vec![{
+            let s = self.at(tau);
+            (s.pos, s.heading)
+        }];
+        v.extend(self.samples.iter().filter(|s| s.t.0 > tau.0).map(|s| (s.pos, s.heading)));
+        v
+    }
+}
+
+fn rear_axle(obs: &Observed, car: &CarModel) -> Point2 {
+    let (s, c) = obs.heading.0.sin_cos();
+    let half = 0.5 * car.wheelbase.0;
+    Point2::new(obs.pos.x.0 - half * c, obs.pos.y.0 - half * s)
+}
+
+/// Pure-pursuit steering towards the point of `path` `lookahead` beyond the rear axle's
+/// projection, clamped to the car's steering limit.
+pub fn pure_pursuit(path: &RoutePolyline, obs: &Observed, car: &CarModel, lookahead: Meters) -> Radians {
+    let rear = rear_axle(obs, car);
+    let s = path.project(rear);
+    let target = path.point_at(s + lookahead);
+    let (dx, dy) = (target.x.0 - rear.x.0, target.y.0 - rear.y.0);
+    let (sn, cs) = obs.heading.0.sin_cos();
+    let (lx, ly) = (cs * dx + sn * dy, -sn * dx + cs * dy);
+    let ld2 = lx * lx + ly * ly;
+    let max = car.max_steer.0;
+    if ld2 < 1e-12 {
+        return Radians(0.0);
+    }
+    // Curvature of the arc through the rear axle and the target: 2·y / L².
+    let kappa = 2.0 * ly / ld2;
+    let mut steer = (car.wheelbase.0 * kappa).atan();
+    if lx < 0.0 {
+        // Target behind: full lock towards it.
+        steer = max.copysign(ly);
+    }
+    Radians(steer.clamp(-max, max))
+}
+
+fn lookahead(gains: &ControlConfig, speed: MetersPerSecond) -> Meters {
+    Meters(gains.lookahead_m + gains.lookahead_time_s * speed.0.abs())
+}
+
+/// Track a reference at time `now` (the bridge's clock): pure pursuit on the reference from
+/// `now` on (continued by the route past its end), speed = reference speed + gain × along-route
+/// error (capped), clamped to `[0, max_speed]`. A standing reference the car has reached gives
+/// speed 0.
+pub fn track(reference: &Reference, route: &RoutePolyline, obs: &Observed, now: Seconds, car: &CarModel, gains: &ControlConfig) -> Command {
+    let tau = now - reference.t0;
+    let r = reference.at(tau);
+    // Lateral path: the reference from `tau` on, then the route beyond the reference's end.
+    let mut pts: Vec<Point2> = reference.points_from(tau).into_iter().map(|(p, _)| p).collect();
+    let end_along = reference.samples[reference.samples.len() - 1].along;
+    let route_pts = route.points();
+    for (i, p) in route_pts.iter().enumerate() {
+        if route.vertex_along(i).0 > end_along.0 + 1e-6 {
+            pts.push(*p);
+        }
+    }
+    let lat = match RoutePolyline::new(pts) {
+        Ok(p) => p,
+        Err(_) => route.clone(),
+    };
+    let v_look = r.speed.max(obs.speed);
+    let steer = pure_pursuit(&lat, obs, car, lookahead(gains, v_look));
+    let err = r.along.0 - obs.along.0;
+    let corr = (gains.along_gain_per_s * err).clamp(-gains.max_correction_mps, gains.max_correction_mps);
+    let mut v = r.speed.0 + corr;
+    if r.speed.0 < gains.standstill_mps && err <= 0.01 {
+        v = 0.0;
+    }
+    Command { speed: MetersPerSecond(v.clamp(0.0, car.max_speed.0)), steer }
+}
+
+/// Drive along the route at `speed` (outside the control zone), slowing linearly to 0 over the
+/// last `slow_zone` before the route's end.
+pub fn cruise(route: &RoutePolyline, obs: &Observed, speed: MetersPerSecond, slow_zone: Meters, car: &CarModel, gains: &ControlConfig) -> Command {
+    let steer = pure_pursuit(route, obs, car, lookahead(gains, speed));
+    let remaining = (route.length() - obs.along).0.max(0.0);
+    let f = if slow_zone.0 > 0.0 { (remaining / slow_zone.0).min(1.0) } else { 1.0 };
+    Command { speed: MetersPerSecond((speed.0 * f).clamp(0.0, car.max_speed.0)), steer }
+}
+
+/// Why a car is commanded to stop.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StopCause {
+    /// No pose received yet.
+    NoPose,
+    /// The newest pose is older than the timeout.
+    PoseTimeout {
+        /// Its age.
+        age: Seconds,
+    },
+    /// The emergency stop is engaged.
+    EStop,
+    /// The rosbridge link was lost (stop sent as soon as it is back).
+    LinkLost,
+    /// The planner failed (for all cars, or for this one).
+    PlannerFailed(String),
+    /// No plan yet (start-up, or after a reconnect until the next planning cycle).
+    NoPlan,
+    /// The car reached the end of its route.
+    RouteEnd,
+    /// The bridge is shutting down (Ctrl-C).
+    Shutdown,
+}
+
+impl std::fmt::Display for StopCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StopCause::NoPose => write!(f, "no pose received"),
+            StopCause::PoseTimeout { age } => write!(f, "pose timeout (newest pose {:.0} ms old)", age.0 * 1e3),
+            StopCause::EStop => write!(f, "emergency stop"),
+            StopCause::LinkLost => write!(f, "rosbridge link lost"),
+            StopCause::PlannerFailed(e) => write!(f, "planner failed: {e}"),
+            StopCause::NoPlan => write!(f, "no plan yet"),
+            StopCause::RouteEnd => write!(f, "end of route"),
+            StopCause::Shutdown => write!(f, "shutdown"),
+        }
+    }
+}
+
+impl StopCause {
+    /// A short machine-readable name (CSV `cause` column).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            StopCause::NoPose => "no_pose",
+            StopCause::PoseTimeout { .. } => "pose_timeout",
+            StopCause::EStop => "estop",
+            StopCause::LinkLost => "link_lost",
+            StopCause::PlannerFailed(_) => "planner_failed",
+            StopCause::NoPlan => "no_plan",
+            StopCause::RouteEnd => "route_end",
+            StopCause::Shutdown => "shutdown",
+        }
+    }
+}
+
+/// What the watchdog looks at for one car at one control tick.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SafetyInputs {
+    /// Shutting down.
+    pub shutdown: bool,
+    /// Whether the rosbridge link is up.
+    pub link_up: bool,
+    /// Emergency stop engaged.
+    pub estop: bool,
+    /// Age of the newest pose (`None`: never received).
+    pub pose_age: Option<Seconds>,
+    /// The planner's error for this car (whole-cycle failure or no path), if any.
+    pub planner_error: Option<String>,
+    /// Whether a usable plan exists for this car.
+    pub has_plan: bool,
+    /// Whether the car reached its route's end.
+    pub route_done: bool,
+}
+
+/// The stop cause that applies, by priority: shutdown, link lost, e-stop, no pose, stale pose, planner
+/// failure, no plan, end of route; `None` = drive.
+pub fn decide(i: &SafetyInputs, pose_timeout: Seconds) -> Option<StopCause> {
+    if i.shutdown {
+        return Some(StopCause::Shutdown);
+    }
+    if !i.link_up {
+        return Some(StopCause::LinkLost);
+    }
+    if i.estop {
+        return Some(StopCause::EStop);
+    }
+    match i.pose_age {
+        None => return Some(StopCause::NoPose),
+        Some(age) if age.0 > pose_timeout.0 => return Some(StopCause::PoseTimeout { age }),
+        _ => {}
+    }
+    if let Some(e) = &i.planner_error {
+        return Some(StopCause::PlannerFailed(e.clone()));
+    }
+    if !i.has_plan {
+        return Some(StopCause::NoPlan);
+    }
+    if i.route_done {
+        return Some(StopCause::RouteEnd);
+    }
+    None
+}
+
+/// A change of a car's safety state, to be logged.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Transition {
+    /// The car is (now) stopped for this cause.
+    Stopped(StopCause),
+    /// The car drives again.
+    Resumed,
+}
+
+/// One car's safety state: driving, or stopped with a cause.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CarSafety {
+    stopped: Option<StopCause>,
+    started: bool,
+}
+
+impl CarSafety {
+    /// The current stop cause (`None` = driving).
+    pub fn stop_cause(&self) -> Option<&StopCause> { self.stopped.as_ref() }
+
+    /// Apply this tick's decision; returns the transition if the state (or the kind of cause)
+    /// changed. The first call always reports.
+    pub fn update(&mut self, decision: Option<StopCause>) -> Option<Transition> {
+        let first = !self.started;
+        self.started = true;
+        let changed = match (&self.stopped, &decision) {
+            (None, None) => false,
+            (Some(a), Some(b)) => a.kind() != b.kind(),
+            _ => true,
+        };
+        self.stopped = decision;
+        if !(changed || first) {
+            return None;
+        }
+        Some(match &self.stopped {
+            Some(c) => Transition::Stopped(c.clone()),
+            None => Transition::Resumed,
+        })
+    }
+
+    /// Force a stop cause (e.g. link lost) and report it if new.
+    pub fn force(&mut self, cause: StopCause) -> Option<Transition> { self.update(Some(cause)) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::geometry::crossroad_route;
+    use crate::core::settings::{Approach, CrossroadGeometry, Turn};
+
+    fn car() -> CarModel { CarModel { wheelbase: Meters(0.2), max_steer: Radians(0.6), max_speed: MetersPerSecond(1.0) } }
+
+    #[test]
+    fn pure_pursuit_steers_towards_the_path() {
+        let route = RoutePolyline::new(vec![Point2::new(-5.0, 0.0), Point2::new(5.0, 0.0)]).unwrap();
+        let g = ControlConfig::default();
+        // Car left of the path heading east: steer right (negative).
+        let obs = Observed { pos: Point2::new(0.0, 0.1), heading: Radians(0.0), speed: MetersPerSecond(0.5), along: Meters(5.0) };
+        assert!(pure_pursuit(&route, &obs, &car(), Meters(0.3)).0 < -0.05);
+        let obs = Observed { pos: Point2::new(0.0, -0.1), ..obs };
+        assert!(pure_pursuit(&route, &obs, &car(), Meters(0.3)).0 > 0.05);
+        let obs = Observed { pos: Point2::new(0.0, 0.0), ..obs };
+        assert!(pure_pursuit(&route, &obs, &car(), Meters(0.3)).0.abs() < 1e-9);
+        // Target behind (car heading west, above the eastbound path): full lock, to the left.
+        let back = Observed { pos: Point2::new(0.0, 0.5), heading: Radians(std::f64::consts::PI), ..obs };
+        assert!((pure_pursuit(&route, &back, &car(), Meters(0.3)).0 - 0.6).abs() < 1e-12);
+        let c = cruise(&route, &Observed { pos: Point2::new(4.9, 0.0), along: Meters(9.9), ..obs }, MetersPerSecond(0.5), Meters(0.3), &car(), &g);
+        assert!(c.speed.0 < 0.5 * 0.5);
+    }
+
+    #[test]
+    fn speed_feedback_on_along_error() {
+        let geom = CrossroadGeometry::default();
+        let route = crossroad_route(&geom, Approach::West, Turn::Straight, 0).unwrap();
+        let g = ControlConfig::default();
+        let mk = |s: f64, v: f64, t: f64| {
+            let p = route.point_at(Meters(s));
+            RefSample { t: Seconds(t), pos: p, heading: Radians(0.0), speed: MetersPerSecond(v), along: Meters(s) }
+        };
+        let reference = Reference { t0: Seconds(10.0), samples: (0..=10).map(|k| mk(1.0 + 0.05 * k as f64, 0.5, 0.1 * k as f64)).collect() };
+        let at = |s: f64| Observed { pos: route.point_at(Meters(s)), heading: Radians(0.0), speed: MetersPerSecond(0.5), along: Meters(s) };
+        let on = track(&reference, &route, &at(1.25), Seconds(10.5), &car(), &g);
+        assert!((on.speed.0 - 0.5).abs() < 1e-9, "{on:?}");
+        let behind = track(&reference, &route, &at(1.1), Seconds(10.5), &car(), &g);
+        assert!(behind.speed.0 > 0.6);
+        let ahead = track(&reference, &route, &at(1.4), Seconds(10.5), &car(), &g);
+        assert!(ahead.speed.0 < 0.4);
+        // Standing reference reached: speed 0.
+        let stand = Reference::standing(Seconds(0.0), route.point_at(Meters(1.0)), Radians(0.0), &route);
+        assert_eq!(track(&stand, &route, &at(1.0), Seconds(1.0), &car(), &g).speed.0, 0.0);
+        assert_eq!(track(&stand, &route, &at(1.2), Seconds(1.0), &car(), &g).speed.0, 0.0);
+    }
+
+    #[test]
+    fn watchdog_priorities_and_transitions() {
+        let to = Seconds(0.2);
+        let ok = SafetyInputs { shutdown: false, link_up: true, estop: false, pose_age: Some(Seconds(0.01)), planner_error: None, has_plan: true, route_done: false };
+        assert_eq!(decide(&ok, to), None);
+        assert_eq!(decide(&SafetyInputs { pose_age: None, ..ok.clone() }, to), Some(StopCause::NoPose));
+        assert_eq!(decide(&SafetyInputs { pose_age: Some(Seconds(0.25)), ..ok.clone() }, to), Some(StopCause::PoseTimeout { age: Seconds(0.25) }));
+        assert_eq!(decide(&SafetyInputs { estop: true, pose_age: None, ..ok.clone() }, to), Some(StopCause::EStop));
+        assert_eq!(decide(&SafetyInputs { planner_error: Some("x".into()), ..ok.clone() }, to), Some(StopCause::PlannerFailed("x".into())));
+        assert_eq!(decide(&SafetyInputs { has_plan: false, ..ok.clone() }, to), Some(StopCause::NoPlan));
+        assert_eq!(decide(&SafetyInputs { link_up: false, estop: true, ..ok.clone() }, to), Some(StopCause::LinkLost));
+        assert_eq!(decide(&SafetyInputs { route_done: true, ..ok.clone() }, to), Some(StopCause::RouteEnd));
+        let mut s = CarSafety::default();
+        assert_eq!(s.update(Some(StopCause::NoPose)), Some(Transition::Stopped(StopCause::NoPose)));
+        assert_eq!(s.update(Some(StopCause::NoPose)), None);
+        assert_eq!(s.update(None), Some(Transition::Resumed));
+        assert_eq!(s.update(None), None);
+        assert!(matches!(s.update(Some(StopCause::PoseTimeout { age: Seconds(0.3) })), Some(Transition::Stopped(_))));
+        assert_eq!(s.update(Some(StopCause::PoseTimeout { age: Seconds(0.4) })), None);
+    }
+}

@@ -1,0 +1,674 @@
+//! The bridge loop, in the library so that tests run it in-process against a lab simulator.
+//!
+//! Every control period (`control_rate_hz`, default 50 Hz):
+//! 1. read the link: poses (mocap frame → crossroad frame, projected onto the car's route for
+//!    `along`, speed estimated from successive poses), the e-stop, (re)connects and losses;
+//! 2. every planning period, once every car has been seen: build a [`Snapshot`] (a car whose
+//!    pose is stale enters at its last pose with speed 0) and call the shared
+//!    [`Planner::step`]; each planned car's sampled grid trajectory is refined by the core
+//!    refiner into its 2-D reference; cars before or past the grid cruise along their route;
+//! 3. per car, the watchdog ([`decide`]) either lets the controller ([`track`] / [`cruise`])
+//!    command it or sends a stop; every stop and resume is reported with its cause;
+//! 4. publish the commands (`AckermannDriveStamped`) and, after each plan, the planned paths
+//!    (`nav_msgs/Path`, mocap frame).
+//!
+//! On exit (stop flag, e.g. Ctrl-C, or the time limit, or every car at its route's end) a stop
+//! command is sent to every car before the link is closed.
+
+use super::config::{CarConfig, LabConfig};
+use super::control::{
+    cruise, decide, refine_plan, track, CarModel, CarSafety, Command, Observed, Reference, SafetyInputs, StopCause, Transition,
+};
+use super::link::{Backoff, Link, LinkEvent, LinkSetup};
+use super::rosbridge::{AckermannDrive, AckermannDriveStamped, BoolMsg, Header, MsgType, Op, PathMsg, PoseStamped, RosVersion, Stamp};
+use crate::core::geometry::{crossroad_route, GeometryError, RoutePolyline};
+use crate::core::ids::VehicleId;
+use crate::core::planner::{Planner, PlannerError, Snapshot, StageClock, VehicleState, VehicleStatus};
+use crate::core::refine::{RefineError, RefineOptions, Refiner};
+use crate::core::settings::{InvalidSetting, VehicleLimits};
+use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Why the bridge could not start or had to abort.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    /// The configuration is invalid.
+    #[error("config: {0}")]
+    Config(#[from] InvalidSetting),
+    /// The planner could not be built.
+    #[error("planner: {0}")]
+    Planner(#[from] PlannerError),
+    /// The refiner could not be built.
+    #[error("refiner: {0}")]
+    Refiner(#[from] RefineError),
+    /// A car's route could not be built.
+    #[error("car {car}: route: {source}")]
+    Route {
+        /// The car.
+        car: String,
+        /// Why.
+        #[source]
+        source: GeometryError,
+    },
+    /// The record directory could not be written.
+    #[error("record {path}: {reason}")]
+    Record {
+        /// The file.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Something worth logging.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// Link up (attempt 1 = first connect).
+    Connected {
+        /// Bridge time, seconds.
+        t: f64,
+        /// Connect count.
+        attempt: u32,
+    },
+    /// Link down, or a failed attempt.
+    Disconnected {
+        /// Bridge time, seconds.
+        t: f64,
+        /// Why.
+        reason: String,
+        /// Whether it had been up.
+        was_up: bool,
+    },
+    /// A car is commanded to stop.
+    Stop {
+        /// Bridge time, seconds.
+        t: f64,
+        /// The car.
+        car: String,
+        /// Why.
+        cause: StopCause,
+    },
+    /// A car drives again.
+    Resume {
+        /// Bridge time, seconds.
+        t: f64,
+        /// The car.
+        car: String,
+    },
+    /// The e-stop changed.
+    EStop {
+        /// Bridge time, seconds.
+        t: f64,
+        /// Engaged.
+        on: bool,
+    },
+    /// A planning cycle failed (every car stops).
+    PlanFailed {
+        /// Bridge time, seconds.
+        t: f64,
+        /// The planner's error.
+        error: String,
+    },
+    /// A frame could not be used, or the server reported an error.
+    BadFrame {
+        /// Bridge time, seconds.
+        t: f64,
+        /// What.
+        detail: String,
+    },
+}
+
+impl std::fmt::Display for Event {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Event::Connected { t, attempt } => write!(f, "[{t:8.3}] link up (connect #{attempt}); stop sent to every car"),
+            Event::Disconnected { t, reason, was_up: true } => write!(f, "[{t:8.3}] link lost: {reason}"),
+            Event::Disconnected { t, reason, was_up: false } => write!(f, "[{t:8.3}] connect failed: {reason}"),
+            Event::Stop { t, car, cause } => write!(f, "[{t:8.3}] STOP {car}: {cause}"),
+            Event::Resume { t, car } => write!(f, "[{t:8.3}] drive {car}"),
+            Event::EStop { t, on } => write!(f, "[{t:8.3}] e-stop {}", if *on { "ENGAGED" } else { "released" }),
+            Event::PlanFailed { t, error } => write!(f, "[{t:8.3}] planner failed: {error}"),
+            Event::BadFrame { t, detail } => write!(f, "[{t:8.3}] bad frame: {detail}"),
+        }
+    }
+}
+
+/// Options of one run.
+pub struct RunOptions {
+    /// Write `poses.csv`, `commands.csv` and `events.csv` here.
+    pub record_dir: Option<PathBuf>,
+    /// Stop after this long.
+    pub max_duration: Option<Duration>,
+    /// Stop when every car has reached its route's end.
+    pub until_done: bool,
+    /// Set to stop (Ctrl-C handler, tests).
+    pub stop: Arc<AtomicBool>,
+    /// Called with every event.
+    pub on_event: Box<dyn FnMut(&Event) + Send>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions { record_dir: None, max_duration: None, until_done: false, stop: Arc::new(AtomicBool::new(false)), on_event: Box::new(|_| {}) }
+    }
+}
+
+/// What a run did.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunSummary {
+    /// Wall time, seconds.
+    pub duration_s: f64,
+    /// Planning cycles run.
+    pub plans: u64,
+    /// Planning cycles that failed.
+    pub plan_failures: u64,
+    /// Median wall time of a planning cycle (planner + refinement), seconds.
+    pub plan_median_s: f64,
+    /// Largest wall time of a planning cycle, seconds.
+    pub plan_max_s: f64,
+    /// Commands sent.
+    pub commands_sent: u64,
+    /// Successful connects.
+    pub connects: u32,
+    /// Whether every car reached its route's end.
+    pub all_done: bool,
+    /// Stop events reported.
+    pub stops: u64,
+}
+
+struct WallClock(Instant);
+
+impl StageClock for WallClock {
+    fn now(&self) -> Seconds { Seconds(self.0.elapsed().as_secs_f64()) }
+}
+
+enum Guidance {
+    None,
+    Track(Reference),
+    Cruise,
+    Failed(String),
+}
+
+struct CarRt {
+    cfg: CarConfig,
+    id: VehicleId,
+    model: CarModel,
+    limits: VehicleLimits,
+    route: Arc<RoutePolyline>,
+    obs: Option<Observed>,
+    last_pose: Option<f64>,
+    anchor: Option<(f64, Point2)>,
+    guidance: Guidance,
+    guidance_t: f64,
+    safety: CarSafety,
+    last_steer: Radians,
+}
+
+struct Recorder {
+    poses: csv::Writer<std::fs::File>,
+    commands: csv::Writer<std::fs::File>,
+    events: csv::Writer<std::fs::File>,
+}
+
+impl Recorder {
+    fn open(dir: &std::path::Path) -> Result<Recorder, BridgeError> {
+        let err = |p: &std::path::Path, e: &dyn std::fmt::Display| BridgeError::Record { path: p.display().to_string(), reason: e.to_string() };
+        std::fs::create_dir_all(dir).map_err(|e| err(dir, &e))?;
+        let open = |name: &str, header: &[&str]| -> Result<csv::Writer<std::fs::File>, BridgeError> {
+            let p = dir.join(name);
+            let mut w = csv::Writer::from_path(&p).map_err(|e| err(&p, &e))?;
+            w.write_record(header).map_err(|e| err(&p, &e))?;
+            Ok(w)
+        };
+        Ok(Recorder {
+            poses: open("poses.csv", &["t_s", "car", "x_m", "y_m", "heading_rad", "speed_mps", "along_m"])?,
+            commands: open("commands.csv", &["t_s", "car", "speed_mps", "steer_rad", "mode", "cause"])?,
+            events: open("events.csv", &["t_s", "event"])?,
+        })
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.poses.flush()?;
+        self.commands.flush()?;
+        self.events.flush()
+    }
+}
+
+/// Distance before the route's end over which cruising slows to a stop.
+const SLOW_ZONE: Meters = Meters(0.3);
+/// A car this close to its route's end has arrived.
+const END_TOLERANCE: f64 = 0.05;
+/// A plan older than this many planning periods is not followed.
+const PLAN_STALE_PERIODS: f64 = 5.0;
+
+struct Bridge<'a> {
+    cfg: &'a LabConfig,
+    cars: Vec<CarRt>,
+    planner: Planner,
+    refiner: Refiner,
+    link: Link,
+    estop: bool,
+    start: Instant,
+    rec: Option<Recorder>,
+    on_event: Box<dyn FnMut(&Event) + Send>,
+    summary: RunSummary,
+    plan_times: Vec<f64>,
+    link_events: Vec<LinkEvent>,
+    seq: u32,
+}
+
+fn header(version: RosVersion, seq: u32, t: f64, frame_id: &str) -> Header {
+    Header { seq, stamp: Stamp::from_secs_f64(t), frame_id: frame_id.to_string(), version }
+}
+
+fn command_op(cfg: &LabConfig, car: &CarConfig, seq: u32, t: f64, c: Command) -> Op {
+    let msg = AckermannDriveStamped {
+        header: header(cfg.ros_version, seq, t, "base_link"),
+        drive: AckermannDrive { steering_angle: c.steer.0 as f32, steering_angle_velocity: 0.0, speed: c.speed.0 as f32, acceleration: 0.0, jerk: 0.0 },
+    };
+    Op::publish(&car.command_topic, &msg)
+}
+
+impl<'a> Bridge<'a> {
+    fn now(&self) -> f64 { self.start.elapsed().as_secs_f64() }
+
+    fn emit(&mut self, e: Event) {
+        if let Some(r) = self.rec.as_mut() {
+            let t = match &e {
+                Event::Connected { t, .. }
+                | Event::Disconnected { t, .. }
+                | Event::Stop { t, .. }
+                | Event::Resume { t, .. }
+                | Event::EStop { t, .. }
+                | Event::PlanFailed { t, .. }
+                | Event::BadFrame { t, .. } => *t,
+            };
+            // Recording is best effort once running: a full disk must not stop the cars' control.
+            let _ = r.events.write_record([format!("{t:.4}"), e.to_string()]);
+        }
+        if matches!(e, Event::Stop { .. }) {
+            self.summary.stops += 1;
+        }
+        (self.on_event)(&e);
+    }
+
+    fn transition(&mut self, i: usize, tr: Option<Transition>) {
+        let t = self.now();
+        let car = self.cars[i].cfg.id.clone();
+        match tr {
+            Some(Transition::Stopped(cause)) => self.emit(Event::Stop { t, car, cause }),
+            Some(Transition::Resumed) => self.emit(Event::Resume { t, car }),
+            None => {}
+        }
+    }
+
+    fn poll_link(&mut self) {
+        let mut evs = std::mem::take(&mut self.link_events);
+        self.link.poll(&mut evs);
+        for ev in evs.drain(..) {
+            let t = self.now();
+            match ev {
+                LinkEvent::Connected { attempt } => {
+                    // The link has already sent a stop to every car; no old plan is resumed.
+                    for c in &mut self.cars {
+                        c.guidance = Guidance::None;
+                    }
+                    self.summary.connects = attempt;
+                    self.emit(Event::Connected { t, attempt });
+                }
+                LinkEvent::Disconnected { reason, was_up } => {
+                    self.emit(Event::Disconnected { t, reason, was_up });
+                    if was_up {
+                        for i in 0..self.cars.len() {
+                            self.cars[i].guidance = Guidance::None;
+                            let tr = self.cars[i].safety.force(StopCause::LinkLost);
+                            self.transition(i, tr);
+                        }
+                    }
+                }
+                LinkEvent::Frame(Op::Publish { topic, msg, .. }) => self.on_publish(t, &topic, &msg),
+                LinkEvent::Frame(Op::Status { level, msg, .. }) if level == "error" || level == "warning" => {
+                    self.emit(Event::BadFrame { t, detail: format!("server {level}: {msg}") })
+                }
+                LinkEvent::Frame(_) => {}
+                LinkEvent::BadFrame(e) => self.emit(Event::BadFrame { t, detail: e.to_string() }),
+            }
+        }
+        self.link_events = evs;
+    }
+
+    fn on_publish(&mut self, t: f64, topic: &str, msg: &serde_json::Value) {
+        if topic == self.cfg.estop_topic {
+            match BoolMsg::from_json(msg) {
+                Ok(b) => {
+                    if b.data != self.estop {
+                        self.estop = b.data;
+                        self.emit(Event::EStop { t, on: b.data });
+                    }
+                }
+                Err(e) => self.emit(Event::BadFrame { t, detail: format!("{topic}: {e}") }),
+            }
+            return;
+        }
+        let Some(i) = self.cars.iter().position(|c| c.cfg.pose_topic == topic) else { return };
+        let pose = match PoseStamped::from_json(msg).and_then(|p| p.planar()) {
+            Ok(p) => p,
+            Err(e) => return self.emit(Event::BadFrame { t, detail: format!("{topic}: {e}") }),
+        };
+        let (pos, heading) = self.cfg.frame.to_crossroad(pose.x, pose.y, pose.yaw);
+        let car = &mut self.cars[i];
+        let along = car.route.project(pos);
+        let mut speed = car.obs.map_or(MetersPerSecond::ZERO, |o| o.speed);
+        match car.anchor {
+            Some((ta, pa)) if t - ta >= 0.05 => {
+                let dt = t - ta;
+                let (dx, dy) = (pos.x.0 - pa.x.0, pos.y.0 - pa.y.0);
+                let fwd = dx * heading.0.cos() + dy * heading.0.sin();
+                let raw = dx.hypot(dy) / dt * if fwd < 0.0 { -1.0 } else { 1.0 };
+                speed = MetersPerSecond(0.5 * speed.0 + 0.5 * raw.max(0.0));
+                car.anchor = Some((t, pos));
+            }
+            Some(_) => {}
+            None => car.anchor = Some((t, pos)),
+        }
+        car.obs = Some(Observed { pos, heading, speed, along });
+        car.last_pose = Some(t);
+        if let Some(r) = self.rec.as_mut() {
+            let _ = r.poses.write_record([
+                format!("{t:.4}"),
+                car.cfg.id.clone(),
+                format!("{:.4}", pos.x.0),
+                format!("{:.4}", pos.y.0),
+                format!("{:.4}", heading.0),
+                format!("{:.4}", speed.0),
+                format!("{:.4}", along.0),
+            ]);
+        }
+    }
+
+    fn plan(&mut self) {
+        if !self.link.is_connected() || self.cars.iter().any(|c| c.obs.is_none()) {
+            return;
+        }
+        let t = self.now();
+        let timeout = self.cfg.pose_timeout_s;
+        let vehicles: Vec<VehicleState> = self
+            .cars
+            .iter()
+            .filter_map(|c| {
+                let o = c.obs?;
+                let fresh = c.last_pose.is_some_and(|lp| t - lp <= timeout);
+                Some(VehicleState {
+                    id: c.id.clone(),
+                    approach: c.cfg.approach,
+                    position: o.pos,
+                    heading: o.heading,
+                    speed: if fresh { o.speed } else { MetersPerSecond::ZERO },
+                    accel: MetersPerSecond2::ZERO,
+                    along: o.along,
+                    route: c.route.clone(),
+                    preference: c.cfg.preference(),
+                    limits: c.limits,
+                })
+            })
+            .collect();
+        let snapshot = Snapshot { time: Seconds(t), vehicles };
+        let clock = WallClock(self.start);
+        let t_begin = Instant::now();
+        self.summary.plans += 1;
+        match self.planner.step(&snapshot, &clock) {
+            Err(e) => {
+                self.summary.plan_failures += 1;
+                let msg = e.to_string();
+                for c in &mut self.cars {
+                    c.guidance = Guidance::Failed(msg.clone());
+                    c.guidance_t = t;
+                }
+                self.emit(Event::PlanFailed { t, error: msg });
+            }
+            Ok(plan) => {
+                let step = self.planner.settings().step_s;
+                let dt = self.cfg.control_period();
+                for (vp, vs) in plan.vehicles.iter().zip(&snapshot.vehicles) {
+                    let Some(i) = self.cars.iter().position(|c| c.id == vp.id) else { continue };
+                    let obs = Observed { pos: vs.position, heading: vs.heading, speed: vs.speed, along: vs.along };
+                    let g = match &vp.status {
+                        VehicleStatus::Planned => match refine_plan(&mut self.refiner, self.planner.grid(), step, vp, &obs, &vs.limits) {
+                            Ok(traj) => Guidance::Track(Reference::from_refined(&traj, Seconds(t), dt, &self.cars[i].route, vs.heading)),
+                            Err(e) => Guidance::Failed(format!("refinement: {e}")),
+                        },
+                        VehicleStatus::NotYetInGrid | VehicleStatus::LeftGrid => Guidance::Cruise,
+                        VehicleStatus::NoPath(r) => Guidance::Failed(format!("no grid path: {r}")),
+                    };
+                    self.cars[i].guidance = g;
+                    self.cars[i].guidance_t = t;
+                }
+                self.publish_paths(t);
+            }
+        }
+        let dt = t_begin.elapsed().as_secs_f64();
+        self.plan_times.push(dt);
+    }
+
+    fn publish_paths(&mut self, t: f64) {
+        for i in 0..self.cars.len() {
+            let pts: Vec<(Point2, Radians)> = match &self.cars[i].guidance {
+                Guidance::Track(r) => r.points_from(Seconds(0.0)),
+                _ => continue,
+            };
+            self.seq = self.seq.wrapping_add(1);
+            let fid = &self.cfg.frame.frame_id;
+            let poses = pts
+                .iter()
+                .map(|&(p, h)| {
+                    let (x, y, yaw) = self.cfg.frame.to_world(p, h);
+                    PoseStamped::planar_msg(header(self.cfg.ros_version, 0, t, fid), x, y, yaw)
+                })
+                .collect();
+            let msg = PathMsg { header: header(self.cfg.ros_version, self.seq, t, fid), poses };
+            let op = Op::publish(&self.cars[i].cfg.path_topic, &msg);
+            let mut evs = std::mem::take(&mut self.link_events);
+            // A failure here is reported through the link's Disconnected event.
+            let _ = self.link.send(&op, &mut evs);
+            self.link_events = evs;
+        }
+    }
+
+    fn control(&mut self, shutdown: bool) {
+        let t = self.now();
+        let period = self.cfg.planning_period().0;
+        for i in 0..self.cars.len() {
+            let c = &self.cars[i];
+            let pose_age = c.last_pose.map(|lp| Seconds(t - lp));
+            let stale_plan = t - c.guidance_t > PLAN_STALE_PERIODS * period;
+            let (planner_error, has_plan) = match &c.guidance {
+                Guidance::None => (None, false),
+                Guidance::Failed(e) => (Some(e.clone()), false),
+                Guidance::Track(_) | Guidance::Cruise => (None, !stale_plan),
+            };
+            let route_done = c.obs.is_some_and(|o| (c.route.length() - o.along).0 < END_TOLERANCE);
+            let inputs = SafetyInputs { shutdown, link_up: self.link.is_connected(), estop: self.estop, pose_age, planner_error, has_plan, route_done };
+            let decision = decide(&inputs, Seconds(self.cfg.pose_timeout_s));
+            let tr = self.cars[i].safety.update(decision);
+            self.transition(i, tr);
+            let c = &self.cars[i];
+            let cmd = match (c.safety.stop_cause(), &c.guidance, c.obs) {
+                (None, Guidance::Track(r), Some(o)) => track(r, &c.route, &o, Seconds(t), &c.model, &self.cfg.control),
+                (None, Guidance::Cruise, Some(o)) => cruise(&c.route, &o, MetersPerSecond(self.cfg.control.cruise_speed_mps), SLOW_ZONE, &c.model, &self.cfg.control),
+                _ => Command::stop(c.last_steer),
+            };
+            let mode = match (c.safety.stop_cause(), &c.guidance) {
+                (Some(_), _) => "stop",
+                (None, Guidance::Track(_)) => "track",
+                (None, Guidance::Cruise) => "cruise",
+                _ => "stop",
+            };
+            let cause = c.safety.stop_cause().map_or("", StopCause::kind);
+            self.cars[i].last_steer = cmd.steer;
+            if !self.link.is_connected() {
+                continue;
+            }
+            self.seq = self.seq.wrapping_add(1);
+            let op = command_op(self.cfg, &self.cars[i].cfg, self.seq, t, cmd);
+            let mut evs = std::mem::take(&mut self.link_events);
+            if self.link.send(&op, &mut evs).is_ok() {
+                self.summary.commands_sent += 1;
+                if let Some(r) = self.rec.as_mut() {
+                    let _ = r.commands.write_record([
+                        format!("{t:.4}"),
+                        self.cars[i].cfg.id.clone(),
+                        format!("{:.4}", cmd.speed.0),
+                        format!("{:.4}", cmd.steer.0),
+                        mode.to_string(),
+                        cause.to_string(),
+                    ]);
+                }
+            }
+            self.link_events = evs;
+        }
+    }
+}
+
+/// The stop commands of every car (sent by the link on every connect, and at exit).
+pub fn stop_ops(cfg: &LabConfig) -> Vec<Op> {
+    cfg.cars.iter().map(|c| command_op(cfg, c, 0, 0.0, Command::stop(Radians(0.0)))).collect()
+}
+
+/// The link setup of a lab: advertise command and path topics, subscribe to pose topics and
+/// the e-stop, then stop every car.
+pub fn link_setup(cfg: &LabConfig) -> LinkSetup {
+    let v = cfg.ros_version;
+    let mut advertise = Vec::new();
+    let mut subscribe = Vec::new();
+    for c in &cfg.cars {
+        advertise.push(Op::advertise(&c.command_topic, MsgType::AckermannDriveStamped, v));
+        advertise.push(Op::advertise(&c.path_topic, MsgType::Path, v));
+        subscribe.push(Op::subscribe(&c.pose_topic, MsgType::PoseStamped, v));
+    }
+    subscribe.push(Op::subscribe(&cfg.estop_topic, MsgType::Bool, v));
+    LinkSetup { advertise, subscribe, on_connect: stop_ops(cfg) }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+/// Run the bridge until `opts.stop` is set, the time limit passes, or (with `until_done`)
+/// every car has arrived. Stop commands go to every car before it returns.
+pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError> {
+    cfg.validate()?;
+    let planner = Planner::new(cfg.planner.clone(), cfg.geometry.clone())?.with_seed(cfg.seed);
+    let refiner = Refiner::new(&cfg.planner, RefineOptions::default())?;
+    let mut cars = Vec::with_capacity(cfg.cars.len());
+    for c in &cfg.cars {
+        let route = crossroad_route(&cfg.geometry, c.approach, c.turn, c.lane).map_err(|source| BridgeError::Route { car: c.id.clone(), source })?;
+        cars.push(CarRt {
+            cfg: c.clone(),
+            id: c.vehicle_id(),
+            model: CarModel::of(c),
+            limits: c.limits(),
+            route: Arc::new(route),
+            obs: None,
+            last_pose: None,
+            anchor: None,
+            guidance: Guidance::None,
+            guidance_t: 0.0,
+            safety: CarSafety::default(),
+            last_steer: Radians(0.0),
+        });
+    }
+    let rec = match &opts.record_dir {
+        Some(d) => Some(Recorder::open(d)?),
+        None => None,
+    };
+    let l = &cfg.link;
+    let link = Link::new(
+        &cfg.rosbridge_url,
+        link_setup(cfg),
+        Backoff::new(Duration::from_secs_f64(l.backoff_initial_s), l.backoff_factor, Duration::from_secs_f64(l.backoff_max_s)),
+        Duration::from_secs_f64(l.connect_timeout_s),
+    );
+    let mut b = Bridge {
+        cfg,
+        cars,
+        planner,
+        refiner,
+        link,
+        estop: false,
+        start: Instant::now(),
+        rec,
+        on_event: opts.on_event,
+        summary: RunSummary::default(),
+        plan_times: Vec::new(),
+        link_events: Vec::new(),
+        seq: 0,
+    };
+    let control_dt = Duration::from_secs_f64(cfg.control_period().0);
+    let plan_dt = cfg.planning_period().0;
+    let mut next_tick = Instant::now();
+    let mut next_plan = 0.0;
+    let mut last_flush = 0.0;
+    let mut was_connected = false;
+    loop {
+        // Read the link until the tick is due (poses are taken as soon as they arrive).
+        loop {
+            b.poll_link();
+            if Instant::now() >= next_tick {
+                break;
+            }
+            if !b.link.is_connected() {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        next_tick += control_dt;
+        if next_tick < Instant::now() {
+            next_tick = Instant::now() + control_dt;
+        }
+        let t = b.now();
+        if b.link.is_connected() && !was_connected {
+            next_plan = t; // plan at once after a (re)connect
+        }
+        was_connected = b.link.is_connected();
+        let done = b.cars.iter().all(|c| matches!(c.safety.stop_cause(), Some(StopCause::RouteEnd)));
+        let quit = opts.stop.load(Ordering::SeqCst) || opts.max_duration.is_some_and(|d| t >= d.as_secs_f64()) || (opts.until_done && done);
+        if quit {
+            b.summary.all_done = done;
+            break;
+        }
+        if t >= next_plan {
+            b.plan();
+            next_plan += plan_dt;
+            if next_plan < t {
+                next_plan = t + plan_dt;
+            }
+        }
+        b.control(false);
+        if t - last_flush > 1.0 {
+            if let Some(r) = b.rec.as_mut() {
+                let _ = r.flush();
+            }
+            last_flush = t;
+        }
+    }
+    // Shutdown: stop every car (logged), then close.
+    b.control(true);
+    let mut evs = Vec::new();
+    for op in stop_ops(cfg) {
+        let _ = b.link.send(&op, &mut evs);
+    }
+    b.link.close();
+    b.summary.duration_s = b.now();
+    let mut times = std::mem::take(&mut b.plan_times);
+    b.summary.plan_max_s = times.iter().copied().fold(0.0, f64::max);
+    b.summary.plan_median_s = median(&mut times);
+    if let Some(mut r) = b.rec.take() {
+        r.flush().map_err(|e| BridgeError::Record { path: "record dir".into(), reason: e.to_string() })?;
+    }
+    Ok(b.summary)
+}
