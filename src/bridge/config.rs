@@ -172,6 +172,9 @@ pub struct ControlConfig {
     pub lookahead_m: f64,
     /// Extra look-ahead per unit of speed, in seconds (look-ahead = `lookahead_m + lookahead_time_s · v`).
     pub lookahead_time_s: f64,
+    /// Feed-forward preview: the reference speed this far ahead is commanded, to make up for
+    /// the car's speed lag and the link latency, in seconds.
+    pub preview_s: f64,
     /// Gain of the along-path error feedback on the speed, in 1/s (m/s of speed per metre behind).
     pub along_gain_per_s: f64,
     /// Largest speed correction of the feedback term, in metres per second.
@@ -188,6 +191,7 @@ impl Default for ControlConfig {
         Self {
             lookahead_m: 0.2,
             lookahead_time_s: 0.3,
+            preview_s: 0.2,
             along_gain_per_s: 1.5,
             max_correction_mps: 0.3,
             cruise_speed_mps: 0.5,
@@ -380,6 +384,7 @@ impl LabConfig {
         let c = &self.control;
         check(pos(c.lookahead_m), "control.lookahead_m", "must be > 0")?;
         check(c.lookahead_time_s.is_finite() && c.lookahead_time_s >= 0.0, "control.lookahead_time_s", "must be >= 0")?;
+        check(c.preview_s.is_finite() && (0.0..=2.0).contains(&c.preview_s), "control.preview_s", "must be in [0, 2]")?;
         check(c.along_gain_per_s.is_finite() && c.along_gain_per_s >= 0.0, "control.along_gain_per_s", "must be >= 0")?;
         check(c.max_correction_mps.is_finite() && c.max_correction_mps >= 0.0, "control.max_correction_mps", "must be >= 0")?;
         check(c.cruise_speed_mps.is_finite() && c.cruise_speed_mps >= 0.0, "control.cruise_speed_mps", "must be >= 0")?;

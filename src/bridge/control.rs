@@ -15,7 +15,8 @@ use crate::core::geometry::RoutePolyline;
 use crate::core::grid::Grid;
 use crate::core::ids::Cell;
 use crate::core::planner::VehiclePlan;
-use crate::core::refine::{RefinedTrajectory, Refiner, StartState};
+use crate::core::grid::GridPath;
+use crate::core::refine::{RefinedTrajectory, Refinement, Refiner, StartState};
 use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 
 /// A command for one car.
@@ -74,6 +75,8 @@ pub struct RefSample {
     pub heading: Radians,
     /// Speed.
     pub speed: MetersPerSecond,
+    /// Acceleration along the path.
+    pub accel: MetersPerSecond2,
     /// Projection onto the car's route.
     pub along: Meters,
 }
@@ -99,25 +102,30 @@ pub enum ReferenceError {
 }
 
 /// Refine one planned vehicle: corridor from its sampled grid trajectory (`t = 0` now), start at
-/// its observed state, minimum-jerk QP of the core refiner. A braking fallback of the refiner is
-/// still a trajectory (it is tracked: it stops the car).
+/// the observed position and heading with speed `speed` and tangential acceleration `accel`
+/// (the previous reference's, for continuity of the receding horizon, or the observed speed),
+/// minimum-jerk QP of the core refiner. A braking fallback of the refiner is still a trajectory
+/// (it is tracked: it stops the car).
+#[allow(clippy::too_many_arguments)]
 pub fn refine_plan(
     refiner: &mut Refiner,
     grid: &Grid,
     step: Seconds,
     vp: &VehiclePlan,
     obs: &Observed,
+    speed: MetersPerSecond,
+    accel: MetersPerSecond2,
     limits: &crate::core::settings::VehicleLimits,
-) -> Result<RefinedTrajectory, ReferenceError> {
+) -> Result<Refinement, ReferenceError> {
     if vp.trajectory.len() < 2 {
         return Err(ReferenceError::TooShort(vp.trajectory.len()));
     }
     let r = grid.cell_rect(Cell::new(0, 0));
     let frame = GridFrame::new(Point2 { x: r.x0, y: r.y0 }, grid.cell_size()).map_err(|e| ReferenceError::Refine(e.to_string()))?;
     let corridor = Corridor::build(&vp.trajectory, &frame, step, obs.pos).map_err(|e| ReferenceError::Refine(e.to_string()))?;
-    let start = StartState::from_speed_heading(obs.pos, obs.speed, obs.heading, MetersPerSecond2::ZERO);
+    let start = StartState::from_speed_heading(obs.pos, speed, obs.heading, accel);
     let out = refiner.refine(&corridor, &start, limits).map_err(|e| ReferenceError::Refine(e.to_string()))?;
-    Ok(out.trajectory)
+    Ok(out)
 }
 
 impl Reference {
@@ -134,14 +142,66 @@ impl Reference {
             if let Some(hh) = st.heading() {
                 h = hh;
             }
-            samples.push(RefSample { t, pos: st.pos, heading: h, speed: st.speed(), along: route.project(st.pos) });
+            samples.push(RefSample { t, pos: st.pos, heading: h, speed: st.speed(), accel: st.tangential_accel(), along: route.project(st.pos) });
+        }
+        Reference { t0, samples }
+    }
+
+    /// The along-route reference of a sampled grid trajectory, used when the refinement QP is
+    /// infeasible (its braking fallback would stall a car that stands near the back of its
+    /// cell, since every replan asks the same): knots at `t = k·step` at the middle of the
+    /// along-route range of path cell `indices[k]` (`indices[0]`: the car's own `along`; never
+    /// backwards; a repeated cell holds), linear in between with the slope capped at
+    /// `max_speed`; positions and headings on the route.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_grid(
+        path: &GridPath,
+        indices: &[u32],
+        along: Meters,
+        t0: Seconds,
+        step: Seconds,
+        dt: Seconds,
+        route: &RoutePolyline,
+        max_speed: MetersPerSecond,
+    ) -> Reference {
+        let mut knots = vec![along.0];
+        for k in 1..indices.len() {
+            let prev = knots[k - 1];
+            let i = (indices[k] as usize).min(path.len().saturating_sub(1));
+            let same = indices[k] == indices[k - 1];
+            let (a, b) = path.along_range(i);
+            let mid = 0.5 * (a.0 + b.0);
+            let target = if same { prev } else { mid.max(prev) };
+            knots.push(target.min(prev + max_speed.0 * step.0));
+        }
+        let dur = step.0 * (knots.len() - 1) as f64;
+        let n = if dt.0 > 0.0 { (dur / dt.0).ceil() as usize } else { 0 };
+        let mut samples = Vec::with_capacity(n + 1);
+        for j in 0..=n.min(100_000) {
+            let t = (j as f64 * dt.0).min(dur);
+            let k = if step.0 > 0.0 { ((t / step.0).floor() as usize).min(knots.len().saturating_sub(2)) } else { 0 };
+            let (s, v) = if knots.len() < 2 {
+                (knots[0], 0.0)
+            } else {
+                let f = ((t - k as f64 * step.0) / step.0).clamp(0.0, 1.0);
+                (knots[k] + f * (knots[k + 1] - knots[k]), (knots[k + 1] - knots[k]) / step.0)
+            };
+            let v = if j == n { 0.0 } else { v };
+            samples.push(RefSample {
+                t: Seconds(t),
+                pos: route.point_at(Meters(s)),
+                heading: route.heading_at(Meters(s)),
+                speed: MetersPerSecond(v),
+                accel: MetersPerSecond2::ZERO,
+                along: Meters(s),
+            });
         }
         Reference { t0, samples }
     }
 
     /// A reference standing at `pos` (used for tests and holds).
     pub fn standing(t0: Seconds, pos: Point2, heading: Radians, route: &RoutePolyline) -> Reference {
-        Reference { t0, samples: vec![RefSample { t: Seconds::ZERO, pos, heading, speed: MetersPerSecond::ZERO, along: route.project(pos) }] }
+        Reference { t0, samples: vec![RefSample { t: Seconds::ZERO, pos, heading, speed: MetersPerSecond::ZERO, accel: MetersPerSecond2::ZERO, along: route.project(pos) }] }
     }
 
     /// Linear interpolation at time `tau` since the plan (clamped to the samples).
@@ -164,6 +224,7 @@ impl Reference {
             pos: Point2::new(lerp(a.pos.x.0, b.pos.x.0), lerp(a.pos.y.0, b.pos.y.0)),
             heading: Radians(a.heading.0 + f * wrap_angle(b.heading.0 - a.heading.0)),
             speed: MetersPerSecond(lerp(a.speed.0, b.speed.0)),
+            accel: MetersPerSecond2(lerp(a.accel.0, b.accel.0)),
             along: Meters(lerp(a.along.0, b.along.0)),
         }
     }
@@ -214,12 +275,13 @@ fn lookahead(gains: &ControlConfig, speed: MetersPerSecond) -> Meters {
 }
 
 /// Track a reference at time `now` (the bridge's clock): pure pursuit on the reference from
-/// `now` on (continued by the route past its end), speed = reference speed + gain × along-route
-/// error (capped), clamped to `[0, max_speed]`. A standing reference the car has reached gives
-/// speed 0.
+/// `now` on (continued by the route past its end); speed = reference speed `preview_s` ahead
+/// (feed-forward through the car's speed lag) + gain × along-route error at `now` (capped),
+/// clamped to `[0, max_speed]`. A standing reference the car has reached gives speed 0.
 pub fn track(reference: &Reference, route: &RoutePolyline, obs: &Observed, now: Seconds, car: &CarModel, gains: &ControlConfig) -> Command {
     let tau = now - reference.t0;
     let r = reference.at(tau);
+    let ff = reference.at(tau + Seconds(gains.preview_s));
     // Lateral path: the reference from `tau` on, then the route beyond the reference's end.
     let mut pts: Vec<Point2> = reference.points_from(tau).into_iter().map(|(p, _)| p).collect();
     let end_along = reference.samples[reference.samples.len() - 1].along;
@@ -233,12 +295,12 @@ pub fn track(reference: &Reference, route: &RoutePolyline, obs: &Observed, now: 
         Ok(p) => p,
         Err(_) => route.clone(),
     };
-    let v_look = r.speed.max(obs.speed);
+    let v_look = ff.speed.max(obs.speed);
     let steer = pure_pursuit(&lat, obs, car, lookahead(gains, v_look));
     let err = r.along.0 - obs.along.0;
     let corr = (gains.along_gain_per_s * err).clamp(-gains.max_correction_mps, gains.max_correction_mps);
-    let mut v = r.speed.0 + corr;
-    if r.speed.0 < gains.standstill_mps && err <= 0.01 {
+    let mut v = ff.speed.0 + corr;
+    if ff.speed.0 < gains.standstill_mps && err <= 0.01 {
         v = 0.0;
     }
     Command { speed: MetersPerSecond(v.clamp(0.0, car.max_speed.0)), steer }
@@ -433,7 +495,7 @@ mod tests {
         let g = ControlConfig::default();
         let mk = |s: f64, v: f64, t: f64| {
             let p = route.point_at(Meters(s));
-            RefSample { t: Seconds(t), pos: p, heading: Radians(0.0), speed: MetersPerSecond(v), along: Meters(s) }
+            RefSample { t: Seconds(t), pos: p, heading: Radians(0.0), speed: MetersPerSecond(v), accel: MetersPerSecond2::ZERO, along: Meters(s) }
         };
         let reference = Reference { t0: Seconds(10.0), samples: (0..=10).map(|k| mk(1.0 + 0.05 * k as f64, 0.5, 0.1 * k as f64)).collect() };
         let at = |s: f64| Observed { pos: route.point_at(Meters(s)), heading: Radians(0.0), speed: MetersPerSecond(0.5), along: Meters(s) };

@@ -169,6 +169,10 @@ pub struct RunSummary {
     pub plan_median_s: f64,
     /// Largest wall time of a planning cycle, seconds.
     pub plan_max_s: f64,
+    /// Planned car-cycles tracked on the refined (QP) trajectory.
+    pub refined: u64,
+    /// Planned car-cycles tracked on the grid reference because the QP was infeasible.
+    pub grid_references: u64,
     /// Commands sent.
     pub commands_sent: u64,
     /// Successful connects.
@@ -240,6 +244,11 @@ impl Recorder {
 const SLOW_ZONE: Meters = Meters(0.3);
 /// A car this close to its route's end has arrived.
 const END_TOLERANCE: f64 = 0.05;
+/// Largest gap between the previous reference's speed and the observed speed for which a new
+/// plan starts from the reference's state, m/s.
+const CONTINUITY_SPEED_TOL: f64 = 0.25;
+/// A planned car this many cells (or fewer) from the end of its grid path cruises out.
+const EXIT_CELLS: usize = 2;
 /// A plan older than this many planning periods is not followed.
 const PLAN_STALE_PERIODS: f64 = 5.0;
 
@@ -434,9 +443,34 @@ impl<'a> Bridge<'a> {
                 for (vp, vs) in plan.vehicles.iter().zip(&snapshot.vehicles) {
                     let Some(i) = self.cars.iter().position(|c| c.id == vp.id) else { continue };
                     let obs = Observed { pos: vs.position, heading: vs.heading, speed: vs.speed, along: vs.along };
+                    // Receding-horizon continuity: start from the previous reference's speed and
+                    // acceleration while the car follows it; otherwise from the observation.
+                    let car = &self.cars[i];
+                    let (v0, a0) = match (&car.guidance, car.safety.stop_cause()) {
+                        (Guidance::Track(r), None) => {
+                            let s = r.at(Seconds(t) - r.t0);
+                            if (s.speed.0 - obs.speed.0).abs() <= CONTINUITY_SPEED_TOL { (s.speed, s.accel) } else { (obs.speed, MetersPerSecond2::ZERO) }
+                        }
+                        _ => (obs.speed, MetersPerSecond2::ZERO),
+                    };
+                    // The planner parks a car at the last cell of its grid path (the edge of the
+                        // control zone); from the last two cells on it leaves along its route.
+                    let leaving = matches!((&vp.path, vp.l), (Some(p), Some(l)) if l + EXIT_CELLS >= p.len());
                     let g = match &vp.status {
-                        VehicleStatus::Planned => match refine_plan(&mut self.refiner, self.planner.grid(), step, vp, &obs, &vs.limits) {
-                            Ok(traj) => Guidance::Track(Reference::from_refined(&traj, Seconds(t), dt, &self.cars[i].route, vs.heading)),
+                        VehicleStatus::Planned if leaving => Guidance::Cruise,
+                        VehicleStatus::Planned => match refine_plan(&mut self.refiner, self.planner.grid(), step, vp, &obs, v0, a0, &vs.limits) {
+                            Ok(r) if !r.status.is_fallback() => {
+                                self.summary.refined += 1;
+                                Guidance::Track(Reference::from_refined(&r.trajectory, Seconds(t), dt, &self.cars[i].route, vs.heading))
+                            }
+                            Ok(_) => match &vp.path {
+                                Some(path) => {
+                                    self.summary.grid_references += 1;
+                                    let max_v = MetersPerSecond(self.cars[i].cfg.max_speed_mps);
+                                    Guidance::Track(Reference::from_grid(path, &vp.path_indices, vs.along, Seconds(t), step, dt, &self.cars[i].route, max_v))
+                                }
+                                None => Guidance::Failed("refinement infeasible and no grid path".into()),
+                            },
                             Err(e) => Guidance::Failed(format!("refinement: {e}")),
                         },
                         VehicleStatus::NotYetInGrid | VehicleStatus::LeftGrid => Guidance::Cruise,

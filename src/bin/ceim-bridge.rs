@@ -1,0 +1,70 @@
+//! `ceim-bridge`: drive lab Ackermann cars through rosbridge with the shared planner.
+//! See `docs/bridge.md`.
+
+use anyhow::{Context, Result};
+use ceim::bridge::config::LabConfig;
+use ceim::bridge::run::{run, RunOptions};
+use clap::Parser;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Drive lab cars (rosbridge, JSON over WebSocket) with the ceim planner.
+#[derive(Parser, Debug)]
+#[command(name = "ceim-bridge", version)]
+struct Args {
+    /// Lab config (TOML), e.g. scenarios/lab/two-vehicle.toml.
+    config: PathBuf,
+    /// Override the config's rosbridge URL (ws://host:port).
+    #[arg(long)]
+    url: Option<String>,
+    /// Write poses.csv, commands.csv and events.csv into this directory.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Stop when every car has reached the end of its route.
+    #[arg(long)]
+    until_done: bool,
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    let mut cfg = LabConfig::load(&args.config)?;
+    if let Some(u) = args.url {
+        cfg.rosbridge_url = u;
+        cfg.validate().context("--url")?;
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let s2 = stop.clone();
+    ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
+    if let Some(d) = args.duration {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be > 0 seconds");
+    }
+    eprintln!("ceim-bridge: {} cars, rosbridge {}", cfg.cars.len(), cfg.rosbridge_url);
+    let opts = RunOptions {
+        record_dir: args.record,
+        max_duration: args.duration.map(Duration::from_secs_f64),
+        until_done: args.until_done,
+        stop,
+        on_event: Box::new(|e| eprintln!("{e}")),
+    };
+    let s = run(&cfg, opts)?;
+    eprintln!(
+        "ceim-bridge: {:.1} s, {} plans ({} failed), plan+refine median {:.2} ms max {:.2} ms, {} refined + {} grid references, {} commands, {} connects, {} stops{}",
+        s.duration_s,
+        s.plans,
+        s.plan_failures,
+        s.plan_median_s * 1e3,
+        s.plan_max_s * 1e3,
+        s.refined,
+        s.grid_references,
+        s.commands_sent,
+        s.connects,
+        s.stops,
+        if s.all_done { ", every car arrived" } else { "" }
+    );
+    Ok(())
+}
