@@ -261,11 +261,21 @@ impl Link {
         }
     }
 
-    /// Close the connection (best effort).
+    /// Close the connection gracefully: send the close frame and read until the server has
+    /// closed too (at most `connect_timeout`), so that frames sent just before (the final stop
+    /// commands) are not lost to a TCP reset over unread incoming data.
     pub fn close(&mut self) {
         if let Some(mut ws) = self.ws.take() {
             let _ = ws.close(None);
             let _ = ws.flush();
+            let deadline = Instant::now() + self.connect_timeout;
+            while Instant::now() < deadline {
+                match ws.read() {
+                    Ok(_) => {}
+                    Err(tungstenite::Error::Io(e)) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
+                    Err(_) => break,
+                }
+            }
         }
     }
 }

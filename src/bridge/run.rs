@@ -53,6 +53,9 @@ pub enum BridgeError {
         #[source]
         source: GeometryError,
     },
+    /// The planning thread could not be started.
+    #[error("spawn planning thread: {0}")]
+    Spawn(std::io::Error),
     /// The record directory could not be written.
     #[error("record {path}: {reason}")]
     Record {
@@ -209,6 +212,7 @@ struct CarRt {
     guidance_t: f64,
     safety: CarSafety,
     last_steer: Radians,
+    arrived: bool,
 }
 
 struct Recorder {
@@ -255,8 +259,10 @@ const PLAN_STALE_PERIODS: f64 = 5.0;
 struct Bridge<'a> {
     cfg: &'a LabConfig,
     cars: Vec<CarRt>,
-    planner: Planner,
-    refiner: Refiner,
+    plan_tx: std::sync::mpsc::Sender<PlanRequest>,
+    plan_rx: std::sync::mpsc::Receiver<PlanOutcome>,
+    in_flight: bool,
+    epoch: u64,
     link: Link,
     estop: bool,
     start: Instant,
@@ -321,6 +327,7 @@ impl<'a> Bridge<'a> {
             match ev {
                 LinkEvent::Connected { attempt } => {
                     // The link has already sent a stop to every car; no old plan is resumed.
+                    self.epoch += 1;
                     for c in &mut self.cars {
                         c.guidance = Guidance::None;
                     }
@@ -330,6 +337,7 @@ impl<'a> Bridge<'a> {
                 LinkEvent::Disconnected { reason, was_up } => {
                     self.emit(Event::Disconnected { t, reason, was_up });
                     if was_up {
+                        self.epoch += 1;
                         for i in 0..self.cars.len() {
                             self.cars[i].guidance = Guidance::None;
                             let tr = self.cars[i].safety.force(StopCause::LinkLost);
@@ -397,24 +405,37 @@ impl<'a> Bridge<'a> {
         }
     }
 
-    fn plan(&mut self) {
-        if !self.link.is_connected() || self.cars.iter().any(|c| c.obs.is_none()) {
+    /// Send a planning request to the worker (if none is in flight and every car has been seen).
+    fn request_plan(&mut self) {
+        if self.in_flight || !self.link.is_connected() || self.cars.iter().any(|c| c.obs.is_none()) {
             return;
         }
         let t = self.now();
         let timeout = self.cfg.pose_timeout_s;
+        let mut starts = Vec::with_capacity(self.cars.len());
         let vehicles: Vec<VehicleState> = self
             .cars
             .iter()
             .filter_map(|c| {
                 let o = c.obs?;
                 let fresh = c.last_pose.is_some_and(|lp| t - lp <= timeout);
+                let speed = if fresh { o.speed } else { MetersPerSecond::ZERO };
+                // Receding-horizon continuity: start from the previous reference's speed and
+                // acceleration while the car follows it; otherwise from the observation.
+                let start = match (&c.guidance, c.safety.stop_cause()) {
+                    (Guidance::Track(r), None) => {
+                        let s = r.at(Seconds(t) - r.t0);
+                        if (s.speed.0 - speed.0).abs() <= CONTINUITY_SPEED_TOL { (s.speed, s.accel) } else { (speed, MetersPerSecond2::ZERO) }
+                    }
+                    _ => (speed, MetersPerSecond2::ZERO),
+                };
+                starts.push(start);
                 Some(VehicleState {
                     id: c.id.clone(),
                     approach: c.cfg.approach,
                     position: o.pos,
                     heading: o.heading,
-                    speed: if fresh { o.speed } else { MetersPerSecond::ZERO },
+                    speed,
                     accel: MetersPerSecond2::ZERO,
                     along: o.along,
                     route: c.route.clone(),
@@ -423,67 +444,44 @@ impl<'a> Bridge<'a> {
                 })
             })
             .collect();
-        let snapshot = Snapshot { time: Seconds(t), vehicles };
-        let clock = WallClock(self.start);
-        let t_begin = Instant::now();
+        let req = PlanRequest { epoch: self.epoch, snapshot: Snapshot { time: Seconds(t), vehicles }, starts };
+        if self.plan_tx.send(req).is_ok() {
+            self.in_flight = true;
+        }
+    }
+
+    /// Take a finished plan from the worker, if any, and apply it (unless it predates the last
+    /// connect or loss of the link).
+    fn take_plan(&mut self) {
+        let Ok(out) = self.plan_rx.try_recv() else { return };
+        self.in_flight = false;
         self.summary.plans += 1;
-        match self.planner.step(&snapshot, &clock) {
-            Err(e) => {
+        self.plan_times.push(out.elapsed_s);
+        self.summary.refined += out.refined;
+        self.summary.grid_references += out.grid_references;
+        if out.epoch != self.epoch {
+            return;
+        }
+        let t = out.t;
+        match out.result {
+            Err(msg) => {
                 self.summary.plan_failures += 1;
-                let msg = e.to_string();
                 for c in &mut self.cars {
                     c.guidance = Guidance::Failed(msg.clone());
                     c.guidance_t = t;
                 }
                 self.emit(Event::PlanFailed { t, error: msg });
             }
-            Ok(plan) => {
-                let step = self.planner.settings().step_s;
-                let dt = self.cfg.control_period();
-                for (vp, vs) in plan.vehicles.iter().zip(&snapshot.vehicles) {
-                    let Some(i) = self.cars.iter().position(|c| c.id == vp.id) else { continue };
-                    let obs = Observed { pos: vs.position, heading: vs.heading, speed: vs.speed, along: vs.along };
-                    // Receding-horizon continuity: start from the previous reference's speed and
-                    // acceleration while the car follows it; otherwise from the observation.
-                    let car = &self.cars[i];
-                    let (v0, a0) = match (&car.guidance, car.safety.stop_cause()) {
-                        (Guidance::Track(r), None) => {
-                            let s = r.at(Seconds(t) - r.t0);
-                            if (s.speed.0 - obs.speed.0).abs() <= CONTINUITY_SPEED_TOL { (s.speed, s.accel) } else { (obs.speed, MetersPerSecond2::ZERO) }
-                        }
-                        _ => (obs.speed, MetersPerSecond2::ZERO),
-                    };
-                    // The planner parks a car at the last cell of its grid path (the edge of the
-                        // control zone); from the last two cells on it leaves along its route.
-                    let leaving = matches!((&vp.path, vp.l), (Some(p), Some(l)) if l + EXIT_CELLS >= p.len());
-                    let g = match &vp.status {
-                        VehicleStatus::Planned if leaving => Guidance::Cruise,
-                        VehicleStatus::Planned => match refine_plan(&mut self.refiner, self.planner.grid(), step, vp, &obs, v0, a0, &vs.limits) {
-                            Ok(r) if !r.status.is_fallback() => {
-                                self.summary.refined += 1;
-                                Guidance::Track(Reference::from_refined(&r.trajectory, Seconds(t), dt, &self.cars[i].route, vs.heading))
-                            }
-                            Ok(_) => match &vp.path {
-                                Some(path) => {
-                                    self.summary.grid_references += 1;
-                                    let max_v = MetersPerSecond(self.cars[i].cfg.max_speed_mps);
-                                    Guidance::Track(Reference::from_grid(path, &vp.path_indices, vs.along, Seconds(t), step, dt, &self.cars[i].route, max_v))
-                                }
-                                None => Guidance::Failed("refinement infeasible and no grid path".into()),
-                            },
-                            Err(e) => Guidance::Failed(format!("refinement: {e}")),
-                        },
-                        VehicleStatus::NotYetInGrid | VehicleStatus::LeftGrid => Guidance::Cruise,
-                        VehicleStatus::NoPath(r) => Guidance::Failed(format!("no grid path: {r}")),
-                    };
-                    self.cars[i].guidance = g;
-                    self.cars[i].guidance_t = t;
+            Ok(gs) => {
+                for (id, g) in gs {
+                    if let Some(c) = self.cars.iter_mut().find(|c| c.id == id) {
+                        c.guidance = g;
+                        c.guidance_t = t;
+                    }
                 }
                 self.publish_paths(t);
             }
         }
-        let dt = t_begin.elapsed().as_secs_f64();
-        self.plan_times.push(dt);
     }
 
     fn publish_paths(&mut self, t: f64) {
@@ -522,7 +520,8 @@ impl<'a> Bridge<'a> {
                 Guidance::Failed(e) => (Some(e.clone()), false),
                 Guidance::Track(_) | Guidance::Cruise => (None, !stale_plan),
             };
-            let route_done = c.obs.is_some_and(|o| (c.route.length() - o.along).0 < END_TOLERANCE);
+            let route_done = c.arrived || c.obs.is_some_and(|o| (c.route.length() - o.along).0 < END_TOLERANCE);
+            self.cars[i].arrived = route_done;
             let inputs = SafetyInputs { shutdown, link_up: self.link.is_connected(), estop: self.estop, pose_age, planner_error, has_plan, route_done };
             let decision = decide(&inputs, Seconds(self.cfg.pose_timeout_s));
             let tr = self.cars[i].safety.update(decision);
@@ -565,6 +564,76 @@ impl<'a> Bridge<'a> {
     }
 }
 
+struct PlanRequest {
+    epoch: u64,
+    snapshot: Snapshot,
+    /// Start speed and acceleration of each snapshot vehicle's refinement.
+    starts: Vec<(MetersPerSecond, MetersPerSecond2)>,
+}
+
+struct PlanOutcome {
+    epoch: u64,
+    t: f64,
+    result: Result<Vec<(VehicleId, Guidance)>, String>,
+    elapsed_s: f64,
+    refined: u64,
+    grid_references: u64,
+}
+
+/// The planning worker: owns the planner and the refiner, so that a slow cycle never delays
+/// the watchdog and the commands of the control loop.
+struct PlanWorker {
+    planner: Planner,
+    refiner: Refiner,
+    max_speed: Vec<(VehicleId, MetersPerSecond)>,
+    dt: Seconds,
+    clock: WallClock,
+}
+
+impl PlanWorker {
+    fn compute(&mut self, req: PlanRequest) -> PlanOutcome {
+        let t_begin = Instant::now();
+        let t = req.snapshot.time.0;
+        let (mut refined, mut grid_references) = (0, 0);
+        let result = match self.planner.step(&req.snapshot, &self.clock) {
+            Err(e) => Err(e.to_string()),
+            Ok(plan) => {
+                let step = self.planner.settings().step_s;
+                let mut out = Vec::with_capacity(plan.vehicles.len());
+                for ((vp, vs), &(v0, a0)) in plan.vehicles.iter().zip(&req.snapshot.vehicles).zip(&req.starts) {
+                    let obs = Observed { pos: vs.position, heading: vs.heading, speed: vs.speed, along: vs.along };
+                    let max_v = self.max_speed.iter().find(|(id, _)| *id == vp.id).map_or(vs.limits.max_speed_mps, |x| x.1);
+                    // The planner parks a car at the last cell of its grid path (the edge of the
+                    // control zone); from the last cells on it leaves along its route.
+                    let leaving = matches!((&vp.path, vp.l), (Some(p), Some(l)) if l + EXIT_CELLS >= p.len());
+                    let g = match &vp.status {
+                        VehicleStatus::Planned if leaving => Guidance::Cruise,
+                        VehicleStatus::Planned => match refine_plan(&mut self.refiner, self.planner.grid(), step, vp, &obs, v0, a0, &vs.limits) {
+                            Ok(r) if !r.status.is_fallback() => {
+                                refined += 1;
+                                Guidance::Track(Reference::from_refined(&r.trajectory, Seconds(t), self.dt, &vs.route, vs.heading))
+                            }
+                            Ok(_) => match &vp.path {
+                                Some(path) => {
+                                    grid_references += 1;
+                                    Guidance::Track(Reference::from_grid(path, &vp.path_indices, vs.along, Seconds(t), step, self.dt, &vs.route, max_v))
+                                }
+                                None => Guidance::Failed("refinement infeasible and no grid path".into()),
+                            },
+                            Err(e) => Guidance::Failed(format!("refinement: {e}")),
+                        },
+                        VehicleStatus::NotYetInGrid | VehicleStatus::LeftGrid => Guidance::Cruise,
+                        VehicleStatus::NoPath(r) => Guidance::Failed(format!("no grid path: {r}")),
+                    };
+                    out.push((vp.id.clone(), g));
+                }
+                Ok(out)
+            }
+        };
+        PlanOutcome { epoch: req.epoch, t, result, elapsed_s: t_begin.elapsed().as_secs_f64(), refined, grid_references }
+    }
+}
+
 /// The stop commands of every car (sent by the link on every connect, and at exit).
 pub fn stop_ops(cfg: &LabConfig) -> Vec<Op> {
     cfg.cars.iter().map(|c| command_op(cfg, c, 0, 0.0, Command::stop(Radians(0.0)))).collect()
@@ -599,6 +668,25 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
     cfg.validate()?;
     let planner = Planner::new(cfg.planner.clone(), cfg.geometry.clone())?.with_seed(cfg.seed);
     let refiner = Refiner::new(&cfg.planner, RefineOptions::default())?;
+    let mut worker = PlanWorker {
+        planner,
+        refiner,
+        max_speed: cfg.cars.iter().map(|c| (c.vehicle_id(), MetersPerSecond(c.max_speed_mps))).collect(),
+        dt: cfg.control_period(),
+        clock: WallClock(Instant::now()),
+    };
+    let (plan_tx, req_rx) = std::sync::mpsc::channel::<PlanRequest>();
+    let (out_tx, plan_rx) = std::sync::mpsc::channel::<PlanOutcome>();
+    let worker_handle = std::thread::Builder::new()
+        .name("ceim-plan".into())
+        .spawn(move || {
+            while let Ok(req) = req_rx.recv() {
+                if out_tx.send(worker.compute(req)).is_err() {
+                    break;
+                }
+            }
+        })
+        .map_err(BridgeError::Spawn)?;
     let mut cars = Vec::with_capacity(cfg.cars.len());
     for c in &cfg.cars {
         let route = crossroad_route(&cfg.geometry, c.approach, c.turn, c.lane).map_err(|source| BridgeError::Route { car: c.id.clone(), source })?;
@@ -615,6 +703,7 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
             guidance_t: 0.0,
             safety: CarSafety::default(),
             last_steer: Radians(0.0),
+            arrived: false,
         });
     }
     let rec = match &opts.record_dir {
@@ -631,8 +720,10 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
     let mut b = Bridge {
         cfg,
         cars,
-        planner,
-        refiner,
+        plan_tx,
+        plan_rx,
+        in_flight: false,
+        epoch: 0,
         link,
         estop: false,
         start: Instant::now(),
@@ -653,6 +744,7 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
         // Read the link until the tick is due (poses are taken as soon as they arrive).
         loop {
             b.poll_link();
+            b.take_plan();
             if Instant::now() >= next_tick {
                 break;
             }
@@ -676,7 +768,7 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
             break;
         }
         if t >= next_plan {
-            b.plan();
+            b.request_plan();
             next_plan += plan_dt;
             if next_plan < t {
                 next_plan = t + plan_dt;
@@ -698,11 +790,16 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
     }
     b.link.close();
     b.summary.duration_s = b.now();
+
     let mut times = std::mem::take(&mut b.plan_times);
     b.summary.plan_max_s = times.iter().copied().fold(0.0, f64::max);
     b.summary.plan_median_s = median(&mut times);
-    if let Some(mut r) = b.rec.take() {
+    let rec = b.rec.take();
+    let summary = b.summary.clone();
+    drop(b); // closes the request channel: the worker returns
+    let _ = worker_handle.join();
+    if let Some(mut r) = rec {
         r.flush().map_err(|e| BridgeError::Record { path: "record dir".into(), reason: e.to_string() })?;
     }
-    Ok(b.summary)
+    Ok(summary)
 }
