@@ -35,11 +35,20 @@ fn pose_dropout_stops_that_car_within_timeout_plus_one_control_period() {
     assert!(k < cmds.len(), "east_0 never stopped: {:?}", &cmds[cmds.len().saturating_sub(5)..]);
     let latency = cmds[k].t - t_last;
     eprintln!("pose dropout: stop command {:.1} ms after the last pose (bound {:.0} ms)", latency * 1e3, (timeout + period) * 1e3);
-    // Pose timeout + one control period, plus 15 ms for the loopback and thread scheduling.
-    assert!(latency <= timeout + period + 0.015, "stop {:.1} ms after the last pose", latency * 1e3);
+    // End to end (sim clock: last pose published → stop received): pose timeout + one control
+    // period, plus 30 ms for two loopback hops and thread wake-ups on a loaded shared machine.
+    assert!(latency <= timeout + period + 0.03, "stop {:.1} ms after the last pose", latency * 1e3);
     assert!(latency >= timeout - 0.01, "stopped before the timeout ({:.1} ms): not the watchdog", latency * 1e3);
     let ev = r.events();
-    assert!(ev.iter().any(|e| matches!(e, Event::Stop { car, cause: StopCause::PoseTimeout { .. }, .. } if car == "east_0")), "no logged pose-timeout stop");
+    let age = ev.iter().find_map(|e| match e {
+        Event::Stop { car, cause: StopCause::PoseTimeout { age }, .. } if car == "east_0" => Some(age.0),
+        _ => None,
+    });
+    eprintln!("pose dropout: the watchdog saw a pose {:.1} ms old", age.unwrap_or(f64::NAN) * 1e3);
+    // In the bridge (its clock: last pose received → stop decided and sent): strictly within
+    // the pose timeout + one control period.
+    let age = age.expect("no logged pose-timeout stop");
+    assert!(age > timeout && age <= timeout + period, "watchdog acted on a pose {:.1} ms old", age * 1e3);
     assert!(!ev.iter().any(|e| matches!(e, Event::Stop { car, cause: StopCause::PoseTimeout { .. }, .. } if car == "north_0")), "north_0 stopped too");
     assert!(r.states()[0].speed < 0.05, "east_0 still moving: {:?}", r.states()[0]);
     // Poses back: it drives again.

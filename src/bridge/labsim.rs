@@ -505,7 +505,7 @@ fn server_loop(sh: &Arc<Shared>, listener: TcpListener) {
 }
 
 fn connection(sh: &Arc<Shared>, stream: TcpStream, _addr: SocketAddr) {
-    if stream.set_nonblocking(false).is_err() || stream.set_nodelay(true).is_err() || stream.set_read_timeout(Some(Duration::from_millis(2))).is_err() {
+    if stream.set_nonblocking(false).is_err() || stream.set_nodelay(true).is_err() || stream.set_read_timeout(Some(Duration::from_millis(1))).is_err() {
         return;
     }
     let raw = match stream.try_clone() {

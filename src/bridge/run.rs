@@ -508,6 +508,13 @@ impl<'a> Bridge<'a> {
         }
     }
 
+    /// Whether a driving car's newest pose has just become older than the timeout (the
+    /// control tick then runs at once instead of at the next period).
+    fn watchdog_due(&self) -> bool {
+        let t = self.now();
+        self.cars.iter().any(|c| c.safety.stop_cause().is_none() && c.last_pose.is_some_and(|lp| t - lp > self.cfg.pose_timeout_s))
+    }
+
     fn control(&mut self, shutdown: bool) {
         let t = self.now();
         let period = self.cfg.planning_period().0;
@@ -745,17 +752,20 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
         loop {
             b.poll_link();
             b.take_plan();
-            if Instant::now() >= next_tick {
+            if Instant::now() >= next_tick || b.watchdog_due() {
                 break;
             }
             if !b.link.is_connected() {
                 std::thread::sleep(Duration::from_millis(1));
             }
         }
-        next_tick += control_dt;
-        if next_tick < Instant::now() {
-            next_tick = Instant::now() + control_dt;
-        }
+        if Instant::now() >= next_tick {
+            next_tick += control_dt;
+            if next_tick < Instant::now() {
+                next_tick = Instant::now() + control_dt;
+            }
+        } // else: an early tick for the watchdog; the period's own tick still comes
+
         let t = b.now();
         if b.link.is_connected() && !was_connected {
             next_plan = t; // plan at once after a (re)connect
