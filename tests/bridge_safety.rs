@@ -35,9 +35,9 @@ fn pose_dropout_stops_that_car_within_timeout_plus_one_control_period() {
     assert!(k < cmds.len(), "east_0 never stopped: {:?}", &cmds[cmds.len().saturating_sub(5)..]);
     let latency = cmds[k].t - t_last;
     eprintln!("pose dropout: stop command {:.1} ms after the last pose (bound {:.0} ms)", latency * 1e3, (timeout + period) * 1e3);
-    // End to end (sim clock: last pose published → stop received): pose timeout + one control
-    // period, plus 30 ms for two loopback hops and thread wake-ups on a loaded shared machine.
-    assert!(latency <= timeout + period + 0.03, "stop {:.1} ms after the last pose", latency * 1e3);
+    // End to end (sim clock: last pose published → stop received, two loopback hops
+    // included): within the pose timeout + one control period.
+    assert!(latency <= timeout + period, "stop {:.1} ms after the last pose", latency * 1e3);
     assert!(latency >= timeout - 0.01, "stopped before the timeout ({:.1} ms): not the watchdog", latency * 1e3);
     let ev = r.events();
     let age = ev.iter().find_map(|e| match e {

@@ -505,7 +505,7 @@ fn server_loop(sh: &Arc<Shared>, listener: TcpListener) {
 }
 
 fn connection(sh: &Arc<Shared>, stream: TcpStream, _addr: SocketAddr) {
-    if stream.set_nonblocking(false).is_err() || stream.set_nodelay(true).is_err() || stream.set_read_timeout(Some(Duration::from_millis(1))).is_err() {
+    if stream.set_nonblocking(false).is_err() || stream.set_nodelay(true).is_err() || stream.set_read_timeout(Some(Duration::from_millis(2))).is_err() {
         return;
     }
     let raw = match stream.try_clone() {
@@ -521,22 +521,41 @@ fn connection(sh: &Arc<Shared>, stream: TcpStream, _addr: SocketAddr) {
             Err(_) => return,
         }
     };
+    // Non-blocking from here on (a read timeout would be rounded up to the kernel tick).
+    if raw.set_nonblocking(true).is_err() {
+        return;
+    }
     sh.connections_total.fetch_add(1, Ordering::SeqCst);
     let id = sh.next_conn.fetch_add(1, Ordering::SeqCst);
     let (tx, rx): (Sender<String>, Receiver<String>) = channel();
     lock(&sh.conns).push(Conn { id, topics: HashSet::new(), tx });
     'outer: while sh.server_up.load(Ordering::SeqCst) && sh.running.load(Ordering::SeqCst) {
+        let mut idle = true;
         match ws.read() {
-            Ok(Message::Text(t)) => handle_frame(sh, id, t.as_str(), &mut ws),
+            Ok(Message::Text(t)) => {
+                idle = false;
+                handle_frame(sh, id, t.as_str(), &mut ws)
+            }
             Ok(Message::Close(_)) => break,
-            Ok(_) => {}
+            Ok(_) => idle = false,
             Err(tungstenite::Error::Io(e)) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
             Err(_) => break,
         }
         while let Ok(text) = rx.try_recv() {
-            if ws.send(Message::text(text)).is_err() {
-                break 'outer;
+            idle = false;
+            match ws.send(Message::text(text)) {
+                Ok(()) => {}
+                Err(tungstenite::Error::Io(e)) if e.kind() == ErrorKind::WouldBlock => {}
+                Err(_) => break 'outer,
             }
+        }
+        if idle {
+            match ws.flush() {
+                Ok(()) => {}
+                Err(tungstenite::Error::Io(e)) if e.kind() == ErrorKind::WouldBlock => {}
+                Err(_) => break,
+            }
+            std::thread::sleep(Duration::from_micros(300));
         }
     }
     lock(&sh.conns).retain(|c| c.id != id);

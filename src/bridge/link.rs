@@ -4,8 +4,8 @@
 //!
 //! There is no send queue: [`Link::send`] on a link that is down fails and the frame is dropped,
 //! so a command computed before an outage is never delivered after it (no stale replay).
-//! Reading is polled: the socket has a short read timeout and [`Link::poll`] returns whatever
-//! frames arrived.
+//! Reading is polled: after the handshake the socket is non-blocking and [`Link::poll`] returns
+//! whatever frames have arrived.
 
 use super::rosbridge::{Op, ProtocolError};
 use std::io::ErrorKind;
@@ -168,8 +168,9 @@ impl Link {
             tungstenite::HandshakeError::Interrupted(_) => LinkError::Ws(tungstenite::Error::Io(std::io::Error::new(ErrorKind::TimedOut, "handshake timed out"))),
         })?;
         if let MaybeTlsStream::Plain(s) = ws.get_ref() {
-            // Short read timeout: `poll` returns when nothing is pending.
-            s.set_read_timeout(Some(Duration::from_millis(1))).map_err(io)?;
+            // Non-blocking from here on: `poll` returns as soon as nothing is pending (a read
+            // timeout would be rounded up to the kernel's tick, several milliseconds).
+            s.set_nonblocking(true).map_err(io)?;
         }
         Ok(ws)
     }
@@ -224,7 +225,18 @@ impl Link {
                 }
             }
         }
-        // Read until nothing is pending (bounded, so a flood cannot starve the control loop).
+        // Push out anything a full send buffer held back, then read until nothing is pending
+        // (bounded, so a flood cannot starve the control loop).
+        if let Some(ws) = self.ws.as_mut() {
+            match ws.flush() {
+                Ok(()) => {}
+                Err(tungstenite::Error::Io(e)) if e.kind() == ErrorKind::WouldBlock => {}
+                Err(e) => {
+                    self.drop_link(e.to_string(), out);
+                    return;
+                }
+            }
+        }
         for _ in 0..10_000 {
             let Some(ws) = self.ws.as_mut() else { return };
             match ws.read() {
@@ -267,12 +279,14 @@ impl Link {
     pub fn close(&mut self) {
         if let Some(mut ws) = self.ws.take() {
             let _ = ws.close(None);
-            let _ = ws.flush();
             let deadline = Instant::now() + self.connect_timeout;
             while Instant::now() < deadline {
+                let _ = ws.flush();
                 match ws.read() {
                     Ok(_) => {}
-                    Err(tungstenite::Error::Io(e)) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
+                    Err(tungstenite::Error::Io(e)) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                        std::thread::sleep(Duration::from_micros(500))
+                    }
                     Err(_) => break,
                 }
             }

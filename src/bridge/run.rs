@@ -755,9 +755,7 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
             if Instant::now() >= next_tick || b.watchdog_due() {
                 break;
             }
-            if !b.link.is_connected() {
-                std::thread::sleep(Duration::from_millis(1));
-            }
+            std::thread::sleep(Duration::from_micros(if b.link.is_connected() { 300 } else { 1000 }));
         }
         if Instant::now() >= next_tick {
             next_tick += control_dt;
