@@ -249,6 +249,13 @@ pub struct StepResult {
     pub command_errors: Vec<CommandError>,
 }
 
+impl StepResult {
+    /// The state of vehicle `id`, if it is subscribed and still in the network.
+    pub fn vehicle(&self, id: &VehicleId) -> Option<&VehicleState> {
+        self.vehicles.iter().find(|v| v.id == *id)
+    }
+}
+
 /// One collision reported by `simulation.getCollisions`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Collision {
@@ -330,6 +337,138 @@ const SIM_VARS: [u8; 5] = [
     c::VAR_COLLIDING_VEHICLES_IDS,
 ];
 
+/// The pure decoder of subscription results into [`StepResult`]s that [`Client`] uses (no
+/// I/O; ids are interned, so known vehicle, lane and edge ids cost no allocation).
+#[derive(Debug, Default)]
+pub struct StepDecoder {
+    vehicle_ids: Interner,
+    strings: Interner,
+}
+
+impl StepDecoder {
+    /// A decoder with empty intern tables.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Forgets an interned vehicle id (after the vehicle left).
+    pub fn forget_vehicle(&mut self, id: &str) {
+        self.vehicle_ids.forget(id);
+    }
+
+    /// Reads a whole simulationStep reply (status, count, subscription results) off `r` into
+    /// `res`: simulation variables into its fields, vehicle states into `res.vehicles`.
+    pub fn read_step(&mut self, r: &mut Reader<'_>, res: &mut StepResult) -> Result<(), TraciError> {
+        let st = r.status(c::CMD_SIMSTEP)?;
+        if !st.is_ok() {
+            return Err(TraciError::Sumo { command: c::CMD_SIMSTEP, var: 0, object: String::new(), message: st.description });
+        }
+        let at = r.pos();
+        let n = r.i32()?;
+        if n < 0 || n as usize > r.remaining() / 7 {
+            return Err(ProtoError { offset: at, kind: ProtoErrorKind::BadLength(n as i64) }.into());
+        }
+        res.vehicles.reserve(n as usize);
+        for _ in 0..n {
+            self.read_subscription(r, res)?;
+        }
+        Ok(())
+    }
+
+    /// Reads one subscription result off `r` into `res` without allocating for known ids.
+    pub fn read_subscription(&mut self, r: &mut Reader<'_>, res: &mut StepResult) -> Result<(), TraciError> {
+        let (response, end) = r.command_header()?;
+        let id = r.str()?;
+        let n = r.u8()?;
+        match response {
+            c::RESPONSE_SUBSCRIBE_SIM_VARIABLE => {
+                for _ in 0..n {
+                    let var = r.u8()?;
+                    let st = r.u8()?;
+                    if st != c::RTYPE_OK {
+                        let msg = match r.value()? {
+                            Value::String(s) => s,
+                            v => v.type_name().to_string(),
+                        };
+                        return Err(TraciError::Sumo { command: c::CMD_SUBSCRIBE_SIM_VARIABLE, var, object: String::new(), message: msg });
+                    }
+                    match var {
+                        c::VAR_TIME => res.time = Seconds(typed_f64(r)?),
+                        c::VAR_MIN_EXPECTED_VEHICLES => res.min_expected = typed_i32(r)?,
+                        c::VAR_DEPARTED_VEHICLES_IDS => self.id_list(r, &mut res.departed)?,
+                        c::VAR_ARRIVED_VEHICLES_IDS => self.id_list(r, &mut res.arrived)?,
+                        c::VAR_COLLIDING_VEHICLES_IDS => self.id_list(r, &mut res.colliding)?,
+                        _ => {
+                            r.value()?;
+                        }
+                    }
+                }
+            }
+            c::RESPONSE_SUBSCRIBE_VEHICLE_VARIABLE => {
+                let mut v = VehicleState::new(VehicleId(self.vehicle_ids.get(id)));
+                for _ in 0..n {
+                    let var = r.u8()?;
+                    let st = r.u8()?;
+                    if st != c::RTYPE_OK {
+                        r.value()?; // error text; the field stays None
+                        continue;
+                    }
+                    match var {
+                        c::VAR_POSITION => {
+                            r.expect_type(c::POSITION_2D)?;
+                            v.position = Some(Point2::new(r.f64()?, r.f64()?));
+                        }
+                        c::VAR_SPEED => v.speed = Some(MetersPerSecond(typed_f64(r)?)),
+                        c::VAR_ANGLE => v.angle = Some(Radians(typed_f64(r)?.to_radians())),
+                        c::VAR_LANE_ID => v.lane_id = Some(self.typed_interned(r)?),
+                        c::VAR_LANEPOSITION => v.lane_position = Some(Meters(typed_f64(r)?)),
+                        c::VAR_ROAD_ID => v.road_id = Some(self.typed_interned(r)?),
+                        c::VAR_ACCELERATION => v.acceleration = Some(MetersPerSecond2(typed_f64(r)?)),
+                        c::VAR_ROUTE_INDEX => v.route_index = Some(typed_i32(r)?),
+                        c::VAR_LANE_INDEX => v.lane_index = Some(typed_i32(r)?),
+                        _ => {
+                            r.value()?;
+                        }
+                    }
+                }
+                res.vehicles.push(v);
+            }
+            _ => {
+                // a subscription of another domain made elsewhere: skip its variables
+                for _ in 0..n {
+                    r.u8()?;
+                    r.u8()?;
+                    r.value()?;
+                }
+            }
+        }
+        if r.pos() != end {
+            return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::LengthMismatch { end: r.pos(), declared: end } }.into());
+        }
+        Ok(())
+    }
+
+    fn id_list(&mut self, r: &mut Reader<'_>, out: &mut Vec<VehicleId>) -> Result<(), TraciError> {
+        r.expect_type(c::TYPE_STRINGLIST)?;
+        let at = r.pos();
+        let n = r.i32()?;
+        if n < 0 || n as usize > r.remaining() / 4 {
+            return Err(ProtoError { offset: at, kind: ProtoErrorKind::BadLength(n as i64) }.into());
+        }
+        out.reserve(n as usize);
+        for _ in 0..n {
+            out.push(VehicleId(self.vehicle_ids.get(r.str()?)));
+        }
+        Ok(())
+    }
+
+    fn typed_interned(&mut self, r: &mut Reader<'_>) -> Result<Arc<str>, TraciError> {
+        r.expect_type(c::TYPE_STRING)?;
+        Ok(self.strings.get(r.str()?))
+    }
+
+}
+
 /// A blocking TraCI connection to one SUMO.
 #[derive(Debug)]
 pub struct Client {
@@ -341,8 +480,7 @@ pub struct Client {
     inbuf: Vec<u8>,
     sim_subscribed: bool,
     auto_vars: Vec<u8>,
-    vehicle_ids: Interner,
-    strings: Interner,
+    decoder: StepDecoder,
     deferred_errors: Vec<CommandError>,
     last_time: Seconds,
 }
@@ -381,8 +519,7 @@ impl Client {
             inbuf: Vec::with_capacity(64 * 1024),
             sim_subscribed: false,
             auto_vars: Vec::new(),
-            vehicle_ids: Interner::default(),
-            strings: Interner::default(),
+            decoder: StepDecoder::new(),
             deferred_errors: Vec::new(),
             last_time: Seconds::ZERO,
         };
@@ -514,6 +651,19 @@ impl Client {
         res
     }
 
+    /// Sends `commands` (encoded command bytes, without the message header) as one message after
+    /// flushing any queued commands, and returns SUMO's raw reply message (with its header).
+    /// For capturing protocol fixtures and debugging; the client's own state is not updated.
+    pub fn raw_exchange(&mut self, commands: &[u8]) -> Result<Vec<u8>, TraciError> {
+        let errors = self.flush()?;
+        self.deferred_errors = errors;
+        self.out.extend_from_slice(commands);
+        let range = self.exchange("exchanging raw bytes");
+        self.reset_out();
+        let range = range?;
+        Ok(self.inbuf[..range.end].to_vec())
+    }
+
     // ---- basic commands ---------------------------------------------------------------------
 
     /// getVersion: SUMO's API version and identifier.
@@ -580,10 +730,21 @@ impl Client {
 
     /// Advances the simulation to `target` (0 or anything ≤ now: one step), sending every queued
     /// command first in the same message, and returns the step's results.
+    ///
+    /// SUMO 1.28 drops the replies of commands sent in the same message as a simulationStep that
+    /// spans several steps, so with a non-zero `target` queued commands go in a message of their
+    /// own first (one more round trip); `Seconds::ZERO` keeps everything in one message.
     pub fn step(&mut self, target: Seconds) -> Result<StepResult, TraciError> {
         if !self.sim_subscribed {
             proto::encode_subscribe(&mut self.out, c::CMD_SUBSCRIBE_SIM_VARIABLE, ALWAYS, ALWAYS, "", &SIM_VARS);
             self.queued.push(Pending::SimSubscribe);
+            let errors = self.flush()?;
+            self.deferred_errors = errors;
+            self.sim_subscribed = true;
+        }
+        if target.0 != 0.0 && !self.queued.is_empty() {
+            let errors = self.flush()?;
+            self.deferred_errors = errors;
         }
         proto::encode_simstep(&mut self.out, target.0);
         let queued = std::mem::take(&mut self.queued);
@@ -600,19 +761,7 @@ impl Client {
         let parsed = (|| -> Result<(), TraciError> {
             let mut r = Reader::new(&inbuf[range.clone()]);
             self.read_queued(&mut r, &queued, &mut res.command_errors)?;
-            let st = r.status(c::CMD_SIMSTEP)?;
-            if !st.is_ok() {
-                return Err(TraciError::Sumo { command: c::CMD_SIMSTEP, var: 0, object: String::new(), message: st.description });
-            }
-            let at = r.pos();
-            let n = r.i32()?;
-            if n < 0 {
-                return Err(ProtoError { offset: at, kind: ProtoErrorKind::BadLength(n as i64) }.into());
-            }
-            res.vehicles.reserve(n as usize);
-            for _ in 0..n {
-                self.read_subscription(&mut r, &mut res)?;
-            }
+            self.decoder.read_step(&mut r, &mut res)?;
             if r.remaining() > 0 {
                 return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::Trailing(r.remaining()) }.into());
             }
@@ -621,10 +770,9 @@ impl Client {
         self.inbuf = inbuf;
         self.reset_out();
         parsed?;
-        self.sim_subscribed = true;
         self.last_time = res.time;
         for a in &res.arrived {
-            self.vehicle_ids.forget(a.as_str());
+            self.decoder.forget_vehicle(a.as_str());
         }
         if !self.auto_vars.is_empty() && !res.departed.is_empty() {
             self.subscribe_departed(&mut res)?;
@@ -652,7 +800,7 @@ impl Client {
             for i in 0..res.departed.len() {
                 let st = r.status(c::CMD_SUBSCRIBE_VEHICLE_VARIABLE)?;
                 if st.is_ok() {
-                    self.read_subscription(&mut r, res)?;
+                    self.decoder.read_subscription(&mut r, res)?;
                 } else {
                     let id = &res.departed[i];
                     // a vehicle that departed and arrived in the same step is simply gone
@@ -676,98 +824,6 @@ impl Client {
         parsed
     }
 
-    /// Decodes one subscription result into `res` without allocating for known ids.
-    fn read_subscription(&mut self, r: &mut Reader<'_>, res: &mut StepResult) -> Result<(), TraciError> {
-        let (response, end) = r.command_header()?;
-        let id = r.str()?;
-        let n = r.u8()?;
-        match response {
-            c::RESPONSE_SUBSCRIBE_SIM_VARIABLE => {
-                for _ in 0..n {
-                    let var = r.u8()?;
-                    let st = r.u8()?;
-                    if st != c::RTYPE_OK {
-                        let msg = match r.value()? {
-                            Value::String(s) => s,
-                            v => v.type_name().to_string(),
-                        };
-                        return Err(TraciError::Sumo { command: c::CMD_SUBSCRIBE_SIM_VARIABLE, var, object: String::new(), message: msg });
-                    }
-                    match var {
-                        c::VAR_TIME => res.time = Seconds(typed_f64(r)?),
-                        c::VAR_MIN_EXPECTED_VEHICLES => res.min_expected = typed_i32(r)?,
-                        c::VAR_DEPARTED_VEHICLES_IDS => self.id_list(r, &mut res.departed)?,
-                        c::VAR_ARRIVED_VEHICLES_IDS => self.id_list(r, &mut res.arrived)?,
-                        c::VAR_COLLIDING_VEHICLES_IDS => self.id_list(r, &mut res.colliding)?,
-                        _ => {
-                            r.value()?;
-                        }
-                    }
-                }
-            }
-            c::RESPONSE_SUBSCRIBE_VEHICLE_VARIABLE => {
-                let mut v = VehicleState::new(VehicleId(self.vehicle_ids.get(id)));
-                for _ in 0..n {
-                    let var = r.u8()?;
-                    let st = r.u8()?;
-                    if st != c::RTYPE_OK {
-                        r.value()?; // error text; the field stays None
-                        continue;
-                    }
-                    match var {
-                        c::VAR_POSITION => {
-                            r.expect_type(c::POSITION_2D)?;
-                            v.position = Some(Point2::new(r.f64()?, r.f64()?));
-                        }
-                        c::VAR_SPEED => v.speed = Some(MetersPerSecond(typed_f64(r)?)),
-                        c::VAR_ANGLE => v.angle = Some(Radians(typed_f64(r)?.to_radians())),
-                        c::VAR_LANE_ID => v.lane_id = Some(self.typed_interned(r)?),
-                        c::VAR_LANEPOSITION => v.lane_position = Some(Meters(typed_f64(r)?)),
-                        c::VAR_ROAD_ID => v.road_id = Some(self.typed_interned(r)?),
-                        c::VAR_ACCELERATION => v.acceleration = Some(MetersPerSecond2(typed_f64(r)?)),
-                        c::VAR_ROUTE_INDEX => v.route_index = Some(typed_i32(r)?),
-                        c::VAR_LANE_INDEX => v.lane_index = Some(typed_i32(r)?),
-                        _ => {
-                            r.value()?;
-                        }
-                    }
-                }
-                res.vehicles.push(v);
-            }
-            _ => {
-                // a subscription of another domain made elsewhere: skip its variables
-                for _ in 0..n {
-                    r.u8()?;
-                    r.u8()?;
-                    r.value()?;
-                }
-            }
-        }
-        if r.pos() != end {
-            return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::LengthMismatch { end: r.pos(), declared: end } }.into());
-        }
-        Ok(())
-    }
-
-    fn id_list(&mut self, r: &mut Reader<'_>, out: &mut Vec<VehicleId>) -> Result<(), TraciError> {
-        r.expect_type(c::TYPE_STRINGLIST)?;
-        let at = r.pos();
-        let n = r.i32()?;
-        if n < 0 || n as usize > r.remaining() / 4 {
-            return Err(ProtoError { offset: at, kind: ProtoErrorKind::BadLength(n as i64) }.into());
-        }
-        out.reserve(n as usize);
-        for _ in 0..n {
-            out.push(VehicleId(self.vehicle_ids.get(r.str()?)));
-        }
-        Ok(())
-    }
-
-    fn typed_interned(&mut self, r: &mut Reader<'_>) -> Result<Arc<str>, TraciError> {
-        r.expect_type(c::TYPE_STRING)?;
-        Ok(self.strings.get(r.str()?))
-    }
-
     // ---- subscriptions -------------------------------------------------------------------------
 
     /// Subscribes vehicle `id` to `vars` now (one round trip) and returns its current state.
@@ -788,7 +844,7 @@ impl Client {
         }
         let mut res = StepResult::default();
         let mut r = Reader::new(&buf);
-        self.read_subscription(&mut r, &mut res)?;
+        self.decoder.read_subscription(&mut r, &mut res)?;
         res.vehicles.pop().ok_or(TraciError::Closed("subscribing a vehicle"))
     }
 
@@ -862,12 +918,57 @@ impl Client {
     /// Gets any variable: `cmd` a `CMD_GET_*_VARIABLE`, `var` its variable, `id` the object.
     /// A vehicle that is not known gives [`TraciError::VehicleNotKnown`].
     pub fn get(&mut self, cmd: u8, var: u8, id: &str) -> Result<Value, TraciError> {
-        let rep = self.request(|o| proto::encode_get(o, cmd, var, id), Expect::Get(cmd.wrapping_add(0x10)), "getting a variable")?;
-        check_ok(&rep, var, id)?;
-        match rep.payload {
-            Payload::Get { value, .. } => Ok(value),
-            _ => Err(TraciError::Closed("getting a variable")),
-        }
+        self.get_with(cmd, var, id, |r| Ok(r.value()?))
+    }
+
+    /// Gets a variable whose value `parse` reads off the reply (for values with a layout the
+    /// generic [`Value`] decoder does not cover, such as collisions).
+    pub fn get_with<T>(
+        &mut self,
+        cmd: u8,
+        var: u8,
+        id: &str,
+        parse: impl FnOnce(&mut Reader<'_>) -> Result<T, TraciError>,
+    ) -> Result<T, TraciError> {
+        proto::encode_get(&mut self.out, cmd, var, id);
+        let queued = std::mem::take(&mut self.queued);
+        let range = match self.exchange("getting a variable") {
+            Ok(r) => r,
+            Err(e) => {
+                self.reset_out();
+                return Err(e);
+            }
+        };
+        let inbuf = std::mem::take(&mut self.inbuf);
+        let mut r = Reader::new(&inbuf[range]);
+        let mut errors = Vec::new();
+        let res = (|| {
+            self.read_queued(&mut r, &queued, &mut errors)?;
+            let st = r.status(cmd)?;
+            if !st.is_ok() {
+                return Err(CommandError { command: cmd, var, object: id.to_string(), message: st.description }.into_error());
+            }
+            let at = r.pos();
+            let (resp, end) = r.command_header()?;
+            let expected = cmd.wrapping_add(0x10);
+            if resp != expected {
+                return Err(ProtoError { offset: at, kind: ProtoErrorKind::WrongCommand { expected, found: resp } }.into());
+            }
+            let _var = r.u8()?;
+            let _id = r.str()?;
+            let v = parse(&mut r)?;
+            if r.pos() != end {
+                return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::LengthMismatch { end: r.pos(), declared: end } }.into());
+            }
+            if r.remaining() > 0 {
+                return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::Trailing(r.remaining()) }.into());
+            }
+            Ok(v)
+        })();
+        self.inbuf = inbuf;
+        self.deferred_errors.extend(errors);
+        self.reset_out();
+        res
     }
 
     fn veh(&mut self, var: u8, id: &VehicleId) -> Result<Value, TraciError> {
@@ -1000,8 +1101,7 @@ impl Client {
     }
     /// Collisions of the last step.
     pub fn collisions(&mut self) -> Result<Vec<Collision>, TraciError> {
-        let v = self.get(c::CMD_GET_SIM_VARIABLE, c::VAR_COLLISIONS, "")?;
-        parse_collisions(v)
+        self.get_with(c::CMD_GET_SIM_VARIABLE, c::VAR_COLLISIONS, "", read_collisions)
     }
 }
 
@@ -1053,46 +1153,36 @@ fn typed_i32(r: &mut Reader<'_>) -> Result<i32, TraciError> {
     Ok(r.i32()?)
 }
 
-/// Interprets the compound of `simulation.getCollisions`.
-pub fn parse_collisions(v: Value) -> Result<Vec<Collision>, TraciError> {
-    let bad = |found: &Value| unexpected(c::VAR_COLLISIONS, "", "collision compound", found);
-    let items = match v {
-        Value::Compound(items) => items,
-        v => return Err(bad(&v)),
-    };
-    let mut it = items.into_iter();
-    let n = match it.next() {
-        Some(Value::Int(n)) if n >= 0 => n as usize,
-        Some(v) => return Err(bad(&v)),
-        None => return Ok(Vec::new()),
-    };
-    let rest: Vec<Value> = it.collect();
-    if rest.len() != n * 9 {
-        return Err(bad(&Value::Compound(rest)));
+/// Reads the value of `simulation.getCollisions`. SUMO 1.28 writes a compound whose item count
+/// is not the number of items that follow (seen in captured replies: 5 for one collision), then
+/// the number of collisions as a typed int, then 9 typed items per collision; like SUMO's own
+/// Python client, the count is skipped.
+pub fn read_collisions(r: &mut Reader<'_>) -> Result<Vec<Collision>, TraciError> {
+    r.expect_type(c::TYPE_COMPOUND)?;
+    let _count = r.i32()?;
+    let n = typed_i32(r)?;
+    if n < 0 || n as usize > r.remaining() / 9 {
+        return Err(ProtoError { offset: r.pos(), kind: ProtoErrorKind::BadLength(n as i64) }.into());
     }
-    let s = |v: &Value| match v {
-        Value::String(s) => Ok(s.clone()),
-        v => Err(bad(v)),
+    let s = |r: &mut Reader<'_>| -> Result<String, TraciError> {
+        r.expect_type(c::TYPE_STRING)?;
+        Ok(r.string()?)
     };
-    let d = |v: &Value| match v {
-        Value::Double(x) => Ok(*x),
-        v => Err(bad(v)),
-    };
-    rest.chunks(9)
-        .map(|ch| {
-            Ok(Collision {
-                collider: VehicleId::new(s(&ch[0])?),
-                victim: VehicleId::new(s(&ch[1])?),
-                collider_type: s(&ch[2])?,
-                victim_type: s(&ch[3])?,
-                collider_speed: MetersPerSecond(d(&ch[4])?),
-                victim_speed: MetersPerSecond(d(&ch[5])?),
-                kind: s(&ch[6])?,
-                lane: s(&ch[7])?,
-                pos: Meters(d(&ch[8])?),
-            })
-        })
-        .collect()
+    let mut out = Vec::with_capacity(n as usize);
+    for _ in 0..n {
+        out.push(Collision {
+            collider: VehicleId::new(s(r)?),
+            victim: VehicleId::new(s(r)?),
+            collider_type: s(r)?,
+            victim_type: s(r)?,
+            collider_speed: MetersPerSecond(typed_f64(r)?),
+            victim_speed: MetersPerSecond(typed_f64(r)?),
+            kind: s(r)?,
+            lane: s(r)?,
+            pos: Meters(typed_f64(r)?),
+        });
+    }
+    Ok(out)
 }
 
 /// Interprets the compound of `lane.getLinks`.
