@@ -1,0 +1,109 @@
+//! Hot paths of `ceim-bridge`: decoding one pose frame (JSON → planar pose → crossroad frame →
+//! route projection), one control step of one car (pure pursuit + speed tracking), sampling a
+//! refined trajectory into a reference, and encoding one command frame. Prints medians.
+
+use ceim::bridge::config::{ControlConfig, LabFrame};
+use ceim::bridge::control::{track, CarModel, Observed, Reference};
+use ceim::bridge::rosbridge::{AckermannDrive, AckermannDriveStamped, Header, Op, PoseStamped, RosVersion, Stamp};
+use ceim::core::corridor::{Corridor, GridFrame};
+use ceim::core::geometry::crossroad_route;
+use ceim::core::ids::Cell;
+use ceim::core::refine::{RefineOptions, Refiner, StartState};
+use ceim::core::settings::{Approach, CrossroadGeometry, PlannerSettings, Turn, VehicleLimits};
+use ceim::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
+use criterion::{criterion_group, Criterion};
+use std::hint::black_box;
+use std::time::Instant;
+
+fn median_us(mut f: impl FnMut(), iters: usize) -> f64 {
+    let mut v: Vec<f64> = (0..iters)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+struct Fixture {
+    pose_frame: String,
+    frame: LabFrame,
+    route: ceim::core::geometry::RoutePolyline,
+    reference: Reference,
+    traj: ceim::core::refine::RefinedTrajectory,
+    obs: Observed,
+    car: CarModel,
+    gains: ControlConfig,
+}
+
+fn fixture() -> Fixture {
+    let geom = CrossroadGeometry::default();
+    let route = crossroad_route(&geom, Approach::South, Turn::Left, 0).expect("route");
+    let settings = PlannerSettings::default();
+    let frame = GridFrame::new(Point2::new(-2.4, -2.4), Meters(0.3)).expect("frame");
+    let cells: Vec<Cell> = [(8, 5), (8, 6), (8, 7), (8, 8), (7, 8), (6, 8)].iter().map(|&(x, y)| Cell::new(x, y)).collect();
+    let start = StartState::from_speed_heading(frame.centre(cells[0]), MetersPerSecond(0.45), Radians(std::f64::consts::FRAC_PI_2), MetersPerSecond2(0.0));
+    let corridor = Corridor::build(&cells, &frame, settings.step_s, start.pos).expect("corridor");
+    let limits = VehicleLimits { max_accel_mps2: MetersPerSecond2(2.0), max_decel_mps2: MetersPerSecond2(3.0), ..VehicleLimits::default() };
+    let mut refiner = Refiner::new(&settings, RefineOptions::default()).expect("refiner");
+    let traj = refiner.refine(&corridor, &start, &limits).expect("refine").trajectory;
+    let reference = Reference::from_refined(&traj, Seconds(0.0), Seconds(0.02), &route, Radians(std::f64::consts::FRAC_PI_2));
+    let header = Header { seq: 42, stamp: Stamp::from_secs_f64(1.7e9), frame_id: "world".into(), version: RosVersion::Ros1 };
+    let pose_frame = Op::publish("/vrpn_client_node/car1/pose", &PoseStamped::planar_msg(header, 0.151, -0.62, 1.56)).encode();
+    let along = route.project(start.pos);
+    Fixture {
+        pose_frame,
+        frame: LabFrame::default(),
+        obs: Observed { pos: Point2::new(0.152, -0.6), heading: Radians(1.55), speed: MetersPerSecond(0.45), along },
+        route,
+        reference,
+        traj,
+        car: CarModel { wheelbase: Meters(0.2), max_steer: Radians(0.6), max_speed: MetersPerSecond(1.0) },
+        gains: ControlConfig::default(),
+    }
+}
+
+fn decode_pose(f: &Fixture) -> Meters {
+    let Ok(Op::Publish { msg, .. }) = Op::decode(&f.pose_frame) else { return Meters(f64::NAN) };
+    let p = PoseStamped::from_json(&msg).and_then(|p| p.planar()).expect("pose");
+    let (pos, _) = f.frame.to_crossroad(p.x, p.y, p.yaw);
+    f.route.project(pos)
+}
+
+fn encode_command() -> String {
+    let m = AckermannDriveStamped {
+        header: Header { seq: 7, stamp: Stamp::from_secs_f64(12.5), frame_id: "base_link".into(), version: RosVersion::Ros1 },
+        drive: AckermannDrive { steering_angle: 0.12, steering_angle_velocity: 0.0, speed: 0.45, acceleration: 0.0, jerk: 0.0 },
+    };
+    Op::publish("/car1/ackermann_cmd", &m).encode()
+}
+
+fn print_medians() {
+    let f = fixture();
+    println!("bridge medians (µs):");
+    println!("  decode pose frame + project  {:>8.2}", median_us(|| { black_box(decode_pose(&f)); }, 2000));
+    println!("  control step (track)         {:>8.2}", median_us(|| { black_box(track(&f.reference, &f.route, &f.obs, Seconds(0.3), &f.car, &f.gains)); }, 2000));
+    println!("  reference from refined (3 s) {:>8.2}", median_us(|| { black_box(Reference::from_refined(&f.traj, Seconds(0.0), Seconds(0.02), &f.route, Radians(0.0))); }, 500));
+    println!("  encode command frame         {:>8.2}", median_us(|| { black_box(encode_command()); }, 2000));
+}
+
+fn bench(cr: &mut Criterion) {
+    let f = fixture();
+    let mut g = cr.benchmark_group("bridge");
+    g.sample_size(30);
+    g.bench_function("decode_pose", |b| b.iter(|| black_box(decode_pose(&f))));
+    g.bench_function("track", |b| b.iter(|| black_box(track(&f.reference, &f.route, &f.obs, Seconds(0.3), &f.car, &f.gains))));
+    g.bench_function("reference_from_refined", |b| b.iter(|| black_box(Reference::from_refined(&f.traj, Seconds(0.0), Seconds(0.02), &f.route, Radians(0.0)))));
+    g.bench_function("encode_command", |b| b.iter(|| black_box(encode_command())));
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+
+fn main() {
+    print_medians();
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}
