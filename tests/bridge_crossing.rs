@@ -19,6 +19,8 @@ fn crossing(name: &str, bound_s: f64) {
     assert!(crossed, "{name}: not every car cleared the box within {bound_s} s: along {alongs:?}, needed {clear:?}");
     assert!(collisions.is_empty(), "{name}: footprints overlapped: {collisions:?}");
     assert_eq!(summary.plan_failures, 0);
+    // The cars stay within half a cell of their references.
+    assert!(summary.max_tracking_error_m < 0.15, "tracking error {:.3} m", summary.max_tracking_error_m);
     assert!(summary.plans > 10 && summary.commands_sent > 100, "{summary:?}");
     // Every car got its planned path published, and every command topic was advertised.
     for (i, c) in r.cfg.cars.iter().enumerate() {

@@ -53,7 +53,7 @@ fn main() -> Result<()> {
     };
     let s = run(&cfg, opts)?;
     eprintln!(
-        "ceim-bridge: {:.1} s, {} plans ({} failed), plan+refine median {:.2} ms max {:.2} ms, {} refined + {} grid references, {} commands, {} connects, {} stops{}",
+        "ceim-bridge: {:.1} s, {} plans ({} failed), plan+refine median {:.2} ms max {:.2} ms, {} refined + {} grid references, {} commands, {} connects, {} stops, max tracking error {:.3} m{}",
         s.duration_s,
         s.plans,
         s.plan_failures,
@@ -64,6 +64,7 @@ fn main() -> Result<()> {
         s.commands_sent,
         s.connects,
         s.stops,
+        s.max_tracking_error_m,
         if s.all_done { ", every car arrived" } else { "" }
     );
     Ok(())

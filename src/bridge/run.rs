@@ -184,6 +184,9 @@ pub struct RunSummary {
     pub all_done: bool,
     /// Stop events reported.
     pub stops: u64,
+    /// Largest distance between a tracking car's observed centre and its reference position at
+    /// the same instant, metres.
+    pub max_tracking_error_m: f64,
 }
 
 struct WallClock(Instant);
@@ -533,6 +536,11 @@ impl<'a> Bridge<'a> {
             let decision = decide(&inputs, Seconds(self.cfg.pose_timeout_s));
             let tr = self.cars[i].safety.update(decision);
             self.transition(i, tr);
+            let c = &self.cars[i];
+            if let (None, Guidance::Track(r), Some(o)) = (c.safety.stop_cause(), &c.guidance, c.obs) {
+                let e = r.at(Seconds(t) - r.t0).pos.dist(o.pos).0;
+                self.summary.max_tracking_error_m = self.summary.max_tracking_error_m.max(e);
+            }
             let c = &self.cars[i];
             let cmd = match (c.safety.stop_cause(), &c.guidance, c.obs) {
                 (None, Guidance::Track(r), Some(o)) => track(r, &c.route, &o, Seconds(t), &c.model, &self.cfg.control),
