@@ -315,6 +315,56 @@ pub fn cruise(route: &RoutePolyline, obs: &Observed, speed: MetersPerSecond, slo
     Command { speed: MetersPerSecond((speed.0 * f).clamp(0.0, car.max_speed.0)), steer }
 }
 
+/// One car as the footprint guard sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct GuardCar<'a> {
+    /// Observed state.
+    pub obs: Observed,
+    /// The speed it is about to be commanded.
+    pub speed: MetersPerSecond,
+    /// Its route.
+    pub route: &'a RoutePolyline,
+    /// Length and width.
+    pub size: (Meters, Meters),
+    /// Distance along its route at which it has left the junction box.
+    pub box_exit: Meters,
+}
+
+/// The last-line footprint guard: each car's footprint (inflated by `margin` on every side) is
+/// predicted along its route at its about-to-be-commanded speed over `[0, horizon]`; for every
+/// pair that would overlap, the less advanced car (farther from leaving the box) must yield.
+/// Returns, per car, the index of the car it yields to.
+pub fn footprint_guard(cars: &[GuardCar<'_>], horizon: Seconds, margin: Meters) -> Vec<Option<usize>> {
+    use super::labsim::{footprint, rects_overlap};
+    let steps = 12;
+    let fp = |c: &GuardCar<'_>, tau: f64| {
+        let (pos, h) = if tau <= 0.0 {
+            (c.obs.pos, c.obs.heading.0)
+        } else {
+            let s = c.obs.along + c.speed * Seconds(tau);
+            (c.route.point_at(s), c.route.heading_at(s).0)
+        };
+        footprint(pos, h, c.size.0 .0 + 2.0 * margin.0, c.size.1 .0 + 2.0 * margin.0)
+    };
+    let mut out = vec![None; cars.len()];
+    for a in 0..cars.len() {
+        for b in a + 1..cars.len() {
+            let hit = (0..=steps).any(|k| {
+                let tau = horizon.0 * k as f64 / steps as f64;
+                rects_overlap(&fp(&cars[a], tau), &fp(&cars[b], tau))
+            });
+            if hit {
+                let rem = |c: &GuardCar<'_>| c.box_exit.0 - c.obs.along.0;
+                let (y, other) = if rem(&cars[a]) >= rem(&cars[b]) { (a, b) } else { (b, a) };
+                if out[y].is_none() {
+                    out[y] = Some(other);
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Why a car is commanded to stop.
 #[derive(Debug, Clone, PartialEq)]
 pub enum StopCause {
@@ -333,6 +383,10 @@ pub enum StopCause {
     PlannerFailed(String),
     /// No plan yet (start-up, or after a reconnect until the next planning cycle).
     NoPlan,
+    /// Driving on would make its footprint overlap another car's within the guard horizon,
+    /// and it is the less advanced of the two (last-line guard; the plan is not violated
+    /// otherwise).
+    Conflict(String),
     /// The car reached the end of its route.
     RouteEnd,
     /// The bridge is shutting down (Ctrl-C).
@@ -348,6 +402,7 @@ impl std::fmt::Display for StopCause {
             StopCause::LinkLost => write!(f, "rosbridge link lost"),
             StopCause::PlannerFailed(e) => write!(f, "planner failed: {e}"),
             StopCause::NoPlan => write!(f, "no plan yet"),
+            StopCause::Conflict(o) => write!(f, "footprint conflict with {o} (yields)"),
             StopCause::RouteEnd => write!(f, "end of route"),
             StopCause::Shutdown => write!(f, "shutdown"),
         }
@@ -364,6 +419,7 @@ impl StopCause {
             StopCause::LinkLost => "link_lost",
             StopCause::PlannerFailed(_) => "planner_failed",
             StopCause::NoPlan => "no_plan",
+            StopCause::Conflict(_) => "conflict",
             StopCause::RouteEnd => "route_end",
             StopCause::Shutdown => "shutdown",
         }
@@ -387,6 +443,8 @@ pub struct SafetyInputs {
     pub has_plan: bool,
     /// Whether the car reached its route's end.
     pub route_done: bool,
+    /// The car it must yield to (footprint guard), if any.
+    pub conflict: Option<String>,
 }
 
 /// The stop cause that applies, by priority: shutdown, link lost, e-stop, no pose, stale pose, planner
@@ -411,6 +469,9 @@ pub fn decide(i: &SafetyInputs, pose_timeout: Seconds) -> Option<StopCause> {
     }
     if !i.has_plan {
         return Some(StopCause::NoPlan);
+    }
+    if let Some(o) = &i.conflict {
+        return Some(StopCause::Conflict(o.clone()));
     }
     if i.route_done {
         return Some(StopCause::RouteEnd);
@@ -514,7 +575,7 @@ mod tests {
     #[test]
     fn watchdog_priorities_and_transitions() {
         let to = Seconds(0.2);
-        let ok = SafetyInputs { shutdown: false, link_up: true, estop: false, pose_age: Some(Seconds(0.01)), planner_error: None, has_plan: true, route_done: false };
+        let ok = SafetyInputs { shutdown: false, link_up: true, estop: false, pose_age: Some(Seconds(0.01)), planner_error: None, has_plan: true, route_done: false, conflict: None };
         assert_eq!(decide(&ok, to), None);
         assert_eq!(decide(&SafetyInputs { pose_age: None, ..ok.clone() }, to), Some(StopCause::NoPose));
         assert_eq!(decide(&SafetyInputs { pose_age: Some(Seconds(0.25)), ..ok.clone() }, to), Some(StopCause::PoseTimeout { age: Seconds(0.25) }));
@@ -523,6 +584,7 @@ mod tests {
         assert_eq!(decide(&SafetyInputs { has_plan: false, ..ok.clone() }, to), Some(StopCause::NoPlan));
         assert_eq!(decide(&SafetyInputs { link_up: false, estop: true, ..ok.clone() }, to), Some(StopCause::LinkLost));
         assert_eq!(decide(&SafetyInputs { route_done: true, ..ok.clone() }, to), Some(StopCause::RouteEnd));
+        assert_eq!(decide(&SafetyInputs { conflict: Some("b".into()), route_done: true, ..ok.clone() }, to), Some(StopCause::Conflict("b".into())));
         let mut s = CarSafety::default();
         assert_eq!(s.update(Some(StopCause::NoPose)), Some(Transition::Stopped(StopCause::NoPose)));
         assert_eq!(s.update(Some(StopCause::NoPose)), None);

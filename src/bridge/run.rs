@@ -17,7 +17,8 @@
 
 use super::config::{CarConfig, LabConfig};
 use super::control::{
-    cruise, decide, refine_plan, track, CarModel, CarSafety, Command, Observed, Reference, SafetyInputs, StopCause, Transition,
+    cruise, decide, footprint_guard, refine_plan, track, CarModel, CarSafety, Command, GuardCar, Observed, Reference, SafetyInputs, StopCause,
+    Transition,
 };
 use super::link::{Backoff, Link, LinkEvent, LinkSetup};
 use super::rosbridge::{AckermannDrive, AckermannDriveStamped, BoolMsg, Header, MsgType, Op, PathMsg, PoseStamped, RosVersion, Stamp};
@@ -254,6 +255,10 @@ const END_TOLERANCE: f64 = 0.05;
 /// Largest gap between the previous reference's speed and the observed speed for which a new
 /// plan starts from the reference's state, m/s.
 const CONTINUITY_SPEED_TOL: f64 = 0.25;
+/// Horizon of the footprint guard, seconds.
+const GUARD_HORIZON_S: f64 = 0.6;
+/// Margin added around each footprint by the guard, metres.
+const GUARD_MARGIN_M: f64 = 0.02;
 /// A planned car this many cells (or fewer) from the end of its grid path cruises out.
 const EXIT_CELLS: usize = 2;
 /// A plan older than this many planning periods is not followed.
@@ -518,9 +523,42 @@ impl<'a> Bridge<'a> {
         self.cars.iter().any(|c| c.safety.stop_cause().is_none() && c.last_pose.is_some_and(|lp| t - lp > self.cfg.pose_timeout_s))
     }
 
+    /// The command the controller would give a car now (no safety override).
+    fn nominal(&self, i: usize, t: f64) -> Option<Command> {
+        let c = &self.cars[i];
+        let o = c.obs?;
+        match &c.guidance {
+            Guidance::Track(r) => Some(track(r, &c.route, &o, Seconds(t), &c.model, &self.cfg.control)),
+            Guidance::Cruise => Some(cruise(&c.route, &o, MetersPerSecond(self.cfg.control.cruise_speed_mps), SLOW_ZONE, &c.model, &self.cfg.control)),
+            _ => None,
+        }
+    }
+
     fn control(&mut self, shutdown: bool) {
         let t = self.now();
         let period = self.cfg.planning_period().0;
+        // Footprint guard over the cars that have a pose.
+        let box_exit = |c: &CarRt| c.route.length() - self.cfg.geometry.arm_length_m + Meters(0.5 * c.cfg.length_m);
+        let mut guard_idx = Vec::new();
+        let mut guard_cars = Vec::new();
+        for i in 0..self.cars.len() {
+            let c = &self.cars[i];
+            let Some(obs) = c.obs else { continue };
+            let speed = if c.safety.stop_cause().is_some() && !matches!(c.safety.stop_cause(), Some(StopCause::Conflict(_))) {
+                MetersPerSecond::ZERO
+            } else {
+                self.nominal(i, t).map_or(MetersPerSecond::ZERO, |m| m.speed)
+            };
+            guard_idx.push(i);
+            guard_cars.push(GuardCar { obs, speed, route: &c.route, size: (Meters(c.cfg.length_m), Meters(c.cfg.width_m)), box_exit: box_exit(c) });
+        }
+        let yields = footprint_guard(&guard_cars, Seconds(GUARD_HORIZON_S), Meters(GUARD_MARGIN_M));
+        let mut conflict: Vec<Option<String>> = vec![None; self.cars.len()];
+        for (k, y) in yields.iter().enumerate() {
+            if let Some(o) = y {
+                conflict[guard_idx[k]] = Some(self.cars[guard_idx[*o]].cfg.id.clone());
+            }
+        }
         for i in 0..self.cars.len() {
             let c = &self.cars[i];
             let pose_age = c.last_pose.map(|lp| Seconds(t - lp));
@@ -532,7 +570,16 @@ impl<'a> Bridge<'a> {
             };
             let route_done = c.arrived || c.obs.is_some_and(|o| (c.route.length() - o.along).0 < END_TOLERANCE);
             self.cars[i].arrived = route_done;
-            let inputs = SafetyInputs { shutdown, link_up: self.link.is_connected(), estop: self.estop, pose_age, planner_error, has_plan, route_done };
+            let inputs = SafetyInputs {
+                shutdown,
+                link_up: self.link.is_connected(),
+                estop: self.estop,
+                pose_age,
+                planner_error,
+                has_plan,
+                route_done,
+                conflict: conflict[i].take(),
+            };
             let decision = decide(&inputs, Seconds(self.cfg.pose_timeout_s));
             let tr = self.cars[i].safety.update(decision);
             self.transition(i, tr);
@@ -542,10 +589,9 @@ impl<'a> Bridge<'a> {
                 self.summary.max_tracking_error_m = self.summary.max_tracking_error_m.max(e);
             }
             let c = &self.cars[i];
-            let cmd = match (c.safety.stop_cause(), &c.guidance, c.obs) {
-                (None, Guidance::Track(r), Some(o)) => track(r, &c.route, &o, Seconds(t), &c.model, &self.cfg.control),
-                (None, Guidance::Cruise, Some(o)) => cruise(&c.route, &o, MetersPerSecond(self.cfg.control.cruise_speed_mps), SLOW_ZONE, &c.model, &self.cfg.control),
-                _ => Command::stop(c.last_steer),
+            let cmd = match c.safety.stop_cause() {
+                None => self.nominal(i, t).unwrap_or(Command::stop(c.last_steer)),
+                Some(_) => Command::stop(c.last_steer),
             };
             let mode = match (c.safety.stop_cause(), &c.guidance) {
                 (Some(_), _) => "stop",
