@@ -3,10 +3,12 @@
 //! See `ARCHITECTURE.md` for the module map and data flow.
 #![forbid(unsafe_code)]
 
+pub mod batch;
 pub mod config;
 pub mod metrics;
 pub mod output;
 pub mod plot;
+pub mod plot_hist;
 pub mod core;
 pub mod sumo;
 pub mod traci;

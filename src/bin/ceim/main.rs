@@ -1,6 +1,8 @@
 //! The `ceim` command-line interface. Each subcommand lives in its own file of this folder.
 
+mod batch;
 mod bench;
+mod merge;
 mod plan;
 mod plot;
 mod run;
@@ -31,6 +33,10 @@ enum Cmd {
     Run(run::Args),
     /// Redraw the SVG figures of a result folder.
     Plot(plot::Args),
+    /// Monte Carlo batch over preference noise (runs.csv, braking histogram).
+    Batch(batch::Args),
+    /// Join the shard folders of one batch and check that no run id is missing or doubled.
+    Merge(merge::Args),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +48,8 @@ fn main() -> ExitCode {
         Cmd::SolveCe(a) => solve_ce::run(&a),
         Cmd::Run(a) => run::run(a),
         Cmd::Plot(a) => plot::run(a),
+        Cmd::Batch(a) => batch::run(a),
+        Cmd::Merge(a) => merge::run(a),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,152 @@
+//! `ceim batch SCENARIO.toml --runs N [--sigma-alpha A] [--sigma-beta B] [--method M] [--seed S]
+//! [--jobs J] [--out DIR] [--resume] [--shard I/K] [--no-safety-layer] [--keep-runs]`:
+//! a Monte Carlo batch over preference noise (see `ceim::batch`). Writes `DIR/runs.csv`,
+//! `DIR/batch.json`, `DIR/histogram.csv` and `DIR/histogram.svg`; prints a summary.
+
+use ceim::batch::{run_batch, summary_text, write_histogram, BatchOptions, Noise, Progress, Shard};
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Arguments of `ceim batch`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The scenario file (TOML); its vehicles' alpha/beta are the means of the noise.
+    scenario: PathBuf,
+    /// Number of runs of the whole batch (ids 0..N, all shards together).
+    #[arg(long)]
+    runs: u64,
+    /// Standard deviation of the Gaussian noise on each vehicle's alpha (dimensionless).
+    #[arg(long, default_value_t = 0.5)]
+    sigma_alpha: f64,
+    /// Standard deviation of the Gaussian noise on each vehicle's beta (dimensionless; a negative
+    /// draw is reflected: beta = |beta0 + noise|).
+    #[arg(long, default_value_t = 0.5)]
+    sigma_beta: f64,
+    /// Planning method.
+    #[arg(long, default_value = "ce")]
+    method: String,
+    /// Batch seed S: run i's noise and SUMO/planner seed derive from (S, i) only.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads, one SUMO each (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Result folder (default: results/batch-<scenario file name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the batch in the result folder: skip the run ids already in runs.csv.
+    #[arg(long)]
+    resume: bool,
+    /// Run only every K-th run id, starting at I-1 (1-based I, e.g. 2/4); join with `ceim merge`.
+    #[arg(long)]
+    shard: Option<String>,
+    /// Switch the planner's safety layer off (the paper's independent sampling).
+    #[arg(long)]
+    no_safety_layer: bool,
+    /// Keep each run's result folder in DIR/runs/<id>/ (default: temporary, removed).
+    #[arg(long)]
+    keep_runs: bool,
+}
+
+fn hms(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    if s >= 3600 { format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60) } else { format!("{}:{:02}", s / 60, s % 60) }
+}
+
+/// One progress report: a redrawn bar on a terminal, a plain line otherwise.
+fn report(p: &Progress, tty: bool) {
+    let rate = p.done_now as f64 / p.elapsed_s.max(1e-9);
+    let eta = (p.todo_now - p.done_now) as f64 / rate.max(1e-9);
+    let r = p.record;
+    let what = if r.ok {
+        format!("ok, brakes {}, d_min {} m", r.brakes_total.unwrap_or(0), r.d_min_m.map_or("-".into(), |d| format!("{d:.3}")))
+    } else {
+        format!("error: {}", r.message.chars().take(80).collect::<String>())
+    };
+    let mut err = std::io::stderr().lock();
+    if tty {
+        let width = 30usize;
+        let fill = ((p.done as f64 / p.total.max(1) as f64) * width as f64).round() as usize;
+        let _ = write!(
+            err,
+            "\r\x1b[2K[{}{}] {}/{}  {:.1} runs/min  ETA {}  (run {}: {})",
+            "#".repeat(fill.min(width)),
+            ".".repeat(width - fill.min(width)),
+            p.done,
+            p.total,
+            60.0 * rate,
+            hms(eta),
+            r.run_id,
+            what.chars().take(40).collect::<String>()
+        );
+        if p.done_now == p.todo_now {
+            let _ = writeln!(err);
+        }
+    } else {
+        let _ = writeln!(err, "run {} ({}/{}): {}  [{:.1} runs/min, ETA {}]", r.run_id, p.done, p.total, what, 60.0 * rate, hms(eta));
+    }
+}
+
+/// Run the subcommand.
+pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    let shard: Option<Shard> = a.shard.as_deref().map(str::parse).transpose()?;
+    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let out = a.out.clone().unwrap_or_else(|| {
+        let stem = a.scenario.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "batch".into());
+        PathBuf::from("results").join(format!("batch-{stem}"))
+    });
+    let interrupt = Arc::new(AtomicBool::new(false));
+    {
+        let flag = interrupt.clone();
+        // First Ctrl-C: start no new run, stop the running ones (they write no row; --resume
+        // redoes them); second: kill every SUMO now and exit.
+        let _ = ctrlc::set_handler(move || {
+            if flag.swap(true, Ordering::SeqCst) {
+                ceim::sumo::launch::kill_all();
+                std::process::exit(130);
+            }
+            eprintln!("\nceim batch: interrupted; finishing (Ctrl-C again to kill SUMO now)");
+        });
+    }
+    let opts = BatchOptions {
+        scenario: a.scenario,
+        runs: a.runs,
+        noise: Noise::new(a.sigma_alpha, a.sigma_beta)?,
+        method: a.method,
+        seed: a.seed,
+        jobs,
+        out: out.clone(),
+        resume: a.resume,
+        shard,
+        no_safety_layer: a.no_safety_layer,
+        keep_runs: a.keep_runs,
+        interrupt: Some(interrupt),
+    };
+    let tty = std::io::stderr().is_terminal();
+    eprintln!(
+        "ceim batch: {} runs{} with --jobs {jobs} into {}",
+        opts.runs,
+        shard.map_or(String::new(), |s| format!(" (shard {s})")),
+        out.display()
+    );
+    let o = run_batch(&opts, |p| report(p, tty))?;
+    write_histogram(&out, &o.spec, &o.records)?;
+    print!("{}", summary_text(&o.spec, &o.records));
+    let rate = if o.wall_s > 0.0 { 60.0 * o.written as f64 / o.wall_s } else { 0.0 };
+    println!(
+        "this invocation: {} runs in {:.1} s wall with --jobs {jobs} ({:.1} runs/min){} -> {}",
+        o.written,
+        o.wall_s,
+        rate,
+        if o.resumed > 0 { format!(", {} resumed rows kept", o.resumed) } else { String::new() },
+        out.display()
+    );
+    if o.interrupted {
+        eprintln!("ceim batch: interrupted with {} of {} rows; continue with --resume", o.records.len(), o.spec.ids().count());
+        return Ok(ExitCode::from(130));
+    }
+    Ok(ExitCode::SUCCESS)
+}
