@@ -787,11 +787,11 @@ pub struct BatchStats {
     pub ok: u64,
     /// Rows with status error.
     pub errors: u64,
-    /// Ok runs with at least one SUMO collision.
+    /// Runs (ok or not) with at least one SUMO collision.
     pub runs_with_collision: u64,
-    /// Ok runs with at least one body overlap.
+    /// Runs (ok or not) with at least one body overlap.
     pub runs_with_overlap: u64,
-    /// Ok runs whose d_min is below the car length (near misses, collisions included).
+    /// Runs (ok or not) whose d_min is below the car length (near misses, collisions included).
     pub near_misses: u64,
     /// Smallest d_min over ok runs, in metres.
     pub d_min_m: Option<f64>,
@@ -815,9 +815,9 @@ impl BatchStats {
             rows: records.len() as u64,
             ok: ok.len() as u64,
             errors: (records.len() - ok.len()) as u64,
-            runs_with_collision: ok.iter().filter(|r| r.collisions > 0).count() as u64,
-            runs_with_overlap: ok.iter().filter(|r| r.overlaps > 0).count() as u64,
-            near_misses: ok.iter().filter(|r| r.d_min_m.is_some_and(|x| x < thr)).count() as u64,
+            runs_with_collision: records.iter().filter(|r| r.collisions > 0).count() as u64,
+            runs_with_overlap: records.iter().filter(|r| r.overlaps > 0).count() as u64,
+            near_misses: records.iter().filter(|r| r.d_min_m.is_some_and(|x| x < thr)).count() as u64,
             d_min_m: d.first().copied(),
             d_min_median_m: if d.is_empty() { None } else { Some(d[d.len() / 2]) },
             t_total_mean_s: if t.is_empty() { None } else { Some(t.iter().sum::<f64>() / t.len() as f64) },
@@ -852,7 +852,7 @@ pub fn summary_text(spec: &BatchSpec, records: &[RunRecord]) -> String {
         s.push_str(&format!("{:<42}{}    {}\n", labels[k], pct(sh[k]), pct(PAPER_SHARES[k])));
     }
     s.push_str(&format!(
-        "collisions: {} runs (SUMO), {} runs (body overlap); near misses (d_min < {} m car length): {} runs\n",
+        "collisions (all rows): {} runs (SUMO), {} runs (body overlap); near misses (d_min < {} m car length): {} runs\n",
         st.runs_with_collision,
         st.runs_with_overlap,
         spec.near_miss_m(),
