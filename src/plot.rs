@@ -203,7 +203,7 @@ pub fn speed_svg(summary: &Summary, rows: &[VehicleRow]) -> String {
             }
         }
         f.line(&run, c, true);
-        legend.push((format!("{id}"), c.to_string(), false));
+        legend.push((id.to_string(), c.to_string(), false));
     }
     legend.push(("commanded".to_string(), "#444".to_string(), true));
     f.legend(&legend);
@@ -391,6 +391,8 @@ mod tests {
             sumo_step: Default::default(),
             sim_time_s: 0.0,
             wall_time_s: 0.0,
+            sumo_launch_s: 0.0,
+            planning_wall_s: 0.0,
             real_time_factor: 0.0,
             vehicles: vec![],
         };

@@ -22,11 +22,13 @@ pub struct IpmOptions {
     pub tol: f64,
     /// Initial barrier parameter.
     pub mu0: f64,
+    /// Put the CE slacks at their merit-optimal value at each trial point.
+    pub slack_reset: bool,
 }
 
 impl Default for IpmOptions {
     fn default() -> Self {
-        Self { max_iter: 150, tol: 1e-9, mu0: 1e-2 }
+        Self { max_iter: 150, tol: 1e-9, mu0: 1e-2, slack_reset: true }
     }
 }
 
@@ -152,7 +154,7 @@ impl Ipm {
         for i in 0..nv {
             let (lo, hi) = (pb.off[i], pb.off[i + 1]);
             let k = (hi - lo) as f64;
-            let room = 1.0 - k * eps;
+            let room = pb.row_tot[i] - k * eps;
             if room <= 0.0 {
                 continue;
             }
@@ -313,7 +315,7 @@ impl Ipm {
             let rho = kmax.max(1.0);
             for i in 0..nv {
                 let (lo, hi) = (pb.off[i], pb.off[i + 1]);
-                let re: f64 = (lo..hi).map(|gi| self.x[gi]).sum::<f64>() - 1.0;
+                let re: f64 = (lo..hi).map(|gi| self.x[gi]).sum::<f64>() - pb.row_tot[i];
                 for a in lo..hi {
                     self.rhs[a] -= rho * re;
                     for b in lo..=a {
@@ -367,7 +369,7 @@ impl Ipm {
                 }
             }
             for a in 0..nv {
-                let re: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.x[gi]).sum::<f64>() - 1.0;
+                let re: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.x[gi]).sum::<f64>() - pb.row_tot[a];
                 let akb: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.rhs[gi]).sum();
                 self.dy[a] = -re - akb;
             }
@@ -449,6 +451,16 @@ impl Ipm {
                 self.tt.clear();
                 self.tt.extend(self.t.iter().zip(&self.dt).map(|(t, d)| t + alpha * d));
                 let ft = pb.eval(&self.xt, &mut self.w, &mut self.gt);
+                // Merit-optimal slacks at the trial point: for `g > 0` the minimiser of
+                // `-mu log t + nu |g - t|` is `t = g` (when `nu g >= mu`), which removes the
+                // linearisation error of `g` from the merit (no Maratos-type stalls).
+                if opt.slack_reset {
+                    for c in 0..nv {
+                        if self.gt[c] > 0.0 && nu * self.gt[c] >= mu {
+                            self.tt[c] = self.gt[c];
+                        }
+                    }
+                }
                 let rg: f64 = self.gt.iter().zip(&self.tt).map(|(g, t)| (g - t).abs()).sum();
                 let phi = ft + barrier(&self.xt, &self.tt) + nu * rg;
                 if phi.is_finite() && phi <= phi0 + 1e-4 * alpha * dmerit.min(0.0) + 1e-14 * phi0.abs() {
