@@ -21,7 +21,8 @@ pub fn histogram_svg(title: &str, counts: &[u64], paper: &[f64; 3]) -> String {
     let kmax = counts.len().max(4);
     let ymax = counts.iter().copied().max().unwrap_or(0).max(1) as f64;
     let step = tick_step(ymax);
-    let ytop = (ymax / step).ceil() * step;
+    // Headroom above the tallest bar for its label.
+    let ytop = (1.08 * ymax / step).ceil() * step;
     let slot = (w - r - l) / kmax as f64;
     let px = |k: f64| l + k * slot;
     let py = |c: f64| (h - b) - c / ytop * (h - b - t);
