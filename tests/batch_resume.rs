@@ -27,6 +27,21 @@ fn cmd(out: &Path, extra: &[&str]) -> Command {
     c
 }
 
+/// Pids of the `sumo` processes whose command line mentions `dir` (Linux /proc).
+fn sumos_in(dir: &Path) -> Vec<u32> {
+    let needle = dir.to_string_lossy().into_owned();
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else { continue };
+        let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+        if cmd.split(' ').next().is_some_and(|b| b.ends_with("/sumo")) && cmd.contains(&needle) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
 fn data_lines(f: &Path) -> usize {
     std::fs::read_to_string(f).map_or(0, |t| t.lines().count().saturating_sub(1))
 }
@@ -45,6 +60,10 @@ fn kill_then_resume_gives_every_row_once() {
     }
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
+    // A SIGKILLed batch cannot stop its SUMO (it keeps waiting on its TraCI socket): do it here.
+    for p in sumos_in(&dir) {
+        let _ = Command::new("kill").args(["-9", &p.to_string()]).status();
+    }
     let before = data_lines(&csv);
     assert!(before >= 2 && (before as u64) < N, "{before} rows at the kill");
     // Simulate a kill in the middle of a write: half of a row, no newline.
