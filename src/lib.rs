@@ -4,10 +4,12 @@
 #![forbid(unsafe_code)]
 
 pub mod bridge;
+pub mod batch;
 pub mod config;
 pub mod metrics;
 pub mod output;
 pub mod plot;
+pub mod plot_hist;
 pub mod core;
 pub mod sumo;
 pub mod traci;
