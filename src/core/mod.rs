@@ -2,6 +2,7 @@
 //! inputs as arguments and returns its outputs; the SUMO loop and the lab-car bridge are
 //! adapters around it.
 
+pub mod baselines;
 pub mod ce;
 pub mod corridor;
 pub mod geometry;

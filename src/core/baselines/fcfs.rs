@@ -1,0 +1,274 @@
+//! First-come-first-served reservation (Dresner & Stone's AIM) on the planner's space-time grid.
+//!
+//! The IM keeps a reservation table in *absolute* time: each entry is one vehicle occupying one
+//! grid cell over a time interval `[from, to]` (seconds). A trajectory of the library planned at
+//! time `now` occupies its cell at step `t` at `now + t·step_s`; consecutive steps in one cell
+//! merge into one interval. The current cell at `t = 0` is where the vehicle is: it is not
+//! requested.
+//!
+//! Two entries of the same cell conflict when their intervals come closer than the planner's
+//! safety rule allows (`core::sample`): vehicles from different approaches may not be in a cell
+//! at the same step *or* consecutive steps (gap ≤ one step: the swept rule); vehicles from the
+//! same approach may follow cell by cell (gap < half a step is a conflict).
+//!
+//! Each cycle (receding horizon):
+//! 1. vehicles that left are dropped with their entries; past entries are dropped; of each
+//!    vehicle's previous grant only the *committed part* is kept: the entries starting before
+//!    `now + step_s` (the cell it is entering within the next grid step cannot be given away);
+//! 2. the planned vehicles are served in arrival order (the first cycle at which each was in the
+//!    grid = its control-zone entry; ties by id): each requests its fastest library trajectory
+//!    (efficiency descending, then `p0`); the IM grants the first whose entries conflict with no
+//!    other vehicle's entries (committed parts of everybody, and this cycle's grants of the
+//!    vehicles served before it); if none is free the vehicle holds its current cell (granted
+//!    anyway and counted as a hold: holding is what it physically does);
+//! 3. the grants replace the vehicles' future entries.
+//!
+//! An earlier vehicle is therefore never displaced by a later one except by the later one's
+//! committed next cell. Deterministic: no randomness at all.
+
+use super::{assemble, choice, fill_choice, GridStage, MethodDiagnostics, MethodPlan, Method, Prepared};
+use crate::core::ids::{Cell, VehicleId};
+use crate::core::planner::{PlannerError, Snapshot, StageClock};
+use crate::core::sample::{find_conflicts, SafetyReport, SampleKind, SampleVehicle};
+use crate::core::settings::{Approach, CrossroadGeometry, PlannerSettings};
+use crate::core::units::Seconds;
+use std::collections::HashMap;
+
+/// One reservation: `vehicle` occupies `cell` during `[from, to]` (simulation seconds).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reservation {
+    /// The vehicle.
+    pub vehicle: VehicleId,
+    /// Its approach (the swept rule applies across approaches).
+    pub approach: Approach,
+    /// The cell.
+    pub cell: Cell,
+    /// Start of the occupation.
+    pub from: Seconds,
+    /// End of the occupation.
+    pub to: Seconds,
+}
+
+/// Whether two reservations conflict (see the module doc); `step` is the grid step.
+pub fn reservations_conflict(a: &Reservation, b: &Reservation, step: Seconds) -> bool {
+    if a.cell != b.cell || a.vehicle == b.vehicle {
+        return false;
+    }
+    let gap = a.from.0.max(b.from.0) - a.to.0.min(b.to.0);
+    if a.approach == b.approach {
+        gap < 0.5 * step.0
+    } else {
+        gap <= step.0 * (1.0 + 1e-9)
+    }
+}
+
+/// The entries of a trajectory's cells (`t = 0` excluded) planned at `now`.
+pub fn entries_of(vehicle: &VehicleId, approach: Approach, cells: &[Cell], now: Seconds, step: Seconds) -> Vec<Reservation> {
+    let mut out: Vec<Reservation> = Vec::new();
+    for (t, &c) in cells.iter().enumerate().skip(1) {
+        let at = Seconds(now.0 + t as f64 * step.0);
+        match out.last_mut() {
+            Some(r) if r.cell == c => r.to = at,
+            _ => out.push(Reservation { vehicle: vehicle.clone(), approach, cell: c, from: at, to: at }),
+        }
+    }
+    out
+}
+
+/// The FCFS reservation manager (see the module doc).
+pub struct Fcfs {
+    stage: GridStage,
+    arrivals: HashMap<VehicleId, Seconds>,
+    table: Vec<Reservation>,
+    cycle: u64,
+}
+
+impl Fcfs {
+    /// A manager for a crossroad (validates the settings like `Planner::new`).
+    pub fn new(settings: PlannerSettings, geometry: CrossroadGeometry) -> Result<Fcfs, PlannerError> {
+        Ok(Fcfs { stage: GridStage::new(settings, geometry)?, arrivals: HashMap::new(), table: Vec::new(), cycle: 0 })
+    }
+
+    /// The current reservation table.
+    pub fn reservations(&self) -> &[Reservation] { &self.table }
+
+    /// The arrival (control-zone entry) time recorded for a vehicle.
+    pub fn arrival(&self, id: &VehicleId) -> Option<Seconds> { self.arrivals.get(id).copied() }
+}
+
+impl Method for Fcfs {
+    fn name(&self) -> &'static str { "fcfs" }
+    fn settings(&self) -> &PlannerSettings { self.stage.settings() }
+
+    fn step(&mut self, snapshot: &Snapshot, clock: &dyn StageClock) -> Result<MethodPlan, PlannerError> {
+        let t_start = clock.now();
+        let (mut out, planned) = self.stage.prepare(snapshot)?;
+        let t_lib = clock.now();
+        let now = snapshot.time;
+        let step = self.stage.settings().step_s;
+        for pv in &planned {
+            self.arrivals.entry(snapshot.vehicles[pv.index].id.clone()).or_insert(now);
+        }
+        let present: std::collections::HashSet<&VehicleId> = snapshot.vehicles.iter().map(|v| &v.id).collect();
+        self.arrivals.retain(|id, _| present.contains(id));
+        // 1. Keep the committed parts of the previous grants of vehicles still planned.
+        let planned_ids: std::collections::HashSet<&VehicleId> = planned.iter().map(|p| &snapshot.vehicles[p.index].id).collect();
+        self.table.retain(|r| planned_ids.contains(&r.vehicle) && r.to.0 >= now.0 - step.0 && r.from.0 < now.0 + step.0 - 1e-9);
+        // 2. Serve in arrival order.
+        let mut order: Vec<&Prepared> = planned.iter().collect();
+        order.sort_by(|a, b| {
+            let (va, vb) = (&snapshot.vehicles[a.index], &snapshot.vehicles[b.index]);
+            let (ta, tb) = (self.arrivals[&va.id], self.arrivals[&vb.id]);
+            ta.0.total_cmp(&tb.0).then_with(|| va.id.cmp(&vb.id))
+        });
+        let mut grants: Vec<Reservation> = Vec::new();
+        let mut choices = vec![choice(None, SampleKind::Hold); planned.len()];
+        let mut denied_first = 0u32;
+        for pv in order {
+            let v = &snapshot.vehicles[pv.index];
+            let free = |cells: &[Cell]| {
+                let mine = entries_of(&v.id, v.approach, cells, now, step);
+                !mine.iter().any(|e| self.table.iter().chain(grants.iter()).any(|r| reservations_conflict(e, r, step)))
+            };
+            let mut pick = None;
+            for (rank, k) in pv.fastest_first().into_iter().enumerate() {
+                if free(&pv.trajectory_cells(Some(k))) {
+                    pick = Some((rank, k));
+                    break;
+                }
+            }
+            let j = planned.iter().position(|p| p.index == pv.index).unwrap_or(0);
+            let c = match pick {
+                Some((0, k)) => choice(Some(k), SampleKind::Sampled),
+                Some((_, k)) => {
+                    denied_first += 1;
+                    choice(Some(k), SampleKind::Override)
+                }
+                None => {
+                    denied_first += 1;
+                    choice(None, SampleKind::Hold)
+                }
+            };
+            choices[j] = c;
+            grants.extend(entries_of(&v.id, v.approach, &pv.trajectory_cells(c.trajectory), now, step));
+        }
+        // 3. Grants replace the future entries.
+        self.table.extend(grants);
+
+        let views: Vec<SampleVehicle<'_>> = planned.iter().map(|p| p.view(&snapshot.vehicles[p.index], &p.prefs.p0)).collect();
+        let executed = find_conflicts(&views, &choices).len() as u32;
+        let holds = choices.iter().filter(|c| c.kind == SampleKind::Hold).count() as u32;
+        let overrides = choices.iter().filter(|c| c.kind == SampleKind::Override).count() as u32;
+        let mut unavoidable = 0;
+        for a in 0..planned.len() {
+            for b in a + 1..planned.len() {
+                if planned[a].cells[0] == planned[b].cells[0] {
+                    unavoidable += 1;
+                }
+            }
+        }
+        for (pv, c) in planned.iter().zip(&choices) {
+            fill_choice(&mut out[pv.index], pv, *c);
+        }
+        let safety = SafetyReport {
+            enabled: true,
+            initial_conflicts: denied_first,
+            redraw_rounds: 0,
+            changed_vehicles: overrides + holds,
+            overrides,
+            holds,
+            final_conflicts: executed,
+            unavoidable,
+        };
+        let n = out.len();
+        let plan = assemble(self.stage.settings(), snapshot, self.cycle, out, safety, t_start, t_lib, clock);
+        self.cycle += 1;
+        Ok(MethodPlan { plan, speeds: vec![None; n], diagnostics: MethodDiagnostics { executed_conflicts: executed, holds, fallbacks: 0 } })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::testutil::{snapshot, vehicle, FakeClock};
+    use super::*;
+    use crate::core::settings::Turn;
+
+    fn fcfs() -> Fcfs { Fcfs::new(PlannerSettings::default(), CrossroadGeometry::default()).unwrap() }
+
+    #[test]
+    fn swept_and_same_cell_rules() {
+        let id = |s: &str| VehicleId::new(s);
+        let r = |v: &str, a, t0: f64, t1: f64| Reservation { vehicle: id(v), approach: a, cell: Cell::new(3, 3), from: Seconds(t0), to: Seconds(t1) };
+        let st = Seconds(0.6);
+        // Crossing vehicles one step apart: swept conflict. Two steps apart: free.
+        assert!(reservations_conflict(&r("a", Approach::West, 0.6, 0.6), &r("b", Approach::South, 1.2, 1.2), st));
+        assert!(!reservations_conflict(&r("a", Approach::West, 0.6, 0.6), &r("b", Approach::South, 1.8, 1.8), st));
+        // Followers on one approach may be one step apart, not in the same step.
+        assert!(!reservations_conflict(&r("a", Approach::West, 0.6, 0.6), &r("b", Approach::West, 1.2, 1.2), st));
+        assert!(reservations_conflict(&r("a", Approach::West, 0.6, 1.2), &r("b", Approach::West, 1.2, 1.8), st));
+        // A vehicle never conflicts with itself.
+        assert!(!reservations_conflict(&r("a", Approach::West, 0.6, 0.6), &r("a", Approach::South, 0.6, 0.6), st));
+    }
+
+    #[test]
+    fn earlier_arrival_gets_its_fastest_trajectory_later_one_yields() {
+        // The paper's two-vehicle conflict: both fastest trajectories meet in the box.
+        let mut f = fcfs();
+        let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 0.45, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.75, 0.5)]);
+        let mp = f.step(&s, &FakeClock).unwrap();
+        let (w, so) = (&mp.plan.vehicles[0], &mp.plan.vehicles[1]);
+        // Same arrival time: tie broken by id, "s" < "w": s goes first with its fastest.
+        assert_eq!(so.sample_kind, Some(SampleKind::Sampled));
+        assert_eq!(so.chosen, Some(0));
+        assert_ne!(w.chosen, Some(0), "w must not get its fastest trajectory");
+        assert_eq!(mp.diagnostics.executed_conflicts, 0);
+        // Reservations exist and are conflict-free pairwise.
+        let t = f.reservations();
+        assert!(!t.is_empty());
+        for a in t {
+            for b in t {
+                assert!(!reservations_conflict(a, b, Seconds(0.6)), "{a:?} {b:?}");
+            }
+        }
+        // Next cycle 0.2 s later: s keeps priority (arrived as early, smaller id), w still yields.
+        let s2 = snapshot(0.2, vec![vehicle("w", Approach::West, Turn::Straight, 0.35, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.65, 0.5)]);
+        let mp2 = f.step(&s2, &FakeClock).unwrap();
+        assert_eq!(mp2.plan.vehicles[1].chosen, Some(0));
+        assert_eq!(mp2.diagnostics.executed_conflicts, 0);
+    }
+
+    #[test]
+    fn arrival_order_beats_id_order() {
+        let mut f = fcfs();
+        // Only w is in the grid at t = 0 (s is outside the control zone).
+        let s0 = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 0.45, 0.5), vehicle("s", Approach::South, Turn::Straight, 3.0, 0.5)]);
+        let mp = f.step(&s0, &FakeClock).unwrap();
+        assert_eq!(mp.plan.vehicles[1].status, crate::core::planner::VehicleStatus::NotYetInGrid);
+        assert_eq!(f.arrival(&VehicleId::new("w")), Some(Seconds(0.0)));
+        let s1 = snapshot(0.2, vec![vehicle("w", Approach::West, Turn::Straight, 0.45, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.75, 0.5)]);
+        let mp = f.step(&s1, &FakeClock).unwrap();
+        // w arrived first: it keeps its fastest trajectory although "s" < "w".
+        assert_eq!(mp.plan.vehicles[0].chosen, Some(0));
+        assert_ne!(mp.plan.vehicles[1].chosen, Some(0));
+        assert_eq!(mp.diagnostics.executed_conflicts, 0);
+    }
+
+    #[test]
+    fn four_crossing_vehicles_get_conflict_free_grants() {
+        let mut f = fcfs();
+        let s = snapshot(
+            0.0,
+            vec![
+                vehicle("n", Approach::North, Turn::Straight, 0.45, 0.5),
+                vehicle("e", Approach::East, Turn::Straight, 0.45, 0.5),
+                vehicle("s", Approach::South, Turn::Straight, 0.45, 0.5),
+                vehicle("w", Approach::West, Turn::Left, 0.45, 0.5),
+            ],
+        );
+        let mp = f.step(&s, &FakeClock).unwrap();
+        assert_eq!(mp.diagnostics.executed_conflicts, 0, "{:?}", mp.plan.safety);
+        assert!(mp.plan.safety.initial_conflicts >= 1, "some request must have been denied");
+        // The first served (smallest id at equal arrival: "e") got its fastest trajectory.
+        assert_eq!(mp.plan.vehicles[1].chosen, Some(0));
+    }
+}

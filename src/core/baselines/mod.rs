@@ -1,0 +1,361 @@
+//! Baseline planners behind one trait, [`Method`], that the closed loop calls exactly like
+//! [`Planner::step`]: the same [`Snapshot`] in, a [`MethodPlan`] (a [`Plan`] plus optional
+//! explicit speed schedules) out.
+//!
+//! - [`Planner`] itself (`ce`): the CE manager;
+//! - [`fcfs::Fcfs`] (`fcfs`): first-come-first-served reservation of the space-time grid
+//!   (Dresner & Stone's AIM on the planner's grid and libraries); communication, no game;
+//! - [`ne::NashPlanner`] (`ne`): every vehicle computes a Nash equilibrium of the trajectory game
+//!   on its own (iterated best response from its own initial guess) and drives its own part; a
+//!   stand-in for the paper's Algames, which is a continuous game solver in Julia;
+//! - [`mpc::Mpc`] (`mpc`): predict-then-plan without communication: constant-velocity prediction
+//!   of the others and a receding-horizon speed QP (Clarabel) per vehicle with a safety distance.
+//!
+//! SUMO's own junction control (`sumo-*` methods) needs no planner at all and lives in the run
+//! loop. All grid baselines share [`GridStage`]: the planner's grid, its cached grid paths and
+//! the Alg. 1 libraries with the MNL preferences — the same pieces `Planner::step` uses.
+
+pub mod fcfs;
+pub mod mpc;
+pub mod ne;
+
+use super::geometry::RoutePolyline;
+use super::grid::{Grid, GridError, GridPath, Projection};
+use super::ids::{Cell, VehicleId};
+use super::library::{library_size_bound, preferences_into, Preferences, TrajectoryLibrary, MAX_LIBRARY};
+use super::planner::{CeReport, Plan, Planner, PlannerError, Snapshot, StageClock, StageTimings, VehiclePlan, VehicleState, VehicleStatus};
+use super::sample::{Choice, SafetyReport, SampleKind, SampleVehicle};
+use super::settings::{CrossroadGeometry, InvalidSetting, PlannerSettings};
+use super::units::{MetersPerSecond, Seconds};
+use std::collections::{HashMap, HashSet};
+use std::sync::Arc;
+
+/// An explicit speed schedule for one vehicle: `speeds[k]` is the commanded along-route speed
+/// over `[t0 + k·dt, t0 + (k+1)·dt)`, `t0` the plan's time. Methods that plan continuous speeds
+/// (MPC) give one; grid methods leave it to the loop to derive speeds from the grid trajectory.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SpeedSchedule {
+    /// Sampling step.
+    pub dt: Seconds,
+    /// Speeds, one per step.
+    pub speeds: Vec<MetersPerSecond>,
+}
+
+/// Method-specific counters of one cycle (zero when they do not apply).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct MethodDiagnostics {
+    /// Conflicting vehicle pairs in the joint profile the vehicles actually execute (same-cell
+    /// and swept rule of `core::sample`); for `ne` the cost of vehicles settling on different
+    /// equilibria.
+    pub executed_conflicts: u32,
+    /// Vehicles that hold their cell (no free trajectory / no feasible plan).
+    pub holds: u32,
+    /// Vehicles whose own computation did not converge or fell back (NE without convergence, MPC
+    /// QP failure → braking).
+    pub fallbacks: u32,
+}
+
+/// The output of one cycle of any method.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MethodPlan {
+    /// The plan, in the planner's shape (grid trajectories of the planned vehicles).
+    pub plan: Plan,
+    /// One entry per `plan.vehicles` entry: an explicit speed schedule the loop should follow
+    /// instead of deriving speeds from the grid trajectory (`None` for grid methods).
+    pub speeds: Vec<Option<SpeedSchedule>>,
+    /// Method-specific counters.
+    pub diagnostics: MethodDiagnostics,
+}
+
+/// A planning method the closed loop can run (see the module doc).
+pub trait Method {
+    /// The method's name as given to `--method`.
+    fn name(&self) -> &'static str;
+    /// The planner settings it runs with (grid, horizon, period).
+    fn settings(&self) -> &PlannerSettings;
+    /// One planning cycle.
+    fn step(&mut self, snapshot: &Snapshot, clock: &dyn StageClock) -> Result<MethodPlan, PlannerError>;
+}
+
+impl Method for Planner {
+    fn name(&self) -> &'static str { "ce" }
+    fn settings(&self) -> &PlannerSettings { Planner::settings(self) }
+    fn step(&mut self, snapshot: &Snapshot, clock: &dyn StageClock) -> Result<MethodPlan, PlannerError> {
+        let plan = Planner::step(self, snapshot, clock)?;
+        let n = plan.vehicles.len();
+        let diagnostics = MethodDiagnostics {
+            executed_conflicts: plan.safety.final_conflicts,
+            holds: plan.safety.holds,
+            fallbacks: u32::from(plan.ce.error.is_some()),
+        };
+        Ok(MethodPlan { plan, speeds: vec![None; n], diagnostics })
+    }
+}
+
+/// The names `ceim run --method` accepts for planner-driven methods.
+pub const PLANNER_METHODS: &[&str] = &["ce", "fcfs", "ne", "mpc"];
+
+/// Build the planner-driven method `name` (`ce`, `fcfs`, `ne`, `mpc`) with `seed`.
+pub fn build(name: &str, settings: PlannerSettings, geometry: CrossroadGeometry, seed: u64) -> Result<Box<dyn Method + Send>, PlannerError> {
+    Ok(match name {
+        "ce" => Box::new(Planner::new(settings, geometry)?.with_seed(seed)),
+        "fcfs" => Box::new(fcfs::Fcfs::new(settings, geometry)?),
+        "ne" => Box::new(ne::NashPlanner::new(settings, geometry)?),
+        "mpc" => Box::new(mpc::Mpc::new(settings, geometry, mpc::MpcSettings::default())?),
+        other => {
+            return Err(InvalidSetting::new("method", format!("unknown planner method {other:?} (known: {})", PLANNER_METHODS.join(", "))).into())
+        }
+    })
+}
+
+/// One planned vehicle of a [`GridStage`] cycle.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// Index into the snapshot (and into the plan's vehicles).
+    pub index: usize,
+    /// Its grid path.
+    pub path: Arc<GridPath>,
+    /// Current path index.
+    pub l: usize,
+    /// Its Alg. 1 library from `l`.
+    pub lib: TrajectoryLibrary,
+    /// Comfort, efficiency, cost and `p0` of the library.
+    pub prefs: Preferences,
+    /// Trajectory cells, `horizon` per trajectory.
+    pub cells: Vec<Cell>,
+    /// Path cells from `l` at each trajectory point (same layout as `cells`).
+    pub offsets: Vec<u32>,
+}
+
+impl Prepared {
+    /// The sampling view of this vehicle with probabilities `p` (for the conflict rules).
+    pub fn view<'a>(&'a self, v: &VehicleState, p: &'a [f64]) -> SampleVehicle<'a> {
+        SampleVehicle { approach: v.approach, p, cells: &self.cells, offsets: &self.offsets, horizon: self.lib.horizon() }
+    }
+    /// Cells of trajectory `k` (or of the hold for `None`).
+    pub fn trajectory_cells(&self, k: Option<usize>) -> Vec<Cell> {
+        let n = self.lib.horizon();
+        match k {
+            Some(k) => self.cells[k * n..(k + 1) * n].to_vec(),
+            None => vec![self.cells[0]; n],
+        }
+    }
+    /// Library indices ordered fastest first: efficiency descending, then `p0` descending, then
+    /// index.
+    pub fn fastest_first(&self) -> Vec<usize> {
+        let e = &self.prefs.efficiency;
+        let p = &self.prefs.p0;
+        let mut o: Vec<usize> = (0..self.lib.len()).collect();
+        o.sort_by(|&a, &b| e[b].total_cmp(&e[a]).then(p[b].total_cmp(&p[a])).then(a.cmp(&b)));
+        o
+    }
+}
+
+/// The grid stage shared by the grid baselines: the planner's grid, a per-vehicle grid-path
+/// cache and stages 1–2 of `Planner::step` (paths, projection, libraries, preferences).
+#[derive(Debug, Clone)]
+pub struct GridStage {
+    settings: PlannerSettings,
+    geometry: CrossroadGeometry,
+    grid: Grid,
+    paths: HashMap<VehicleId, (Arc<RoutePolyline>, Result<Arc<GridPath>, GridError>)>,
+}
+
+impl GridStage {
+    /// Validate the settings (as `Planner::new` does) and build the grid.
+    pub fn new(settings: PlannerSettings, geometry: CrossroadGeometry) -> Result<GridStage, PlannerError> {
+        settings.validate("planner")?;
+        geometry.validate("geometry")?;
+        let k = library_size_bound(settings.m, settings.horizon_steps);
+        if k > MAX_LIBRARY {
+            return Err(InvalidSetting::new("planner.horizon_steps", format!("library of {k} trajectories exceeds {MAX_LIBRARY}")).into());
+        }
+        if k > 1 && k as f64 * settings.epsilon >= 1.0 {
+            return Err(InvalidSetting::new("planner.epsilon", format!("{k} trajectories * epsilon >= 1")).into());
+        }
+        let grid = Grid::new(&geometry, &settings).map_err(PlannerError::Grid)?;
+        Ok(GridStage { settings, geometry, grid, paths: HashMap::new() })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &PlannerSettings { &self.settings }
+    /// The geometry.
+    pub fn geometry(&self) -> &CrossroadGeometry { &self.geometry }
+    /// The grid.
+    pub fn grid(&self) -> &Grid { &self.grid }
+
+    fn path_for(&mut self, v: &VehicleState) -> Result<Arc<GridPath>, GridError> {
+        if let Some((route, path)) = self.paths.get(&v.id) {
+            if Arc::ptr_eq(route, &v.route) || **route == *v.route {
+                return path.clone();
+            }
+        }
+        let path = self.grid.path_along(&v.route).map(Arc::new);
+        self.paths.insert(v.id.clone(), (v.route.clone(), path.clone()));
+        path
+    }
+
+    /// Check the snapshot, then compute every vehicle's status, path and (if in the grid) its
+    /// library and preferences. Returns the plan entries (one per snapshot vehicle, not yet
+    /// filled with a trajectory) and the planned vehicles.
+    pub fn prepare(&mut self, snapshot: &Snapshot) -> Result<(Vec<VehiclePlan>, Vec<Prepared>), PlannerError> {
+        let mut seen = HashSet::with_capacity(snapshot.vehicles.len());
+        for v in &snapshot.vehicles {
+            check_vehicle(v)?;
+            if !seen.insert(&v.id) {
+                return Err(PlannerError::BadVehicle { id: v.id.clone(), reason: "duplicate id in snapshot".into() });
+            }
+        }
+        self.paths.retain(|id, _| seen.contains(id));
+        let (m, n) = (self.settings.m, self.settings.horizon_steps);
+        let mut out = Vec::with_capacity(snapshot.vehicles.len());
+        let mut planned = Vec::new();
+        for (i, v) in snapshot.vehicles.iter().enumerate() {
+            let mut vp = empty_plan(v.id.clone());
+            match self.path_for(v) {
+                Err(e) => vp.status = VehicleStatus::NoPath(e.to_string()),
+                Ok(path) => {
+                    match path.project(v.along) {
+                        Projection::Before => vp.status = VehicleStatus::NotYetInGrid,
+                        Projection::After => vp.status = VehicleStatus::LeftGrid,
+                        Projection::At(l) => {
+                            vp.l = Some(l);
+                            let bad = |e: &dyn std::fmt::Display| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() };
+                            let lib = TrajectoryLibrary::generate(l, path.len() - 1, m, n).map_err(|e| bad(&e))?;
+                            let mut prefs = Preferences::default();
+                            preferences_into(&lib, v.preference, self.settings.efficiency_unit, self.settings.cell_size_m, self.settings.epsilon, &mut prefs)
+                                .map_err(|e| bad(&e))?;
+                            let pc = path.cells();
+                            let cells = lib.flat().iter().map(|&ix| pc[ix as usize]).collect();
+                            let offsets = lib.flat().iter().map(|&ix| ix - l as u32).collect();
+                            vp.library_size = lib.len();
+                            vp.p0 = prefs.p0.clone();
+                            vp.s = prefs.efficiency.clone();
+                            planned.push(Prepared { index: i, path: path.clone(), l, lib, prefs, cells, offsets });
+                        }
+                    }
+                    vp.path = Some(path);
+                }
+            }
+            out.push(vp);
+        }
+        Ok((out, planned))
+    }
+}
+
+fn check_vehicle(v: &VehicleState) -> Result<(), PlannerError> {
+    let bad = |reason: &str| Err(PlannerError::BadVehicle { id: v.id.clone(), reason: reason.to_string() });
+    if !(v.position.x.is_finite() && v.position.y.is_finite() && v.along.is_finite()) {
+        return bad("position or along-route distance is not finite");
+    }
+    if !(v.speed.is_finite() && v.heading.is_finite() && v.accel.is_finite()) {
+        return bad("speed, heading or acceleration is not finite");
+    }
+    if !(v.preference.alpha.is_finite() && v.preference.beta.is_finite()) {
+        return bad("preference alpha/beta is not finite");
+    }
+    v.limits.validate("limits").map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })
+}
+
+/// A plan entry with no trajectory yet.
+pub fn empty_plan(id: VehicleId) -> VehiclePlan {
+    VehiclePlan {
+        id,
+        status: VehicleStatus::Planned,
+        path: None,
+        l: None,
+        library_size: 0,
+        p0: Vec::new(),
+        s: Vec::new(),
+        p: Vec::new(),
+        chosen: None,
+        sample_kind: None,
+        path_indices: Vec::new(),
+        trajectory: Vec::new(),
+    }
+}
+
+/// Fill a plan entry with the chosen trajectory (library index or hold) of a prepared vehicle;
+/// `p` is what the method reports as its distribution (one-hot for deterministic methods).
+pub fn fill_choice(vp: &mut VehiclePlan, pv: &Prepared, choice: Choice) {
+    let n = pv.lib.horizon();
+    vp.chosen = choice.trajectory;
+    vp.sample_kind = Some(choice.kind);
+    vp.p = one_hot(pv.lib.len(), choice.trajectory);
+    match choice.trajectory {
+        Some(k) => {
+            vp.path_indices = pv.lib.trajectory(k).to_vec();
+            vp.trajectory = pv.cells[k * n..(k + 1) * n].to_vec();
+        }
+        None => {
+            vp.path_indices = vec![pv.l as u32; n];
+            vp.trajectory = vec![pv.cells[0]; n];
+        }
+    }
+}
+
+/// A one-hot distribution over `k` entries (all zero for `None`).
+pub fn one_hot(k: usize, at: Option<usize>) -> Vec<f64> {
+    let mut p = vec![0.0; k];
+    if let Some(i) = at {
+        if i < k {
+            p[i] = 1.0;
+        }
+    }
+    p
+}
+
+/// The CE report of a method that does not run the CE stage.
+pub fn no_ce() -> CeReport {
+    CeReport { status: super::ce::CeStatus::FallbackP0, objective_at_p0: 0.0, objective: 0.0, iterations: 0, error: None }
+}
+
+/// A plan of a grid method from its parts.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn assemble(settings: &PlannerSettings, snapshot: &Snapshot, cycle: u64, vehicles: Vec<VehiclePlan>, safety: SafetyReport, t_start: Seconds, t_lib: Seconds, clock: &dyn StageClock) -> Plan {
+    let t_end = clock.now();
+    Plan {
+        time: snapshot.time,
+        cycle,
+        seed: 0,
+        efficiency_unit: settings.efficiency_unit,
+        vehicles,
+        risk_points: 0,
+        ce: no_ce(),
+        safety,
+        timings: StageTimings { library: t_lib - t_start, risk: Seconds::ZERO, ce: t_end - t_lib, sample: Seconds::ZERO, refine: Seconds::ZERO, cycle: t_end - t_start },
+    }
+}
+
+/// Choice helpers.
+pub(crate) fn choice(k: Option<usize>, kind: SampleKind) -> Choice { Choice { trajectory: k, kind } }
+
+#[cfg(test)]
+pub(crate) mod testutil {
+    use super::*;
+    use crate::core::settings::{Approach, Preference, Turn, VehicleLimits};
+    use crate::core::units::Meters;
+
+    pub struct FakeClock;
+    impl StageClock for FakeClock {
+        fn now(&self) -> Seconds { Seconds::ZERO }
+    }
+
+    /// A lab-scale vehicle `offset` before the box on `approach`, going `turn` at `speed`.
+    pub fn vehicle(id: &str, approach: Approach, turn: Turn, offset: f64, speed: f64) -> VehicleState {
+        VehicleState::on_crossroad_route(
+            VehicleId::new(id),
+            &CrossroadGeometry::default(),
+            approach,
+            turn,
+            0,
+            Meters(offset),
+            MetersPerSecond(speed),
+            Preference::default(),
+            VehicleLimits::default(),
+        )
+        .unwrap()
+    }
+
+    pub fn snapshot(t: f64, vs: Vec<VehicleState>) -> Snapshot { Snapshot { time: Seconds(t), vehicles: vs } }
+}

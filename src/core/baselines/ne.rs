@@ -1,0 +1,313 @@
+//! Nash equilibrium without a correlating device: every vehicle solves the trajectory game on its
+//! own and drives its own part of *its* equilibrium. A stand-in for the paper's Algames (an
+//! augmented-Lagrangian generalized-NE solver for continuous trajectories in Julia, which cannot
+//! run here): same idea — each vehicle computes an open-loop equilibrium from its own initial
+//! guess, no communication — on the planner's discrete game.
+//!
+//! # The game (the CE problem's, with pure strategies)
+//! Players: the planned vehicles. Strategies of vehicle `i`: its Alg. 1 library. Utility of `i`
+//! playing trajectory `a` against the others' `b_j`:
+//!
+//! `U_i(a, b) = V_i(a) − W · Σ_j c_ij(a, b_j)`,
+//!
+//! with `V_i = −(alpha·A + beta·P)` its MNL utility (eq. 5, the log of its `p0` up to a constant;
+//! the entropy term of the CE constraint vanishes for pure strategies), `W` the collision weight
+//! ([`NeSettings::collision_weight`], larger than any efficiency difference) and `c_ij = 1` when
+//! the two trajectories conflict (same cell or swept rule of `core::sample`) at a cell farther
+//! than `d_tor` path cells from `i`, `0` otherwise — the CE constraint's eq. 9 reading: a vehicle
+//! within `d_tor` of a risk point expects to pass first and does not count the risk.
+//!
+//! # What each vehicle computes
+//! Vehicle `i` starts from its own initial guess — everybody (itself included) on its most
+//! preferred trajectory (largest `p0`) — and runs iterated best response: itself first, then the
+//! others in snapshot order, round after round; a player changes only for a strictly better
+//! trajectory (ties: larger `p0`, then smaller index); it stops after a round without change (a
+//! pure NE of the game) or after [`NeSettings::max_rounds`] (not converged: counted as a
+//! fallback, the last profile is used). It then drives its own component.
+//!
+//! Because each vehicle moves first in its own computation, the vehicles can settle on
+//! *different* equilibria: two vehicles far from a shared cell both yield (inefficient), two
+//! near it both go (a conflict). [`MethodDiagnostics::executed_conflicts`] counts the conflicting
+//! pairs of the joint profile actually executed; nothing resolves them — that is the paper's
+//! argument for a correlating device.
+
+use super::{assemble, choice, fill_choice, GridStage, Method, MethodDiagnostics, MethodPlan, Prepared};
+use crate::core::planner::{PlannerError, Snapshot, StageClock, VehicleState};
+use crate::core::sample::{find_conflicts, pair_conflict, Choice, SafetyReport, SampleKind, SampleVehicle};
+use crate::core::settings::{CrossroadGeometry, InvalidSetting, PlannerSettings};
+
+/// Parameters of the NE baseline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NeSettings {
+    /// Cost of one counted conflict, in the units of the MNL utility (cells of efficiency at the
+    /// paper's `beta = 1`); default 10 (> `N − 1`, the largest efficiency difference).
+    pub collision_weight: f64,
+    /// Best-response rounds before giving up (dimensionless).
+    pub max_rounds: u32,
+}
+
+impl Default for NeSettings {
+    fn default() -> Self { Self { collision_weight: 10.0, max_rounds: 50 } }
+}
+
+/// The NE baseline (see the module doc).
+pub struct NashPlanner {
+    stage: GridStage,
+    ne: NeSettings,
+    cycle: u64,
+}
+
+/// The result of one vehicle's own equilibrium computation.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Equilibrium {
+    /// Library index per player.
+    pub profile: Vec<usize>,
+    /// Rounds used.
+    pub rounds: u32,
+    /// Whether a round ended without change.
+    pub converged: bool,
+}
+
+/// The pure trajectory game of one cycle: `V` per player and trajectory, and the pairwise costs.
+#[derive(Debug, Clone)]
+pub struct Game {
+    /// `V_i(a)`.
+    pub utility: Vec<Vec<f64>>,
+    /// `p0` (tie-breaking).
+    pub p0: Vec<Vec<f64>>,
+    /// `cost[i][j][a * k_j + b]` = `W · c_ij(a, b)` (empty for `i == j`).
+    pub cost: Vec<Vec<Vec<f64>>>,
+}
+
+impl Game {
+    /// The game of the prepared vehicles (see the module doc).
+    pub fn new(planned: &[Prepared], states: &[&VehicleState], views: &[SampleVehicle<'_>], d_tor: u32, w: f64) -> Game {
+        let n = planned.len();
+        let utility: Vec<Vec<f64>> = planned
+            .iter()
+            .zip(states)
+            .map(|(p, v)| p.prefs.comfort.iter().zip(&p.prefs.cost).map(|(a, c)| -(v.preference.alpha * a + v.preference.beta * c)).collect())
+            .collect();
+        let p0 = planned.iter().map(|p| p.prefs.p0.clone()).collect();
+        let mut cost = vec![vec![Vec::new(); n]; n];
+        for i in 0..n {
+            for j in 0..n {
+                if i == j {
+                    continue;
+                }
+                let (ki, kj) = (planned[i].lib.len(), planned[j].lib.len());
+                let mut m = vec![0.0; ki * kj];
+                for a in 0..ki {
+                    for b in 0..kj {
+                        let ca = Choice { trajectory: Some(a), kind: SampleKind::Sampled };
+                        let cb = Choice { trajectory: Some(b), kind: SampleKind::Sampled };
+                        if let Some(c) = pair_conflict(&views[i], ca, &views[j], cb, (i, j)) {
+                            if c.d.0 > d_tor {
+                                m[a * kj + b] = w;
+                            }
+                        }
+                    }
+                }
+                cost[i][j] = m;
+            }
+        }
+        Game { utility, p0, cost }
+    }
+
+    /// Utility of player `i` playing `a` against `profile`.
+    pub fn payoff(&self, i: usize, a: usize, profile: &[usize]) -> f64 {
+        let mut u = self.utility[i][a];
+        for (j, &b) in profile.iter().enumerate() {
+            if j != i {
+                let kj = self.utility[j].len();
+                u -= self.cost[i][j][a * kj + b];
+            }
+        }
+        u
+    }
+
+    /// Player `i`'s most preferred trajectory (largest `p0`, then smallest index).
+    pub fn preferred(&self, i: usize) -> usize {
+        let p = &self.p0[i];
+        (0..p.len()).fold(0, |best, k| if p[k] > p[best] { k } else { best })
+    }
+
+    /// Iterated best response from `start`, players updating in `order` (see the module doc).
+    pub fn best_response(&self, start: Vec<usize>, order: &[usize], max_rounds: u32) -> Equilibrium {
+        let mut profile = start;
+        let mut rounds = 0;
+        while rounds < max_rounds {
+            rounds += 1;
+            let mut changed = false;
+            for &i in order {
+                let cur = self.payoff(i, profile[i], &profile);
+                let mut best = (profile[i], cur);
+                for a in 0..self.utility[i].len() {
+                    let u = self.payoff(i, a, &profile);
+                    let better = u > best.1 + 1e-12;
+                    let tie_pref = (u - best.1).abs() <= 1e-12 && best.0 != profile[i] && self.p0[i][a] > self.p0[i][best.0];
+                    if better || tie_pref {
+                        best = (a, u);
+                    }
+                }
+                if best.1 > cur + 1e-12 {
+                    profile[i] = best.0;
+                    changed = true;
+                }
+            }
+            if !changed {
+                return Equilibrium { profile, rounds, converged: true };
+            }
+        }
+        Equilibrium { profile, rounds, converged: false }
+    }
+
+    /// Whether `profile` is a pure NE (no player gains by deviating alone).
+    pub fn is_equilibrium(&self, profile: &[usize]) -> bool {
+        (0..profile.len()).all(|i| {
+            let cur = self.payoff(i, profile[i], profile);
+            (0..self.utility[i].len()).all(|a| self.payoff(i, a, profile) <= cur + 1e-12)
+        })
+    }
+
+    /// Vehicle `me`'s own equilibrium: all on their preferred trajectory, `me` moves first.
+    pub fn own_equilibrium(&self, me: usize, max_rounds: u32) -> Equilibrium {
+        let n = self.utility.len();
+        let start: Vec<usize> = (0..n).map(|i| self.preferred(i)).collect();
+        let order: Vec<usize> = std::iter::once(me).chain((0..n).filter(|&i| i != me)).collect();
+        self.best_response(start, &order, max_rounds)
+    }
+}
+
+impl NashPlanner {
+    /// The baseline with default [`NeSettings`].
+    pub fn new(settings: PlannerSettings, geometry: CrossroadGeometry) -> Result<NashPlanner, PlannerError> {
+        Self::with_settings(settings, geometry, NeSettings::default())
+    }
+
+    /// The baseline with explicit NE parameters.
+    pub fn with_settings(settings: PlannerSettings, geometry: CrossroadGeometry, ne: NeSettings) -> Result<NashPlanner, PlannerError> {
+        if !(ne.collision_weight.is_finite() && ne.collision_weight > 0.0) {
+            return Err(InvalidSetting::new("ne.collision_weight", "must be > 0").into());
+        }
+        if ne.max_rounds == 0 {
+            return Err(InvalidSetting::new("ne.max_rounds", "must be >= 1").into());
+        }
+        Ok(NashPlanner { stage: GridStage::new(settings, geometry)?, ne, cycle: 0 })
+    }
+}
+
+impl Method for NashPlanner {
+    fn name(&self) -> &'static str { "ne" }
+    fn settings(&self) -> &PlannerSettings { self.stage.settings() }
+
+    fn step(&mut self, snapshot: &Snapshot, clock: &dyn StageClock) -> Result<MethodPlan, PlannerError> {
+        let t_start = clock.now();
+        let (mut out, planned) = self.stage.prepare(snapshot)?;
+        let t_lib = clock.now();
+        let states: Vec<&VehicleState> = planned.iter().map(|p| &snapshot.vehicles[p.index]).collect();
+        let views: Vec<SampleVehicle<'_>> = planned.iter().zip(&states).map(|(p, v)| p.view(v, &p.prefs.p0)).collect();
+        let game = Game::new(&planned, &states, &views, self.stage.settings().d_tor, self.ne.collision_weight);
+        let mut fallbacks = 0;
+        let mut choices: Vec<Choice> = Vec::with_capacity(planned.len());
+        for me in 0..planned.len() {
+            let eq = game.own_equilibrium(me, self.ne.max_rounds);
+            if !eq.converged {
+                fallbacks += 1;
+            }
+            let mine = eq.profile[me];
+            let kind = if mine == game.preferred(me) { SampleKind::Sampled } else { SampleKind::Override };
+            choices.push(choice(Some(mine), kind));
+        }
+        let executed = find_conflicts(&views, &choices).len() as u32;
+        let changed = choices.iter().filter(|c| c.kind == SampleKind::Override).count() as u32;
+        drop(views);
+        for (pv, c) in planned.iter().zip(&choices) {
+            fill_choice(&mut out[pv.index], pv, *c);
+        }
+        let safety = SafetyReport {
+            enabled: false,
+            initial_conflicts: executed,
+            redraw_rounds: 0,
+            changed_vehicles: changed,
+            overrides: 0,
+            holds: 0,
+            final_conflicts: executed,
+            unavoidable: 0,
+        };
+        let n = out.len();
+        let plan = assemble(self.stage.settings(), snapshot, self.cycle, out, safety, t_start, t_lib, clock);
+        self.cycle += 1;
+        Ok(MethodPlan { plan, speeds: vec![None; n], diagnostics: MethodDiagnostics { executed_conflicts: executed, holds: 0, fallbacks } })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::testutil::{snapshot, vehicle, FakeClock};
+    use super::*;
+    use crate::core::settings::{Approach, Turn};
+
+    fn ne() -> NashPlanner { NashPlanner::new(PlannerSettings::default(), CrossroadGeometry::default()).unwrap() }
+
+    fn game_of(s: &Snapshot) -> (Game, usize) {
+        let mut st = GridStage::new(PlannerSettings::default(), CrossroadGeometry::default()).unwrap();
+        let (_, planned) = st.prepare(s).unwrap();
+        let states: Vec<&VehicleState> = planned.iter().map(|p| &s.vehicles[p.index]).collect();
+        let views: Vec<SampleVehicle<'_>> = planned.iter().zip(&states).map(|(p, v)| p.view(v, &p.prefs.p0)).collect();
+        let n = planned.len();
+        (Game::new(&planned, &states, &views, 2, 10.0), n)
+    }
+
+    #[test]
+    fn own_equilibria_are_nash_equilibria() {
+        let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 0.45, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.75, 0.5)]);
+        let (g, n) = game_of(&s);
+        assert_eq!(n, 2);
+        for me in 0..n {
+            let eq = g.own_equilibrium(me, 50);
+            assert!(eq.converged);
+            assert!(g.is_equilibrium(&eq.profile), "vehicle {me}: {:?}", eq.profile);
+        }
+    }
+
+    #[test]
+    fn far_vehicles_settle_on_different_equilibria_and_both_yield() {
+        // Both fastest trajectories meet in the box 3+ cells ahead of each: both count the risk,
+        // and each one, moving first in its own computation, yields to the other's preference.
+        let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 1.05, 0.5), vehicle("s", Approach::South, Turn::Straight, 1.05, 0.5)]);
+        let (g, _) = game_of(&s);
+        let (e0, e1) = (g.own_equilibrium(0, 50), g.own_equilibrium(1, 50));
+        assert_ne!(e0.profile, e1.profile, "different equilibria expected");
+        let mut p = ne();
+        let mp = p.step(&s, &FakeClock).unwrap();
+        let (w, so) = (&mp.plan.vehicles[0], &mp.plan.vehicles[1]);
+        assert_ne!(w.chosen, Some(0));
+        assert_ne!(so.chosen, Some(0));
+    }
+
+    #[test]
+    fn near_vehicles_both_go_and_the_conflict_is_counted() {
+        // Both one cell from the box: the shared cells are within d_tor of both, so neither
+        // counts the risk; both drive their fastest trajectories and the executed profile
+        // conflicts. The conflict is reported, not resolved.
+        let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 0.15, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.15, 0.5)]);
+        let mut p = ne();
+        let mp = p.step(&s, &FakeClock).unwrap();
+        assert_eq!(mp.plan.vehicles[0].chosen, Some(0));
+        assert_eq!(mp.plan.vehicles[1].chosen, Some(0));
+        assert_eq!(mp.diagnostics.executed_conflicts, 1);
+        assert_eq!(mp.plan.safety.final_conflicts, 1);
+    }
+
+    #[test]
+    fn near_goes_far_yields_consistently() {
+        // w one cell before the box (near), s far: the unique equilibrium lets w pass.
+        let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 0.15, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.75, 0.5)]);
+        let mut p = ne();
+        let mp = p.step(&s, &FakeClock).unwrap();
+        assert_eq!(mp.plan.vehicles[0].chosen, Some(0));
+        assert_ne!(mp.plan.vehicles[1].chosen, Some(0));
+        assert_eq!(mp.diagnostics.executed_conflicts, 0);
+    }
+}
