@@ -3,6 +3,7 @@
 //! See `ARCHITECTURE.md` for the module map and data flow.
 #![forbid(unsafe_code)]
 
+pub mod compare;
 pub mod config;
 pub mod core;
 pub mod sumo;
