@@ -50,6 +50,7 @@
 //! Clarabel-format JSON in [`Refinement::dumps`] (loadable with
 //! `DefaultSolver::load_from_file`) for the adapter to write to the run folder.
 
+mod active;
 pub mod bezier;
 pub mod trajectory;
 
@@ -158,14 +159,20 @@ pub struct RefineOptions {
     pub end: EndCondition,
     /// Forbid velocity against the move direction in move segments.
     pub no_reverse: bool,
-    /// Try the equality-constrained fast path before Clarabel.
+    /// Try the equality-constrained fast path before anything else.
     pub fast_path: bool,
+    /// If the fast path violates a bound, try the active-set solver before Clarabel (only
+    /// with `fast_path`).
+    pub active_set: bool,
     /// Keep the Clarabel solver between calls and only update `b`.
     pub reuse_solver: bool,
+    /// When the configured problem fails, try a free end, then time-stretched pieces
+    /// ([`STRETCH_FACTORS`]) before falling back to braking.
+    pub relax: bool,
 }
 
 impl Default for RefineOptions {
-    fn default() -> Self { Self { end: EndCondition::CellCentre, no_reverse: true, fast_path: true, reuse_solver: true } }
+    fn default() -> Self { Self { end: EndCondition::CellCentre, no_reverse: true, fast_path: true, active_set: true, reuse_solver: true, relax: true } }
 }
 
 /// Why the QP result was not used.
@@ -217,6 +224,12 @@ pub enum RefineStatus {
     },
     /// The equality-constrained optimum already satisfied every bound (exactly optimal).
     FastPath,
+    /// The active-set solver on the cached KKT inverse found the optimum (speed and
+    /// acceleration discs as inscribed 32-gons; verified).
+    ActiveSet {
+        /// Constraints added or dropped.
+        iterations: u32,
+    },
     /// Braking fallback.
     Fallback {
         /// Why.
@@ -244,6 +257,25 @@ pub struct QpDump {
     pub clarabel_json: String,
 }
 
+/// How the problem was relaxed after the configured one failed (the trajectory is still inside
+/// the corridor and within the limits).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Relaxation {
+    /// Solved with [`EndCondition::Free`] instead of the configured end condition.
+    FreeEnd,
+    /// Solved with a free end and every piece lasting `factor × step_s`: the vehicle follows
+    /// the corridor's rectangles in order but later than the grid plan's times (typically a
+    /// start from rest that cannot reach the next cell within one step).
+    TimeStretch {
+        /// Duration factor (> 1).
+        factor: f64,
+    },
+}
+
+/// Time-stretch factors tried, in order, after the free-end relaxation.
+pub const STRETCH_FACTORS: [f64; 2] = [1.5, 2.0];
+
 /// Result of refining one vehicle's corridor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Refinement {
@@ -256,8 +288,11 @@ pub struct Refinement {
     /// Integrated squared jerk of `trajectory` over both axes, m²/s⁵ (NaN-free; 0 for the
     /// fallback's piecewise quadratic).
     pub jerk_cost: f64,
-    /// Failed problems, for the adapter to write to the run folder (empty unless fallback).
+    /// Failed problems, for the adapter to write to the run folder: the configured problem's,
+    /// when every attempt failed (empty otherwise).
     pub dumps: Vec<QpDump>,
+    /// Set when the configured problem failed and a relaxation succeeded.
+    pub relaxed: Option<Relaxation>,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -290,6 +325,8 @@ struct Structure {
     hess: Vec<f64>,
     /// For each data row (`Rhs != Zero`): the solution of the equality-only QP for a unit rhs.
     fast_cols: Option<Vec<(Rhs, Vec<f64>)>>,
+    /// Top-left `nv × nv` block of the KKT inverse (column-major), for the active-set solver.
+    m_inv: Option<Vec<f64>>,
     /// Clarabel data (built lazily).
     qp: Option<ClarabelData>,
 }
@@ -357,14 +394,18 @@ impl Structure {
             }
         }
         let hess = jerk_hessian(n);
-        let mut s = Structure { key, nv, eq, hess, fast_cols: None, qp: None };
-        s.fast_cols = s.factor_kkt();
+        let mut s = Structure { key, nv, eq, hess, fast_cols: None, m_inv: None, qp: None };
+        if let Some((cols, m)) = s.factor_kkt() {
+            s.fast_cols = Some(cols);
+            s.m_inv = Some(m);
+        }
         s
     }
 
     /// Factorises the equality-constrained KKT matrix once and returns the solution columns for
     /// the rows that carry data. `None` if singular.
-    fn factor_kkt(&self) -> Option<Vec<(Rhs, Vec<f64>)>> {
+    #[allow(clippy::type_complexity)]
+    fn factor_kkt(&self) -> Option<(Vec<(Rhs, Vec<f64>)>, Vec<f64>)> {
         let n1 = self.key.degree + 1;
         let m = self.eq.len();
         let dim = self.nv + m;
@@ -399,7 +440,17 @@ impl Structure {
             }
             cols.push((*rhs, z.as_slice()[..self.nv].to_vec()));
         }
-        Some(cols)
+        let mut m = vec![0.0; self.nv * self.nv];
+        for c in 0..self.nv {
+            let mut e = DVector::<f64>::zeros(dim);
+            e[c] = 1.0;
+            let z = lu.solve(&e)?;
+            m[c * self.nv..(c + 1) * self.nv].copy_from_slice(&z.as_slice()[..self.nv]);
+        }
+        if m.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        Some((cols, m))
     }
 
     fn build_clarabel(&self) -> ClarabelData {
@@ -541,6 +592,10 @@ fn local_rect(r: &Rect, o: Point2) -> [f64; 4] {
 
 /// Verification tolerance, relative to the corridor's scale.
 const VERIFY_TOL: f64 = 1e-9;
+/// Tolerance of the fast path's bound check (rounding only), relative.
+const FAST_TOL: f64 = 1e-10;
+/// Verification tolerance of the no-reversing sign bounds, relative to the speed radius.
+const SIGN_TOL: f64 = 1e-6;
 /// Tightening of bounds handed to Clarabel, relative.
 const TIGHTEN: f64 = 1e-6;
 
@@ -602,12 +657,44 @@ impl Refiner {
             return Err(RefineError::BadStep(step));
         }
         let n = self.degree;
-        let key = Key { pieces: np, degree: n, step, end: self.options.end };
+        let opts = self.options;
+        // the configured problem, then (if allowed) relaxations in order
+        let mut ladder: Vec<(EndCondition, f64, Option<Relaxation>)> = vec![(opts.end, 1.0, None)];
+        if opts.relax {
+            if opts.end != EndCondition::Free {
+                ladder.push((EndCondition::Free, 1.0, Some(Relaxation::FreeEnd)));
+            }
+            for f in STRETCH_FACTORS {
+                ladder.push((EndCondition::Free, f, Some(Relaxation::TimeStretch { factor: f })));
+            }
+        }
+        let mut first: Option<(FallbackReason, Option<QpDump>)> = None;
+        for (end, factor, relaxed) in ladder {
+            let t = step * factor;
+            let key = Key { pieces: np, degree: n, step: t, end };
+            let bounds = make_bounds(corridor, start, limits, n, t, opts.no_reverse);
+            match self.attempt(key, corridor, &bounds, start.pos) {
+                Ok(mut r) => {
+                    r.relaxed = relaxed;
+                    return Ok(r);
+                }
+                Err(e) => {
+                    if first.is_none() {
+                        first = Some(e);
+                    }
+                }
+            }
+        }
+        let (reason, dump) = first.unwrap_or((FallbackReason::SetupFailed { detail: "no attempt".into() }, None));
+        Ok(fallback(corridor, start, limits, n, reason, dump.into_iter().collect()))
+    }
+
+    /// One solve of the structure `key`: fast path, then Clarabel. On failure the reason and the
+    /// dump of the problem.
+    fn attempt(&mut self, key: Key, corridor: &Corridor, bounds: &Bounds, origin: Point2) -> Result<Refinement, (FallbackReason, Option<QpDump>)> {
         let opts = self.options;
         let si = self.structure(key);
         let st = &mut self.cache[si];
-        let origin = start.pos;
-        let bounds = make_bounds(corridor, start, limits, n, opts.no_reverse);
 
         // Fast path: equality-constrained optimum.
         if opts.fast_path {
@@ -615,12 +702,7 @@ impl Refiner {
                 let mut z = [vec![0.0; st.nv], vec![0.0; st.nv]];
                 for (rhs, col) in cols {
                     for (axis, za) in z.iter_mut().enumerate() {
-                        let v = match rhs {
-                            Rhs::StartVel => bounds.start_vel[axis],
-                            Rhs::StartAcc => bounds.start_acc[axis],
-                            Rhs::EndPos => bounds.end_pos[axis],
-                            Rhs::Zero => 0.0,
-                        };
+                        let v = rhs_value(*rhs, bounds, axis);
                         if v != 0.0 {
                             for (zi, ci) in za.iter_mut().zip(col) {
                                 *zi += v * ci;
@@ -628,8 +710,21 @@ impl Refiner {
                         }
                     }
                 }
-                if violation(&z, &bounds, key, 0.0).is_none() {
+                if violation(&z, bounds, key, FAST_TOL * bounds.scale, FAST_TOL * bounds.v_rad).is_none() {
                     return Ok(finish(corridor, key, &st.hess, &z, origin, RefineStatus::FastPath));
+                }
+                if opts.active_set {
+                    if let Some(m) = &st.m_inv {
+                        let z0: Vec<f64> = z[0].iter().chain(z[1].iter()).copied().collect();
+                        let cap = 20 * key.pieces * (key.degree + 1);
+                        if let Ok((zz, iterations)) = active::solve(&z0, m, st.nv, bounds, key, cap) {
+                            let z = [zz[..st.nv].to_vec(), zz[st.nv..].to_vec()];
+                            let tol = FAST_TOL * bounds.scale;
+                            if violation(&z, bounds, key, tol, FAST_TOL * bounds.v_rad).is_none() && eq_violation(&st.eq, &z, bounds, VERIFY_TOL * bounds.scale).is_none() {
+                                return Ok(finish(corridor, key, &st.hess, &z, origin, RefineStatus::ActiveSet { iterations }));
+                            }
+                        }
+                    }
                 }
             }
         }
@@ -641,31 +736,31 @@ impl Refiner {
         let eq = &st.eq;
         let nv = st.nv;
         let Some(qp) = st.qp.as_mut() else {
-            return Ok(fallback(corridor, start, limits, n, FallbackReason::SetupFailed { detail: "no QP data".into() }, Vec::new()));
+            return Err((FallbackReason::SetupFailed { detail: "no QP data".into() }, None));
         };
-        let b = clarabel_b(qp.layout, eq, nv, key, &bounds);
+        let b = clarabel_b(qp.layout, eq, nv, key, bounds);
         let q = vec![0.0; 2 * nv];
-        let settings = DefaultSettings { verbose: false, presolve_enable: false, max_iter: 100, ..DefaultSettings::default() };
-        let reuse = opts.reuse_solver && qp.solver.is_some();
-        if reuse {
+        if opts.reuse_solver {
             if let Some(s) = qp.solver.as_mut() {
                 if s.update_b(&b).is_err() {
                     qp.solver = None;
                 }
             }
+        } else {
+            qp.solver = None;
         }
-        if qp.solver.is_none() || !opts.reuse_solver {
-            match DefaultSolver::new(&qp.p, &q, &qp.a, &b, &qp.cones, settings) {
+        if qp.solver.is_none() {
+            match DefaultSolver::new(&qp.p, &q, &qp.a, &b, &qp.cones, clarabel_settings()) {
                 Ok(s) => qp.solver = Some(s),
                 Err(e) => {
                     let reason = FallbackReason::SetupFailed { detail: e.to_string() };
                     let dump = make_dump(qp, &q, &b, origin, &reason);
-                    return Ok(fallback(corridor, start, limits, n, reason, vec![dump]));
+                    return Err((reason, Some(dump)));
                 }
             }
         }
         let Some(solver) = qp.solver.as_mut() else {
-            return Ok(fallback(corridor, start, limits, n, FallbackReason::SetupFailed { detail: "no solver".into() }, Vec::new()));
+            return Err((FallbackReason::SetupFailed { detail: "no solver".into() }, None));
         };
         solver.solve();
         let status = solver.solution.status;
@@ -675,9 +770,10 @@ impl Refiner {
                 let x = &solver.solution.x;
                 let z = [x[..nv].to_vec(), x[nv..2 * nv].to_vec()];
                 let tol = VERIFY_TOL * bounds.scale;
-                match violation(&z, &bounds, key, tol).or_else(|| eq_violation(eq, &z, &bounds, tol)) {
+                match violation(&z, bounds, key, tol, SIGN_TOL * bounds.v_rad).or_else(|| eq_violation(eq, &z, bounds, tol)) {
                     None => {
-                        return Ok(finish(corridor, key, &self.cache[si].hess, &z, origin, RefineStatus::Optimal { iterations }));
+                        let status = RefineStatus::Optimal { iterations };
+                        return Ok(finish(corridor, key, &st.hess, &z, origin, status));
                     }
                     Some(detail) => FallbackReason::Verification { detail: format!("{detail} (Clarabel {status:?})") },
                 }
@@ -685,17 +781,28 @@ impl Refiner {
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => FallbackReason::Infeasible { status: format!("{status:?}") },
             other => FallbackReason::SolverFailed { status: format!("{other:?}") },
         };
-        let Some(qp) = self.cache[si].qp.as_ref() else {
-            return Ok(fallback(corridor, start, limits, n, reason, Vec::new()));
-        };
         let dump = make_dump(qp, &q, &b, origin, &reason);
-        Ok(fallback(corridor, start, limits, n, reason, vec![dump]))
+        Err((reason, Some(dump)))
     }
 }
 
-fn make_bounds(corridor: &Corridor, start: &StartState, limits: &VehicleLimits, n: usize, no_reverse: bool) -> Bounds {
+fn clarabel_settings() -> DefaultSettings<f64> {
+    DefaultSettings {
+        verbose: false,
+        presolve_enable: false,
+        max_iter: 100,
+        tol_gap_abs: CLARABEL_TOL,
+        tol_gap_rel: CLARABEL_TOL,
+        tol_feas: CLARABEL_TOL,
+        ..DefaultSettings::default()
+    }
+}
+
+/// Clarabel's gap and feasibility tolerances.
+const CLARABEL_TOL: f64 = 1e-10;
+
+fn make_bounds(corridor: &Corridor, start: &StartState, limits: &VehicleLimits, n: usize, t: f64, no_reverse: bool) -> Bounds {
     let o = start.pos;
-    let t = corridor.step.0;
     let nf = n as f64;
     let v_rad = limits.max_speed_mps.0 * t / nf;
     let a_lim = limits.max_accel_mps2.0.min(limits.max_decel_mps2.0);
@@ -750,7 +857,7 @@ fn vbox_bounds(b: &Bounds, i: usize, j: usize, axis: usize) -> (f64, f64) {
 }
 
 /// First constraint violated by more than `tol`, as text.
-fn violation(z: &[Vec<f64>; 2], b: &Bounds, key: Key, tol: f64) -> Option<String> {
+fn violation(z: &[Vec<f64>; 2], b: &Bounds, key: Key, tol: f64, sign_tol: f64) -> Option<String> {
     let n1 = key.degree + 1;
     let n = key.degree;
     for i in 0..key.pieces {
@@ -765,7 +872,8 @@ fn violation(z: &[Vec<f64>; 2], b: &Bounds, key: Key, tol: f64) -> Option<String
             let d = [z[0][i * n1 + j + 1] - z[0][i * n1 + j], z[1][i * n1 + j + 1] - z[1][i * n1 + j]];
             for (axis, dv) in d.iter().enumerate() {
                 let (lo, hi) = vbox_bounds(b, i, j, axis);
-                if *dv < lo - tol || *dv > hi + tol {
+                let (tlo, thi) = (if lo == 0.0 { sign_tol } else { tol }, if hi == 0.0 { sign_tol } else { tol });
+                if *dv < lo - tlo || *dv > hi + thi {
                     return Some(format!("piece {i} velocity point {j} axis {axis} outside [{lo}, {hi}]"));
                 }
             }
@@ -836,8 +944,11 @@ fn clarabel_b(l: Layout, eq: &[(Row, Rhs)], nv: usize, key: Key, b: &Bounds) -> 
                 let (lo, hi) = vbox_bounds(b, i, j, axis);
                 let row = l.vbox0 + 2 * ((axis * key.pieces + i) * n + j);
                 // a sign bound at 0 is tightened too (strictly forward), widened exempt rows not
-                out[row] = if is_exempt_vel(i, j) { hi } else { hi - dv };
-                out[row + 1] = if is_exempt_vel(i, j) { -lo } else { -(lo + dv) };
+                // sign bounds (0, no reversing) are not tightened: a rest-at-end must stay
+                // feasible; they are verified with a looser tolerance (shape, not safety)
+                let tight = |v: f64, d: f64| if is_exempt_vel(i, j) || v == 0.0 { v } else { v + d };
+                out[row] = tight(hi, -dv);
+                out[row + 1] = -tight(lo, dv);
             }
         }
     }
@@ -900,6 +1011,7 @@ fn finish(corridor: &Corridor, key: Key, hess: &[f64], z: &[Vec<f64>; 2], origin
         status,
         jerk_cost: jerk_cost(hess, z, key),
         dumps: Vec::new(),
+        relaxed: None,
     }
 }
 
@@ -942,6 +1054,7 @@ fn fallback(corridor: &Corridor, start: &StartState, limits: &VehicleLimits, n: 
         status: RefineStatus::Fallback { reason, stays_in_cell },
         jerk_cost: 0.0,
         dumps,
+        relaxed: None,
     }
 }
 
