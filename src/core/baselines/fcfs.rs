@@ -180,8 +180,10 @@ impl Method for Fcfs {
             final_conflicts: executed,
             unavoidable,
         };
+        let t_decide = clock.now();
+        self.stage.refine(snapshot, &mut out, &planned);
         let n = out.len();
-        let plan = assemble(self.stage.settings(), snapshot, self.cycle, out, safety, t_start, t_lib, clock);
+        let plan = assemble(self.stage.settings(), snapshot, self.cycle, out, safety, t_start, t_lib, t_decide, clock);
         self.cycle += 1;
         Ok(MethodPlan { plan, speeds: vec![None; n], diagnostics: MethodDiagnostics { executed_conflicts: executed, holds, fallbacks: 0 } })
     }
@@ -221,6 +223,8 @@ mod tests {
         assert_eq!(so.sample_kind, Some(SampleKind::Sampled));
         assert_eq!(so.chosen, Some(0));
         assert_ne!(w.chosen, Some(0), "w must not get its fastest trajectory");
+        // Both granted trajectories are refined like the planner's.
+        assert!(w.refinement.is_some() && so.refinement.is_some(), "{:?} {:?}", w.refine_error, so.refine_error);
         assert_eq!(mp.diagnostics.executed_conflicts, 0);
         // Reservations exist and are conflict-free pairwise.
         let t = f.reservations();

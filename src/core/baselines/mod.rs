@@ -19,7 +19,9 @@ pub mod fcfs;
 pub mod mpc;
 pub mod ne;
 
+use super::corridor::{Corridor, GridFrame};
 use super::geometry::RoutePolyline;
+use super::refine::{RefineOptions, Refiner, StartState};
 use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
 use super::library::{library_size_bound, preferences_into, Preferences, TrajectoryLibrary, MAX_LIBRARY};
@@ -153,12 +155,13 @@ impl Prepared {
 
 /// The grid stage shared by the grid baselines: the planner's grid, a per-vehicle grid-path
 /// cache and stages 1–2 of `Planner::step` (paths, projection, libraries, preferences).
-#[derive(Debug, Clone)]
 pub struct GridStage {
     settings: PlannerSettings,
     geometry: CrossroadGeometry,
     grid: Grid,
     paths: HashMap<VehicleId, (Arc<RoutePolyline>, Result<Arc<GridPath>, GridError>)>,
+    refiner: Refiner,
+    frame: GridFrame,
 }
 
 impl GridStage {
@@ -174,7 +177,9 @@ impl GridStage {
             return Err(InvalidSetting::new("planner.epsilon", format!("{k} trajectories * epsilon >= 1")).into());
         }
         let grid = Grid::new(&geometry, &settings).map_err(PlannerError::Grid)?;
-        Ok(GridStage { settings, geometry, grid, paths: HashMap::new() })
+        let refiner = Refiner::new(&settings, RefineOptions::default()).map_err(|e| PlannerError::Refiner(e.to_string()))?;
+        let frame = GridFrame::new(grid.origin(), grid.cell_size()).map_err(|e| PlannerError::Refiner(e.to_string()))?;
+        Ok(GridStage { settings, geometry, grid, paths: HashMap::new(), refiner, frame })
     }
 
     /// The settings.
@@ -243,6 +248,26 @@ impl GridStage {
     }
 }
 
+impl GridStage {
+    /// Stage 6 of `Planner::step` for the chosen grid trajectories: each planned vehicle's safety
+    /// corridor from its real position and its minimum-jerk refinement from its real state
+    /// (braking fallback on QP failure, as in the planner).
+    pub fn refine(&mut self, snapshot: &Snapshot, out: &mut [VehiclePlan], planned: &[Prepared]) {
+        for pv in planned {
+            let v = &snapshot.vehicles[pv.index];
+            let vp = &mut out[pv.index];
+            let start = StartState::from_speed_heading(v.position, v.speed, v.heading, v.accel);
+            let refined = Corridor::build(&vp.trajectory, &self.frame, self.settings.step_s, v.position)
+                .map_err(|e| e.to_string())
+                .and_then(|c| self.refiner.refine(&c, &start, &v.limits).map_err(|e| e.to_string()));
+            match refined {
+                Ok(r) => vp.refinement = Some(r),
+                Err(e) => vp.refine_error = Some(e),
+            }
+        }
+    }
+}
+
 fn check_vehicle(v: &VehicleState) -> Result<(), PlannerError> {
     let bad = |reason: &str| Err(PlannerError::BadVehicle { id: v.id.clone(), reason: reason.to_string() });
     if !(v.position.x.is_finite() && v.position.y.is_finite() && v.along.is_finite()) {
@@ -272,6 +297,8 @@ pub fn empty_plan(id: VehicleId) -> VehiclePlan {
         sample_kind: None,
         path_indices: Vec::new(),
         trajectory: Vec::new(),
+        refinement: None,
+        refine_error: None,
     }
 }
 
@@ -310,9 +337,10 @@ pub fn no_ce() -> CeReport {
     CeReport { status: super::ce::CeStatus::FallbackP0, objective_at_p0: 0.0, objective: 0.0, iterations: 0, error: None }
 }
 
-/// A plan of a grid method from its parts.
+/// A plan of a grid method from its parts: `t_lib` after stages 1–2, `t_decide` after the
+/// method's own decision, `t_refine` after refinement.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn assemble(settings: &PlannerSettings, snapshot: &Snapshot, cycle: u64, vehicles: Vec<VehiclePlan>, safety: SafetyReport, t_start: Seconds, t_lib: Seconds, clock: &dyn StageClock) -> Plan {
+pub(crate) fn assemble(settings: &PlannerSettings, snapshot: &Snapshot, cycle: u64, vehicles: Vec<VehiclePlan>, safety: SafetyReport, t_start: Seconds, t_lib: Seconds, t_decide: Seconds, clock: &dyn StageClock) -> Plan {
     let t_end = clock.now();
     Plan {
         time: snapshot.time,
@@ -323,7 +351,7 @@ pub(crate) fn assemble(settings: &PlannerSettings, snapshot: &Snapshot, cycle: u
         risk_points: 0,
         ce: no_ce(),
         safety,
-        timings: StageTimings { library: t_lib - t_start, risk: Seconds::ZERO, ce: t_end - t_lib, sample: Seconds::ZERO, refine: Seconds::ZERO, cycle: t_end - t_start },
+        timings: StageTimings { library: t_lib - t_start, risk: Seconds::ZERO, ce: t_decide - t_lib, sample: Seconds::ZERO, refine: t_end - t_decide, cycle: t_end - t_start },
     }
 }
 

@@ -420,7 +420,8 @@ impl Method for Mpc {
             speeds[pv.index] = Some(SpeedSchedule { dt, speeds: sp.speeds.iter().map(|&x| MetersPerSecond(x)).collect() });
         }
         let safety = SafetyReport { enabled: false, holds, ..SafetyReport::default() };
-        let plan = assemble(self.stage.settings(), snapshot, self.cycle, out, safety, t_start, t_lib, clock);
+        let t_decide = clock.now();
+        let plan = assemble(self.stage.settings(), snapshot, self.cycle, out, safety, t_start, t_lib, t_decide, clock);
         self.cycle += 1;
         Ok(MethodPlan { plan, speeds, diagnostics: MethodDiagnostics { executed_conflicts: 0, holds, fallbacks } })
     }

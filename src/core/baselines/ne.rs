@@ -235,8 +235,10 @@ impl Method for NashPlanner {
             final_conflicts: executed,
             unavoidable: 0,
         };
+        let t_decide = clock.now();
+        self.stage.refine(snapshot, &mut out, &planned);
         let n = out.len();
-        let plan = assemble(self.stage.settings(), snapshot, self.cycle, out, safety, t_start, t_lib, clock);
+        let plan = assemble(self.stage.settings(), snapshot, self.cycle, out, safety, t_start, t_lib, t_decide, clock);
         self.cycle += 1;
         Ok(MethodPlan { plan, speeds: vec![None; n], diagnostics: MethodDiagnostics { executed_conflicts: executed, holds: 0, fallbacks } })
     }
