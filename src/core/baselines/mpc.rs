@@ -12,7 +12,8 @@
 //! # Decision per foe (no communication: only `j`'s observed position and speed)
 //! `j` is predicted at constant speed: it occupies its zone during `[t_in_j, t_out_j]` (infinite
 //! if it stands before / inside it). For each foe `j`, vehicle `i`:
-//! - has no constraint if it is already in (or past) its zone, or `j` is past its zone;
+//! - has no constraint if it is committed (its centre more than half a length past `in_i`) or
+//!   `j` is past its zone (`j` counts as inside its zone once committed the same way);
 //! - *goes first* if, accelerating at its limit, it clears its zone at least `margin_s` before
 //!   `j`'s predicted entry — unless `j` could symmetrically clear before `i`'s predicted entry
 //!   too, in which case the no-communication convention decides (the vehicle coming from the
@@ -328,16 +329,19 @@ impl Mpc {
             let (in_i, out_i) = (z.a.0 .0, z.a.1 .0);
             let (in_j, out_j) = (z.b.0 .0, z.b.1 .0);
             let (si, sj) = (me.along.0, other.along.0);
-            if si > in_i || sj > out_j {
+            // Committed once half a length past the stop line (creeping up to the line within
+            // the QP's tolerance does not count as having entered).
+            let (commit_i, commit_j) = (in_i + 0.5 * me.limits.length_m.0, in_j + 0.5 * other.limits.length_m.0);
+            if si > commit_i || sj > out_j {
                 continue;
             }
             let vj = other.speed.0.max(0.0);
             let moving = vj > 0.02 * other.limits.max_speed_mps.0;
-            let j_inside = sj >= in_j;
+            let j_inside = sj > commit_j;
             let (t_in_j, t_out_j) = if j_inside {
                 (0.0, if moving { (out_j - sj) / vj } else { f64::INFINITY })
             } else if moving {
-                ((in_j - sj) / vj, (out_j - sj) / vj)
+                (((in_j - sj) / vj).max(0.0), (out_j - sj) / vj)
             } else {
                 (f64::INFINITY, f64::INFINITY)
             };
@@ -349,11 +353,12 @@ impl Mpc {
             } else if !moving {
                 // Standing before its zone: predicted never to enter.
                 let close = in_j - sj < 2.0 * cell;
+                // (A foe standing at or past its line counts as close.)
                 (close && yields_by_convention).then_some(f64::INFINITY)
             } else if t_clear_i + margin <= t_in_j {
                 // I can go first; would the other also think so?
                 let vi = me.speed.0.max(0.0);
-                let t_in_i = if vi > 1e-9 { (in_i - si) / vi } else { f64::INFINITY };
+                let t_in_i = if vi > 1e-9 { ((in_i - si) / vi).max(0.0) } else { f64::INFINITY };
                 let t_clear_j = time_to_cover(out_j - sj, vj, other.limits.max_speed_mps.0, other.limits.max_accel_mps2.0);
                 (t_clear_j + margin <= t_in_i && yields_by_convention).then_some(t_out_j + margin)
             } else {

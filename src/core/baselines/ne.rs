@@ -25,13 +25,24 @@
 //! pure NE of the game) or after [`NeSettings::max_rounds`] (not converged: counted as a
 //! fallback, the last profile is used). It then drives its own component.
 //!
+//! The vehicles re-solve their games at every grid step (`step_s`) and drive their equilibrium
+//! trajectory in between (an explicit speed schedule towards the trajectory's cells, from the
+//! commitment time). Re-solving at the 5 Hz planning rate instead would replay a trajectory
+//! that starts with a one-step stay forever (the first grid step never elapses): a frozen
+//! robot that is an artefact of replanning faster than the grid, not of the game.
+//!
 //! Because each vehicle moves first in its own computation, the vehicles can settle on
 //! *different* equilibria: two vehicles far from a shared cell both yield (inefficient), two
 //! near it both go (a conflict). [`MethodDiagnostics::executed_conflicts`] counts the conflicting
 //! pairs of the joint profile actually executed; nothing resolves them — that is the paper's
 //! argument for a correlating device.
 
-use super::{assemble, choice, fill_choice, GridStage, Method, MethodDiagnostics, MethodPlan, Prepared};
+use super::{assemble, choice, fill_choice, GridStage, Method, MethodDiagnostics, MethodPlan, Prepared, SpeedSchedule};
+use crate::core::grid::GridPath;
+use crate::core::ids::VehicleId;
+use crate::core::units::{Meters, MetersPerSecond, Seconds};
+use std::collections::HashMap;
+use std::sync::Arc;
 use crate::core::planner::{PlannerError, Snapshot, StageClock, VehicleState};
 use crate::core::sample::{find_conflicts, pair_conflict, Choice, SafetyReport, SampleKind, SampleVehicle};
 use crate::core::settings::{CrossroadGeometry, InvalidSetting, PlannerSettings};
@@ -55,6 +66,42 @@ pub struct NashPlanner {
     stage: GridStage,
     ne: NeSettings,
     cycle: u64,
+    /// Time of the last equilibrium computation and each vehicle's committed trajectory.
+    commit: Option<(Seconds, HashMap<VehicleId, Committed>)>,
+}
+
+/// A vehicle's equilibrium trajectory, driven until the next grid step.
+#[derive(Debug, Clone)]
+struct Committed {
+    along: Meters,
+    path: Arc<GridPath>,
+    indices: Vec<u32>,
+    trajectory: Option<usize>,
+    kind: SampleKind,
+}
+
+impl Committed {
+    /// The target along-route distance `t` after the commitment: from where the vehicle was to
+    /// the middle of each path cell of its trajectory at the grid steps (linear in between).
+    fn target(&self, t: f64, step: f64) -> f64 {
+        let pts: Vec<f64> = std::iter::once(self.along.0)
+            .chain(self.indices.iter().skip(1).map(|&ix| {
+                let (a, b) = self.path.along_range(ix as usize);
+                0.5 * (a.0 + b.0)
+            }))
+            .scan(f64::NEG_INFINITY, |m, x| {
+                *m = m.max(x);
+                Some(*m)
+            })
+            .collect();
+        let u = (t / step).max(0.0);
+        let k = u.floor() as usize;
+        if k + 1 >= pts.len() {
+            return pts[pts.len() - 1];
+        }
+        let f = u - k as f64;
+        pts[k] * (1.0 - f) + pts[k + 1] * f
+    }
 }
 
 /// The result of one vehicle's own equilibrium computation.
@@ -193,7 +240,7 @@ impl NashPlanner {
         if ne.max_rounds == 0 {
             return Err(InvalidSetting::new("ne.max_rounds", "must be >= 1").into());
         }
-        Ok(NashPlanner { stage: GridStage::new(settings, geometry)?, ne, cycle: 0 })
+        Ok(NashPlanner { stage: GridStage::new(settings, geometry)?, ne, cycle: 0, commit: None })
     }
 }
 
@@ -205,26 +252,79 @@ impl Method for NashPlanner {
         let t_start = clock.now();
         let (mut out, planned) = self.stage.prepare(snapshot)?;
         let t_lib = clock.now();
-        let states: Vec<&VehicleState> = planned.iter().map(|p| &snapshot.vehicles[p.index]).collect();
-        let views: Vec<SampleVehicle<'_>> = planned.iter().zip(&states).map(|(p, v)| p.view(v, &p.prefs.p0)).collect();
-        let game = Game::new(&planned, &states, &views, self.stage.settings().d_tor, self.ne.collision_weight);
+        let now = snapshot.time;
+        let step = self.stage.settings().step_s;
+        let ids: Vec<&VehicleId> = planned.iter().map(|p| &snapshot.vehicles[p.index].id).collect();
+        // Re-solve at every grid step, or when a planned vehicle has no commitment yet.
+        let fresh = match &self.commit {
+            Some((t, c)) => now.0 - t.0 >= step.0 - 1e-6 || ids.iter().any(|id| !c.contains_key(*id)),
+            None => true,
+        };
         let mut fallbacks = 0;
-        let mut choices: Vec<Choice> = Vec::with_capacity(planned.len());
-        for me in 0..planned.len() {
-            let eq = game.own_equilibrium(me, self.ne.max_rounds);
-            if !eq.converged {
-                fallbacks += 1;
+        let mut executed = 0;
+        if fresh {
+            let states: Vec<&VehicleState> = planned.iter().map(|p| &snapshot.vehicles[p.index]).collect();
+            let views: Vec<SampleVehicle<'_>> = planned.iter().zip(&states).map(|(p, v)| p.view(v, &p.prefs.p0)).collect();
+            let game = Game::new(&planned, &states, &views, self.stage.settings().d_tor, self.ne.collision_weight);
+            let mut choices: Vec<Choice> = Vec::with_capacity(planned.len());
+            for me in 0..planned.len() {
+                let eq = game.own_equilibrium(me, self.ne.max_rounds);
+                if !eq.converged {
+                    fallbacks += 1;
+                }
+                let mine = eq.profile[me];
+                let kind = if mine == game.preferred(me) { SampleKind::Sampled } else { SampleKind::Override };
+                choices.push(choice(Some(mine), kind));
             }
-            let mine = eq.profile[me];
-            let kind = if mine == game.preferred(me) { SampleKind::Sampled } else { SampleKind::Override };
-            choices.push(choice(Some(mine), kind));
+            executed = find_conflicts(&views, &choices).len() as u32;
+            drop(views);
+            let mut c = HashMap::new();
+            for (pv, ch) in planned.iter().zip(&choices) {
+                let v = &snapshot.vehicles[pv.index];
+                let k = ch.trajectory.unwrap_or(0);
+                c.insert(v.id.clone(), Committed { along: v.along, path: pv.path.clone(), indices: pv.lib.trajectory(k).to_vec(), trajectory: ch.trajectory, kind: ch.kind });
+            }
+            self.commit = Some((now, c));
         }
-        let executed = find_conflicts(&views, &choices).len() as u32;
-        let changed = choices.iter().filter(|c| c.kind == SampleKind::Override).count() as u32;
-        drop(views);
-        for (pv, c) in planned.iter().zip(&choices) {
-            fill_choice(&mut out[pv.index], pv, *c);
+        let t_decide = clock.now();
+        let mut speeds: Vec<Option<SpeedSchedule>> = vec![None; out.len()];
+        let mut changed = 0;
+        if let Some((t_plan, commits)) = &self.commit {
+            let dt = self.stage.settings().planning_period_s.0.min(step.0);
+            let n = self.stage.settings().horizon_steps as usize;
+            for pv in &planned {
+                let v = &snapshot.vehicles[pv.index];
+                let Some(c) = commits.get(&v.id) else { continue };
+                let vp = &mut out[pv.index];
+                if fresh {
+                    fill_choice(vp, pv, choice(c.trajectory, c.kind));
+                } else {
+                    // Between grid steps: the committed trajectory (absolute path indices); its
+                    // library index referred to the library of the commitment time.
+                    vp.chosen = None;
+                    vp.sample_kind = Some(c.kind);
+                    vp.p = super::one_hot(pv.lib.len(), None);
+                    vp.path_indices = c.indices.clone();
+                    vp.trajectory = c.indices.iter().map(|&ix| c.path.cells()[ix as usize]).collect();
+                }
+                if c.kind == SampleKind::Override {
+                    changed += 1;
+                }
+                // The committed trajectory's targets, as speeds from the vehicle's position now.
+                let t0 = now.0 - t_plan.0;
+                let horizon = (n.saturating_sub(1)) as f64 * step.0 - t0;
+                let m = (horizon / dt).ceil().max(1.0) as usize;
+                let mut prev = v.along.0;
+                let mut sp = Vec::with_capacity(m);
+                for j in 0..m {
+                    let x = c.target(t0 + (j + 1) as f64 * dt, step.0).max(prev);
+                    sp.push(MetersPerSecond(((x - prev) / dt).min(v.limits.max_speed_mps.0)));
+                    prev = x;
+                }
+                speeds[pv.index] = Some(SpeedSchedule { dt: Seconds(dt), speeds: sp });
+            }
         }
+        self.stage.refine(snapshot, &mut out, &planned);
         let safety = SafetyReport {
             enabled: false,
             initial_conflicts: executed,
@@ -235,12 +335,9 @@ impl Method for NashPlanner {
             final_conflicts: executed,
             unavoidable: 0,
         };
-        let t_decide = clock.now();
-        self.stage.refine(snapshot, &mut out, &planned);
-        let n = out.len();
         let plan = assemble(self.stage.settings(), snapshot, self.cycle, out, safety, t_start, t_lib, t_decide, clock);
         self.cycle += 1;
-        Ok(MethodPlan { plan, speeds: vec![None; n], diagnostics: MethodDiagnostics { executed_conflicts: executed, holds: 0, fallbacks } })
+        Ok(MethodPlan { plan, speeds, diagnostics: MethodDiagnostics { executed_conflicts: executed, holds: 0, fallbacks } })
     }
 }
 
