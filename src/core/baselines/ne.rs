@@ -18,12 +18,14 @@
 //! within `d_tor` of a risk point expects to pass first and does not count the risk.
 //!
 //! # What each vehicle computes
-//! Vehicle `i` starts from its own initial guess — everybody (itself included) on its most
-//! preferred trajectory (largest `p0`) — and runs iterated best response: itself first, then the
-//! others in snapshot order, round after round; a player changes only for a strictly better
-//! trajectory (ties: larger `p0`, then smaller index); it stops after a round without change (a
-//! pure NE of the game) or after [`NeSettings::max_rounds`] (not converged: counted as a
-//! fallback, the last profile is used). It then drives its own component.
+//! Vehicle `i` starts from its own initial guess, made from what it observes without
+//! communication: itself on its most preferred trajectory (largest `p0`), every other vehicle on
+//! the library trajectory closest to driving on at its observed speed (constant velocity,
+//! [`constant_velocity_guess`]). It runs iterated best response in the common player order
+//! (snapshot order), round after round; a player changes only for a strictly better trajectory
+//! (ties: larger `p0`, then smaller index); it stops after a round without change (a pure NE of
+//! the game) or after [`NeSettings::max_rounds`] (not converged: counted as a fallback, the last
+//! profile is used). It then drives its own component.
 //!
 //! The vehicles re-solve their games at every grid step (`step_s`) and drive their equilibrium
 //! trajectory in between (an explicit speed schedule towards the trajectory's cells, from the
@@ -31,9 +33,11 @@
 //! that starts with a one-step stay forever (the first grid step never elapses): a frozen
 //! robot that is an artefact of replanning faster than the grid, not of the game.
 //!
-//! Because each vehicle moves first in its own computation, the vehicles can settle on
-//! *different* equilibria: two vehicles far from a shared cell both yield (inefficient), two
-//! near it both go (a conflict). [`MethodDiagnostics::executed_conflicts`] counts the conflicting
+//! While every vehicle drives as it prefers, all guesses coincide and all vehicles compute the
+//! same equilibrium. Once one slows down (it yields, or stands), the others' guesses of it
+//! differ from its own plan, and the vehicles can settle on *different* equilibria — each one
+//! believing the other will wait, both go (a conflict); and two vehicles near a shared cell
+//! (within `d_tor`, so neither counts the risk) both go in any equilibrium. [`MethodDiagnostics::executed_conflicts`] counts the conflicting
 //! pairs of the joint profile actually executed; nothing resolves them — that is the paper's
 //! argument for a correlating device.
 
@@ -217,13 +221,34 @@ impl Game {
         })
     }
 
-    /// Vehicle `me`'s own equilibrium: all on their preferred trajectory, `me` moves first.
-    pub fn own_equilibrium(&self, me: usize, max_rounds: u32) -> Equilibrium {
-        let n = self.utility.len();
-        let start: Vec<usize> = (0..n).map(|i| self.preferred(i)).collect();
-        let order: Vec<usize> = std::iter::once(me).chain((0..n).filter(|&i| i != me)).collect();
+    /// Vehicle `me`'s own equilibrium: from its guess of the others (`guess`, one trajectory
+    /// per player; its own entry is replaced by its preferred trajectory), best responses in
+    /// player order.
+    pub fn own_equilibrium(&self, me: usize, guess: &[usize], max_rounds: u32) -> Equilibrium {
+        let mut start = guess.to_vec();
+        start[me] = self.preferred(me);
+        let order: Vec<usize> = (0..start.len()).collect();
         self.best_response(start, &order, max_rounds)
     }
+}
+
+/// The library trajectory closest to driving on at the vehicle's observed speed (constant
+/// velocity): advance `speed · (N−1)·step_s / cell` cells over the horizon; ties: larger `p0`.
+pub fn constant_velocity_guess(pv: &Prepared, v: &VehicleState, settings: &PlannerSettings) -> usize {
+    let n = pv.lib.horizon().max(1);
+    let want = v.speed.0.max(0.0) * (n - 1) as f64 * settings.step_s.0 / settings.cell_size_m.0;
+    let p = &pv.prefs.p0;
+    let mut best = 0;
+    let mut best_err = f64::INFINITY;
+    for (k, tr) in pv.lib.iter().enumerate() {
+        let adv = (tr[tr.len() - 1] - tr[0]) as f64;
+        let err = (adv - want).abs();
+        if err < best_err - 1e-9 || ((err - best_err).abs() <= 1e-9 && p[k] > p[best]) {
+            best = k;
+            best_err = err;
+        }
+    }
+    best
 }
 
 impl NashPlanner {
@@ -266,9 +291,10 @@ impl Method for NashPlanner {
             let states: Vec<&VehicleState> = planned.iter().map(|p| &snapshot.vehicles[p.index]).collect();
             let views: Vec<SampleVehicle<'_>> = planned.iter().zip(&states).map(|(p, v)| p.view(v, &p.prefs.p0)).collect();
             let game = Game::new(&planned, &states, &views, self.stage.settings().d_tor, self.ne.collision_weight);
+            let guess: Vec<usize> = planned.iter().zip(&states).map(|(p, v)| constant_velocity_guess(p, v, self.stage.settings())).collect();
             let mut choices: Vec<Choice> = Vec::with_capacity(planned.len());
             for me in 0..planned.len() {
-                let eq = game.own_equilibrium(me, self.ne.max_rounds);
+                let eq = game.own_equilibrium(me, &guess, self.ne.max_rounds);
                 if !eq.converged {
                     fallbacks += 1;
                 }
@@ -358,31 +384,65 @@ mod tests {
         (Game::new(&planned, &states, &views, 2, 10.0), n)
     }
 
+    fn guesses(s: &Snapshot) -> Vec<usize> {
+        let mut st = GridStage::new(PlannerSettings::default(), CrossroadGeometry::default()).unwrap();
+        let (_, planned) = st.prepare(s).unwrap();
+        planned.iter().map(|p| constant_velocity_guess(p, &s.vehicles[p.index], &PlannerSettings::default())).collect()
+    }
+
     #[test]
     fn own_equilibria_are_nash_equilibria() {
-        let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 0.45, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.75, 0.5)]);
+        let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 0.45, 0.0), vehicle("s", Approach::South, Turn::Straight, 0.75, 0.5)]);
         let (g, n) = game_of(&s);
         assert_eq!(n, 2);
+        let guess = guesses(&s);
         for me in 0..n {
-            let eq = g.own_equilibrium(me, 50);
+            let eq = g.own_equilibrium(me, &guess, 50);
             assert!(eq.converged);
             assert!(g.is_equilibrium(&eq.profile), "vehicle {me}: {:?}", eq.profile);
         }
     }
 
     #[test]
-    fn far_vehicles_settle_on_different_equilibria_and_both_yield() {
-        // Both fastest trajectories meet in the box 3+ cells ahead of each: both count the risk,
-        // and each one, moving first in its own computation, yields to the other's preference.
+    fn constant_velocity_guess_matches_speed() {
+        // 0.5 m/s = one 0.3 m cell per 0.6 s step: the fastest trajectory; standing: the slowest.
+        let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 0.45, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.75, 0.0)]);
+        let g = guesses(&s);
+        assert_eq!(g[0], 0);
+        let mut st = GridStage::new(PlannerSettings::default(), CrossroadGeometry::default()).unwrap();
+        let (_, planned) = st.prepare(&s).unwrap();
+        let adv = |k: usize| { let t = planned[1].lib.trajectory(k); t[t.len() - 1] - t[0] };
+        assert!((0..planned[1].lib.len()).all(|k| adv(k) >= adv(g[1])));
+    }
+
+    #[test]
+    fn vehicles_driving_as_preferred_agree_on_one_equilibrium() {
+        // Both at one cell per step, 3.5 cells before the box: every guess is the preferred
+        // profile, so both compute the same equilibrium: exactly one yields, no conflict.
         let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 1.05, 0.5), vehicle("s", Approach::South, Turn::Straight, 1.05, 0.5)]);
         let (g, _) = game_of(&s);
-        let (e0, e1) = (g.own_equilibrium(0, 50), g.own_equilibrium(1, 50));
-        assert_ne!(e0.profile, e1.profile, "different equilibria expected");
+        let guess = guesses(&s);
+        assert_eq!(g.own_equilibrium(0, &guess, 50).profile, g.own_equilibrium(1, &guess, 50).profile);
         let mut p = ne();
         let mp = p.step(&s, &FakeClock).unwrap();
-        let (w, so) = (&mp.plan.vehicles[0], &mp.plan.vehicles[1]);
-        assert_ne!(w.chosen, Some(0));
-        assert_ne!(so.chosen, Some(0));
+        let fast = mp.plan.vehicles.iter().filter(|v| v.chosen == Some(0)).count();
+        assert_eq!(fast, 1, "{:?}", mp.plan.vehicles.iter().map(|v| v.chosen).collect::<Vec<_>>());
+        assert_eq!(mp.diagnostics.executed_conflicts, 0);
+    }
+
+    #[test]
+    fn standing_vehicles_each_expect_the_other_to_wait() {
+        // Both stand 3.5 cells before the box. Each guesses the other keeps standing and itself
+        // drives its preferred trajectory: both equilibria let "itself" go first, so both go and
+        // the executed profile conflicts (counted, not resolved).
+        let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 1.05, 0.0), vehicle("s", Approach::South, Turn::Straight, 1.05, 0.0)]);
+        let (g, _) = game_of(&s);
+        let guess = guesses(&s);
+        let (e0, e1) = (g.own_equilibrium(0, &guess, 50), g.own_equilibrium(1, &guess, 50));
+        assert_ne!(e0.profile, e1.profile);
+        let mut p = ne();
+        let mp = p.step(&s, &FakeClock).unwrap();
+        assert!(mp.diagnostics.executed_conflicts >= 1, "{:?}", mp.plan.vehicles.iter().map(|v| v.chosen).collect::<Vec<_>>());
     }
 
     #[test]
