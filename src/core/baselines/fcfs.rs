@@ -15,12 +15,16 @@
 //! 1. vehicles that left are dropped with their entries; past entries are dropped; of each
 //!    vehicle's previous grant only the *committed part* is kept: the entries starting before
 //!    `now + step_s` (the cell it is entering within the next grid step cannot be given away);
-//! 2. the planned vehicles are served in arrival order (the first cycle at which each was in the
-//!    grid = its control-zone entry; ties by id): each requests its fastest library trajectory
-//!    (efficiency descending, then `p0`); the IM grants the first whose entries conflict with no
-//!    other vehicle's entries (committed parts of everybody, and this cycle's grants of the
-//!    vehicles served before it); if none is free the vehicle holds its current cell (granted
-//!    anyway and counted as a hold: holding is what it physically does);
+//! 2. the planned vehicles are served in order: first those already inside the junction box
+//!    (their passage is committed), then in arrival order (the first cycle at which each was in
+//!    the grid = its control-zone entry; ties by id); each requests its fastest library
+//!    trajectory (efficiency descending, then `p0`); the IM grants the first whose entries
+//!    conflict with no other vehicle's entries (committed parts of everybody, and this cycle's
+//!    grants of the vehicles served before it) and — AIM's rule — which, for a vehicle not yet in
+//!    the box, either stays before the box or crosses it completely within the horizon (a
+//!    vehicle is never let into the box without a reservation out of it: partial entries
+//!    gridlock the box); if none is free the vehicle holds its current cell (granted anyway and
+//!    counted as a hold: holding is what it physically does);
 //! 3. the grants replace the vehicles' future entries.
 //!
 //! An earlier vehicle is therefore never displaced by a later one except by the later one's
@@ -114,30 +118,60 @@ impl Method for Fcfs {
         // 1. Keep the committed parts of the previous grants of vehicles still planned.
         let planned_ids: std::collections::HashSet<&VehicleId> = planned.iter().map(|p| &snapshot.vehicles[p.index].id).collect();
         self.table.retain(|r| planned_ids.contains(&r.vehicle) && r.to.0 >= now.0 - step.0 && r.from.0 < now.0 + step.0 - 1e-9);
-        // 2. Serve in arrival order.
-        let mut order: Vec<&Prepared> = planned.iter().collect();
-        order.sort_by(|a, b| {
-            let (va, vb) = (&snapshot.vehicles[a.index], &snapshot.vehicles[b.index]);
+        // 2. Serve: vehicles in the box first, then in arrival order.
+        let h = self.stage.geometry().half_box().0;
+        let grid = self.stage.grid();
+        let boxes: Vec<Option<(usize, usize)>> = planned
+            .iter()
+            .map(|pv| {
+                let inside: Vec<usize> = pv
+                    .path
+                    .cells()
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &c)| {
+                        let p = grid.cell_center(c);
+                        p.x.0.abs() < h && p.y.0.abs() < h
+                    })
+                    .map(|(j, _)| j)
+                    .collect();
+                Some((*inside.first()?, *inside.last()?))
+            })
+            .collect();
+        let in_box = |j: usize| boxes[j].is_some_and(|(a, b)| planned[j].l >= a && planned[j].l <= b);
+        let mut order: Vec<usize> = (0..planned.len()).collect();
+        order.sort_by(|&a, &b| {
+            let (va, vb) = (&snapshot.vehicles[planned[a].index], &snapshot.vehicles[planned[b].index]);
             let (ta, tb) = (self.arrivals[&va.id], self.arrivals[&vb.id]);
-            ta.0.total_cmp(&tb.0).then_with(|| va.id.cmp(&vb.id))
+            in_box(b).cmp(&in_box(a)).then(ta.0.total_cmp(&tb.0)).then_with(|| va.id.cmp(&vb.id))
         });
         let mut grants: Vec<Reservation> = Vec::new();
         let mut choices = vec![choice(None, SampleKind::Hold); planned.len()];
         let mut denied_first = 0u32;
-        for pv in order {
+        for j in order {
+            let pv = &planned[j];
             let v = &snapshot.vehicles[pv.index];
+            let allowed = |k: usize| {
+                let tr = pv.lib.trajectory(k);
+                match boxes[j] {
+                    Some((first, last)) if !in_box(j) => {
+                        let end = tr[tr.len() - 1] as usize;
+                        end > last || end < first
+                    }
+                    _ => true,
+                }
+            };
             let free = |cells: &[Cell]| {
                 let mine = entries_of(&v.id, v.approach, cells, now, step);
                 !mine.iter().any(|e| self.table.iter().chain(grants.iter()).any(|r| reservations_conflict(e, r, step)))
             };
             let mut pick = None;
             for (rank, k) in pv.fastest_first().into_iter().enumerate() {
-                if free(&pv.trajectory_cells(Some(k))) {
+                if allowed(k) && free(&pv.trajectory_cells(Some(k))) {
                     pick = Some((rank, k));
                     break;
                 }
             }
-            let j = planned.iter().position(|p| p.index == pv.index).unwrap_or(0);
             let c = match pick {
                 Some((0, k)) => choice(Some(k), SampleKind::Sampled),
                 Some((_, k)) => {

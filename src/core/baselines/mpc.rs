@@ -16,8 +16,8 @@
 //!   `j` is past its zone (`j` counts as inside its zone once committed the same way);
 //! - *goes first* if, accelerating at its limit, it clears its zone at least `margin_s` before
 //!   `j`'s predicted entry — unless `j` could symmetrically clear before `i`'s predicted entry
-//!   too, in which case the no-communication convention decides (the vehicle coming from the
-//!   other's right goes; opposite approaches: the smaller id);
+//!   too, in which case the no-communication convention decides (a fixed total order of the
+//!   vehicles: the smaller id goes; right-before-left would deadlock with all four arms busy);
 //! - otherwise *yields*: its centre stays before `in_i` for every step predicted before
 //!   `t_out_j + margin_s` (the whole horizon if `j` stands in its zone).
 //!   A foe standing still before its zone is predicted never to enter; if it is within two cells
@@ -135,26 +135,10 @@ pub fn conflict_zone(ra: &RoutePolyline, rb: &RoutePolyline, d_safe: Meters, ds:
     }
 }
 
-/// Whether a vehicle from `a` must let one from `b` go first by the no-communication
-/// convention: yield to the vehicle from your right; opposite approaches: the smaller id goes.
-pub fn convention_yields(a: Approach, id_a: &VehicleId, b: Approach, id_b: &VehicleId) -> bool {
-    use Approach::*;
-    // The arm on the right of a vehicle coming from `a` (right-hand traffic).
-    let right = match a {
-        South => East,
-        East => North,
-        North => West,
-        West => South,
-    };
-    if b == right {
-        return true;
-    }
-    let opposite = matches!((a, b), (North, South) | (South, North) | (East, West) | (West, East));
-    if opposite {
-        return id_b < id_a;
-    }
-    false
-}
+/// Whether vehicle `id_a` must let `id_b` go first by the no-communication convention: a
+/// fixed total order of the vehicles (the smaller id goes first). (Right-before-left is not a
+/// total order: with all four arms occupied everybody yields to the right and nobody moves.)
+pub fn convention_yields(_a: Approach, id_a: &VehicleId, _b: Approach, id_b: &VehicleId) -> bool { id_b < id_a }
 
 /// Time to travel `dist` from speed `v0` accelerating at `accel` up to `vmax`.
 pub fn time_to_cover(dist: f64, v0: f64, vmax: f64, accel: f64) -> f64 {
@@ -478,15 +462,18 @@ mod tests {
     }
 
     #[test]
-    fn convention_is_antisymmetric() {
-        let (a, b) = (VehicleId::new("a"), VehicleId::new("b"));
-        for x in Approach::ALL {
-            for y in Approach::ALL {
-                if x != y {
-                    assert_ne!(convention_yields(x, &a, y, &b), convention_yields(y, &b, x, &a), "{x:?} {y:?}");
+    fn convention_is_antisymmetric_and_acyclic() {
+        let ids: Vec<VehicleId> = ["e", "n", "s", "w"].iter().map(|s| VehicleId::new(s)).collect();
+        for (i, a) in ids.iter().enumerate() {
+            for (j, b) in ids.iter().enumerate() {
+                if i != j {
+                    let (x, y) = (Approach::ALL[i], Approach::ALL[j]);
+                    assert_ne!(convention_yields(x, a, y, b), convention_yields(y, b, x, a));
                 }
             }
         }
+        // Somebody never yields: no cycle of four.
+        assert!(ids.iter().any(|a| ids.iter().all(|b| !convention_yields(Approach::North, a, Approach::East, b))));
     }
 
     #[test]
