@@ -28,9 +28,10 @@
 //! 3. the grants replace the vehicles' future entries.
 //!
 //! An earlier vehicle is therefore never displaced by a later one except by the later one's
-//! committed next cell. Deterministic: no randomness at all.
+//! committed next cell. Allocation happens once per grid step; in between the vehicles drive
+//! their grants ([`Committed`]). Deterministic: no randomness at all.
 
-use super::{assemble, choice, fill_choice, GridStage, MethodDiagnostics, MethodPlan, Method, Prepared};
+use super::{assemble, choice, fill_choice, Committed, GridStage, MethodDiagnostics, MethodPlan, Method, SpeedSchedule};
 use crate::core::ids::{Cell, VehicleId};
 use crate::core::planner::{PlannerError, Snapshot, StageClock};
 use crate::core::sample::{find_conflicts, SafetyReport, SampleKind, SampleVehicle};
@@ -85,12 +86,14 @@ pub struct Fcfs {
     arrivals: HashMap<VehicleId, Seconds>,
     table: Vec<Reservation>,
     cycle: u64,
+    /// Time of the last allocation and each vehicle's granted trajectory.
+    commit: Option<(Seconds, HashMap<VehicleId, Committed>)>,
 }
 
 impl Fcfs {
     /// A manager for a crossroad (validates the settings like `Planner::new`).
     pub fn new(settings: PlannerSettings, geometry: CrossroadGeometry) -> Result<Fcfs, PlannerError> {
-        Ok(Fcfs { stage: GridStage::new(settings, geometry)?, arrivals: HashMap::new(), table: Vec::new(), cycle: 0 })
+        Ok(Fcfs { stage: GridStage::new(settings, geometry)?, arrivals: HashMap::new(), table: Vec::new(), cycle: 0, commit: None })
     }
 
     /// The current reservation table.
@@ -115,6 +118,33 @@ impl Method for Fcfs {
         }
         let present: std::collections::HashSet<&VehicleId> = snapshot.vehicles.iter().map(|v| &v.id).collect();
         self.arrivals.retain(|id, _| present.contains(id));
+        // Allocate at every grid step (or when a vehicle without a grant appears); in between
+        // the vehicles drive their grants.
+        let fresh = match &self.commit {
+            Some((t, c)) => now.0 - t.0 >= step.0 - 1e-6 || planned.iter().any(|p| !c.contains_key(&snapshot.vehicles[p.index].id)),
+            None => true,
+        };
+        if !fresh {
+            let t_decide = clock.now();
+            let mut speeds: Vec<Option<SpeedSchedule>> = vec![None; out.len()];
+            if let Some((t_plan, commits)) = &self.commit {
+                for pv in &planned {
+                    let v = &snapshot.vehicles[pv.index];
+                    let Some(c) = commits.get(&v.id) else { continue };
+                    let vp = &mut out[pv.index];
+                    vp.sample_kind = Some(c.kind);
+                    vp.p = super::one_hot(pv.lib.len(), None);
+                    vp.path_indices = c.indices.clone();
+                    vp.trajectory = c.indices.iter().map(|&ix| c.path.cells()[ix as usize]).collect();
+                    speeds[pv.index] = Some(c.schedule(now.0 - t_plan.0, v.along, v.limits.max_speed_mps, self.stage.settings()));
+                }
+            }
+            self.stage.refine(snapshot, &mut out, &planned);
+            let safety = SafetyReport { enabled: true, ..SafetyReport::default() };
+            let plan = assemble(self.stage.settings(), snapshot, self.cycle, out, safety, t_start, t_lib, t_decide, clock);
+            self.cycle += 1;
+            return Ok(MethodPlan { plan, speeds, diagnostics: MethodDiagnostics::default() });
+        }
         // 1. Keep the committed parts of the previous grants of vehicles still planned.
         let planned_ids: std::collections::HashSet<&VehicleId> = planned.iter().map(|p| &snapshot.vehicles[p.index].id).collect();
         self.table.retain(|r| planned_ids.contains(&r.vehicle) && r.to.0 >= now.0 - step.0 && r.from.0 < now.0 + step.0 - 1e-9);
@@ -201,9 +231,16 @@ impl Method for Fcfs {
                 }
             }
         }
+        let mut commits = HashMap::new();
+        let mut speeds: Vec<Option<SpeedSchedule>> = vec![None; out.len()];
         for (pv, c) in planned.iter().zip(&choices) {
             fill_choice(&mut out[pv.index], pv, *c);
+            let v = &snapshot.vehicles[pv.index];
+            let cm = Committed { along: v.along, path: pv.path.clone(), indices: out[pv.index].path_indices.clone(), trajectory: c.trajectory, kind: c.kind };
+            speeds[pv.index] = Some(cm.schedule(0.0, v.along, v.limits.max_speed_mps, self.stage.settings()));
+            commits.insert(v.id.clone(), cm);
         }
+        self.commit = Some((now, commits));
         let safety = SafetyReport {
             enabled: true,
             initial_conflicts: denied_first,
@@ -216,10 +253,9 @@ impl Method for Fcfs {
         };
         let t_decide = clock.now();
         self.stage.refine(snapshot, &mut out, &planned);
-        let n = out.len();
         let plan = assemble(self.stage.settings(), snapshot, self.cycle, out, safety, t_start, t_lib, t_decide, clock);
         self.cycle += 1;
-        Ok(MethodPlan { plan, speeds: vec![None; n], diagnostics: MethodDiagnostics { executed_conflicts: executed, holds, fallbacks: 0 } })
+        Ok(MethodPlan { plan, speeds, diagnostics: MethodDiagnostics { executed_conflicts: executed, holds, fallbacks: 0 } })
     }
 }
 
@@ -268,11 +304,17 @@ mod tests {
                 assert!(!reservations_conflict(a, b, Seconds(0.6)), "{a:?} {b:?}");
             }
         }
-        // Next cycle 0.2 s later: s keeps priority (arrived as early, smaller id), w still yields.
+        // 0.2 s later (within the grid step): both drive their grants.
         let s2 = snapshot(0.2, vec![vehicle("w", Approach::West, Turn::Straight, 0.35, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.65, 0.5)]);
         let mp2 = f.step(&s2, &FakeClock).unwrap();
-        assert_eq!(mp2.plan.vehicles[1].chosen, Some(0));
-        assert_eq!(mp2.diagnostics.executed_conflicts, 0);
+        assert_eq!(mp2.plan.vehicles[1].path_indices, mp.plan.vehicles[1].path_indices);
+        assert_eq!(mp2.plan.vehicles[0].path_indices, mp.plan.vehicles[0].path_indices);
+        assert!(mp2.speeds.iter().all(|s| s.is_some()));
+        // Next grid step: s keeps priority (arrived as early, smaller id) and its fastest one.
+        let s3 = snapshot(0.6, vec![vehicle("w", Approach::West, Turn::Straight, 0.15, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.45, 0.5)]);
+        let mp3 = f.step(&s3, &FakeClock).unwrap();
+        assert_eq!(mp3.plan.vehicles[1].chosen, Some(0));
+        assert_eq!(mp3.diagnostics.executed_conflicts, 0);
     }
 
     #[test]

@@ -355,6 +355,72 @@ pub(crate) fn assemble(settings: &PlannerSettings, snapshot: &Snapshot, cycle: u
     }
 }
 
+/// A vehicle's committed grid trajectory, driven until the method decides again at the next
+/// grid step. Grid methods decide once per grid step (`step_s`) and drive in between: deciding
+/// again at the 5 Hz planning rate would replay a trajectory that starts with a one-step stay
+/// forever (its first grid step never elapses) — a frozen robot caused by replanning faster
+/// than the grid.
+#[derive(Debug, Clone)]
+pub struct Committed {
+    /// Along-route distance when the decision was made.
+    pub along: super::units::Meters,
+    /// The vehicle's grid path.
+    pub path: Arc<GridPath>,
+    /// The trajectory's absolute path indices.
+    pub indices: Vec<u32>,
+    /// Its library index at decision time (`None`: hold).
+    pub trajectory: Option<usize>,
+    /// How it was chosen.
+    pub kind: SampleKind,
+}
+
+impl Committed {
+    /// The target along-route distance `t` seconds after the decision: from where the vehicle
+    /// was to the middle of each path cell of its trajectory at the grid steps (linear in
+    /// between, never backwards; the path's last cell is the way out: one cell per step).
+    pub fn target(&self, t: f64, step: f64) -> f64 {
+        let last = self.path.len().saturating_sub(1);
+        let mut beyond = 0.0;
+        let mut pts: Vec<f64> = vec![self.along.0];
+        for &ix in self.indices.iter().skip(1) {
+            let (a, b) = self.path.along_range(ix as usize);
+            let mut x = 0.5 * (a.0 + b.0);
+            if ix as usize >= last {
+                beyond += (b.0 - a.0).max(1e-3);
+                x += beyond;
+            }
+            let prev = pts[pts.len() - 1];
+            pts.push(x.max(prev));
+        }
+        let u = (t / step).max(0.0);
+        let k = u.floor() as usize;
+        if k + 1 >= pts.len() {
+            return pts[pts.len() - 1];
+        }
+        let f = u - k as f64;
+        pts[k] * (1.0 - f) + pts[k + 1] * f
+    }
+
+    /// The speed schedule that drives the committed trajectory from `since` seconds after the
+    /// decision, from the vehicle's current along-route distance.
+    pub fn schedule(&self, since: f64, along: super::units::Meters, v_max: MetersPerSecond, settings: &PlannerSettings) -> SpeedSchedule {
+        let step = settings.step_s.0;
+        let dt = settings.planning_period_s.0.min(step);
+        let n = settings.horizon_steps as usize;
+        let horizon = (n.saturating_sub(1)) as f64 * step - since;
+        let m = (horizon / dt).ceil().max(1.0) as usize;
+        let mut prev = along.0;
+        let mut sp = Vec::with_capacity(m);
+        for j in 0..m {
+            let x = self.target(since + (j + 1) as f64 * dt, step).max(prev);
+            let v = ((x - prev) / dt).min(v_max.0);
+            sp.push(MetersPerSecond(v));
+            prev += v * dt;
+        }
+        SpeedSchedule { dt: Seconds(dt), speeds: sp }
+    }
+}
+
 /// Choice helpers.
 pub(crate) fn choice(k: Option<usize>, kind: SampleKind) -> Choice { Choice { trajectory: k, kind } }
 

@@ -41,12 +41,10 @@
 //! pairs of the joint profile actually executed; nothing resolves them — that is the paper's
 //! argument for a correlating device.
 
-use super::{assemble, choice, fill_choice, GridStage, Method, MethodDiagnostics, MethodPlan, Prepared, SpeedSchedule};
-use crate::core::grid::GridPath;
+use super::{assemble, choice, fill_choice, Committed, GridStage, Method, MethodDiagnostics, MethodPlan, Prepared, SpeedSchedule};
 use crate::core::ids::VehicleId;
-use crate::core::units::{Meters, MetersPerSecond, Seconds};
+use crate::core::units::Seconds;
 use std::collections::HashMap;
-use std::sync::Arc;
 use crate::core::planner::{PlannerError, Snapshot, StageClock, VehicleState};
 use crate::core::sample::{find_conflicts, pair_conflict, Choice, SafetyReport, SampleKind, SampleVehicle};
 use crate::core::settings::{CrossroadGeometry, InvalidSetting, PlannerSettings};
@@ -72,40 +70,6 @@ pub struct NashPlanner {
     cycle: u64,
     /// Time of the last equilibrium computation and each vehicle's committed trajectory.
     commit: Option<(Seconds, HashMap<VehicleId, Committed>)>,
-}
-
-/// A vehicle's equilibrium trajectory, driven until the next grid step.
-#[derive(Debug, Clone)]
-struct Committed {
-    along: Meters,
-    path: Arc<GridPath>,
-    indices: Vec<u32>,
-    trajectory: Option<usize>,
-    kind: SampleKind,
-}
-
-impl Committed {
-    /// The target along-route distance `t` after the commitment: from where the vehicle was to
-    /// the middle of each path cell of its trajectory at the grid steps (linear in between).
-    fn target(&self, t: f64, step: f64) -> f64 {
-        let pts: Vec<f64> = std::iter::once(self.along.0)
-            .chain(self.indices.iter().skip(1).map(|&ix| {
-                let (a, b) = self.path.along_range(ix as usize);
-                0.5 * (a.0 + b.0)
-            }))
-            .scan(f64::NEG_INFINITY, |m, x| {
-                *m = m.max(x);
-                Some(*m)
-            })
-            .collect();
-        let u = (t / step).max(0.0);
-        let k = u.floor() as usize;
-        if k + 1 >= pts.len() {
-            return pts[pts.len() - 1];
-        }
-        let f = u - k as f64;
-        pts[k] * (1.0 - f) + pts[k + 1] * f
-    }
 }
 
 /// The result of one vehicle's own equilibrium computation.
@@ -316,8 +280,6 @@ impl Method for NashPlanner {
         let mut speeds: Vec<Option<SpeedSchedule>> = vec![None; out.len()];
         let mut changed = 0;
         if let Some((t_plan, commits)) = &self.commit {
-            let dt = self.stage.settings().planning_period_s.0.min(step.0);
-            let n = self.stage.settings().horizon_steps as usize;
             for pv in &planned {
                 let v = &snapshot.vehicles[pv.index];
                 let Some(c) = commits.get(&v.id) else { continue };
@@ -336,18 +298,7 @@ impl Method for NashPlanner {
                 if c.kind == SampleKind::Override {
                     changed += 1;
                 }
-                // The committed trajectory's targets, as speeds from the vehicle's position now.
-                let t0 = now.0 - t_plan.0;
-                let horizon = (n.saturating_sub(1)) as f64 * step.0 - t0;
-                let m = (horizon / dt).ceil().max(1.0) as usize;
-                let mut prev = v.along.0;
-                let mut sp = Vec::with_capacity(m);
-                for j in 0..m {
-                    let x = c.target(t0 + (j + 1) as f64 * dt, step.0).max(prev);
-                    sp.push(MetersPerSecond(((x - prev) / dt).min(v.limits.max_speed_mps.0)));
-                    prev = x;
-                }
-                speeds[pv.index] = Some(SpeedSchedule { dt: Seconds(dt), speeds: sp });
+                speeds[pv.index] = Some(c.schedule(now.0 - t_plan.0, v.along, v.limits.max_speed_mps, self.stage.settings()));
             }
         }
         self.stage.refine(snapshot, &mut out, &planned);
