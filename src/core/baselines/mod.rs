@@ -142,13 +142,16 @@ impl Prepared {
             None => vec![self.cells[0]; n],
         }
     }
-    /// Library indices ordered fastest first: efficiency descending, then `p0` descending, then
-    /// index.
+    /// Library indices ordered fastest first: efficiency descending, then earliest progress
+    /// (sum of path indices descending: of two trajectories reaching the same cell, the one that
+    /// advances first and waits later — a wait first would be replayed at every decision),
+    /// then `p0` descending, then index.
     pub fn fastest_first(&self) -> Vec<usize> {
         let e = &self.prefs.efficiency;
         let p = &self.prefs.p0;
+        let prog: Vec<u64> = self.lib.iter().map(|t| t.iter().map(|&x| x as u64).sum()).collect();
         let mut o: Vec<usize> = (0..self.lib.len()).collect();
-        o.sort_by(|&a, &b| e[b].total_cmp(&e[a]).then(p[b].total_cmp(&p[a])).then(a.cmp(&b)));
+        o.sort_by(|&a, &b| e[b].total_cmp(&e[a]).then(prog[b].cmp(&prog[a])).then(p[b].total_cmp(&p[a])).then(a.cmp(&b)));
         o
     }
 }
