@@ -23,8 +23,11 @@
 //!    grants of the vehicles served before it) and — AIM's rule — which, for a vehicle not yet in
 //!    the box, either stays before the box or crosses it completely within the horizon (a
 //!    vehicle is never let into the box without a reservation out of it: partial entries
-//!    gridlock the box); if none is free the vehicle holds its current cell (granted anyway and
-//!    counted as a hold: holding is what it physically does);
+//!    gridlock the box); failing that, it drives up to the box at one cell per step and waits at
+//!    its edge (a trajectory outside the library, whose stays exceed `m`), failing that the
+//!    slower library trajectories that stay before the box; if none is free the vehicle holds
+//!    its current cell (granted anyway and counted as a hold: holding is what it physically
+//!    does);
 //! 3. the grants replace the vehicles' future entries.
 //!
 //! An earlier vehicle is therefore never displaced by a later one except by the later one's
@@ -178,6 +181,7 @@ impl Method for Fcfs {
         let mut grants: Vec<Reservation> = Vec::new();
         let mut choices = vec![choice(None, SampleKind::Hold); planned.len()];
         let mut denied_first = 0u32;
+        let mut approaches: Vec<Option<Vec<u32>>> = vec![None; planned.len()];
         for j in order {
             let pv = &planned[j];
             let v = &snapshot.vehicles[pv.index];
@@ -195,18 +199,46 @@ impl Method for Fcfs {
                 let mine = entries_of(&v.id, v.approach, cells, now, step);
                 !mine.iter().any(|e| self.table.iter().chain(grants.iter()).any(|r| reservations_conflict(e, r, step)))
             };
-            let mut pick = None;
-            for (rank, k) in pv.fastest_first().into_iter().enumerate() {
-                if allowed(k) && free(&pv.trajectory_cells(Some(k))) {
-                    pick = Some((rank, k));
+            // Candidates: library trajectories that cross the box (or, inside it, any), fastest
+            // first; then driving up to the box at one cell per step and waiting there (outside
+            // the library: its stays are longer than m); then library trajectories that stay
+            // before the box; then holding the current cell.
+            let n = pv.lib.horizon();
+            let order = pv.fastest_first();
+            let stays_before = |k: usize| boxes[j].is_some_and(|(first, _)| (pv.lib.trajectory(k)[n - 1] as usize) < first);
+            let approach: Option<Vec<u32>> = match boxes[j] {
+                Some((first, _)) if !in_box(j) && pv.l + 1 < first => Some((0..n).map(|t| (pv.l + t).min(first - 1) as u32).collect()),
+                _ => None,
+            };
+            let mut pick: Option<(usize, Option<usize>)> = None;
+            for (rank, &k) in order.iter().enumerate() {
+                if allowed(k) && !stays_before(k) && free(&pv.trajectory_cells(Some(k))) {
+                    pick = Some((rank, Some(k)));
                     break;
                 }
             }
+            let mut use_approach = false;
+            if pick.is_none() {
+                if let Some(a) = &approach {
+                    let cells: Vec<Cell> = a.iter().map(|&ix| pv.path.cells()[ix as usize]).collect();
+                    if free(&cells) {
+                        use_approach = true;
+                    }
+                }
+            }
+            if pick.is_none() && !use_approach {
+                for (rank, &k) in order.iter().enumerate() {
+                    if allowed(k) && stays_before(k) && free(&pv.trajectory_cells(Some(k))) {
+                        pick = Some((rank, Some(k)));
+                        break;
+                    }
+                }
+            }
             let c = match pick {
-                Some((0, k)) => choice(Some(k), SampleKind::Sampled),
+                Some((0, k)) => choice(k, SampleKind::Sampled),
                 Some((_, k)) => {
                     denied_first += 1;
-                    choice(Some(k), SampleKind::Override)
+                    choice(k, SampleKind::Override)
                 }
                 None => {
                     denied_first += 1;
@@ -214,7 +246,14 @@ impl Method for Fcfs {
                 }
             };
             choices[j] = c;
-            grants.extend(entries_of(&v.id, v.approach, &pv.trajectory_cells(c.trajectory), now, step));
+            let cells: Vec<Cell> = match (&approach, use_approach) {
+                (Some(a), true) => {
+                    approaches[j] = Some(a.clone());
+                    a.iter().map(|&ix| pv.path.cells()[ix as usize]).collect()
+                }
+                _ => pv.trajectory_cells(c.trajectory),
+            };
+            grants.extend(entries_of(&v.id, v.approach, &cells, now, step));
         }
         // 3. Grants replace the future entries.
         self.table.extend(grants);
@@ -233,8 +272,12 @@ impl Method for Fcfs {
         }
         let mut commits = HashMap::new();
         let mut speeds: Vec<Option<SpeedSchedule>> = vec![None; out.len()];
-        for (pv, c) in planned.iter().zip(&choices) {
+        for ((pv, c), a) in planned.iter().zip(&choices).zip(&approaches) {
             fill_choice(&mut out[pv.index], pv, *c);
+            if let Some(a) = a {
+                out[pv.index].path_indices = a.clone();
+                out[pv.index].trajectory = a.iter().map(|&ix| pv.path.cells()[ix as usize]).collect();
+            }
             let v = &snapshot.vehicles[pv.index];
             let cm = Committed { along: v.along, path: pv.path.clone(), indices: out[pv.index].path_indices.clone(), trajectory: c.trajectory, kind: c.kind };
             speeds[pv.index] = Some(cm.schedule(0.0, v.along, v.limits.max_speed_mps, self.stage.settings()));
