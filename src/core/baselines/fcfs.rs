@@ -7,9 +7,10 @@
 //! requested.
 //!
 //! Two entries of the same cell conflict when their intervals come closer than the planner's
-//! safety rule allows (`core::sample`): vehicles from different approaches may not be in a cell
-//! at the same step *or* consecutive steps (gap ≤ one step: the swept rule); vehicles from the
-//! same approach may follow cell by cell (gap < half a step is a conflict).
+//! safety rule allows (`core::sample`) plus a buffer: vehicles from different approaches may
+//! not be in a cell within [`BUFFER_STEPS`] steps of each other (the swept rule is one step;
+//! AIM pads reservations with a buffer); vehicles from the same approach may follow cell by
+//! cell (gap < half a step is a conflict).
 //!
 //! Each cycle (receding horizon):
 //! 1. vehicles that left are dropped with their entries; past entries are dropped; of each
@@ -57,6 +58,12 @@ pub struct Reservation {
     pub to: Seconds,
 }
 
+/// Time buffer between crossing vehicles in one cell, in grid steps: the planner's swept rule
+/// (1) plus one step of buffer, as AIM pads reservations: at lab scale a car is as long as a
+/// cell and on a left-turn arc its body covers the neighbouring cells, so one step apart is
+/// not enough in continuous space.
+pub const BUFFER_STEPS: f64 = 2.0;
+
 /// Whether two reservations conflict (see the module doc); `step` is the grid step.
 pub fn reservations_conflict(a: &Reservation, b: &Reservation, step: Seconds) -> bool {
     if a.cell != b.cell || a.vehicle == b.vehicle {
@@ -66,7 +73,7 @@ pub fn reservations_conflict(a: &Reservation, b: &Reservation, step: Seconds) ->
     if a.approach == b.approach {
         gap < 0.5 * step.0
     } else {
-        gap <= step.0 * (1.0 + 1e-9)
+        gap <= BUFFER_STEPS * step.0 * (1.0 + 1e-9)
     }
 }
 
@@ -315,9 +322,10 @@ mod tests {
         let id = |s: &str| VehicleId::new(s);
         let r = |v: &str, a, t0: f64, t1: f64| Reservation { vehicle: id(v), approach: a, cell: Cell::new(3, 3), from: Seconds(t0), to: Seconds(t1) };
         let st = Seconds(0.6);
-        // Crossing vehicles one step apart: swept conflict. Two steps apart: free.
+        // Crossing vehicles one step apart: swept conflict; two: buffer; three steps apart: free.
         assert!(reservations_conflict(&r("a", Approach::West, 0.6, 0.6), &r("b", Approach::South, 1.2, 1.2), st));
-        assert!(!reservations_conflict(&r("a", Approach::West, 0.6, 0.6), &r("b", Approach::South, 1.8, 1.8), st));
+        assert!(reservations_conflict(&r("a", Approach::West, 0.6, 0.6), &r("b", Approach::South, 1.8, 1.8), st));
+        assert!(!reservations_conflict(&r("a", Approach::West, 0.6, 0.6), &r("b", Approach::South, 2.4, 2.4), st));
         // Followers on one approach may be one step apart, not in the same step.
         assert!(!reservations_conflict(&r("a", Approach::West, 0.6, 0.6), &r("b", Approach::West, 1.2, 1.2), st));
         assert!(reservations_conflict(&r("a", Approach::West, 0.6, 1.2), &r("b", Approach::West, 1.2, 1.8), st));
