@@ -3,8 +3,8 @@
 //! The IM keeps a reservation table in *absolute* time: each entry is one vehicle occupying one
 //! grid cell over a time interval `[from, to]` (seconds). A trajectory of the library planned at
 //! time `now` occupies its cell at step `t` at `now + t·step_s`; consecutive steps in one cell
-//! merge into one interval. The current cell at `t = 0` is where the vehicle is: it is not
-//! requested.
+//! merge into one interval. The current cell at `t = 0` is part of it: the cell a vehicle
+//! occupies (perhaps longer than planned: SUMO may hold it back) stays reserved.
 //!
 //! Two entries of the same cell conflict when their intervals come closer than the planner's
 //! safety rule allows (`core::sample`) plus a buffer: vehicles from different approaches may
@@ -77,10 +77,11 @@ pub fn reservations_conflict(a: &Reservation, b: &Reservation, step: Seconds) ->
     }
 }
 
-/// The entries of a trajectory's cells (`t = 0` excluded) planned at `now`.
+/// The entries of a trajectory's cells planned at `now` (its current cell included: a vehicle
+/// that is slower than planned is still there).
 pub fn entries_of(vehicle: &VehicleId, approach: Approach, cells: &[Cell], now: Seconds, step: Seconds) -> Vec<Reservation> {
     let mut out: Vec<Reservation> = Vec::new();
-    for (t, &c) in cells.iter().enumerate().skip(1) {
+    for (t, &c) in cells.iter().enumerate() {
         let at = Seconds(now.0 + t as f64 * step.0);
         match out.last_mut() {
             Some(r) if r.cell == c => r.to = at,
