@@ -56,6 +56,9 @@ pub struct Reservation {
     pub from: Seconds,
     /// End of the occupation.
     pub to: Seconds,
+    /// A padding entry (a neighbouring path cell the car's body may cover): checked against
+    /// crossing vehicles only.
+    pub pad: bool,
 }
 
 /// Time buffer between crossing vehicles in one cell, in grid steps: the planner's swept rule
@@ -66,7 +69,7 @@ pub const BUFFER_STEPS: f64 = 2.0;
 
 /// Whether two reservations conflict (see the module doc); `step` is the grid step.
 pub fn reservations_conflict(a: &Reservation, b: &Reservation, step: Seconds) -> bool {
-    if a.cell != b.cell || a.vehicle == b.vehicle {
+    if a.cell != b.cell || a.vehicle == b.vehicle || (a.approach == b.approach && (a.pad || b.pad)) {
         return false;
     }
     let gap = a.from.0.max(b.from.0) - a.to.0.min(b.to.0);
@@ -85,8 +88,25 @@ pub fn entries_of(vehicle: &VehicleId, approach: Approach, cells: &[Cell], now: 
         let at = Seconds(now.0 + t as f64 * step.0);
         match out.last_mut() {
             Some(r) if r.cell == c => r.to = at,
-            _ => out.push(Reservation { vehicle: vehicle.clone(), approach, cell: c, from: at, to: at }),
+            _ => out.push(Reservation { vehicle: vehicle.clone(), approach, cell: c, from: at, to: at, pad: false }),
         }
+    }
+    out
+}
+
+/// The entries of a trajectory given as path indices on `path`: its cells (as [`entries_of`])
+/// and, as padding, the previous and next path cell at each step — at lab scale a car is a
+/// cell long, so half of it is in a neighbouring cell, and on a left-turn arc its body crosses
+/// cells diagonally.
+pub fn padded_entries(vehicle: &VehicleId, approach: Approach, path: &[Cell], indices: &[u32], now: Seconds, step: Seconds) -> Vec<Reservation> {
+    let cells: Vec<Cell> = indices.iter().map(|&ix| path[ix as usize]).collect();
+    let mut out = entries_of(vehicle, approach, &cells, now, step);
+    for d in [-1i64, 1] {
+        let nb: Vec<Cell> = indices.iter().map(|&ix| path[(ix as i64 + d).clamp(0, path.len() as i64 - 1) as usize]).collect();
+        out.extend(entries_of(vehicle, approach, &nb, now, step).into_iter().map(|mut r| {
+            r.pad = true;
+            r
+        }));
     }
     out
 }
@@ -203,8 +223,8 @@ impl Method for Fcfs {
                     _ => true,
                 }
             };
-            let free = |cells: &[Cell]| {
-                let mine = entries_of(&v.id, v.approach, cells, now, step);
+            let free = |ix: &[u32]| {
+                let mine = padded_entries(&v.id, v.approach, pv.path.cells(), ix, now, step);
                 !mine.iter().any(|e| self.table.iter().chain(grants.iter()).any(|r| reservations_conflict(e, r, step)))
             };
             // Candidates: library trajectories that cross the box (or, inside it, any), fastest
@@ -220,7 +240,7 @@ impl Method for Fcfs {
             };
             let mut pick: Option<(usize, Option<usize>)> = None;
             for (rank, &k) in order.iter().enumerate() {
-                if allowed(k) && !stays_before(k) && free(&pv.trajectory_cells(Some(k))) {
+                if allowed(k) && !stays_before(k) && free(pv.lib.trajectory(k)) {
                     pick = Some((rank, Some(k)));
                     break;
                 }
@@ -228,15 +248,14 @@ impl Method for Fcfs {
             let mut use_approach = false;
             if pick.is_none() {
                 if let Some(a) = &approach {
-                    let cells: Vec<Cell> = a.iter().map(|&ix| pv.path.cells()[ix as usize]).collect();
-                    if free(&cells) {
+                    if free(a) {
                         use_approach = true;
                     }
                 }
             }
             if pick.is_none() && !use_approach {
                 for (rank, &k) in order.iter().enumerate() {
-                    if allowed(k) && stays_before(k) && free(&pv.trajectory_cells(Some(k))) {
+                    if allowed(k) && stays_before(k) && free(pv.lib.trajectory(k)) {
                         pick = Some((rank, Some(k)));
                         break;
                     }
@@ -254,14 +273,15 @@ impl Method for Fcfs {
                 }
             };
             choices[j] = c;
-            let cells: Vec<Cell> = match (&approach, use_approach) {
-                (Some(a), true) => {
+            let ix: Vec<u32> = match (&approach, use_approach, c.trajectory) {
+                (Some(a), true, _) => {
                     approaches[j] = Some(a.clone());
-                    a.iter().map(|&ix| pv.path.cells()[ix as usize]).collect()
+                    a.clone()
                 }
-                _ => pv.trajectory_cells(c.trajectory),
+                (_, _, Some(k)) => pv.lib.trajectory(k).to_vec(),
+                (_, _, None) => vec![pv.l as u32; n],
             };
-            grants.extend(entries_of(&v.id, v.approach, &cells, now, step));
+            grants.extend(padded_entries(&v.id, v.approach, pv.path.cells(), &ix, now, step));
         }
         // 3. Grants replace the future entries.
         self.table.extend(grants);
@@ -321,7 +341,7 @@ mod tests {
     #[test]
     fn swept_and_same_cell_rules() {
         let id = |s: &str| VehicleId::new(s);
-        let r = |v: &str, a, t0: f64, t1: f64| Reservation { vehicle: id(v), approach: a, cell: Cell::new(3, 3), from: Seconds(t0), to: Seconds(t1) };
+        let r = |v: &str, a, t0: f64, t1: f64| Reservation { vehicle: id(v), approach: a, cell: Cell::new(3, 3), from: Seconds(t0), to: Seconds(t1), pad: false };
         let st = Seconds(0.6);
         // Crossing vehicles one step apart: swept conflict; two: buffer; three steps apart: free.
         assert!(reservations_conflict(&r("a", Approach::West, 0.6, 0.6), &r("b", Approach::South, 1.2, 1.2), st));
