@@ -20,6 +20,7 @@
 //!   vehicles: the smaller id goes; right-before-left would deadlock with all four arms busy);
 //! - otherwise *yields*: its centre stays before `in_i` for every step predicted before
 //!   `t_out_j + margin_s` (the whole horizon if `j` stands in its zone).
+//!   If both stand and the foe is in its zone, the convention decides too.
 //!   A foe standing still before its zone is predicted never to enter; if it is within two cells
 //!   of its zone and has priority by the convention, `i` yields to it anyway (otherwise two
 //!   vehicles stopped at the line would wait for each other forever).
@@ -332,7 +333,12 @@ impl Mpc {
             let lim = &me.limits;
             let t_clear_i = time_to_cover(out_i - si, me.speed.0, lim.max_speed_mps.0, lim.max_accel_mps2.0);
             let yields_by_convention = convention_yields(me.approach, &me.id, other.approach, &other.id);
-            let yield_until = if j_inside {
+            let me_standing = me.speed.0 <= 0.02 * me.limits.max_speed_mps.0;
+            let yield_until = if j_inside && !moving && me_standing {
+                // Both standing, the foe in its zone: the convention decides (two vehicles
+                // standing in each other's zones would otherwise wait for each other forever).
+                yields_by_convention.then_some(f64::INFINITY)
+            } else if j_inside {
                 Some(t_out_j + margin)
             } else if !moving {
                 // Standing before its zone: predicted never to enter.
