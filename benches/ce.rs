@@ -4,7 +4,8 @@
 //! `cargo bench --bench ce` runs criterion and then prints a table of medians.
 //! `CE_IPOPT=1 cargo bench --bench ce` instead runs `scripts/ipopt-reference` (needs casadi;
 //! creates `.venv-ipopt`) on the same instances and prints the native and Ipopt medians side by
-//! side with their ratio and objectives. `CE_BENCH_MAX_VEHICLES=4` limits the sizes.
+//! side with their ratio and objectives. `CE_BENCH_MAX_VEHICLES=4` and
+//! `CE_BENCH_MAX_TRAJECTORIES=13` limit the sizes.
 
 use ceim::core::ce::gen::{generate, GenParams, Regime};
 use ceim::core::ce::{CeInstance, CeOptions, CeSolver};
@@ -14,11 +15,12 @@ use std::time::{Duration, Instant};
 
 fn cases() -> Vec<(String, CeInstance, usize, usize)> {
     let max_n: usize = std::env::var("CE_BENCH_MAX_VEHICLES").ok().and_then(|v| v.parse().ok()).unwrap_or(16);
+    let max_k: usize = std::env::var("CE_BENCH_MAX_TRAJECTORIES").ok().and_then(|v| v.parse().ok()).unwrap_or(89);
     let mut v = Vec::new();
     for regime in [Regime::Cells, Regime::Metres] {
         for &k in &[13usize, 89] {
             for &n in &[2usize, 4, 8, 16] {
-                if n > max_n {
+                if n > max_n || k > max_k {
                     continue;
                 }
                 let tag = if regime == Regime::Cells { "cells" } else { "metres" };
@@ -43,6 +45,30 @@ fn time_native(inst: &CeInstance, runs: usize) -> (f64, f64, f64) {
     }
     t.sort_by(f64::total_cmp);
     (t[t.len() / 2], t[((t.len() as f64 * 0.95) as usize).min(t.len() - 1)], obj)
+}
+
+/// CPU time (user + system) of the calling thread in seconds, from `/proc/thread-self/stat`
+/// (clock ticks of 10 ms); `None` off Linux.
+fn thread_cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let f: Vec<&str> = s.rsplit(')').next()?.split_whitespace().collect();
+    Some((f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / 100.0)
+}
+
+/// Mean CPU ms per solve over repeated solves until at least 0.3 s of CPU time (the machine is
+/// shared, so wall-clock medians include waiting; CPU time does not).
+fn cpu_native(inst: &CeInstance) -> f64 {
+    let mut solver = CeSolver::new(CeOptions::default()).expect("options");
+    let Some(c0) = thread_cpu_seconds() else { return f64::NAN };
+    let mut runs = 0usize;
+    loop {
+        solver.solve(black_box(inst), None).expect("valid instance");
+        runs += 1;
+        let c = thread_cpu_seconds().unwrap_or(c0) - c0;
+        if c >= 0.3 || runs >= 20000 {
+            return c * 1e3 / runs as f64;
+        }
+    }
 }
 
 fn runs_for(n: usize, k: usize) -> usize {
@@ -105,10 +131,14 @@ fn main() {
         g.finish();
     }
     c.final_summary();
-    println!("{:<8} {:<16} {:>8} {:>12} {:>6} {:>11} {:>11}", "stage", "instance", "vehicles", "trajectories", "runs", "median_ms", "p95_ms");
+    println!(
+        "{:<8} {:<16} {:>8} {:>12} {:>6} {:>11} {:>11} {:>11}",
+        "stage", "instance", "vehicles", "trajectories", "runs", "median_ms", "p95_ms", "cpu_mean_ms"
+    );
     for (name, inst, n, k) in &cases {
         let runs = runs_for(*n, *k);
         let (med, p95, _) = time_native(inst, runs);
-        println!("{:<8} {:<16} {:>8} {:>12} {:>6} {:>11.3} {:>11.3}", "ce", name, n, k, runs, med, p95);
+        let cpu = cpu_native(inst);
+        println!("{:<8} {:<16} {:>8} {:>12} {:>6} {:>11.3} {:>11.3} {:>11.3}", "ce", name, n, k, runs, med, p95, cpu);
     }
 }

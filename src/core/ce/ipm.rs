@@ -22,11 +22,13 @@ pub struct IpmOptions {
     pub tol: f64,
     /// Initial barrier parameter.
     pub mu0: f64,
+    /// Put the CE slacks at their merit-optimal value at each trial point.
+    pub slack_reset: bool,
 }
 
 impl Default for IpmOptions {
     fn default() -> Self {
-        Self { max_iter: 150, tol: 1e-9, mu0: 1e-2 }
+        Self { max_iter: 150, tol: 1e-9, mu0: 0.1, slack_reset: true }
     }
 }
 
@@ -93,19 +95,17 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// In-place Cholesky of the row-major `n x n` matrix `a` (lower triangle used and overwritten).
 fn cholesky(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
-        let (top, tail) = a.split_at_mut(j * n);
-        let rowj = &mut tail[..n];
+        let (head, tail) = a.split_at_mut((j + 1) * n);
+        let rowj = &mut head[j * n..];
         let d = rowj[j] - dot(&rowj[..j], &rowj[..j]);
         if !(d > 0.0) || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
         rowj[j] = d;
-        let _ = top;
-        let rj: Vec<f64> = rowj[..j].to_vec();
-        for i in (j + 1)..n {
-            let ri = &mut a[i * n..i * n + n];
-            let s = ri[j] - dot(&ri[..j], &rj);
+        let rj = &rowj[..j];
+        for ri in tail.chunks_exact_mut(n) {
+            let s = ri[j] - dot(&ri[..j], rj);
             ri[j] = s / d;
         }
     }
@@ -152,7 +152,7 @@ impl Ipm {
         for i in 0..nv {
             let (lo, hi) = (pb.off[i], pb.off[i + 1]);
             let k = (hi - lo) as f64;
-            let room = 1.0 - k * eps;
+            let room = pb.row_tot[i] - k * eps;
             if room <= 0.0 {
                 continue;
             }
@@ -313,7 +313,7 @@ impl Ipm {
             let rho = kmax.max(1.0);
             for i in 0..nv {
                 let (lo, hi) = (pb.off[i], pb.off[i + 1]);
-                let re: f64 = (lo..hi).map(|gi| self.x[gi]).sum::<f64>() - 1.0;
+                let re: f64 = (lo..hi).map(|gi| self.x[gi]).sum::<f64>() - pb.row_tot[i];
                 for a in lo..hi {
                     self.rhs[a] -= rho * re;
                     for b in lo..=a {
@@ -367,7 +367,7 @@ impl Ipm {
                 }
             }
             for a in 0..nv {
-                let re: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.x[gi]).sum::<f64>() - 1.0;
+                let re: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.x[gi]).sum::<f64>() - pb.row_tot[a];
                 let akb: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.rhs[gi]).sum();
                 self.dy[a] = -re - akb;
             }
@@ -449,6 +449,16 @@ impl Ipm {
                 self.tt.clear();
                 self.tt.extend(self.t.iter().zip(&self.dt).map(|(t, d)| t + alpha * d));
                 let ft = pb.eval(&self.xt, &mut self.w, &mut self.gt);
+                // Merit-optimal slacks at the trial point: for `g > 0` the minimiser of
+                // `-mu log t + nu |g - t|` is `t = g` (when `nu g >= mu`), which removes the
+                // linearisation error of `g` from the merit (no Maratos-type stalls).
+                if opt.slack_reset {
+                    for c in 0..nv {
+                        if self.gt[c] > 0.0 && nu * self.gt[c] >= mu {
+                            self.tt[c] = self.gt[c];
+                        }
+                    }
+                }
                 let rg: f64 = self.gt.iter().zip(&self.tt).map(|(g, t)| (g - t).abs()).sum();
                 let phi = ft + barrier(&self.xt, &self.tt) + nu * rg;
                 if phi.is_finite() && phi <= phi0 + 1e-4 * alpha * dmerit.min(0.0) + 1e-14 * phi0.abs() {
@@ -478,6 +488,16 @@ impl Ipm {
                 self.lam[c] = self.lam[c].clamp(mu / (1e10 * tc), 1e10 * mu / tc);
             }
             on_iterate(&self.x);
+            // Stall test: at a small barrier parameter, stop when ten iterations gained less
+            // than 1e-4 relative in the objective (tiny steps near a degenerate local optimum).
+            let nt = self.trace.len();
+            if mu <= 1e-5 && nt > 10 {
+                let (fa, fb) = (self.trace[nt - 11][4], self.trace[nt - 1][4]);
+
+                if fa - fb <= 1e-4 * fb.abs() + 1e-12 {
+                    break;
+                }
+            }
         }
         IpmOutcome { converged, iterations: it }
     }
