@@ -1,0 +1,66 @@
+//! `ceim compare SCENARIO... [--methods M1,M2,...] [--seeds K] [--out DIR] [--jobs J]`: every
+//! method on every scenario and seed, each a full co-simulation with its own SUMO; writes
+//! `DIR/compare.csv`, `DIR/table.md`, `DIR/weights.svg`, `DIR/metrics.svg`,
+//! `DIR/space_time/<scenario>-<method>.svg` and every run's folder under `DIR/runs/`.
+
+use anyhow::Context;
+use ceim::compare::runner::{compare, CompareOptions};
+use ceim::compare::parse_methods;
+use ceim::sumo::run::METHODS;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Arguments of `ceim compare`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario files (TOML).
+    #[arg(required = true)]
+    scenarios: Vec<PathBuf>,
+    /// Comma-separated methods (default: all).
+    #[arg(long)]
+    methods: Option<String>,
+    /// Seeds per scenario and method: the scenario's seed, seed + 1, ...
+    #[arg(long, default_value_t = 1)]
+    seeds: u32,
+    /// Output folder.
+    #[arg(long, default_value = "results/compare")]
+    out: PathBuf,
+    /// Worker threads, each with its own SUMO.
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+}
+
+/// Run the subcommand.
+pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    let methods = match &a.methods {
+        Some(m) => parse_methods(m, METHODS).map_err(anyhow::Error::msg)?,
+        None => METHODS.iter().map(|s| s.to_string()).collect(),
+    };
+    if a.seeds == 0 {
+        anyhow::bail!("--seeds must be >= 1");
+    }
+    if a.jobs == 0 {
+        anyhow::bail!("--jobs must be >= 1");
+    }
+    let interrupt = Arc::new(AtomicBool::new(false));
+    {
+        let flag = interrupt.clone();
+        let _ = ctrlc::set_handler(move || {
+            if flag.swap(true, Ordering::SeqCst) {
+                ceim::sumo::launch::kill_all();
+                std::process::exit(130);
+            }
+        });
+    }
+    let command = std::iter::once("ceim".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
+    let opts = CompareOptions { scenarios: a.scenarios, methods, seeds: a.seeds, out: a.out.clone(), jobs: a.jobs, command, interrupt: Some(interrupt.clone()) };
+    let rows = compare(&opts).with_context(|| format!("comparison into {}", a.out.display()))?;
+    let bad = rows.iter().filter(|r| r.status != "ok").count();
+    println!("{} runs ({} not ok) -> {}", rows.len(), bad, a.out.join("table.md").display());
+    if interrupt.load(Ordering::SeqCst) {
+        return Ok(ExitCode::from(130));
+    }
+    Ok(ExitCode::SUCCESS)
+}
