@@ -24,7 +24,9 @@ use crate::config::{Scenario, VehicleSpec};
 use crate::core::geometry::RoutePolyline;
 use crate::core::ids::VehicleId;
 use crate::core::refine::RefineStatus;
-use crate::core::planner::{Plan, Planner, PlannerError, Snapshot, StageClock, VehiclePlan, VehicleState, VehicleStatus};
+use crate::core::baselines::{self, Method, SpeedSchedule};
+use crate::core::planner::{Plan, PlannerError, Snapshot, StageClock, VehiclePlan, VehicleState, VehicleStatus};
+use crate::core::settings::PlannerSettings;
 use crate::core::settings::{Approach, Turn, VehicleLimits};
 use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 use crate::metrics::{in_zone, Body, BrakeCounter, MinDistance, OverlapDetector};
@@ -194,7 +196,16 @@ pub struct VehicleOutcome {
 
 /// The controller (see the module docs).
 pub struct Controller {
-    planner: Planner,
+    /// The planning method; `None` for SUMO's own junction control (`sumo-*`: no IM at all).
+    method: Option<Box<dyn Method + Send>>,
+    settings: PlannerSettings,
+    /// Conflicting pairs in the joint profiles the vehicles executed, summed over the cycles
+    /// (`ne`: vehicles on different equilibria).
+    pub executed_conflicts: u64,
+    /// Vehicle-cycles that held their cell.
+    pub holds: u64,
+    /// Vehicle-cycles whose own computation fell back (NE not converged, MPC slack/QP failure).
+    pub method_fallbacks: u64,
     vehicles: Vec<Tracked>,
     index: HashMap<VehicleId, usize>,
     zone: Meters,
@@ -229,7 +240,17 @@ fn lane_scale(net: &Network, path: &LanePath) -> Vec<f64> {
 impl Controller {
     /// A controller for `scenario` on `net` with `seed`.
     pub fn new(scenario: &Scenario, net: &Network, seed: u64) -> Result<Controller, CosimError> {
-        let planner = Planner::new(scenario.planner.clone(), scenario.geometry.clone())?.with_seed(seed);
+        Self::with_method(scenario, net, seed, "ce")
+    }
+
+    /// A controller running `method`: a planner method of [`baselines::PLANNER_METHODS`], or a
+    /// `sumo-*` method (no planner: the vehicles stay under SUMO's default speed mode).
+    pub fn with_method(scenario: &Scenario, net: &Network, seed: u64, method: &str) -> Result<Controller, CosimError> {
+        let method = if method.starts_with("sumo-") {
+            None
+        } else {
+            Some(baselines::build(method, scenario.planner.clone(), scenario.geometry.clone(), seed)?)
+        };
         let mut vehicles = Vec::new();
         let mut index = HashMap::new();
         for v in &scenario.vehicles {
@@ -238,7 +259,11 @@ impl Controller {
             vehicles.push(t);
         }
         Ok(Controller {
-            planner,
+            method,
+            settings: scenario.planner.clone(),
+            executed_conflicts: 0,
+            holds: 0,
+            method_fallbacks: 0,
             vehicles,
             index,
             zone: scenario.geometry.control_zone_m,
@@ -292,8 +317,11 @@ impl Controller {
         self.index.get(id).map(|&i| &self.vehicles[i].route)
     }
 
-    /// The planner (grid, settings).
-    pub fn planner(&self) -> &Planner { &self.planner }
+    /// The planner settings.
+    pub fn settings(&self) -> &PlannerSettings { &self.settings }
+
+    /// The method's name (`None` for SUMO's own control).
+    pub fn method_name(&self) -> Option<&'static str> { self.method.as_ref().map(|m| m.name()) }
 
     /// Whether every scenario vehicle has arrived.
     pub fn all_arrived(&self) -> bool { self.vehicles.iter().all(|v| v.arrived) }
@@ -432,7 +460,12 @@ impl Controller {
         if self.snapshot.vehicles.is_empty() {
             return Ok(());
         }
-        let plan = self.planner.step(&self.snapshot, clock)?;
+        let Some(method) = self.method.as_mut() else { return Ok(()) };
+        let mp = method.step(&self.snapshot, clock)?;
+        let (plan, schedules) = (mp.plan, mp.speeds);
+        self.executed_conflicts += u64::from(mp.diagnostics.executed_conflicts);
+        self.holds += u64::from(mp.diagnostics.holds);
+        self.method_fallbacks += u64::from(mp.diagnostics.fallbacks);
         self.cycles += 1;
         if plan.ce.status == crate::core::ce::CeStatus::FallbackP0 && plan.ce.error.is_some() {
             self.ce_fallbacks += 1;
@@ -441,12 +474,15 @@ impl Controller {
         for (k, d) in [t.library, t.risk, t.ce, t.sample, t.refine, t.cycle].into_iter().enumerate() {
             self.stage_samples[k].push(d.0);
         }
-        for vp in &plan.vehicles {
+        for (k, vp) in plan.vehicles.iter().enumerate() {
             let Some(&i) = self.index.get(&vp.id) else { continue };
-            let step_s = self.planner.settings().step_s;
+            let step_s = self.settings.step_s;
             let v = &mut self.vehicles[i];
             if vp.status == VehicleStatus::Planned {
-                v.profile = profile_of(vp, v, now, step_s, self.sumo_step);
+                v.profile = match schedules.get(k).and_then(Option::as_ref) {
+                    Some(ss) => Some(profile_of_schedule(ss, v.along, now)),
+                    None => profile_of(vp, v, now, step_s, self.sumo_step),
+                };
                 if !v.controlled && !v.released && in_zone(v.centre, self.zone) && v.profile.is_some() {
                     v.controlled = true;
                     out.commands.push(Command::SpeedMode(v.id.clone(), SPEED_MODE_IM));
@@ -476,6 +512,16 @@ impl Controller {
             })
             .collect()
     }
+}
+
+/// The target profile of an explicit speed schedule (MPC): the along-route positions it reaches.
+fn profile_of_schedule(ss: &SpeedSchedule, along: Meters, now: Seconds) -> Profile {
+    let mut a = vec![along];
+    for v in &ss.speeds {
+        let last = a[a.len() - 1];
+        a.push(last + *v * ss.dt);
+    }
+    Profile { t0: now, dt: ss.dt, along: a }
 }
 
 /// The target profile of a planned vehicle: from its refined trajectory when the planner

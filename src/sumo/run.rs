@@ -25,7 +25,7 @@ use std::time::Instant;
 pub struct RunOptions {
     /// The scenario file.
     pub scenario: PathBuf,
-    /// Planning method; only `ce` so far.
+    /// Planning method (one of [`METHODS`]).
     pub method: String,
     /// Seed override (default: the scenario's).
     pub seed: Option<u64>,
@@ -61,8 +61,52 @@ impl StageClock for WallClock {
     fn now(&self) -> Seconds { Seconds(self.0.elapsed().as_secs_f64()) }
 }
 
-/// The methods `ceim run` knows.
-pub const METHODS: &[&str] = &["ce"];
+/// The methods `ceim run` knows: the planner methods (`core::baselines`) and SUMO's own junction
+/// control on the net variants of `scripts/build-net-variants`.
+pub const METHODS: &[&str] = &[
+    "ce",
+    "fcfs",
+    "ne",
+    "mpc",
+    "sumo-priority",
+    "sumo-right-before-left",
+    "sumo-allway-stop",
+    "sumo-tls-static",
+    "sumo-tls-actuated",
+];
+
+/// The net of a `sumo-*` method: the scenario's net (`<stem>.net.xml`, a priority junction) or
+/// its variant `<stem>-<variant>.net.xml` next to it. `None` for planner methods.
+pub fn variant_net(net: &Path, method: &str) -> Option<PathBuf> {
+    let variant = match method {
+        "sumo-priority" => return Some(net.to_path_buf()),
+        "sumo-right-before-left" => "right_before_left",
+        "sumo-allway-stop" => "allway_stop",
+        "sumo-tls-static" => "tls_static",
+        "sumo-tls-actuated" => "tls_actuated",
+        _ => return None,
+    };
+    let name = net.file_name()?.to_string_lossy();
+    let stem = name.strip_suffix(".net.xml").unwrap_or(&name);
+    Some(net.with_file_name(format!("{stem}-{variant}.net.xml")))
+}
+
+/// Method counters of a run, written to `method.json` next to `summary.json`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MethodReport {
+    /// The method.
+    pub method: String,
+    /// Planning cycles.
+    pub cycles: u64,
+    /// Conflicting pairs in the executed joint grid profiles, summed over cycles.
+    pub executed_conflicts: u64,
+    /// Vehicle-cycles holding their cell.
+    pub holds: u64,
+    /// Vehicle-cycles whose own computation fell back.
+    pub fallbacks: u64,
+    /// The SUMO net used.
+    pub net: String,
+}
 
 /// The vehicle variables subscribed for every vehicle.
 pub const SUBSCRIBED: [VehVar; 6] =
@@ -127,14 +171,20 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     if !METHODS.contains(&opts.method.as_str()) {
         return Err(fail(RunStatus::SetupError, format!("unknown method {:?} (known: {})", opts.method, METHODS.join(", "))));
     }
-    let scenario = Scenario::load(&opts.scenario).map_err(|e| fail(RunStatus::SetupError, e))?;
+    let mut scenario = Scenario::load(&opts.scenario).map_err(|e| fail(RunStatus::SetupError, e))?;
+    if let Some(net) = variant_net(&scenario.sumo.net, &opts.method) {
+        if !net.exists() {
+            return Err(fail(RunStatus::SetupError, format!("method {}: net {} does not exist (run scripts/build-net-variants)", opts.method, net.display())));
+        }
+        scenario.sumo.net = net;
+    }
     let seed = opts.seed.unwrap_or(scenario.seed);
     summary.scenario = scenario.name.clone();
     summary.seed = seed;
     let net = Network::load(&scenario.sumo.net).map_err(|e| fail(RunStatus::SetupError, e))?;
     let files = SumoFiles::in_dir(&opts.out.join("sumo"));
     let args = prepare(&net, &scenario, seed, &files).map_err(|e| fail(RunStatus::SetupError, e))?;
-    let mut ctl = Controller::new(&scenario, &net, seed).map_err(|e| fail(RunStatus::SetupError, e))?;
+    let mut ctl = Controller::with_method(&scenario, &net, seed, &opts.method).map_err(|e| fail(RunStatus::SetupError, e))?;
     let out_err = |e: OutputError| fail(RunStatus::SetupError, e);
     let mut vlog = CsvLog::create(&opts.out.join("vehicles.csv")).map_err(out_err)?;
     let mut plog = CsvLog::create(&opts.out.join("plans.csv")).map_err(out_err)?;
@@ -222,6 +272,21 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
 
     // Metrics.
     summary.planning_cycles = ctl.cycles;
+    let report = MethodReport {
+        method: opts.method.clone(),
+        cycles: ctl.cycles,
+        executed_conflicts: ctl.executed_conflicts,
+        holds: ctl.holds,
+        fallbacks: ctl.method_fallbacks,
+        net: scenario.sumo.net.display().to_string(),
+    };
+    if let Ok(text) = serde_json::to_string_pretty(&report) {
+        if let Err(e) = std::fs::write(opts.out.join("method.json"), text + "\n") {
+            if loop_result.is_ok() {
+                loop_result = Err(fail(RunStatus::SetupError, format!("{}: {e}", opts.out.join("method.json").display())));
+            }
+        }
+    }
     summary.ce_fallbacks = ctl.ce_fallbacks;
     let s = &ctl.stage_samples;
     summary.stages = StageStats {

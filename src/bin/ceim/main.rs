@@ -1,6 +1,7 @@
 //! The `ceim` command-line interface. Each subcommand lives in its own file of this folder.
 
 mod bench;
+mod compare;
 mod plan;
 mod plot;
 mod run;
@@ -31,6 +32,8 @@ enum Cmd {
     Run(run::Args),
     /// Redraw the SVG figures of a result folder.
     Plot(plot::Args),
+    /// Every method on every scenario and seed: compare.csv, table.md, figures.
+    Compare(compare::Args),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +45,7 @@ fn main() -> ExitCode {
         Cmd::SolveCe(a) => solve_ce::run(&a),
         Cmd::Run(a) => run::run(a),
         Cmd::Plot(a) => plot::run(a),
+        Cmd::Compare(a) => compare::run(a),
     };
     match result {
         Ok(code) => code,
