@@ -5,6 +5,7 @@
 
 pub mod bridge;
 pub mod batch;
+pub mod compare;
 pub mod config;
 pub mod metrics;
 pub mod output;

@@ -3,6 +3,7 @@
 mod batch;
 mod bench;
 mod merge;
+mod compare;
 mod plan;
 mod plot;
 mod run;
@@ -37,6 +38,8 @@ enum Cmd {
     Batch(batch::Args),
     /// Join the shard folders of one batch and check that no run id is missing or doubled.
     Merge(merge::Args),
+    /// Every method on every scenario and seed: compare.csv, table.md, figures.
+    Compare(compare::Args),
 }
 
 fn main() -> ExitCode {
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
         Cmd::Plot(a) => plot::run(a),
         Cmd::Batch(a) => batch::run(a),
         Cmd::Merge(a) => merge::run(a),
+        Cmd::Compare(a) => compare::run(a),
     };
     match result {
         Ok(code) => code,
