@@ -171,6 +171,9 @@ pub struct Summary {
     pub planning_hz: f64,
     /// Cycles in which the CE solver fell back to `p0` or failed.
     pub ce_fallbacks: u64,
+    /// Stop commands of the controller's last-line safety guard (vehicles × SUMO steps).
+    #[serde(default)]
+    pub guard_interventions: u64,
     /// Wall time per planner stage.
     pub stages: StageStats,
     /// Controller overhead per SUMO step (everything but the step round trip), in seconds.

@@ -386,6 +386,7 @@ mod tests {
             planning_cycles: 0,
             planning_hz: 0.0,
             ce_fallbacks: 0,
+            guard_interventions: 0,
             stages: Default::default(),
             controller_step: Default::default(),
             sumo_step: Default::default(),

@@ -54,7 +54,6 @@ fn lab_four_vehicle_4() { check("scenarios/paper/four-vehicle-4.toml") }
 #[test]
 fn road_two_vehicle() { check("scenarios/road/two-vehicle.toml") }
 #[test]
-#[ignore = "known planner failure: collision in the junction box"]
 fn road_four_vehicle_1() { check("scenarios/road/four-vehicle-1.toml") }
 #[test]
 #[ignore = "known planner failure: vehicles wait forever (braking fallback from rest)"]

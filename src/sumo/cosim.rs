@@ -47,6 +47,11 @@ pub const SPEED_MODE_IM: i32 = 1 + 2 + 4 + 32;
 /// SUMO's default speed mode, restored at hand-back.
 pub const SPEED_MODE_SUMO: i32 = 31;
 
+/// The safety guard's body margin on every side, as a fraction of the vehicle's length.
+pub const GUARD_MARGIN: f64 = 0.1;
+/// The safety guard's prediction horizon beyond the largest stopping time, in seconds.
+pub const GUARD_EXTRA_S: f64 = 0.5;
+
 /// Why the controller could not be set up or run.
 #[derive(Debug, thiserror::Error)]
 pub enum CosimError {
@@ -210,6 +215,8 @@ pub struct Controller {
     pub cycles: u64,
     /// Cycles whose CE stage fell back to `p0`.
     pub ce_fallbacks: u64,
+    /// Stop commands of the last-line safety guard (vehicles × steps), see `Controller::guard`.
+    pub guard_interventions: u64,
     /// Wall time per stage and cycle, seconds: library, risk, ce, sample, refine, cycle.
     pub stage_samples: [Vec<f64>; 6],
     snapshot: Snapshot,
@@ -250,6 +257,7 @@ impl Controller {
             overlaps: OverlapDetector::default(),
             cycles: 0,
             ce_fallbacks: 0,
+            guard_interventions: 0,
             stage_samples: Default::default(),
             snapshot: Snapshot::default(),
         })
@@ -378,19 +386,24 @@ impl Controller {
             self.plan(now, clock, out)?;
         }
 
-        // 3. Commands and rows.
-        for v in &mut self.vehicles {
+        // 3. Commands (the plan's, then the last-line guard) and rows.
+        let stop = self.guard(now);
+        for (i, v) in self.vehicles.iter_mut().enumerate() {
             if !v.present {
                 continue;
             }
             let mut cmd = None;
             if v.controlled {
                 // Euler integration: over the coming step the vehicle moves by v_cmd · dt.
-                let speed = v
-                    .profile
-                    .as_ref()
-                    .and_then(|p| p.command(now, self.sumo_step, v.along, v.limits.max_speed_mps))
-                    .unwrap_or(v.speed);
+                let speed = if stop[i] {
+                    // Stop; SUMO clips the deceleration to the vehicle's maximum (speed mode bit 2).
+                    MetersPerSecond::ZERO
+                } else {
+                    v.profile
+                        .as_ref()
+                        .and_then(|p| p.command(now, self.sumo_step, v.along, v.limits.max_speed_mps))
+                        .unwrap_or(v.speed)
+                };
                 out.commands.push(Command::Speed(v.id.clone(), speed));
                 cmd = Some(speed.0);
             }
@@ -408,6 +421,108 @@ impl Controller {
             });
         }
         Ok(())
+    }
+
+    /// The last-line safety guard (beyond the paper): which controlled vehicles must stop now.
+    ///
+    /// Every SUMO step each present vehicle's motion over a short horizon (the largest stopping
+    /// time `v_max / b` plus [`GUARD_EXTRA_S`]) is predicted step by step as SUMO will execute it:
+    /// a controlled vehicle tracks its commanded profile (speed clipped to `[0, v_max]` and to the
+    /// acceleration limits), an uncontrolled one keeps its speed. Its body (length × width
+    /// enlarged by [`GUARD_MARGIN`] of its length on every side) is placed on its route polyline at
+    /// the predicted distance. When two vehicles of different approaches would overlap, the one
+    /// of lower priority is commanded to stop (at its maximal deceleration) and the prediction is
+    /// repeated; if the conflict remains (it cannot stop short of it), the other one stops too.
+    /// Priority is a total order: a vehicle whose front is inside the junction box (or past it)
+    /// before one that is not; then the one further along relative to its box entry; then the
+    /// smaller id. A vehicle the IM does not control cannot be stopped. Each stop decision is
+    /// counted in [`Controller::guard_interventions`] (once per vehicle and step).
+    fn guard(&mut self, now: Seconds) -> Vec<bool> {
+        let n = self.vehicles.len();
+        let mut stop = vec![false; n];
+        let dt = self.sumo_step.0.max(1e-3);
+        let horizon = self
+            .vehicles
+            .iter()
+            .filter(|v| v.present)
+            .map(|v| v.limits.max_speed_mps.0 / v.limits.max_decel_mps2.0.max(1e-6))
+            .fold(0.0, f64::max)
+            + GUARD_EXTRA_S;
+        let steps = ((horizon / dt).ceil() as usize).clamp(1, 400);
+        let key = |v: &Tracked| {
+            let front = v.along.0 + 0.5 * v.limits.length_m.0;
+            let entry = v.path.junction_entry().0;
+            (front > entry, front - entry)
+        };
+        // Whether a has priority over b.
+        let before = |a: &Tracked, b: &Tracked| {
+            let (ia, fa) = key(a);
+            let (ib, fb) = key(b);
+            if ia != ib {
+                return ia;
+            }
+            if (fa - fb).abs() > 1e-9 {
+                return fa > fb;
+            }
+            a.id.as_str() < b.id.as_str()
+        };
+        for _ in 0..=n {
+            let bodies: Vec<Option<Vec<Body>>> =
+                (0..n).map(|i| self.vehicles[i].present.then(|| self.predict(i, now, dt, steps, stop[i]))).collect();
+            let mut changed = false;
+            for i in 0..n {
+                for j in i + 1..n {
+                    let (a, b) = (&self.vehicles[i], &self.vehicles[j]);
+                    if a.approach == b.approach {
+                        continue;
+                    }
+                    let (Some(pa), Some(pb)) = (&bodies[i], &bodies[j]) else { continue };
+                    if !pa.iter().zip(pb).any(|(x, y)| x.overlaps(y)) {
+                        continue;
+                    }
+                    let (hi, lo) = if before(a, b) { (i, j) } else { (j, i) };
+                    let pick = [lo, hi].into_iter().find(|&k| self.vehicles[k].controlled && !stop[k]);
+                    if let Some(k) = pick {
+                        stop[k] = true;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        self.guard_interventions += stop.iter().filter(|&&s| s).count() as u64;
+        stop
+    }
+
+    /// The predicted bodies of vehicle `i` at steps 1..=steps (see [`Controller::guard`]).
+    fn predict(&self, i: usize, now: Seconds, dt: f64, steps: usize, stop: bool) -> Vec<Body> {
+        let v = &self.vehicles[i];
+        let l = &v.limits;
+        let margin = GUARD_MARGIN * l.length_m.0;
+        let (mut s, mut speed) = (v.along.0, v.speed.0);
+        let mut out = Vec::with_capacity(steps);
+        for k in 0..steps {
+            let t = now.0 + dt * k as f64;
+            let cmd = if !v.controlled {
+                speed
+            } else if stop {
+                0.0
+            } else {
+                match v.profile.as_ref().and_then(|p| p.target(Seconds(t + dt))) {
+                    Some(target) => ((target.0 - s) / dt).clamp(0.0, l.max_speed_mps.0),
+                    None => speed,
+                }
+            };
+            speed = cmd.clamp((speed - l.max_decel_mps2.0 * dt).max(0.0), speed + l.max_accel_mps2.0 * dt);
+            s += speed * dt;
+            let along = Meters(s.min(v.route.length().0));
+            let centre = v.route.point_at(along);
+            let heading = v.route.heading_at(along).0;
+            out.push(Body { centre, heading, length: l.length_m.0 + 2.0 * margin, width: l.width_m.0 + 2.0 * margin });
+        }
+        out
     }
 
     fn plan(&mut self, now: Seconds, clock: &dyn StageClock, out: &mut StepOutput) -> Result<(), CosimError> {
