@@ -174,6 +174,9 @@ pub struct Summary {
     /// Stop commands of the controller's last-line safety guard (vehicles × SUMO steps).
     #[serde(default)]
     pub guard_interventions: u64,
+    /// Vehicles the controller's deadlock breaker released (see `crate::sumo::cosim`).
+    #[serde(default)]
+    pub deadlock_breaks: u64,
     /// Wall time per planner stage.
     pub stages: StageStats,
     /// Controller overhead per SUMO step (everything but the step round trip), in seconds.

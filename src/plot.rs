@@ -387,6 +387,7 @@ mod tests {
             planning_hz: 0.0,
             ce_fallbacks: 0,
             guard_interventions: 0,
+            deadlock_breaks: 0,
             stages: Default::default(),
             controller_step: Default::default(),
             sumo_step: Default::default(),

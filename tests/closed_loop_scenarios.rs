@@ -44,22 +44,18 @@ fn lab_two_vehicle() { check("scenarios/paper/two-vehicle.toml") }
 #[test]
 fn lab_four_vehicle_1() { check("scenarios/paper/four-vehicle-1.toml") }
 #[test]
-#[ignore = "known planner failure: opposite left turns overlap at the centre"]
 fn lab_four_vehicle_2() { check("scenarios/paper/four-vehicle-2.toml") }
 #[test]
 fn lab_four_vehicle_3() { check("scenarios/paper/four-vehicle-3.toml") }
 #[test]
-#[ignore = "known planner failure: vehicles wait forever (braking fallback from rest)"]
 fn lab_four_vehicle_4() { check("scenarios/paper/four-vehicle-4.toml") }
 #[test]
 fn road_two_vehicle() { check("scenarios/road/two-vehicle.toml") }
 #[test]
 fn road_four_vehicle_1() { check("scenarios/road/four-vehicle-1.toml") }
 #[test]
-#[ignore = "known planner failure: vehicles wait forever (braking fallback from rest)"]
 fn road_four_vehicle_2() { check("scenarios/road/four-vehicle-2.toml") }
 #[test]
 fn road_four_vehicle_3() { check("scenarios/road/four-vehicle-3.toml") }
 #[test]
-#[ignore = "known planner failure: collision in the junction box"]
 fn road_four_vehicle_4() { check("scenarios/road/four-vehicle-4.toml") }

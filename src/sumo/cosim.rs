@@ -49,6 +49,8 @@ pub const SPEED_MODE_SUMO: i32 = 31;
 
 /// The safety guard's body margin on every side, as a fraction of the vehicle's length.
 pub const GUARD_MARGIN: f64 = 0.1;
+/// Planning periods every controlled vehicle must stand still before the deadlock breaker acts.
+pub const STALL_PERIODS: f64 = 3.0;
 /// The safety guard's prediction horizon beyond the largest stopping time, in seconds.
 pub const GUARD_EXTRA_S: f64 = 0.5;
 
@@ -161,6 +163,9 @@ struct Tracked {
     left_zone: bool,
     /// Handed back after clearing the box: never taken over again.
     released: bool,
+    /// Released by the deadlock breaker: drives on along its route (the guard still applies)
+    /// instead of following the plan, until it is handed back.
+    forced: bool,
     zone_entry: Option<Seconds>,
     zone_exit: Option<Seconds>,
     brakes: BrakeCounter,
@@ -217,6 +222,9 @@ pub struct Controller {
     pub ce_fallbacks: u64,
     /// Stop commands of the last-line safety guard (vehicles × steps), see `Controller::guard`.
     pub guard_interventions: u64,
+    /// Times the deadlock breaker released a vehicle, see `Controller::break_deadlock`.
+    pub deadlock_breaks: u64,
+    stall: Seconds,
     /// Wall time per stage and cycle, seconds: library, risk, ce, sample, refine, cycle.
     pub stage_samples: [Vec<f64>; 6],
     snapshot: Snapshot,
@@ -258,6 +266,8 @@ impl Controller {
             cycles: 0,
             ce_fallbacks: 0,
             guard_interventions: 0,
+            deadlock_breaks: 0,
+            stall: Seconds::ZERO,
             stage_samples: Default::default(),
             snapshot: Snapshot::default(),
         })
@@ -283,6 +293,7 @@ impl Controller {
             controlled: false,
             left_zone: false,
             released: false,
+            forced: false,
             zone_entry: None,
             zone_exit: None,
             brakes: BrakeCounter::new(limits.max_speed_mps.0),
@@ -386,7 +397,8 @@ impl Controller {
             self.plan(now, clock, out)?;
         }
 
-        // 3. Commands (the plan's, then the last-line guard) and rows.
+        // 3. Commands (the plan's, the deadlock breaker, then the last-line guard) and rows.
+        self.break_deadlock(now);
         let stop = self.guard(now);
         for (i, v) in self.vehicles.iter_mut().enumerate() {
             if !v.present {
@@ -431,8 +443,9 @@ impl Controller {
     /// acceleration limits), an uncontrolled one keeps its speed. Its body (length × width
     /// enlarged by [`GUARD_MARGIN`] of its length on every side) is placed on its route polyline at
     /// the predicted distance. When two vehicles of different approaches would overlap, the one
-    /// of lower priority is commanded to stop (at its maximal deceleration) and the prediction is
-    /// repeated; if the conflict remains (it cannot stop short of it), the other one stops too.
+    /// of lower priority is commanded to stop (at its maximal deceleration), unless stopping it
+    /// cannot clear the conflict while stopping the other can (then the other stops); the
+    /// prediction is repeated, and if a conflict remains, the other one stops too.
     /// Priority is a total order: a vehicle whose front is inside the junction box (or past it)
     /// before one that is not; then the one further along relative to its box entry; then the
     /// smaller id. A vehicle the IM does not control cannot be stopped. Each stop decision is
@@ -449,11 +462,7 @@ impl Controller {
             .fold(0.0, f64::max)
             + GUARD_EXTRA_S;
         let steps = ((horizon / dt).ceil() as usize).clamp(1, 400);
-        let key = |v: &Tracked| {
-            let front = v.along.0 + 0.5 * v.limits.length_m.0;
-            let entry = v.path.junction_entry().0;
-            (front > entry, front - entry)
-        };
+        let key = guard_key;
         // Whether a has priority over b.
         let before = |a: &Tracked, b: &Tracked| {
             let (ia, fa) = key(a);
@@ -481,7 +490,22 @@ impl Controller {
                         continue;
                     }
                     let (hi, lo) = if before(a, b) { (i, j) } else { (j, i) };
-                    let pick = [lo, hi].into_iter().find(|&k| self.vehicles[k].controlled && !stop[k]);
+                    let can = |k: usize| self.vehicles[k].controlled && !stop[k];
+                    // Whether stopping `k` alone clears this pair.
+                    let clears = |k: usize| {
+                        let other = if k == i { pb } else { pa };
+                        let stopped = self.predict(k, now, dt, steps, true);
+                        !stopped.iter().zip(other).any(|(x, y)| x.overlaps(y))
+                    };
+                    // The lower-priority vehicle stops; if that cannot clear the conflict but
+                    // stopping the other can (it is the one in the way), the other stops.
+                    let pick = if can(lo) && (clears(lo) || !can(hi) || !clears(hi)) {
+                        Some(lo)
+                    } else if can(hi) {
+                        Some(hi)
+                    } else {
+                        None
+                    };
                     if let Some(k) = pick {
                         stop[k] = true;
                         changed = true;
@@ -494,6 +518,58 @@ impl Controller {
         }
         self.guard_interventions += stop.iter().filter(|&&s| s).count() as u64;
         stop
+    }
+
+    /// The deadlock breaker (beyond the paper). The receding horizon can re-sample "wait first"
+    /// for every vehicle cycle after cycle (or the guard can hold the vehicles the plan lets go):
+    /// when every IM-controlled vehicle has stood still (speed below `0.05 · v_max`) for
+    /// [`STALL_PERIODS`] planning periods, the vehicle first in the guard's priority order whose
+    /// drive along its route at `v_max` the guard finds free of conflicts with the others
+    /// (standing as they are) is released: it drives on and no longer follows the plan until it
+    /// is handed back; the guard still stops it if a conflict appears.
+    fn break_deadlock(&mut self, now: Seconds) {
+        let ctl: Vec<usize> = (0..self.vehicles.len()).filter(|&i| self.vehicles[i].present && self.vehicles[i].controlled).collect();
+        let still = !ctl.is_empty()
+            && ctl.iter().all(|&i| {
+                let v = &self.vehicles[i];
+                !v.forced && v.speed.0 < 0.05 * v.limits.max_speed_mps.0
+            });
+        if !still {
+            self.stall = Seconds::ZERO;
+            return;
+        }
+        self.stall += self.sumo_step;
+        if self.stall.0 + 1e-9 < STALL_PERIODS * self.period.0 {
+            return;
+        }
+        self.stall = Seconds::ZERO;
+        let mut order = ctl.clone();
+        order.sort_by(|&a, &b| {
+            let (va, vb) = (&self.vehicles[a], &self.vehicles[b]);
+            let ka = guard_key(va);
+            let kb = guard_key(vb);
+            kb.0.cmp(&ka.0).then(kb.1.partial_cmp(&ka.1).unwrap_or(std::cmp::Ordering::Equal)).then(va.id.as_str().cmp(vb.id.as_str()))
+        });
+        let dt = self.sumo_step.0.max(1e-3);
+        for &i in &order {
+            let saved = self.vehicles[i].profile.take();
+            let v = &self.vehicles[i];
+            let steps = (((v.limits.max_speed_mps.0 / v.limits.max_accel_mps2.0.max(1e-6)) + 2.0 * GUARD_EXTRA_S + 1.0) / dt).ceil() as usize;
+            let end = self.vehicles[i].route.length();
+            self.vehicles[i].profile = Some(drive_on(self.vehicles[i].along, end, now, self.sumo_step, self.vehicles[i].limits.max_speed_mps));
+            self.vehicles[i].forced = true;
+            let mine = self.predict(i, now, dt, steps.clamp(1, 400), false);
+            let free = ctl.iter().filter(|&&j| j != i && self.vehicles[j].approach != self.vehicles[i].approach).all(|&j| {
+                let theirs = self.predict(j, now, dt, steps.clamp(1, 400), true);
+                !mine.iter().zip(&theirs).any(|(x, y)| x.overlaps(y))
+            });
+            if free {
+                self.deadlock_breaks += 1;
+                return;
+            }
+            self.vehicles[i].forced = false;
+            self.vehicles[i].profile = saved;
+        }
     }
 
     /// The predicted bodies of vehicle `i` at steps 1..=steps (see [`Controller::guard`]).
@@ -560,7 +636,7 @@ impl Controller {
             let Some(&i) = self.index.get(&vp.id) else { continue };
             let step_s = self.planner.settings().step_s;
             let v = &mut self.vehicles[i];
-            if vp.status == VehicleStatus::Planned {
+            if vp.status == VehicleStatus::Planned && !v.forced {
                 v.profile = profile_of(vp, v, now, step_s, self.sumo_step);
                 if !v.controlled && !v.released && in_zone(v.centre, self.zone) && v.profile.is_some() {
                     v.controlled = true;
@@ -591,6 +667,19 @@ impl Controller {
             })
             .collect()
     }
+}
+
+/// The guard's priority key of a vehicle: whether its front is past its box entry, and how far.
+fn guard_key(v: &Tracked) -> (bool, f64) {
+    let front = v.along.0 + 0.5 * v.limits.length_m.0;
+    let entry = v.path.junction_entry().0;
+    (front > entry, front - entry)
+}
+
+/// A profile driving on along the route at `v_max` from `along` to `end` (the deadlock breaker's).
+fn drive_on(along: Meters, end: Meters, now: Seconds, step: Seconds, v_max: MetersPerSecond) -> Profile {
+    let n = ((((end.0 - along.0).max(0.0) / (v_max.0 * step.0).max(1e-6)).ceil() as usize) + 2).min(100_000);
+    Profile { t0: now, dt: step, along: (0..n).map(|k| Meters(along.0 + v_max.0 * step.0 * k as f64)).collect() }
 }
 
 /// The target profile of a planned vehicle: from its refined trajectory when the planner

@@ -101,6 +101,7 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         planning_hz: 0.0,
         ce_fallbacks: 0,
         guard_interventions: 0,
+        deadlock_breaks: 0,
         stages: StageStats::default(),
         controller_step: Stat::default(),
         sumo_step: Stat::default(),
@@ -225,6 +226,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     summary.planning_cycles = ctl.cycles;
     summary.ce_fallbacks = ctl.ce_fallbacks;
     summary.guard_interventions = ctl.guard_interventions;
+    summary.deadlock_breaks = ctl.deadlock_breaks;
     let s = &ctl.stage_samples;
     summary.stages = StageStats {
         library: Stat::of(&s[0]),
