@@ -1,0 +1,95 @@
+//! The controller's last-line safety guard, without SUMO: the two vehicles of the lab
+//! two-vehicle scenario (crossing straight), both 0.6 m before the box, are replayed driving their routes at a constant 0.5 m/s whatever they
+//! are told (vehicles that ignore the plan), so their bodies meet at the centre. Before two
+//! bodies of different approaches first overlap, the controller (plan or guard) must have
+//! commanded one of the two to stop; and the commands are deterministic.
+
+use ceim::config::Scenario;
+use ceim::core::ids::VehicleId;
+use ceim::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Radians, Seconds};
+use ceim::sumo::cosim::{Command, Controller, StepOutput};
+use ceim::sumo::inputs::route_edges;
+use ceim::sumo::net::{point_at, Network};
+use ceim::sumo::run::WallClock;
+use ceim::traci::{StepResult, VehicleState};
+use std::path::Path;
+use std::sync::Arc;
+
+fn steps(scenario: &Scenario, net: &Network, n: usize) -> Vec<StepResult> {
+    let dt = scenario.sumo.step_length_s.0;
+    (0..n)
+        .map(|k| {
+            let t = dt * (k + 1) as f64;
+            let mut res = StepResult { time: Seconds(t), min_expected: scenario.vehicles.len() as i32, ..Default::default() };
+            for v in &scenario.vehicles {
+                let (from, to) = route_edges(v);
+                let lp = net.lane_path(&from, v.lane, &to).unwrap();
+                let len = scenario.limits(v).length_m.0;
+                // Both 0.6 m before the box at t = 0: straight crossings meet at the centre.
+                let start = lp.junction_entry().0 - 0.6;
+                let front = (start + 0.5 * len + 0.5 * (t - dt)).min(lp.length().0);
+                let (p, heading) = point_at(&lp.polyline, Meters(front));
+                let lane = lp.lane_start.iter().rposition(|s| s.0 <= front).unwrap_or(0);
+                let mut s = VehicleState::new(VehicleId::new(&v.id));
+                s.position = Some(p);
+                s.speed = Some(MetersPerSecond(0.5));
+                s.angle = Some(Radians(std::f64::consts::FRAC_PI_2 - heading));
+                s.lane_id = Some(Arc::from(lp.lanes[lane].as_str()));
+                s.lane_position = Some(Meters(front - lp.lane_start[lane].0));
+                s.acceleration = Some(MetersPerSecond2(0.0));
+                res.vehicles.push(s);
+            }
+            res
+        })
+        .collect()
+}
+
+/// Runs the replay; returns (per step: vehicles commanded to stop), the first overlap, interventions.
+fn replay() -> (Vec<Vec<String>>, Option<(usize, String, String)>, u64) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scenario = Scenario::load(&root.join("scenarios/paper/two-vehicle.toml")).unwrap();
+    let net = Network::load(&scenario.sumo.net).unwrap();
+    let seq = steps(&scenario, &net, 160);
+    let mut ctl = Controller::new(&scenario, &net, 1).unwrap();
+    let mut out = StepOutput::default();
+    let mut stops = Vec::new();
+    let mut first = None;
+    for (k, r) in seq.iter().enumerate() {
+        ctl.on_step(r, &WallClock::new(), &mut out).unwrap();
+        let zero: Vec<String> = out
+            .commands
+            .iter()
+            .filter_map(|c| match c {
+                Command::Speed(id, v) if v.0 == 0.0 => Some(id.to_string()),
+                _ => None,
+            })
+            .collect();
+        stops.push(zero);
+        if first.is_none() {
+            if let Some(e) = ctl.overlaps.events.first() {
+                first = Some((k, e.a.clone(), e.b.clone()));
+            }
+        }
+    }
+    (stops, first, ctl.guard_interventions)
+}
+
+#[test]
+fn guard_stops_one_of_a_pair_before_their_bodies_meet() {
+    let (stops, first, interventions) = replay();
+    assert!(interventions > 0, "the two meet at the centre whatever they are told: the guard must act");
+    let (k, a, b) = first.expect("vehicles that ignore commands do overlap in this replay");
+    assert_ne!(a, b);
+    // In some step before the overlap, one of the two was told to stop.
+    assert!(
+        stops[..k].iter().any(|s| s.contains(&a) || s.contains(&b)),
+        "no stop command for {a} or {b} before their overlap at step {k}"
+    );
+}
+
+#[test]
+fn guard_is_deterministic() {
+    let (s1, f1, i1) = replay();
+    let (s2, f2, i2) = replay();
+    assert_eq!((s1, f1, i1), (s2, f2, i2));
+}
