@@ -1,8 +1,8 @@
 //! The controller's last-line safety guard, without SUMO: the two vehicles of the lab
-//! two-vehicle scenario (crossing straight), both 0.6 m before the box, are replayed driving their routes at a constant 0.5 m/s whatever they
-//! are told (vehicles that ignore the plan), so their bodies meet at the centre. Before two
-//! bodies of different approaches first overlap, the controller (plan or guard) must have
-//! commanded one of the two to stop; and the commands are deterministic.
+//! two-vehicle scenario (crossing straight), both 0.6 m before the box, are replayed driving
+//! their routes at a constant 0.5 m/s whatever they are told (vehicles that ignore the plan), so
+//! their bodies meet at the centre. The guard must act, and before the two bodies first overlap
+//! one of them must have been commanded to stop; the commands are deterministic.
 
 use ceim::config::Scenario;
 use ceim::core::ids::VehicleId;
