@@ -1,4 +1,5 @@
-//! Every scenario file in `scenarios/` loads and validates, and a malformed one gives a one-line
+//! Every scenario file in `scenarios/` (except `scenarios/lab/`, the bridge's lab configs, which
+//! `tests/bridge_labsim.rs` loads) loads and validates, and a malformed one gives a one-line
 //! error naming the file and the field.
 
 use ceim::config::Scenario;
@@ -9,7 +10,7 @@ fn scenario_files() -> Vec<PathBuf> {
     let mut out = Vec::new();
     for dir in std::fs::read_dir(&root).unwrap() {
         let dir = dir.unwrap().path();
-        if dir.is_dir() {
+        if dir.is_dir() && !dir.ends_with("lab") {
             for f in std::fs::read_dir(&dir).unwrap() {
                 let f = f.unwrap().path();
                 if f.extension().is_some_and(|e| e == "toml") {
