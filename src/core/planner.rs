@@ -289,19 +289,27 @@ pub struct Planner {
     last_instance: Option<CeInstance>,
 }
 
+/// The checks every planner (CE and the baselines) makes before building its grid: the settings
+/// and geometry validate, the largest library (`m`-bonacci of `N`) fits [`MAX_LIBRARY`], and the
+/// floor `epsilon` leaves room for a distribution over it.
+pub fn validate_inputs(settings: &PlannerSettings, geometry: &CrossroadGeometry) -> Result<(), PlannerError> {
+    settings.validate("planner")?;
+    geometry.validate("geometry")?;
+    let k = library_size_bound(settings.m, settings.horizon_steps);
+    if k > MAX_LIBRARY {
+        return Err(InvalidSetting::new("planner.horizon_steps", format!("library of {k} trajectories exceeds {MAX_LIBRARY}; lower m or horizon_steps")).into());
+    }
+    if k > 1 && k as f64 * settings.epsilon >= 1.0 {
+        return Err(InvalidSetting::new("planner.epsilon", format!("{k} trajectories * epsilon >= 1")).into());
+    }
+    Ok(())
+}
+
 impl Planner {
     /// A planner for a crossroad. Validates the settings, builds the grid, checks that the
     /// largest library (`m`-bonacci of `N`) fits [`MAX_LIBRARY`] and the floor `epsilon`.
     pub fn new(settings: PlannerSettings, geometry: CrossroadGeometry) -> Result<Planner, PlannerError> {
-        settings.validate("planner")?;
-        geometry.validate("geometry")?;
-        let k = library_size_bound(settings.m, settings.horizon_steps);
-        if k > MAX_LIBRARY {
-            return Err(InvalidSetting::new("planner.horizon_steps", format!("library of {k} trajectories exceeds {MAX_LIBRARY}; lower m or horizon_steps")).into());
-        }
-        if k > 1 && k as f64 * settings.epsilon >= 1.0 {
-            return Err(InvalidSetting::new("planner.epsilon", format!("{k} trajectories * epsilon >= 1")).into());
-        }
+        validate_inputs(&settings, &geometry)?;
         let grid = Grid::new(&geometry, &settings).map_err(PlannerError::Grid)?;
         let solver = CeSolver::new(CeOptions::default()).map_err(|e| PlannerError::Solver(e.to_string()))?;
         let refiner = Refiner::new(&settings, RefineOptions::default()).map_err(|e| PlannerError::Refiner(e.to_string()))?;

@@ -24,7 +24,7 @@ use super::geometry::RoutePolyline;
 use super::refine::{RefineOptions, Refiner, StartState};
 use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
-use super::library::{library_size_bound, preferences_into, Preferences, TrajectoryLibrary, MAX_LIBRARY};
+use super::library::{preferences_into, Preferences, TrajectoryLibrary};
 use super::planner::{CeReport, Plan, Planner, PlannerError, Snapshot, StageClock, StageTimings, VehiclePlan, VehicleState, VehicleStatus};
 use super::sample::{Choice, SafetyReport, SampleKind, SampleVehicle};
 use super::settings::{CrossroadGeometry, InvalidSetting, PlannerSettings};
@@ -170,15 +170,7 @@ pub struct GridStage {
 impl GridStage {
     /// Validate the settings (as `Planner::new` does) and build the grid.
     pub fn new(settings: PlannerSettings, geometry: CrossroadGeometry) -> Result<GridStage, PlannerError> {
-        settings.validate("planner")?;
-        geometry.validate("geometry")?;
-        let k = library_size_bound(settings.m, settings.horizon_steps);
-        if k > MAX_LIBRARY {
-            return Err(InvalidSetting::new("planner.horizon_steps", format!("library of {k} trajectories exceeds {MAX_LIBRARY}")).into());
-        }
-        if k > 1 && k as f64 * settings.epsilon >= 1.0 {
-            return Err(InvalidSetting::new("planner.epsilon", format!("{k} trajectories * epsilon >= 1")).into());
-        }
+        super::planner::validate_inputs(&settings, &geometry)?;
         let grid = Grid::new(&geometry, &settings).map_err(PlannerError::Grid)?;
         let refiner = Refiner::new(&settings, RefineOptions::default()).map_err(|e| PlannerError::Refiner(e.to_string()))?;
         let frame = GridFrame::new(grid.origin(), grid.cell_size()).map_err(|e| PlannerError::Refiner(e.to_string()))?;
