@@ -6,9 +6,18 @@
 //! creates `.venv-ipopt`) on the same instances and prints the native and Ipopt medians side by
 //! side with their ratio and objectives. `CE_BENCH_MAX_VEHICLES=4` and
 //! `CE_BENCH_MAX_TRAJECTORIES=13` limit the sizes.
+//!
+//! Besides the generated instances, the rows `planner/NxK` are the planner's own instances (the
+//! CE instance of one `Planner::step` on `Snapshot::synthetic`, lab geometry, default settings,
+//! m = 2, N = 6 / 10), which are much more tightly coupled than the generator's.
+//! `CE_BENCH_ONLY=planner/4x13` keeps only the named cases; `CE_BENCH_DUMP=DIR` writes every
+//! case as `ce-instance/1` JSON into `DIR` and exits.
 
 use ceim::core::ce::gen::{generate, GenParams, Regime};
 use ceim::core::ce::{CeInstance, CeOptions, CeSolver};
+use ceim::core::planner::{Planner, Snapshot, StageClock};
+use ceim::core::settings::{CrossroadGeometry, PlannerSettings};
+use ceim::core::units::Seconds;
 use criterion::{BenchmarkId, Criterion};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -29,7 +38,34 @@ fn cases() -> Vec<(String, CeInstance, usize, usize)> {
             }
         }
     }
+    // The planner's own instances.
+    let geometry = CrossroadGeometry::default();
+    for &(horizon, k) in &[(6u32, 13usize), (10, 89)] {
+        for &n in &[2usize, 4, 8, 16] {
+            if n > max_n || k > max_k {
+                continue;
+            }
+            let settings = PlannerSettings { m: 2, horizon_steps: horizon, ..PlannerSettings::default() };
+            let snap = Snapshot::synthetic(&geometry, &settings, n).expect("synthetic snapshot");
+            let mut planner = Planner::new(settings, geometry.clone()).expect("planner").with_seed(1);
+            planner.step(&snap, &ZeroClock).expect("planner step");
+            let inst = planner.last_instance().expect("a CE instance").clone();
+            v.push((format!("planner/{n}x{k}"), inst, n, k));
+        }
+    }
+    if let Ok(only) = std::env::var("CE_BENCH_ONLY") {
+        let keep: Vec<&str> = only.split(',').collect();
+        v.retain(|c| keep.contains(&c.0.as_str()));
+    }
     v
+}
+
+/// A clock that always reads zero (the planner's stage timings are not used here).
+struct ZeroClock;
+impl StageClock for ZeroClock {
+    fn now(&self) -> Seconds {
+        Seconds(0.0)
+    }
 }
 
 /// Median and p95 (ms) of `runs` solves, and the objective.
@@ -115,6 +151,26 @@ fn main() {
         return;
     }
     let cases = cases();
+    if let Some(dir) = std::env::var_os("CE_BENCH_DUMP") {
+        std::fs::create_dir_all(&dir).expect("dump dir");
+        for (name, inst, _, _) in &cases {
+            let path = std::path::Path::new(&dir).join(format!("{}.json", name.replace('/', "_")));
+            std::fs::write(&path, serde_json::to_string(inst).expect("json")).expect("write");
+        }
+        return;
+    }
+    if let Ok(secs) = std::env::var("CE_BENCH_PROFILE") {
+        // Solve the cases in a loop for a profiler (no criterion).
+        let secs: f64 = secs.parse().unwrap_or(5.0);
+        let start = Instant::now();
+        let mut solver = CeSolver::new(CeOptions::default()).expect("options");
+        while start.elapsed().as_secs_f64() < secs {
+            for (_, inst, _, _) in &cases {
+                black_box(solver.solve(black_box(inst), None).expect("valid instance"));
+            }
+        }
+        return;
+    }
     let mut c = Criterion::default()
         .sample_size(10)
         .warm_up_time(Duration::from_millis(300))

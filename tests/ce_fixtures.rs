@@ -31,11 +31,11 @@ fn cases() -> Vec<(String, GenParams)> {
     v
 }
 
-/// Instances on which the native solver is still worse than Ipopt-from-p0 (our interior-point
-/// runs from `p0` reach a worse local optimum there): held to 1.03x Ipopt's objective so
-/// regressions still fail, and listed in the solver's known limitations (measured: 1.027x).
-/// All others: no worse than Ipopt + 1e-3 relative.
-const KNOWN_GAPS: [&str; 1] = ["metres_n16_k13"];
+/// Instances on which the native solver may still be worse than Ipopt-from-p0 (held to 1.03x
+/// Ipopt's objective so regressions still fail). Empty: `metres_n16_k13` (1.027x until the
+/// extra polishes from further pure-profile local minima, `CeOptions::extra_polish`) is now
+/// below Ipopt. All others: no worse than Ipopt + 1e-3 relative.
+const KNOWN_GAPS: [&str; 0] = [];
 
 #[derive(serde::Serialize, serde::Deserialize)]
 struct Reference {

@@ -24,11 +24,14 @@ pub struct IpmOptions {
     pub mu0: f64,
     /// Put the CE slacks at their merit-optimal value at each trial point.
     pub slack_reset: bool,
+    /// Smallest distance of the start from the floor, as a fraction of the room of a vehicle's
+    /// row above its floors (each row is renormalised afterwards; Ipopt's `bound_push` is 1e-2).
+    pub bound_push: f64,
 }
 
 impl Default for IpmOptions {
     fn default() -> Self {
-        Self { max_iter: 150, tol: 1e-9, mu0: 0.1, slack_reset: true }
+        Self { max_iter: 150, tol: 1e-9, mu0: 0.1, slack_reset: true, bound_push: 0.0 }
     }
 }
 
@@ -156,7 +159,7 @@ impl Ipm {
             if room <= 0.0 {
                 continue;
             }
-            let push = (1e-3 * room / k).min(1e-5);
+            let push = (1e-3 * room / k).min(1e-5).max(opt.bound_push * room);
             let mut sum = 0.0;
             for g in lo..hi {
                 let v = (self.x[g] - eps).max(push);

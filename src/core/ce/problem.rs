@@ -286,28 +286,52 @@ impl Problem {
     pub fn prepare(&self, x: &[f64], w: &mut Work) {
         let ne = self.n_mem();
         w.psum.resize(ne, 0.0);
-        for (e, ps) in w.psum.iter_mut().enumerate() {
-            let mut acc = self.mem_c[e];
-            for &g in &self.mem_tr[self.mem_tr_start[e]..self.mem_tr_start[e + 1]] {
-                acc += x[g];
-            }
-            *ps = acc;
+        for e in 0..ne {
+            w.psum[e] = self.member_sum(e, x);
         }
         let nrp = self.n_rp();
         w.prod.resize(nrp, 0.0);
         w.rest.resize(ne, 0.0);
         for m in 0..nrp {
-            let (lo, hi) = (self.rp_start[m], self.rp_start[m + 1]);
-            if hi - lo == 2 {
-                let (a, b) = (w.psum[lo], w.psum[lo + 1]);
-                w.prod[m] = a * b;
-                w.rest[lo] = b;
-                w.rest[lo + 1] = a;
-            } else {
-                w.prod[m] = prod_except(&w.psum, lo, hi, &[]);
-                for e in lo..hi {
-                    w.rest[e] = prod_except(&w.psum, lo, hi, &[e]);
-                }
+            self.prepare_rp(m, w);
+        }
+    }
+
+    /// Update `w` (prepared at a point that differs from `x` only in vehicle `i`'s row) to `x`:
+    /// the same numbers as a full [`Problem::prepare`], at a cost proportional to the risk
+    /// points of vehicle `i` and their members.
+    pub fn update_vehicle(&self, i: usize, x: &[f64], w: &mut Work) {
+        for &e in self.vmem(i) {
+            w.psum[e] = self.member_sum(e, x);
+        }
+        for &e in self.vmem(i) {
+            self.prepare_rp(self.mem_rp[e], w);
+        }
+    }
+
+    /// `P_e` at `x`.
+    #[inline]
+    fn member_sum(&self, e: usize, x: &[f64]) -> f64 {
+        let mut acc = self.mem_c[e];
+        for &g in &self.mem_tr[self.mem_tr_start[e]..self.mem_tr_start[e + 1]] {
+            acc += x[g];
+        }
+        acc
+    }
+
+    /// Product and rests of risk point `m` from the member sums in `w`.
+    #[inline]
+    fn prepare_rp(&self, m: usize, w: &mut Work) {
+        let (lo, hi) = (self.rp_start[m], self.rp_start[m + 1]);
+        if hi - lo == 2 {
+            let (a, b) = (w.psum[lo], w.psum[lo + 1]);
+            w.prod[m] = a * b;
+            w.rest[lo] = b;
+            w.rest[lo + 1] = a;
+        } else {
+            w.prod[m] = prod_except(&w.psum, lo, hi, &[]);
+            for e in lo..hi {
+                w.rest[e] = prod_except(&w.psum, lo, hi, &[e]);
             }
         }
     }
@@ -336,7 +360,13 @@ impl Problem {
 
     /// CE slack of vehicle `i` (after [`Problem::prepare`]).
     pub fn slack_prepared(&self, i: usize, x: &[f64], w: &Work) -> f64 {
-        let mut g = self.own(i, x) - self.own0[i];
+        self.slack_with_own(i, self.own(i, x), w)
+    }
+
+    /// CE slack of vehicle `i` given `own = self.own(i, x)` (after [`Problem::prepare`]).
+    #[inline]
+    pub fn slack_with_own(&self, i: usize, own: f64, w: &Work) -> f64 {
+        let mut g = own - self.own0[i];
         for &e in self.vmem(i) {
             g -= self.mem_sigma[e] * (w.psum[e] - self.mem_p0[e]) * w.rest[e];
         }
@@ -436,6 +466,23 @@ impl Problem {
                 }
             }
         }
+    }
+
+    /// A lower bound of the objective over the feasible set: every member sum at its smallest
+    /// value (`mem_c + |I| eps`, or the whole row if the member holds all of the vehicle's
+    /// trajectories). Cost linear in the number of members.
+    pub fn objective_lower_bound(&self) -> f64 {
+        let mut lb = 0.0;
+        for m in 0..self.n_rp() {
+            let mut p = 1.0;
+            for e in self.rp_members(m) {
+                let i = self.mem_vehicle[e];
+                let (len, k) = (self.mem_tr_start[e + 1] - self.mem_tr_start[e], self.off[i + 1] - self.off[i]);
+                p *= self.mem_c[e] + if len == k { self.row_tot[i] } else { len as f64 * self.eps };
+            }
+            lb += p;
+        }
+        lb
     }
 
     /// Pure-ish vertex of vehicle `i`'s floored simplex: `1 - (k-1) eps` on `n`, `eps` elsewhere.

@@ -2,6 +2,11 @@
 //! constraints). A move puts one vehicle (or two vehicles sharing a risk point) on a vertex of its
 //! floored simplex (`1 - (k-1) eps` on one trajectory); a move is taken only if it lowers the
 //! objective and every CE slack stays `>= -FEAS_TOL`.
+//!
+//! Evaluation is incremental: the search keeps the member sums, risk-point products, rests and
+//! CE slacks of the current point, and a move of vehicle `i` only recomputes the terms of `i`'s
+//! risk points and the slacks of the vehicles that share one with `i` (bit-identical to a full
+//! re-evaluation, so the search takes the same path as one that re-evaluates everything).
 
 use super::problem::{Problem, Work};
 
@@ -11,8 +16,24 @@ pub const FEAS_TOL: f64 = 1e-10;
 /// Storage of the pure search, reused between solves.
 #[derive(Debug, Clone, Default)]
 pub struct PureSearch {
+    /// Member sums, products and rests at the current point.
     work: Work,
+    /// CE slacks at the current point.
     slack: Vec<f64>,
+    /// Objective at the current point.
+    f: f64,
+    /// `nb_start[i]..nb_start[i+1]` index `nb`: vehicle `i` and the vehicles sharing a risk
+    /// point with it (whose slacks a move of `i` changes).
+    nb_start: Vec<usize>,
+    nb: Vec<usize>,
+    mark: Vec<usize>,
+    /// Vehicles whose slack is stale (`slack` is updated lazily, when feasibility is asked).
+    dirty: Vec<bool>,
+    dirty_list: Vec<usize>,
+    /// `Problem::own(i, x)` per vehicle at the current point, valid where `own_ok`.
+    own: Vec<f64>,
+    own_ok: Vec<bool>,
+    x_pair: Vec<f64>,
     delta: Vec<f64>,
     cand: Vec<usize>,
     x_try: Vec<f64>,
@@ -21,11 +42,80 @@ pub struct PureSearch {
 }
 
 impl PureSearch {
-    /// Feasible at `x` (all slacks `>= -FEAS_TOL`)? Also returns the objective.
+    /// Feasible at `x` (all slacks `>= -FEAS_TOL`)? Also returns the objective. Makes `x` the
+    /// current point of the search.
     pub fn check(&mut self, pb: &Problem, x: &[f64]) -> (bool, f64) {
         self.evaluations += 1;
-        let f = pb.eval(x, &mut self.work, &mut self.slack);
-        (self.slack.iter().all(|&g| g >= -FEAS_TOL), f)
+        self.load(pb, x);
+        (self.feasible(pb, x), self.f)
+    }
+
+    /// Full evaluation at `x`.
+    fn load(&mut self, pb: &Problem, x: &[f64]) {
+        self.f = pb.eval(x, &mut self.work, &mut self.slack);
+        self.dirty.clear();
+        self.dirty.resize(pb.nv, false);
+        self.dirty_list.clear();
+        self.own_ok.clear();
+        self.own_ok.resize(pb.nv, false);
+        self.own.resize(pb.nv, 0.0);
+    }
+
+    /// Prepare for searches on `pb` (call once per problem, before any other method).
+    pub fn bind(&mut self, pb: &Problem) {
+        self.nb_start.clear();
+        self.nb.clear();
+        self.mark.clear();
+        self.mark.resize(pb.nv, usize::MAX);
+        self.nb_start.push(0);
+        for i in 0..pb.nv {
+            self.mark[i] = i;
+            self.nb.push(i);
+            for &e in pb.vmem(i) {
+                for b in pb.rp_members(pb.mem_rp[e]) {
+                    let j = pb.mem_vehicle[b];
+                    if self.mark[j] != i {
+                        self.mark[j] = i;
+                        self.nb.push(j);
+                    }
+                }
+            }
+            self.nb_start.push(self.nb.len());
+        }
+    }
+
+    /// Vehicle `i`'s row of `x` changed: update the current point's terms (slacks lazily).
+    fn moved(&mut self, pb: &Problem, x: &[f64], i: usize) {
+        pb.update_vehicle(i, x, &mut self.work);
+        self.own_ok[i] = false;
+        for &j in &self.nb[self.nb_start[i]..self.nb_start[i + 1]] {
+            if !self.dirty[j] {
+                self.dirty[j] = true;
+                self.dirty_list.push(j);
+            }
+        }
+        self.f = pb.objective_prepared(&self.work);
+    }
+
+    /// All slacks of the current point `x` `>= -FEAS_TOL`?
+    fn feasible(&mut self, pb: &Problem, x: &[f64]) -> bool {
+        for &j in &self.dirty_list {
+            if !self.own_ok[j] {
+                self.own[j] = pb.own(j, x);
+                self.own_ok[j] = true;
+            }
+            self.slack[j] = pb.slack_with_own(j, self.own[j], &self.work);
+            self.dirty[j] = false;
+        }
+        self.dirty_list.clear();
+        self.slack.iter().all(|&g| g >= -FEAS_TOL)
+    }
+
+    /// Evaluate the current point after a move of vehicle `i` (one evaluation).
+    fn check_moved(&mut self, pb: &Problem, x: &[f64], i: usize) -> (bool, f64) {
+        self.evaluations += 1;
+        self.moved(pb, x, i);
+        (self.feasible(pb, x), self.f)
     }
 
     /// Objective changes of putting vehicle `i` on each of its vertices (after `prepare`
@@ -74,8 +164,8 @@ impl PureSearch {
     /// the lowest objective given the others' current rows (ties: higher `p0`). No feasibility
     /// check; the caller verifies the result.
     pub fn greedy_profile(&mut self, pb: &Problem, x: &mut [f64], order: &[usize]) {
+        self.load(pb, x);
         for &i in order {
-            pb.prepare(x, &mut self.work);
             self.vertex_deltas(pb, i);
             let lo = pb.off[i];
             let mut best = 0usize;
@@ -86,6 +176,7 @@ impl PureSearch {
                 }
             }
             pb.set_pure(x, i, best);
+            self.moved(pb, x, i);
         }
     }
 
@@ -94,12 +185,12 @@ impl PureSearch {
     }
 
     /// Move vehicle `i` to the best vertex that keeps feasibility and lowers the objective (below
-    /// `*f`, or just below the current point's objective if `from_current`).
+    /// `*f`, or just below the current point's objective if `from_current`). `x` must be the
+    /// current point of the search.
     fn single_move_any(&mut self, pb: &Problem, x: &mut [f64], i: usize, f: &mut f64, from_current: bool) -> bool {
-        pb.prepare(x, &mut self.work);
         self.vertex_deltas(pb, i);
         let thr = -1e-13 * f.abs().max(1e-12);
-        let accept = if from_current { pb.objective_prepared(&self.work) } else { *f };
+        let accept = if from_current { self.f } else { *f };
         self.cand.clear();
         self.cand.extend((0..self.delta.len()).filter(|&n| self.delta[n] < thr));
         let delta = std::mem::take(&mut self.delta);
@@ -113,13 +204,14 @@ impl PureSearch {
         let mut moved = false;
         for &n in &cand {
             pb.set_pure(x, i, n);
-            let (ok, fnew) = self.check(pb, x);
+            let (ok, fnew) = self.check_moved(pb, x, i);
             if ok && fnew < accept - 1e-15 {
                 *f = fnew;
                 moved = true;
                 break;
             }
             x[lo..hi].copy_from_slice(&self.x_try);
+            self.moved(pb, x, i);
         }
         self.cand = cand;
         moved
@@ -127,7 +219,6 @@ impl PureSearch {
 
     fn pair_moves(&mut self, pb: &Problem, x: &mut [f64], order: &[usize], f: &mut f64, budget: usize) -> bool {
         let mut spent = 0usize;
-        let saved = x.to_vec();
         for &i in order {
             for &e in pb.vmem(i) {
                 let m = pb.mem_rp[e];
@@ -136,22 +227,32 @@ impl PureSearch {
                     if j <= i {
                         continue;
                     }
-                    let ki = pb.off[i + 1] - pb.off[i];
+                    let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+                    let (lj, hj) = (pb.off[j], pb.off[j + 1]);
+                    let ki = hi - lo;
+                    self.x_pair.clear();
+                    self.x_pair.extend_from_slice(&x[lo..hi]);
+                    self.x_pair.extend_from_slice(&x[lj..hj]);
                     for n in 0..ki {
                         spent += 1;
                         if spent > budget {
                             return false;
                         }
                         pb.set_pure(x, i, n);
+                        self.moved(pb, x, i);
                         let mut fj = *f;
                         if self.single_move_any(pb, x, j, &mut fj, true) {
-                            let (ok, fnew) = self.check(pb, x);
+                            let (ok, fnew) = (self.feasible(pb, x), self.f);
+                            self.evaluations += 1;
                             if ok && fnew < *f - 1e-15 {
                                 *f = fnew;
                                 return true;
                             }
                         }
-                        x.copy_from_slice(&saved);
+                        x[lo..hi].copy_from_slice(&self.x_pair[..ki]);
+                        x[lj..hj].copy_from_slice(&self.x_pair[ki..]);
+                        self.moved(pb, x, i);
+                        self.moved(pb, x, j);
                     }
                 }
             }

@@ -34,11 +34,20 @@ pub struct CeOptions {
     /// real-time closed loop); when it runs out the remaining runs are cut or skipped and the
     /// status is `feasible` unless a local optimum was certified. `usize::MAX`: no budget.
     pub ipm_iteration_budget: usize,
+    /// Extra interior-point polishes from the next-best distinct pure-profile local minima
+    /// (other basins than the best pure profile's; the binding regime needs them on large
+    /// instances).
+    pub extra_polish: usize,
+    /// Skip the interior-point phase when the pure-profile result is certified within this
+    /// fraction of the objective at `p0` of the global minimum (by the floor lower bound
+    /// [`Problem::objective_lower_bound`]): the remaining risk is then negligible. Dimensionless;
+    /// 0 disables the skip.
+    pub skip_gap: f64,
 }
 
 impl Default for CeOptions {
     fn default() -> Self {
-        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 400, polish_max_iter: 60, ipm_iteration_budget: usize::MAX }
+        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 160, polish_max_iter: 60, ipm_iteration_budget: usize::MAX, extra_polish: 3, skip_gap: 1e-3 }
     }
 }
 
@@ -46,6 +55,9 @@ impl CeOptions {
     fn validate(&self) -> Result<(), CeError> {
         if !(self.ipm.tol > 0.0 && self.ipm.tol < 1.0) {
             return Err(CeError::Option { option: "ipm.tol", reason: format!("{}, expected in (0, 1)", self.ipm.tol) });
+        }
+        if !(self.skip_gap >= 0.0 && self.skip_gap.is_finite()) {
+            return Err(CeError::Option { option: "skip_gap", reason: format!("{}, expected a finite number >= 0", self.skip_gap) });
         }
         if !(self.ipm.mu0 > 0.0 && self.ipm.mu0.is_finite()) {
             return Err(CeError::Option { option: "ipm.mu0", reason: format!("{}, expected > 0", self.ipm.mu0) });
@@ -82,6 +94,7 @@ struct CoreOut {
 fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scratch) -> CoreOut {
         let n = pb.dim();
         sc.pure.evaluations = 0;
+        sc.pure.bind(pb);
         sc.ipm_traces.clear();
         let f0 = pb.eval(&pb.p0, &mut sc.work, &mut sc.slack);
         let mut best_f = f0;
@@ -123,6 +136,7 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
         orders.dedup();
         let mut pure_best = f64::INFINITY;
         let mut pure_x: Vec<f64> = Vec::new();
+        let mut pool: Vec<(f64, Vec<f64>)> = Vec::new();
         // Whole pure profiles (every vehicle gains its entropy slack at once): favourites,
         // most efficient, and greedy priority constructions.
         let mut profiles: Vec<Vec<f64>> = Vec::new();
@@ -154,6 +168,11 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
             }
             let order = &orders[pi.saturating_sub(2) % orders.len()];
             let f = sc.pure.descend(pb, &mut sc.cur, order, 0);
+            if opt.extra_polish > 0 && !pool.iter().any(|(_, p)| p == &sc.cur) {
+                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
+                    pool.push((fv, sc.cur.clone()));
+                }
+            }
             if f < pure_best {
                 if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
                     pure_best = fv;
@@ -183,6 +202,11 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
                 }
             }
             let f = sc.pure.descend(pb, &mut sc.cur, order, 0);
+            if opt.extra_polish > 0 && !pool.iter().any(|(_, p)| p == &sc.cur) {
+                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
+                    pool.push((fv, sc.cur.clone()));
+                }
+            }
             if f < pure_best {
                 if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
                     pure_best = fv;
@@ -209,7 +233,8 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
         }
 
         // 2. Interior-point method from p0 and from the pure-profile result.
-        if opt.use_ipm && n <= opt.ipm_max_dim {
+        let certified = pure_best - pb.objective_lower_bound() <= opt.skip_gap * f0;
+        if opt.use_ipm && n <= opt.ipm_max_dim && !certified {
             // From p0 with the configured initial barrier parameter (plus Ipopt's 0.1 if that
             // differs: they may reach different local optima), then a capped polish from the pure
             // result.
@@ -219,6 +244,10 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
             }
             if !pure_x.is_empty() {
                 starts.push((pure_x.clone(), opt.ipm.mu0, opt.polish_max_iter));
+            }
+            pool.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for (_, p) in pool.iter().filter(|(_, p)| p != &pure_x).take(opt.extra_polish) {
+                starts.push((p.clone(), opt.ipm.mu0, opt.polish_max_iter));
             }
             for (st, mu0, max_iter) in starts.iter() {
                 if sc.ipm_left == 0 {
