@@ -147,3 +147,74 @@ fn derivatives_match_finite_differences() {
         }
     }
 }
+
+#[test]
+fn incremental_update_equals_full_prepare() {
+    // `Problem::update_vehicle` (the pure search's incremental evaluation) gives the same numbers,
+    // bit for bit, as a full `prepare`, on compiled and on reduced problems.
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let mut full = Problem::default();
+    let (mut wi, mut wf) = (Work::default(), Work::default());
+    for inst in instances() {
+        full.compile_from(&inst).unwrap();
+        let comps = full.components();
+        let mut problems = vec![full.clone()];
+        problems.extend(comps.iter().map(|c| full.reduce(c).0));
+        for pb in &problems {
+            let mut x = pb.p0.clone();
+            pb.prepare(&x, &mut wi);
+            for step in 0..40 {
+                let i = rng.random_range(0..pb.nv);
+                let k = pb.off[i + 1] - pb.off[i];
+                if step % 2 == 0 {
+                    pb.set_pure(&mut x, i, rng.random_range(0..k));
+                } else {
+                    // A random mixed row on the vehicle's (possibly reduced) simplex.
+                    let w: Vec<f64> = (0..k).map(|_| rng.random_range(0.01..1.0f64)).collect();
+                    let s: f64 = w.iter().sum();
+                    let room = pb.row_tot[i] - k as f64 * pb.eps;
+                    for (g, wg) in (pb.off[i]..pb.off[i + 1]).zip(&w) {
+                        x[g] = pb.eps + room * wg / s;
+                    }
+                }
+                pb.update_vehicle(i, &x, &mut wi);
+                pb.prepare(&x, &mut wf);
+                assert_eq!(wi.psum, wf.psum);
+                assert_eq!(wi.prod, wf.prod);
+                assert_eq!(wi.rest, wf.rest);
+                for j in 0..pb.nv {
+                    assert_eq!(pb.slack_prepared(j, &x, &wi), pb.slack_prepared(j, &x, &wf));
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn objective_lower_bound_is_a_lower_bound() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let mut pb = Problem::default();
+    let mut w = Work::default();
+    for inst in instances() {
+        pb.compile_from(&inst).unwrap();
+        let lb = pb.objective_lower_bound();
+        assert!(lb > 0.0);
+        // At p0, at random points and at random vertex profiles.
+        assert!(pb.objective(&pb.p0.clone(), &mut w) >= lb);
+        for _ in 0..20 {
+            let p = random_point(&inst, &mut rng);
+            let flat: Vec<f64> = p.iter().flatten().cloned().collect();
+            assert!(pb.objective(&flat, &mut w) >= lb * (1.0 - 1e-12));
+            let mut v = pb.p0.clone();
+            for i in 0..pb.nv {
+                let k = pb.off[i + 1] - pb.off[i];
+                pb.set_pure(&mut v, i, rng.random_range(0..k));
+            }
+            assert!(pb.objective(&v, &mut w) >= lb * (1.0 - 1e-12));
+        }
+        // The reduced problems' bounds add up to at most the full one's (each reduced bound is
+        // a bound of its component's risk points).
+        let parts: f64 = pb.components().iter().map(|c| pb.reduce(c).0.objective_lower_bound()).sum();
+        assert!(parts <= lb * (1.0 + 1e-12) && parts >= lb * (1.0 - 1e-12), "{parts} vs {lb}");
+    }
+}

@@ -54,3 +54,19 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 16, .. ProptestConfig::default() })]
+    /// Skipping the interior-point phase on a certified pure result (`skip_gap`) loses at most
+    /// `skip_gap * f(p0)` against always running it.
+    #[test]
+    fn gap_skip_is_certified(n in 2usize..7, k in 3usize..14, metres in any::<bool>(), seed in 0u64..10_000) {
+        let inst = generate(&GenParams { vehicles: n, trajectories: k, regime: if metres { Regime::Metres } else { Regime::Cells }, seed });
+        let opt = CeOptions::default();
+        let a = CeSolver::new(opt).unwrap().solve(&inst, None).unwrap();
+        let b = CeSolver::new(CeOptions { skip_gap: 0.0, ..opt }).unwrap().solve(&inst, None).unwrap();
+        check(&inst, &a);
+        check(&inst, &b);
+        prop_assert!(a.objective <= b.objective + opt.skip_gap * a.objective_at_p0 + 1e-12, "{} vs {}", a.objective, b.objective);
+    }
+}

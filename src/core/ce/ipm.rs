@@ -117,10 +117,20 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
 
 /// Solve `L L^T v = b` in place with the factor of [`cholesky`].
 fn chol_solve(l: &[f64], n: usize, b: &mut [f64]) {
-    for i in 0..n {
-        let s = b[i] - dot(&l[i * n..i * n + i], &b[..i]);
+    fwd_solve(l, n, b, 0);
+    bwd_solve(l, n, b);
+}
+
+/// Forward substitution `L w = b` in place; `b[..start]` must be zero (skipped).
+fn fwd_solve(l: &[f64], n: usize, b: &mut [f64], start: usize) {
+    for i in start..n {
+        let s = b[i] - dot(&l[i * n + start..i * n + i], &b[start..i]);
         b[i] = s / l[i * n + i];
     }
+}
+
+/// Backward substitution `L^T v = w` in place.
+fn bwd_solve(l: &[f64], n: usize, b: &mut [f64]) {
     for i in (0..n).rev() {
         let bi = b[i] / l[i * n + i];
         b[i] = bi;
@@ -353,7 +363,9 @@ impl Ipm {
                 break;
             }
             self.last_delta = delta;
-            // U = K^-1 A^T, S = A U, dy = S^-1 (-(A x - 1) - A K^-1 b), dx = K^-1 b + U dy.
+            // W = L^-1 A^T (forward solves, each column zero before its vehicle's block),
+            // S = A K^-1 A^T = W^T W, dy = S^-1 (-(A x - 1) - A K^-1 b),
+            // dx = K^-1 b + K^-1 A^T dy = K^-1 b + L^-T (W dy).
             chol_solve(&self.h, n, &mut self.rhs);
             for i in 0..nv {
                 let col = &mut self.u[i * n..(i + 1) * n];
@@ -361,12 +373,14 @@ impl Ipm {
                 for gi in pb.off[i]..pb.off[i + 1] {
                     col[gi] = 1.0;
                 }
-                chol_solve(&self.h, n, col);
+                fwd_solve(&self.h, n, col, pb.off[i]);
             }
             for a in 0..nv {
-                for b in 0..nv {
-                    let col = &self.u[b * n..(b + 1) * n];
-                    self.schur[a * nv + b] = (pb.off[a]..pb.off[a + 1]).map(|gi| col[gi]).sum();
+                for b in 0..=a {
+                    let lo = pb.off[a].max(pb.off[b]);
+                    let v = dot(&self.u[a * n + lo..(a + 1) * n], &self.u[b * n + lo..(b + 1) * n]);
+                    self.schur[a * nv + b] = v;
+                    self.schur[b * nv + a] = v;
                 }
             }
             for a in 0..nv {
@@ -378,12 +392,17 @@ impl Ipm {
                 break;
             }
             chol_solve(&self.schur, nv, &mut self.dy);
-            for gi in 0..n {
-                let mut v = self.rhs[gi];
-                for b in 0..nv {
-                    v += self.u[b * n + gi] * self.dy[b];
+            self.dx.iter_mut().for_each(|v| *v = 0.0);
+            for b in 0..nv {
+                let d = self.dy[b];
+                let lo = pb.off[b];
+                for (v, w) in self.dx[lo..].iter_mut().zip(&self.u[b * n + lo..(b + 1) * n]) {
+                    *v += w * d;
                 }
-                self.dx[gi] = v;
+            }
+            bwd_solve(&self.h, n, &mut self.dx);
+            for gi in 0..n {
+                self.dx[gi] += self.rhs[gi];
             }
             // Slack and multiplier steps.
             for c in 0..nv {

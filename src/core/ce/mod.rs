@@ -18,11 +18,25 @@
 //!    `O(|V_i|)` from the member sums), accepted only if every CE slack stays `>= 0`; then pair
 //!    moves of two vehicles that share a risk point. Starts: `p0` with vehicles visited in
 //!    several priority orders (index, reverse, by number of risk points, seeded shuffles), and
-//!    "leaders keep their favourite trajectory" profiles.
-//! 2. **Primal-dual interior-point method** ([`ipm`]) with the exact Hessian, inertia correction
+//!    "leaders keep their favourite trajectory" profiles. Evaluation is incremental: a move only
+//!    recomputes the moved vehicle's risk points and (lazily) its neighbours' CE slacks.
+//!    Then **partial vertex moves** from the best pure result ([`pure::PureSearch::line_descend`]):
+//!    a vehicle moves part of the way to a better vertex, as far as the CE constraints allow
+//!    (bisection; the feasible part of such a line is an interval). In the slack regime this is
+//!    where the optimum sits when a full vertex move would break the mover's own constraint; on
+//!    the planner's instances it matches or beats what the interior-point polish found.
+//! 2. **Certificate**: if the best pure or partial-move result is within `CeOptions::skip_gap` (1e-3) times
+//!    `f(p0)` of the floor lower bound ([`Problem::objective_lower_bound`]: every member sum at
+//!    its floor), it is kept and the interior-point phase is skipped. This is the usual case for
+//!    the planner's own instances (the pure result leaves ~1e-3 of the risk at `p0`, the rest is
+//!    floor mass), where the IPM cost ~90% of the solve.
+//! 3. **Primal-dual interior-point method** ([`ipm`]) with the exact Hessian, inertia correction
 //!    by regularised Cholesky, fraction-to-the-boundary rule and an l1-merit line search, from
-//!    `p0` and from the pure-profile result.
-//! 3. **Verification**: simplex and floor to 1e-9, CE slack >= -1e-7; otherwise fall back to the
+//!    `p0`, from the pure-profile result and, if that polish improved on the pure phase (binding
+//!    regime), from the next-best distinct pure-profile local minima (`CeOptions::extra_polish`,
+//!    default 3): other basins, which the binding regime needs on 16-vehicle instances (e.g. `metres_n16_k13`: 23.458 against Ipopt's 23.468; the best
+//!    basin alone gave 24.107).
+//! 4. **Verification**: simplex and floor to 1e-9, CE slack >= -1e-7; otherwise fall back to the
 //!    best verified point, at worst `p0` (status `fallback_p0`).
 //!
 //! Before all this, the vehicles are split into connected components of the vehicle–risk-point
@@ -30,20 +44,18 @@
 //! reduced exactly: trajectories of a vehicle with the same risk-point membership only matter
 //! through their total, and for a given total the vehicle's CE constraint is best served by
 //! putting it on the group's largest-`s` trajectory (see [`Problem::reduce`]). Generated
-//! 89-trajectory libraries shrink to ~8 variables per vehicle, 13 to ~5.
+//! 89-trajectory libraries shrink to ~8 variables per vehicle, 13 to ~5 (the planner's own
+//! libraries much less: ~10 of 13, ~55-70 of 89).
 //!
 //! The interior-point method runs from `p0` with the initial barrier parameter `ipm.mu0`
 //! (default Ipopt's 0.1; any other value adds a second run with 0.1) and, capped, from the
-//! pure-profile result; afterwards vertex moves are tried from
+//! pure-profile results; afterwards vertex moves are tried from
 //! the best point. It is dense (Cholesky of `dim x dim`, `dim` the reduced dimension), so it is
-//! skipped above `CeOptions::ipm_max_dim` reduced variables.
+//! skipped above `CeOptions::ipm_max_dim` (160) reduced variables.
 //!
 //! At every line-search trial point the CE slacks `t` are set to their merit-optimal value
 //! `t = g(x)` (where `g > 0`), so the linearisation error of the curved CE constraints does not
 //! enter the merit; this removed the tiny-step stalls of the plain l1-merit line search.
-//!
-//! Known limitation: on one 16-vehicle instance with binding constraints our runs from `p0`
-//! reach a local optimum ~3% above Ipopt's (`tests/ce_fixtures.rs` `KNOWN_GAPS`).
 //!
 //! Differences from the paper: the paper solved eqs. (6)-(11) with Ipopt from `p0` only; we use
 //! our own interior-point method plus structure-aware pure-profile starts, which finds much lower

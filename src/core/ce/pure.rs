@@ -180,6 +180,81 @@ impl PureSearch {
         }
     }
 
+    /// Partial vertex moves from the feasible point `x` (modified in place): a vehicle moves
+    /// part of the way towards one of its vertices, `x_i + t (v - x_i)`, the largest `t` that
+    /// keeps every CE slack `>= 0` (found by bisection: along such a line the objective and
+    /// the other vehicles' slacks are linear in `t`, the vehicle's own slack convex, so the
+    /// feasible `t` form an interval `[0, a]`). This is where the slack regime's optima sit when
+    /// a full vertex move would break the mover's own CE constraint. Per vehicle the
+    /// `cands` best vertices are tried and the largest decrease is taken; at most `sweeps`
+    /// sweeps over `order`. Returns the objective at `x`.
+    pub fn line_descend(&mut self, pb: &Problem, x: &mut [f64], order: &[usize], cands: usize, sweeps: usize) -> f64 {
+        let (_, mut f) = self.check(pb, x);
+        for _ in 0..sweeps {
+            let f_start = f;
+            for &i in order {
+                self.vertex_deltas(pb, i);
+                let thr = -1e-13 * f.abs().max(1e-12);
+                self.cand.clear();
+                self.cand.extend((0..self.delta.len()).filter(|&n| self.delta[n] < thr));
+                let delta = std::mem::take(&mut self.delta);
+                self.cand.sort_by(|&a, &b| delta[a].total_cmp(&delta[b]).then(a.cmp(&b)));
+                self.cand.truncate(cands);
+                let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+                self.x_try.clear();
+                self.x_try.extend_from_slice(&x[lo..hi]);
+                let big = pb.row_tot[i] - (hi - lo - 1) as f64 * pb.eps;
+                // Best (t, candidate) by predicted decrease t * delta_n.
+                let mut best: Option<(f64, usize)> = None;
+                let cand = std::mem::take(&mut self.cand);
+                for &n in &cand {
+                    let (mut tlo, mut thi) = (0.0f64, 1.0f64);
+                    for _ in 0..30 {
+                        let t = 0.5 * (tlo + thi);
+                        self.set_line(pb, x, i, n, t, big);
+                        self.evaluations += 1;
+                        if self.feasible(pb, x) {
+                            tlo = t;
+                        } else {
+                            thi = t;
+                        }
+                    }
+                    if tlo > 0.0 && best.is_none_or(|(tb, nb)| tlo * delta[n] < tb * delta[nb]) {
+                        best = Some((tlo, n));
+                    }
+                }
+                self.cand = cand;
+                x[lo..hi].copy_from_slice(&self.x_try);
+                self.moved(pb, x, i);
+                if let Some((t, n)) = best {
+                    self.set_line(pb, x, i, n, t, big);
+                    self.evaluations += 1;
+                    if self.feasible(pb, x) && self.f < f - 1e-15 {
+                        f = self.f;
+                    } else {
+                        x[lo..hi].copy_from_slice(&self.x_try);
+                        self.moved(pb, x, i);
+                    }
+                }
+                self.delta = delta;
+            }
+            if !(f < f_start - 1e-12 * f_start.abs()) {
+                break;
+            }
+        }
+        f
+    }
+
+    /// Vehicle `i`'s row at `x_try + t (vertex n - x_try)` (the vertex's big entry is `big`).
+    fn set_line(&mut self, pb: &Problem, x: &mut [f64], i: usize, n: usize, t: f64, big: f64) {
+        let lo = pb.off[i];
+        for (g, &q) in (lo..pb.off[i + 1]).zip(&self.x_try) {
+            let v = if g == lo + n { big } else { pb.eps };
+            x[g] = q + t * (v - q);
+        }
+        self.moved(pb, x, i);
+    }
+
     fn single_move(&mut self, pb: &Problem, x: &mut [f64], i: usize, f: &mut f64) -> bool {
         self.single_move_any(pb, x, i, f, false)
     }

@@ -38,6 +38,9 @@ pub struct CeOptions {
     /// (other basins than the best pure profile's; the binding regime needs them on large
     /// instances).
     pub extra_polish: usize,
+    /// Partial vertex moves after the pure-profile search: per vehicle, this many best vertices
+    /// are tried as directions ([`PureSearch::line_descend`]); 0 disables them.
+    pub line_candidates: usize,
     /// Skip the interior-point phase when the pure-profile result is certified within this
     /// fraction of the objective at `p0` of the global minimum (by the floor lower bound
     /// [`Problem::objective_lower_bound`]): the remaining risk is then negligible. Dimensionless;
@@ -47,7 +50,7 @@ pub struct CeOptions {
 
 impl Default for CeOptions {
     fn default() -> Self {
-        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 160, polish_max_iter: 60, ipm_iteration_budget: usize::MAX, extra_polish: 3, skip_gap: 1e-3 }
+        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 160, polish_max_iter: 60, ipm_iteration_budget: usize::MAX, extra_polish: 3, line_candidates: 3, skip_gap: 1e-3 }
     }
 }
 
@@ -226,31 +229,62 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
                 }
             }
         }
+        // Partial vertex moves from the best pure result (slack regime: the mover's own CE
+        // constraint becomes binding). A candidate, not a start: the interior-point polishes
+        // below start from the vertex results.
+        let mut line_best = f64::INFINITY;
+        let mut line_x: Vec<f64> = Vec::new();
+        if !pure_x.is_empty() && opt.line_candidates > 0 {
+            sc.cur.clear();
+            sc.cur.extend_from_slice(&pure_x);
+            let f = sc.pure.line_descend(pb, &mut sc.cur, &orders[0], opt.line_candidates, 10);
+            if f < pure_best {
+                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
+                    if fv < pure_best {
+                        line_best = fv;
+                        line_x.extend_from_slice(&sc.cur);
+                    }
+                }
+            }
+        }
         iterations += sc.pure.evaluations;
         if pure_best < best_f {
             best_f = pure_best;
             sc.best.copy_from_slice(&pure_x);
         }
+        if line_best < best_f {
+            best_f = line_best;
+            sc.best.copy_from_slice(&line_x);
+        }
+        // Best of the pure-profile phase (vertex and partial vertex moves).
+        let local_best = pure_best.min(line_best);
 
         // 2. Interior-point method from p0 and from the pure-profile result.
-        let certified = pure_best - pb.objective_lower_bound() <= opt.skip_gap * f0;
+        let certified = local_best - pb.objective_lower_bound() <= opt.skip_gap * f0;
         if opt.use_ipm && n <= opt.ipm_max_dim && !certified {
             // From p0 with the configured initial barrier parameter (plus Ipopt's 0.1 if that
             // differs: they may reach different local optima), then a capped polish from the pure
             // result.
-            let mut starts: Vec<(Vec<f64>, f64, usize)> = vec![(pb.p0.clone(), opt.ipm.mu0, opt.ipm.max_iter)];
+            // Kinds of start: from p0, the polish of the best pure result, and the extra polishes,
+            // which run only if that polish improved on the pure-profile phase (the binding
+            // regime, where other basins matter; otherwise they are IPM runs for nothing).
+            const FROM_P0: u8 = 0;
+            const POLISH: u8 = 1;
+            const EXTRA: u8 = 2;
+            let mut starts: Vec<(Vec<f64>, f64, usize, u8)> = vec![(pb.p0.clone(), opt.ipm.mu0, opt.ipm.max_iter, FROM_P0)];
             if opt.ipm.mu0 != 0.1 {
-                starts.push((pb.p0.clone(), 0.1, opt.ipm.max_iter));
+                starts.push((pb.p0.clone(), 0.1, opt.ipm.max_iter, FROM_P0));
             }
             if !pure_x.is_empty() {
-                starts.push((pure_x.clone(), opt.ipm.mu0, opt.polish_max_iter));
+                starts.push((pure_x.clone(), opt.ipm.mu0, opt.polish_max_iter, POLISH));
             }
             pool.sort_by(|a, b| a.0.total_cmp(&b.0));
             for (_, p) in pool.iter().filter(|(_, p)| p != &pure_x).take(opt.extra_polish) {
-                starts.push((p.clone(), opt.ipm.mu0, opt.polish_max_iter));
+                starts.push((p.clone(), opt.ipm.mu0, opt.polish_max_iter, EXTRA));
             }
-            for (st, mu0, max_iter) in starts.iter() {
-                if sc.ipm_left == 0 {
+            let mut polish_gained = false;
+            for (st, mu0, max_iter, kind) in starts.iter() {
+                if sc.ipm_left == 0 || (*kind == EXTRA && !polish_gained) {
                     break;
                 }
                 let mut iopt = opt.ipm;
@@ -276,6 +310,9 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
                 sc.ipm_left = sc.ipm_left.saturating_sub(out.iterations.max(1));
                 sc.ipm_traces.push(sc.ipm.trace.clone());
                 // Ipopt-like final point: prefer it when converged and verified.
+                if *kind == POLISH && cand_f < local_best - 1e-12 * local_best.abs() {
+                    polish_gained = true;
+                }
                 if cand_f < best_f - 1e-15 * best_f.abs() {
                     best_f = cand_f;
                     sc.best.copy_from_slice(&cand);
@@ -286,7 +323,7 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
 
         // 3. Vertex moves from the best (possibly mixed) point: rounds vehicles whose CE
         //    constraint leaves room.
-        if pure_best > best_f {
+        if local_best > best_f {
             sc.cur.clear();
             sc.cur.extend_from_slice(&sc.best);
             let before = sc.pure.evaluations;
@@ -304,7 +341,7 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
         }
 
         let improved = best_f < f0;
-        CoreOut { improved, optimal: improved && (best_is_kkt || pure_best <= best_f), iterations }
+        CoreOut { improved, optimal: improved && (best_is_kkt || local_best <= best_f), iterations }
 }
 
 /// Reusable CE solver. Deterministic: the same instance gives the same solution.
