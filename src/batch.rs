@@ -179,6 +179,8 @@ pub fn draw(base: &Scenario, batch_seed: u64, run_id: u64, noise: Noise) -> Draw
     Draw { run_id, seed, prefs }
 }
 
+fn yes() -> bool { true }
+
 /// The parameters of a batch, stored as `batch.json` in its folder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BatchSpec {
@@ -196,6 +198,11 @@ pub struct BatchSpec {
     pub noise: Noise,
     /// Whether the planner's safety layer was on (off = the paper's independent sampling).
     pub safety_layer: bool,
+    /// Whether the controller's safety guard and deadlock breaker were on (`[controller] guard`;
+    /// off with the safety layer off = the paper's own risk). Folders written before the
+    /// switch existed had it on.
+    #[serde(default = "yes")]
+    pub guard: bool,
     /// This folder's shard, if any.
     pub shard: Option<Shard>,
     /// The scenario's vehicle ids (the per-vehicle columns), in file order.
@@ -247,8 +254,22 @@ impl BatchSpec {
     }
 }
 
-const FIXED: [&str; 11] =
-    ["run_id", "seed", "method", "status", "t_total_s", "d_min_m", "brakes_total", "collisions", "overlaps", "planning_hz", "wall_s"];
+const FIXED: [&str; 14] = [
+    "run_id",
+    "seed",
+    "method",
+    "status",
+    "t_total_s",
+    "d_min_m",
+    "brakes_total",
+    "collisions",
+    "overlaps",
+    "planning_hz",
+    "wall_s",
+    "guard",
+    "guard_interventions",
+    "deadlock_breaks",
+];
 
 /// One vehicle's part of a row.
 #[derive(Debug, Clone, PartialEq)]
@@ -286,6 +307,12 @@ pub struct RunRecord {
     pub planning_hz: f64,
     /// Wall time of the run, in seconds (timing column).
     pub wall_s: f64,
+    /// Whether the controller's safety guard was on (`BatchSpec::guard`).
+    pub guard: bool,
+    /// Stop commands of the guard (vehicles × SUMO steps).
+    pub guard_interventions: u64,
+    /// Vehicles released by the deadlock breaker.
+    pub deadlock_breaks: u64,
     /// Per vehicle, in `BatchSpec::vehicles` order.
     pub vehicles: Vec<VehicleRecord>,
     /// Empty when ok; else `<status>: <message>` on one line.
@@ -309,6 +336,9 @@ impl RunRecord {
             self.overlaps.to_string(),
             self.planning_hz.to_string(),
             self.wall_s.to_string(),
+            self.guard.to_string(),
+            self.guard_interventions.to_string(),
+            self.deadlock_breaks.to_string(),
         ];
         for v in &self.vehicles {
             f.push(v.alpha.to_string());
@@ -366,6 +396,9 @@ impl RunRecord {
             overlaps: num(g(8), "overlaps")?,
             planning_hz: num(g(9), "planning_hz")?,
             wall_s: num(g(10), "wall_s")?,
+            guard: num(g(11), "guard")?,
+            guard_interventions: num(g(12), "guard_interventions")?,
+            deadlock_breaks: num(g(13), "deadlock_breaks")?,
             vehicles,
             message: g(want - 1).to_string(),
         })
@@ -498,6 +531,9 @@ pub struct BatchOptions {
     pub shard: Option<Shard>,
     /// Switch the planner's safety layer off (the paper's independent sampling).
     pub no_safety_layer: bool,
+    /// Switch the controller's safety guard and deadlock breaker off (with `no_safety_layer`:
+    /// the paper's own risk).
+    pub no_guard: bool,
     /// Keep each run's folder under `out/runs/<id>/` (default: a temporary folder, removed).
     pub keep_runs: bool,
     /// Set by a Ctrl-C handler: no new runs start and running ones stop without a row.
@@ -540,10 +576,11 @@ pub struct BatchOutcome {
 
 /// The per-run scenario: the base with the drawn preferences, the run's seed, the safety layer
 /// switch, and the net path made absolute (the file is written elsewhere).
-fn run_scenario(base: &Scenario, d: &Draw, safety_layer: bool) -> Scenario {
+fn run_scenario(base: &Scenario, d: &Draw, safety_layer: bool, guard: bool) -> Scenario {
     let mut s = base.clone();
     s.seed = d.seed;
     s.planner.safety_layer = safety_layer;
+    s.controller.guard = guard;
     for (v, p) in s.vehicles.iter_mut().zip(&d.prefs) {
         v.alpha = p.alpha;
         v.beta = p.beta;
@@ -572,10 +609,13 @@ pub fn run_draw(
         overlaps: 0,
         planning_hz: 0.0,
         wall_s: 0.0,
+        guard: spec.guard,
+        guard_interventions: 0,
+        deadlock_breaks: 0,
         vehicles: d.prefs.iter().map(|p| VehicleRecord { alpha: p.alpha, beta: p.beta, brakes: None }).collect(),
         message: String::new(),
     };
-    let scen = run_scenario(base, d, spec.safety_layer);
+    let scen = run_scenario(base, d, spec.safety_layer, spec.guard);
     let file = dir.join("scenario.toml");
     let prepared = std::fs::create_dir_all(dir)
         .map_err(|e| format!("{}: {e}", dir.display()))
@@ -593,6 +633,7 @@ pub fn run_draw(
         out: dir.to_path_buf(),
         gui: false,
         interrupt: interrupt.clone(),
+        guard: Some(spec.guard),
     };
     let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(&opts)));
     rec.wall_s = t0.elapsed().as_secs_f64();
@@ -616,6 +657,8 @@ pub fn run_draw(
             rec.collisions = s.collisions as u64;
             rec.overlaps = s.overlaps as u64;
             rec.planning_hz = s.planning_hz;
+            rec.guard_interventions = s.guard_interventions;
+            rec.deadlock_breaks = s.deadlock_breaks;
             for (vr, id) in rec.vehicles.iter_mut().zip(&spec.vehicles) {
                 vr.brakes = s.vehicles.iter().find(|v| &v.id == id).map(|v| v.brakes);
             }
@@ -637,6 +680,7 @@ pub fn spec_for(opts: &BatchOptions, base: &Scenario) -> BatchSpec {
         runs: opts.runs,
         noise: opts.noise,
         safety_layer: base.planner.safety_layer && !opts.no_safety_layer,
+        guard: base.controller.guard && !opts.no_guard,
         shard: opts.shard,
         vehicles: base.vehicles.iter().map(|v| v.id.clone()).collect(),
         lengths_m: base.vehicles.iter().map(|v| base.limits(v).length_m.0).collect(),
@@ -835,7 +879,7 @@ pub fn summary_text(spec: &BatchSpec, records: &[RunRecord]) -> String {
     let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     let mut s = String::new();
     s.push_str(&format!(
-        "batch {} ({}), method {}, seed {}, sigma_alpha {}, sigma_beta {}, safety layer {}{}\n",
+        "batch {} ({}), method {}, seed {}, sigma_alpha {}, sigma_beta {}, safety layer {}, controller guard {}{}\n",
         spec.scenario_name,
         spec.scenario,
         spec.method,
@@ -843,6 +887,7 @@ pub fn summary_text(spec: &BatchSpec, records: &[RunRecord]) -> String {
         spec.noise.sigma_alpha,
         spec.noise.sigma_beta,
         if spec.safety_layer { "ON" } else { "OFF (the paper's independent sampling)" },
+        if spec.guard { "ON" } else { "OFF" },
         spec.shard.map_or(String::new(), |s| format!(", shard {s}")),
     ));
     s.push_str(&format!("rows {} of {}: {} ok, {} error\n", st.rows, spec.ids().count(), st.ok, st.errors));
@@ -859,6 +904,13 @@ pub fn summary_text(spec: &BatchSpec, records: &[RunRecord]) -> String {
         st.near_misses
     ));
     s.push_str(&format!("d_min: min {} m, median {} m; mean t_total {} s\n", f(st.d_min_m), f(st.d_min_median_m), f(st.t_total_mean_s)));
+    s.push_str(&format!(
+        "controller guard: {} stop commands in {} runs, {} deadlock breaks in {} runs\n",
+        records.iter().map(|r| r.guard_interventions).sum::<u64>(),
+        records.iter().filter(|r| r.guard_interventions > 0).count(),
+        records.iter().map(|r| r.deadlock_breaks).sum::<u64>(),
+        records.iter().filter(|r| r.deadlock_breaks > 0).count(),
+    ));
     let errs: BTreeMap<String, u64> = records.iter().filter(|r| !r.ok).fold(BTreeMap::new(), |mut m, r| {
         let kind = r.message.split(':').next().unwrap_or("").to_string();
         *m.entry(kind).or_default() += 1;
@@ -877,10 +929,11 @@ pub fn write_histogram(dir: &Path, spec: &BatchSpec, records: &[RunRecord]) -> R
     std::fs::write(&csv_f, h.csv()).map_err(io(&csv_f))?;
     let svg_f = dir.join("histogram.svg");
     let title = format!(
-        "{}: braking occurrences, {} runs, safety layer {}",
+        "{}: braking occurrences, {} runs, safety layer {}, guard {}",
         spec.scenario_name,
         h.runs(),
-        if spec.safety_layer { "on" } else { "off" }
+        if spec.safety_layer { "on" } else { "off" },
+        if spec.guard { "on" } else { "off" }
     );
     std::fs::write(&svg_f, crate::plot_hist::histogram_svg(&title, &h.counts, &PAPER_SHARES)).map_err(io(&svg_f))?;
     Ok(vec![csv_f, svg_f])
@@ -1015,6 +1068,9 @@ mod tests {
             overlaps: 0,
             planning_hz: 12.5,
             wall_s: 0.1 + 0.2,
+            guard: false,
+            guard_interventions: 7,
+            deadlock_breaks: 1,
             vehicles: vec![VehicleRecord { alpha: -0.1, beta: 1.0000000000000002, brakes: Some(1) }, VehicleRecord { alpha: 0.0, beta: 0.5, brakes: None }],
             message: "sumo_died: x, \"y\"\nlast line".into(),
         };
@@ -1041,6 +1097,9 @@ mod tests {
             overlaps: 0,
             planning_hz: 0.0,
             wall_s: 0.0,
+            guard: true,
+            guard_interventions: 0,
+            deadlock_breaks: 0,
             vehicles: vec![],
             message: String::new(),
         };

@@ -62,6 +62,22 @@ impl Default for SumoSettings {
     }
 }
 
+/// Closed-loop controller settings (`[controller]`, beyond the paper; see `crate::sumo::cosim`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControllerSettings {
+    /// The last-line safety guard and the deadlock breaker of the controller (on/off, no unit).
+    /// On (the default): every SUMO step a controlled vehicle whose predicted body would
+    /// overlap another's is told to stop, and an all-standing deadlock is broken. Off: the
+    /// vehicles execute exactly what the method planned, so the method's own safety is measured
+    /// (`ceim run/compare/batch --no-guard`).
+    pub guard: bool,
+}
+
+impl Default for ControllerSettings {
+    fn default() -> Self { Self { guard: true } }
+}
+
 /// One vehicle of a scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -121,6 +137,8 @@ pub struct Scenario {
     pub planner: PlannerSettings,
     /// SUMO settings.
     pub sumo: SumoSettings,
+    /// Closed-loop controller settings.
+    pub controller: ControllerSettings,
     /// Vehicle types by name.
     pub vtypes: BTreeMap<String, VehicleLimits>,
     /// The vehicles.
@@ -138,6 +156,7 @@ impl Default for Scenario {
             geometry: CrossroadGeometry::default(),
             planner: PlannerSettings::default(),
             sumo: SumoSettings::default(),
+            controller: ControllerSettings::default(),
             vtypes,
             vehicles: Vec::new(),
         }

@@ -134,6 +134,8 @@ pub struct VehicleSummary {
     pub lanes: Vec<String>,
 }
 
+fn guard_default() -> bool { true }
+
 /// `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
@@ -171,6 +173,10 @@ pub struct Summary {
     pub planning_hz: f64,
     /// Cycles in which the CE solver fell back to `p0` or failed.
     pub ce_fallbacks: u64,
+    /// Whether the controller's safety guard and deadlock breaker were on (`[controller] guard`;
+    /// summaries written before the switch existed had it on).
+    #[serde(default = "guard_default")]
+    pub guard: bool,
     /// Stop commands of the controller's last-line safety guard (vehicles × SUMO steps).
     #[serde(default)]
     pub guard_interventions: u64,

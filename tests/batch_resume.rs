@@ -1,4 +1,4 @@
-//! Real-SUMO batch reliability: SIGKILL mid-batch plus a torn last row, then `--resume` gives
+//! Real-SUMO batch reliability: SIGKILL mid-batch leaves no SUMO process behind; a torn last row, then `--resume` gives
 //! exactly N well-formed rows with ids 0..N once each; `merge` catches missing and doubled ids;
 //! `histogram.csv` counts equal `runs.csv`.
 
@@ -58,12 +58,25 @@ fn kill_then_resume_gives_every_row_once() {
         assert!(child.try_wait().unwrap().is_none(), "batch finished before it could be killed");
         std::thread::sleep(Duration::from_millis(20));
     }
-    child.kill().unwrap(); // SIGKILL
+    // The batch's SUMO is running now (a run is under way), on this batch's folder.
+    let t1 = Instant::now();
+    while sumos_in(&dir).is_empty() && t1.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let running = sumos_in(&dir);
+    assert!(!running.is_empty(), "no SUMO of the batch seen running");
+    child.kill().unwrap(); // SIGKILL: no handler runs, SUMO must die with its parent
     child.wait().unwrap();
-    // A SIGKILLed batch cannot stop its SUMO (it keeps waiting on its TraCI socket): do it here.
-    for p in sumos_in(&dir) {
+    // The kernel kills the children of a dead `ceim` (PR_SET_PDEATHSIG): none is left.
+    let t2 = Instant::now();
+    while !sumos_in(&dir).is_empty() && t2.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let left = sumos_in(&dir);
+    for p in &left {
         let _ = Command::new("kill").args(["-9", &p.to_string()]).status();
     }
+    assert!(left.is_empty(), "SUMO processes {left:?} outlived the SIGKILLed batch (running before the kill: {running:?})");
     let before = data_lines(&csv);
     assert!(before >= 2 && (before as u64) < N, "{before} rows at the kill");
     // Simulate a kill in the middle of a write: half of a row, no newline.

@@ -127,6 +127,10 @@ mod tests {
             collisions: 0,
             planning_hz: 5.0,
             mean_delay_s: None,
+            overlaps: 0,
+            guard: true,
+            guard_interventions: 0,
+            deadlock_breaks: 0,
         };
         let s = summarize(&[row("ce", 11.0, 0.4), row("ne", 7.6, 0.36), row("mpc", 15.7, 1.9)], &[]);
         let w = weights_svg(&s);

@@ -49,6 +49,14 @@ pub struct CompareRow {
     pub planning_hz: f64,
     /// Mean `timeLoss` of SUMO's tripinfo over the vehicles, in seconds.
     pub mean_delay_s: Option<f64>,
+    /// Episodes of two vehicle bodies overlapping (the geometric collision judge).
+    pub overlaps: u32,
+    /// Whether the controller's safety guard and deadlock breaker were on.
+    pub guard: bool,
+    /// Stop commands of the guard (vehicles × SUMO steps; 0 with the guard off).
+    pub guard_interventions: u64,
+    /// Vehicles released by the deadlock breaker.
+    pub deadlock_breaks: u64,
 }
 
 /// Mean and sample standard deviation.
@@ -95,6 +103,14 @@ pub struct MethodSummary {
     pub brakes: Option<MeanStd>,
     /// Collisions over all runs (sum).
     pub collisions: u32,
+    /// Body overlaps over all runs (sum).
+    pub overlaps: u32,
+    /// Guard stop commands over all runs (sum).
+    pub guard_interventions: u64,
+    /// Deadlock-breaker releases over all runs (sum).
+    pub deadlock_breaks: u64,
+    /// The guard setting of the runs: `on`, `off` or `mixed`.
+    pub guard: String,
     /// Mean delay over the ok runs.
     pub delay_s: Option<MeanStd>,
     /// The paper's weights, from the means (`None` if a mean is missing).
@@ -179,6 +195,14 @@ pub fn summarize(rows: &[CompareRow], methods: &[String]) -> Vec<(String, Vec<Me
                 d_min_m: MeanStd::of(ok.iter().filter_map(|r| r.d_min_m)),
                 brakes: MeanStd::of(ok.iter().map(|r| r.brakes_total as f64)),
                 collisions: runs.iter().map(|r| r.collisions).sum(),
+                overlaps: runs.iter().map(|r| r.overlaps).sum(),
+                guard_interventions: runs.iter().map(|r| r.guard_interventions).sum(),
+                deadlock_breaks: runs.iter().map(|r| r.deadlock_breaks).sum(),
+                guard: match (runs.iter().all(|r| r.guard), runs.iter().any(|r| r.guard)) {
+                    (true, _) => "on".into(),
+                    (false, true) => "mixed".into(),
+                    (false, false) => "off".into(),
+                },
                 delay_s: MeanStd::of(ok.iter().filter_map(|r| r.mean_delay_s)),
                 weights: None,
             });
@@ -215,7 +239,7 @@ fn ms(x: Option<MeanStd>, digits: usize) -> String {
 pub fn table_md(summaries: &[(String, Vec<MethodSummary>)], command: &str) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Method comparison\n");
-    let _ = writeln!(s, "Produced by `{command}`. Values are mean ± sample std over the seeds whose run ended `ok` (`ok/runs` column); collisions are summed over all runs. `f` is planning cycles per second of planning wall time (0: no planner). Weights: paper Sect. VI-A-3 (min-max normalisation of d_min and 1/t_total across the methods of the scenario, softmax per method), from the means.\n");
+    let _ = writeln!(s, "Produced by `{command}`. Values are mean ± sample std over the seeds whose run ended `ok` (`ok/runs` column); collisions (SUMO's check), body overlaps (geometric check), guard stops (vehicles × SUMO steps the controller's safety guard told to stop) and deadlock breaks are summed over all runs; `guard` says whether the controller's guard was on. `f` is planning cycles per second of planning wall time (0: no planner). Weights: paper Sect. VI-A-3 (min-max normalisation of d_min and 1/t_total across the methods of the scenario, softmax per method), from the means.\n");
     for (scen, ms_) in summaries {
         let _ = writeln!(s, "## {scen}\n");
         let mut head = String::from("| |");
@@ -239,6 +263,10 @@ pub fn table_md(summaries: &[(String, Vec<MethodSummary>)], command: &str) -> St
             row("d_min (m)", &|m| ms(m.d_min_m, 3)),
             row("brakes", &|m| ms(m.brakes, 1)),
             row("collisions", &|m| m.collisions.to_string()),
+            row("body overlaps", &|m| m.overlaps.to_string()),
+            row("guard", &|m| m.guard.clone()),
+            row("guard stops", &|m| m.guard_interventions.to_string()),
+            row("deadlock breaks", &|m| m.deadlock_breaks.to_string()),
             row("mean delay (s)", &|m| ms(m.delay_s, 2)),
             row("w_s", &|m| m.weights.map_or("–".into(), |w| format!("{:.3}", w.safety))),
             row("w_e", &|m| m.weights.map_or("–".into(), |w| format!("{:.3}", w.efficiency))),
@@ -325,6 +353,10 @@ mod tests {
             collisions: 0,
             planning_hz: 5.0,
             mean_delay_s: Some(1.0),
+            overlaps: 0,
+            guard: true,
+            guard_interventions: 0,
+            deadlock_breaks: 0,
         }
     }
 

@@ -33,6 +33,9 @@ pub struct CompareOptions {
     pub command: String,
     /// Set by Ctrl-C: the running runs stop, no new ones start.
     pub interrupt: Option<Arc<AtomicBool>>,
+    /// Override of the scenarios' `[controller] guard` for every method (`None`: each
+    /// scenario's; `--no-guard`: `Some(false)`, each method's own safety is measured).
+    pub guard: Option<bool>,
 }
 
 /// Why the comparison could not be written.
@@ -107,6 +110,10 @@ pub fn row_of(summary: &Summary, scenario: &str, method: &str, seed: u64, dir: &
         collisions: summary.collisions as u32,
         planning_hz: summary.planning_hz,
         mean_delay_s: mean_time_loss(&dir.join("sumo").join("tripinfo.xml")),
+        overlaps: summary.overlaps as u32,
+        guard: summary.guard,
+        guard_interventions: summary.guard_interventions,
+        deadlock_breaks: summary.deadlock_breaks,
     }
 }
 
@@ -147,6 +154,7 @@ pub fn compare(opts: &CompareOptions) -> Result<Vec<CompareRow>, CompareError> {
                     out: job.dir.clone(),
                     gui: false,
                     interrupt: opts.interrupt.clone(),
+                    guard: opts.guard,
                 };
                 let label = format!("{}/{}/seed {}", job.scenario, job.method, job.seed);
                 let res = match run(&ro) {

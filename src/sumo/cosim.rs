@@ -231,6 +231,8 @@ pub struct Controller {
     pub cycles: u64,
     /// Cycles whose CE stage fell back to `p0`.
     pub ce_fallbacks: u64,
+    /// Whether the safety guard and the deadlock breaker act (`[controller] guard`).
+    guard_on: bool,
     /// Stop commands of the last-line safety guard (vehicles × steps), see `Controller::guard`.
     pub guard_interventions: u64,
     /// Times the deadlock breaker released a vehicle, see `Controller::break_deadlock`.
@@ -290,6 +292,7 @@ impl Controller {
             overlaps: OverlapDetector::default(),
             cycles: 0,
             ce_fallbacks: 0,
+            guard_on: scenario.controller.guard,
             guard_interventions: 0,
             deadlock_breaks: 0,
             stall: Seconds::ZERO,
@@ -341,6 +344,9 @@ impl Controller {
 
     /// The method's name (`None` for SUMO's own control).
     pub fn method_name(&self) -> Option<&'static str> { self.method.as_ref().map(|m| m.name()) }
+
+    /// Whether the safety guard and the deadlock breaker act (`[controller] guard`).
+    pub fn guard_enabled(&self) -> bool { self.guard_on }
 
     /// Whether every scenario vehicle has arrived.
     pub fn all_arrived(&self) -> bool { self.vehicles.iter().all(|v| v.arrived) }
@@ -426,8 +432,13 @@ impl Controller {
         }
 
         // 3. Commands (the plan's, the deadlock breaker, then the last-line guard) and rows.
-        self.break_deadlock(now);
-        let stop = self.guard(now);
+        // With the guard off (`[controller] guard = false`) the vehicles execute the plan as is.
+        let stop = if self.guard_on {
+            self.break_deadlock(now);
+            self.guard(now)
+        } else {
+            vec![false; self.vehicles.len()]
+        };
         for (i, v) in self.vehicles.iter_mut().enumerate() {
             if !v.present {
                 continue;

@@ -8,7 +8,8 @@
 //! (`…/site-packages/sumo/bin/sumo`) and sets `SUMO_HOME` for it.
 //!
 //! Every spawned SUMO is killed when its [`SumoProcess`] is dropped or launching fails; for
-//! Ctrl-C, binaries call [`kill_all`] from their signal handler (e.g. with the `ctrlc` crate).
+//! Ctrl-C, binaries call [`kill_all`] from their signal handler (e.g. with the `ctrlc` crate); and
+//! on Linux the kernel kills it when its parent dies, even by SIGKILL (`PR_SET_PDEATHSIG`).
 
 use crate::traci::{Client, TraciError};
 use std::ffi::OsString;
@@ -65,6 +66,15 @@ pub enum LaunchError {
         log: PathBuf,
         /// Its last lines.
         tail: String,
+    },
+    /// The TraCI connection reached another process (another SUMO that took the port, or the
+    /// client itself by TCP self-connect), not the SUMO this launch started.
+    #[error("the TraCI connection on port {port} did not reach the SUMO started (pid {pid})")]
+    WrongPeer {
+        /// The port.
+        port: u16,
+        /// The SUMO started.
+        pid: u32,
     },
     /// SUMO did not accept the connection in time.
     #[error("SUMO did not accept a TraCI connection on port {port} within {after:?}; last lines of {log}:\n{tail}")]
@@ -164,6 +174,7 @@ pub struct SumoProcess {
     port: u16,
     binary: PathBuf,
     log_path: PathBuf,
+    _lease: PortLease,
 }
 
 impl SumoProcess {
@@ -249,6 +260,7 @@ impl Sumo {
             attempt += 1;
             match launch_once(&binary, opts) {
                 Err(LaunchError::EarlyExit { ref tail, .. }) if attempt < 3 && port_clash(tail) => continue,
+                Err(LaunchError::WrongPeer { .. }) if attempt < 3 => continue,
                 r => return r,
             }
         }
@@ -283,13 +295,13 @@ fn port_clash(tail: &str) -> bool {
 }
 
 fn launch_once(binary: &Path, opts: &LaunchOptions) -> Result<Sumo, LaunchError> {
-    let port = free_port().map_err(LaunchError::Port)?;
+    let port = PortLease::new().map_err(LaunchError::Port)?;
     let log = File::create(&opts.log_path).map_err(|source| LaunchError::Log { path: opts.log_path.clone(), source })?;
     let log2 = log.try_clone().map_err(|source| LaunchError::Log { path: opts.log_path.clone(), source })?;
     let mut cmd = Command::new(binary);
     cmd.args(&opts.args)
         .arg("--remote-port")
-        .arg(port.to_string())
+        .arg(port.0.to_string())
         .stdin(Stdio::null())
         .stdout(Stdio::from(log))
         .stderr(Stdio::from(log2));
@@ -298,6 +310,7 @@ fn launch_once(binary: &Path, opts: &LaunchOptions) -> Result<Sumo, LaunchError>
             cmd.env("SUMO_HOME", home);
         }
     }
+    die_with_parent(&mut cmd);
     let child = cmd.spawn().map_err(|source| LaunchError::Spawn { binary: binary.to_path_buf(), source })?;
     let pid = child.id();
     let shared: SharedChild = Arc::new(Mutex::new(Some(child)));
@@ -307,7 +320,8 @@ fn launch_once(binary: &Path, opts: &LaunchOptions) -> Result<Sumo, LaunchError>
         reg.push(Arc::downgrade(&shared));
     }
     // from here on, dropping `process` kills SUMO: every error path below is covered
-    let process = SumoProcess { child: shared, pid, port, binary: binary.to_path_buf(), log_path: opts.log_path.clone() };
+    let process = SumoProcess { child: shared, pid, port: port.0, binary: binary.to_path_buf(), log_path: opts.log_path.clone(), _lease: port };
+    let port = process.port;
     let start = Instant::now();
     let addr = SocketAddr::from((Ipv4Addr::LOCALHOST, port));
     let stream = loop {
@@ -320,7 +334,17 @@ fn launch_once(binary: &Path, opts: &LaunchOptions) -> Result<Sumo, LaunchError>
             });
         }
         match TcpStream::connect_timeout(&addr, Duration::from_millis(200)) {
-            Ok(s) => break s,
+            // TCP self-connect: with nobody listening yet, the client's own ephemeral port can
+            // be the target port; that socket talks to itself. Try again.
+            Ok(s) if s.local_addr().ok() == s.peer_addr().ok() => std::thread::sleep(Duration::from_millis(10)),
+            Ok(s) => {
+                // Another SUMO (of this or another process) may have taken the port after
+                // `free_port` released it: make sure the peer is the SUMO started here.
+                if !peer_is(&s, pid) {
+                    return Err(LaunchError::WrongPeer { port, pid });
+                }
+                break s;
+            }
             Err(_) if start.elapsed() < opts.connect_timeout => std::thread::sleep(Duration::from_millis(10)),
             Err(_) => {
                 return Err(LaunchError::ConnectTimeout {
@@ -347,6 +371,109 @@ fn launch_once(binary: &Path, opts: &LaunchOptions) -> Result<Sumo, LaunchError>
         Err(e) => return Err(traci(e, &process)),
     };
     Ok(Sumo { client, process, identifier })
+}
+
+/// Makes the child die with this process: on Linux the kernel sends it SIGKILL when the thread
+/// that spawned it exits (`prctl(PR_SET_PDEATHSIG)`), so even a SIGKILLed `ceim` leaves no SUMO
+/// behind. SUMO is always spawned, stepped and dropped on one thread (a run's), so that thread
+/// outlives it. If the parent died between `fork` and the `prctl`, the child exits at once.
+#[cfg(target_os = "linux")]
+#[allow(unsafe_code)]
+fn die_with_parent(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: getpid is async-signal-safe.
+    let parent = unsafe { libc::getpid() };
+    // SAFETY: the closure runs in the forked child before exec and only calls async-signal-safe
+    // functions (prctl, getppid); it allocates nothing.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::getppid() != parent {
+                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+            }
+            Ok(())
+        });
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn die_with_parent(_cmd: &mut Command) {}
+
+/// Ports of the live SUMOs started by this process: [`PortLease`] never hands one out twice.
+static PORTS: Mutex<Vec<u16>> = Mutex::new(Vec::new());
+
+/// A free local port, reserved in this process until dropped (with its [`SumoProcess`]).
+#[derive(Debug)]
+struct PortLease(u16);
+
+impl PortLease {
+    fn new() -> std::io::Result<PortLease> {
+        for _ in 0..100 {
+            let p = free_port()?;
+            let mut used = lock(&PORTS);
+            if !used.contains(&p) {
+                used.push(p);
+                return Ok(PortLease(p));
+            }
+        }
+        Err(std::io::Error::new(std::io::ErrorKind::AddrInUse, "100 ports in a row were in use"))
+    }
+}
+
+impl Drop for PortLease {
+    fn drop(&mut self) {
+        lock(&PORTS).retain(|&p| p != self.0);
+    }
+}
+
+/// Whether the far end of the local TCP connection `s` is a socket of process `pid`: the
+/// connection's server-side socket, or the listening socket on its port (before SUMO accepted),
+/// is among `pid`'s open files (Linux `/proc`; elsewhere always true). Waits up to 2 s for SUMO
+/// to move from listening to accepted.
+fn peer_is(s: &TcpStream, pid: u32) -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        let (Ok(local), Ok(peer)) = (s.local_addr(), s.peer_addr()) else { return false };
+        let t0 = Instant::now();
+        loop {
+            let inodes = socket_inodes(pid);
+            let tcp = std::fs::read_to_string("/proc/net/tcp").unwrap_or_default();
+            for line in tcp.lines().skip(1) {
+                let f: Vec<&str> = line.split_whitespace().collect();
+                if f.len() < 10 {
+                    continue;
+                }
+                let port_of = |a: &str| a.rsplit(':').next().and_then(|h| u16::from_str_radix(h, 16).ok());
+                let (lp, rp, state) = (port_of(f[1]), port_of(f[2]), f[3]);
+                // The accepted socket (peer port ↔ our port) or the listener on the peer port.
+                let ours = (lp == Some(peer.port()) && rp == Some(local.port())) || (lp == Some(peer.port()) && state == "0A");
+                if ours && inodes.iter().any(|i| i == f[9]) {
+                    return true;
+                }
+            }
+            if t0.elapsed() > Duration::from_secs(2) {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = (s, pid);
+        true
+    }
+}
+
+/// The socket inodes among the open files of `pid` (`/proc/<pid>/fd/* -> socket:[inode]`).
+#[cfg(target_os = "linux")]
+fn socket_inodes(pid: u32) -> Vec<String> {
+    let Ok(rd) = std::fs::read_dir(format!("/proc/{pid}/fd")) else { return Vec::new() };
+    rd.flatten()
+        .filter_map(|e| std::fs::read_link(e.path()).ok())
+        .filter_map(|l| l.to_str().and_then(|s| s.strip_prefix("socket:[")).and_then(|s| s.strip_suffix(']')).map(str::to_string))
+        .collect()
 }
 
 /// Reserves a free local TCP port (bind to port 0, read it, release it).

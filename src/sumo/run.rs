@@ -35,6 +35,9 @@ pub struct RunOptions {
     pub gui: bool,
     /// Set by a Ctrl-C handler: the run stops, SUMO is closed, the summary says `interrupted`.
     pub interrupt: Option<Arc<AtomicBool>>,
+    /// Override of the scenario's `[controller] guard` (`None`: the scenario's; `--no-guard`
+    /// gives `Some(false)`).
+    pub guard: Option<bool>,
 }
 
 /// Why a run could not even write its summary.
@@ -144,6 +147,7 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         planning_cycles: 0,
         planning_hz: 0.0,
         ce_fallbacks: 0,
+        guard: opts.guard.unwrap_or(true),
         guard_interventions: 0,
         deadlock_breaks: 0,
         stages: StageStats::default(),
@@ -180,6 +184,10 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         }
         scenario.sumo.net = net;
     }
+    if let Some(g) = opts.guard {
+        scenario.controller.guard = g;
+    }
+    summary.guard = scenario.controller.guard;
     let seed = opts.seed.unwrap_or(scenario.seed);
     summary.scenario = scenario.name.clone();
     summary.seed = seed;

@@ -26,6 +26,7 @@ pub fn run_scenario(scenario: &str, out: &Path, seed: Option<u64>) -> Summary {
         out: out.to_path_buf(),
         gui: false,
         interrupt: None,
+        guard: None,
     };
     run(&opts).unwrap_or_else(|e| panic!("{scenario}: {e}"))
 }

@@ -1,5 +1,5 @@
 //! `ceim batch SCENARIO.toml --runs N [--sigma-alpha A] [--sigma-beta B] [--method M] [--seed S]
-//! [--jobs J] [--out DIR] [--resume] [--shard I/K] [--no-safety-layer] [--keep-runs]`:
+//! [--jobs J] [--out DIR] [--resume] [--shard I/K] [--no-safety-layer] [--no-guard] [--keep-runs]`:
 //! a Monte Carlo batch over preference noise (see `ceim::batch`). Writes `DIR/runs.csv`,
 //! `DIR/batch.json`, `DIR/histogram.csv` and `DIR/histogram.svg`; prints a summary.
 
@@ -46,6 +46,10 @@ pub struct Args {
     /// Switch the planner's safety layer off (the paper's independent sampling).
     #[arg(long)]
     no_safety_layer: bool,
+    /// Switch the controller's safety guard and deadlock breaker off (every method executes its
+    /// own plan as is, so its own safety is measured; with --no-safety-layer: the paper's own risk).
+    #[arg(long)]
+    no_guard: bool,
     /// Keep each run's result folder in DIR/runs/<id>/ (default: temporary, removed).
     #[arg(long)]
     keep_runs: bool,
@@ -122,6 +126,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         resume: a.resume,
         shard,
         no_safety_layer: a.no_safety_layer,
+        no_guard: a.no_guard,
         keep_runs: a.keep_runs,
         interrupt: Some(interrupt),
     };

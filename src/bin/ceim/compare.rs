@@ -1,4 +1,4 @@
-//! `ceim compare SCENARIO... [--methods M1,M2,...] [--seeds K] [--out DIR] [--jobs J]`: every
+//! `ceim compare SCENARIO... [--methods M1,M2,...] [--seeds K] [--out DIR] [--jobs J] [--no-guard]`: every
 //! method on every scenario and seed, each a full co-simulation with its own SUMO; writes
 //! `DIR/compare.csv`, `DIR/table.md`, `DIR/weights.svg`, `DIR/metrics.svg`,
 //! `DIR/space_time/<scenario>-<method>.svg` and every run's folder under `DIR/runs/`.
@@ -27,6 +27,10 @@ pub struct Args {
     /// Output folder.
     #[arg(long, default_value = "results/compare")]
     out: PathBuf,
+    /// Switch the controller's safety guard and deadlock breaker off (every method executes its
+    /// own plan as is, so its own safety is measured; default: the scenario's `[controller] guard`).
+    #[arg(long)]
+    no_guard: bool,
     /// Worker threads, each with its own SUMO.
     #[arg(long, default_value_t = 1)]
     jobs: usize,
@@ -55,7 +59,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         });
     }
     let command = std::iter::once("ceim".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
-    let opts = CompareOptions { scenarios: a.scenarios, methods, seeds: a.seeds, out: a.out.clone(), jobs: a.jobs, command, interrupt: Some(interrupt.clone()) };
+    let opts = CompareOptions { scenarios: a.scenarios, methods, seeds: a.seeds, out: a.out.clone(), jobs: a.jobs, command, interrupt: Some(interrupt.clone()), guard: a.no_guard.then_some(false) };
     let rows = compare(&opts).with_context(|| format!("comparison into {}", a.out.display()))?;
     let bad = rows.iter().filter(|r| r.status != "ok").count();
     println!("{} runs ({} not ok) -> {}", rows.len(), bad, a.out.join("table.md").display());

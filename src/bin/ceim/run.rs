@@ -1,4 +1,4 @@
-//! `ceim run SCENARIO.toml [--method ce] [--seed S] [--out DIR] [--gui]`: one closed-loop
+//! `ceim run SCENARIO.toml [--method ce] [--seed S] [--out DIR] [--gui] [--no-guard]`: one closed-loop
 //! co-simulation with SUMO; writes `summary.json`, `vehicles.csv`, `plans.csv`, `sumo/` and the
 //! SVG figures into DIR. Exits non-zero when the run did not finish (`status` in the summary).
 
@@ -26,6 +26,10 @@ pub struct Args {
     /// Run sumo-gui so the run can be watched.
     #[arg(long)]
     gui: bool,
+    /// Switch the controller's safety guard and deadlock breaker off (every method executes its
+    /// own plan as is, so its own safety is measured; default: the scenario's `[controller] guard`).
+    #[arg(long)]
+    no_guard: bool,
     /// Do not draw the SVG figures.
     #[arg(long)]
     no_plots: bool,
@@ -45,7 +49,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             }
         });
     }
-    let opts = RunOptions { scenario: a.scenario, method: a.method, seed: a.seed, out: out.clone(), gui: a.gui, interrupt: Some(interrupt) };
+    let opts = RunOptions { scenario: a.scenario, method: a.method, seed: a.seed, out: out.clone(), gui: a.gui, interrupt: Some(interrupt), guard: a.no_guard.then_some(false) };
     let s = run_once(&opts).with_context(|| format!("writing results into {}", out.display()))?;
     if !a.no_plots && out.join("vehicles.csv").exists() && !s.vehicles.is_empty() {
         if let Err(e) = ceim::plot::plot_dir(&out) {
@@ -54,9 +58,10 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     }
     let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     println!(
-        "{}: status {:?}, t_total {} s, d_min {} m, collisions {} (SUMO) / {} (body overlaps), {} cycles at {:.1} Hz, real-time factor {:.0}x -> {}",
+        "{}: status {:?}, guard {}, t_total {} s, d_min {} m, collisions {} (SUMO) / {} (body overlaps), {} cycles at {:.1} Hz, real-time factor {:.0}x -> {}",
         s.scenario,
         s.status,
+        if s.guard { format!("on ({} stops, {} deadlock breaks)", s.guard_interventions, s.deadlock_breaks) } else { "off".to_string() },
         f(s.t_total_s),
         f(s.d_min_m),
         s.collisions,
