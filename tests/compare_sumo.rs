@@ -1,6 +1,8 @@
 //! `ceim compare` against the real SUMO binary of the project venv: every method completes the
 //! paper's two-vehicle scenario; SUMO's own controls and FCFS give zero collisions on all paper
-//! scenarios; `--jobs 2` gives the same rows as `--jobs 1` apart from the timing column.
+//! scenarios; `--jobs 2` gives the same rows as `--jobs 1` apart from the timing column (a row
+//! depends only on scenario, method and seed: no planner stage reads the clock, and every run
+//! has its own SUMO on a port no other live run of the process holds, checked to be that SUMO).
 
 use ceim::compare::runner::{compare, CompareOptions};
 use ceim::compare::CompareRow;
@@ -76,6 +78,9 @@ fn two_jobs_give_the_rows_of_one_job() {
     let ra = strip(compare(&a).expect("jobs 1"));
     let rb = strip(compare(&b).expect("jobs 2"));
     assert_eq!(ra.len(), 10);
+    // On a mismatch, name the runs that differ (and keep both folders for a look).
+    let diff: Vec<String> = ra.iter().zip(&rb).filter(|(x, y)| x != y).map(|(x, y)| format!("jobs 1: {x:?}\njobs 2: {y:?}")).collect();
+    assert!(diff.is_empty(), "rows differ (folders {} and {} kept):\n{}", a.out.display(), b.out.display(), diff.join("\n"));
     assert_eq!(ra, rb);
     let _ = std::fs::remove_dir_all(&a.out);
     let _ = std::fs::remove_dir_all(&b.out);
