@@ -249,7 +249,9 @@ pub struct Sumo {
 impl Sumo {
     /// Finds the binary, picks a free port, spawns SUMO with `opts.args` and `--remote-port`,
     /// retries the connection until `opts.connect_timeout`, and checks the TraCI version.
-    /// Retries with a new port (up to 3 times) when the port was taken meanwhile.
+    /// Retries with a new port (up to 3 times) when the port was taken meanwhile or the
+    /// connection reached another process. On Linux SUMO is killed when the calling *thread*
+    /// exits (`PR_SET_PDEATHSIG`): launch on the thread that steps and drops it.
     pub fn launch(opts: &LaunchOptions) -> Result<Sumo, LaunchError> {
         let binary = match &opts.binary {
             Some(b) => resolve_wrapper(b),
@@ -611,6 +613,29 @@ fn sumo_home_of(binary: &Path) -> Option<PathBuf> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn port_leases_are_unique_while_held_and_released_on_drop() {
+        let leases: Vec<PortLease> = (0..50).map(|_| PortLease::new().unwrap()).collect();
+        let mut ports: Vec<u16> = leases.iter().map(|l| l.0).collect();
+        ports.sort_unstable();
+        ports.dedup();
+        assert_eq!(ports.len(), 50, "a port was leased twice");
+        let held = leases[0].0;
+        assert!(lock(&PORTS).contains(&held));
+        drop(leases);
+        assert!(!lock(&PORTS).contains(&held));
+    }
+
+    #[test]
+    fn a_connection_to_another_process_is_not_our_peer() {
+        // A listener of this process: the peer of a connection to it is this process, not pid 1.
+        let l = TcpListener::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
+        let s = TcpStream::connect(l.local_addr().unwrap()).unwrap();
+        assert!(peer_is(&s, std::process::id()));
+        #[cfg(target_os = "linux")]
+        assert!(!peer_is(&s, 1));
+    }
 
     #[test]
     fn free_port_is_nonzero() {
