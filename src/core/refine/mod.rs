@@ -40,15 +40,23 @@
 //!
 //! 1. **Fast path**: the equality-only optimum is a few scaled columns; if it satisfies every
 //!    inequality it is the optimum of the full QP ([`RefineStatus::FastPath`]).
-//! 2. **Active set** (`active` module): a dual active-set method on the cached inverse (Schur
-//!    complement of the working set), with the speed/acceleration discs replaced by inscribed
-//!    32-gons (sound, 0.5 % of the limit lost); it stops only at a KKT point, so its result is
-//!    optimal for that polygonal problem ([`RefineStatus::ActiveSet`]); it gives up on dependent
-//!    working sets or an iteration cap.
-//! 3. **Clarabel** on the full QP with exact second-order cones ([`RefineStatus::Optimal`]); its
+//! 2. **Active set** (`active` module): a Goldfarb–Idnani dual active-set method on the cached
+//!    inverse (warm-started at the fast path's solution; Schur complement of the working set,
+//!    updated Cholesky factor), with the speed/acceleration discs replaced by inscribed
+//!    32-gons (sound, 0.5 % of the limit lost) and joint constraints that continuity makes
+//!    identical posed once; it stops only at a KKT point, so its result is optimal for that
+//!    polygonal problem ([`RefineStatus::ActiveSet`]), or with an infeasibility certificate
+//!    (confirmed with circumscribed polygons if a polygon side took part, so it holds for the
+//!    discs). Before it runs on a whole rung, the free-end problems on the first 1, 2, 4
+//!    pieces (relaxations of every rung with that piece duration) are tried: the common "too
+//!    fast to stay in the reserved cell" infeasibility is certified there cheaply.
+//! 3. **Clarabel** on the full QP with exact second-order cones ([`RefineStatus::Optimal`]), only
+//!    for rungs the active set gave up on (iteration cap, numerical trouble); its
 //!    solver object is cached per structure and only `b` is updated between calls. Clarabel gets
 //!    bounds tightened by a relative 1e-6 so its interior-point tolerance cannot push the result
 //!    outside; the result is verified against the original bounds (1e-9) before it is accepted.
+//!
+//! What the chain did is counted in [`Refiner::stats`].
 //!
 //! If the configured problem fails, a **relaxation ladder** is tried (option `relax`, on by
 //! default): free end ([`Relaxation::FreeEnd`]), then pieces stretched to 1.5× and 2× the step
@@ -57,7 +65,8 @@
 //! Bézier hull's conservative acceleration bound). The relaxation used is in
 //! [`Refinement::relaxed`].
 //!
-//! If all fail (Clarabel reports infeasibility or trouble, or verification fails), the result
+//! If all fail (the active set or Clarabel certifies infeasibility, Clarabel reports trouble,
+//! or verification fails), the result
 //! is a **fallback**: braking at `max_decel` along the current heading from the real start
 //! position and velocity, then standing still ([`RefineStatus::Fallback`], with the reason and
 //! whether the stop lies inside the current cell), and the configured problem is returned as
@@ -193,10 +202,10 @@ impl Default for RefineOptions {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum FallbackReason {
-    /// Clarabel certified (or nearly certified) the QP infeasible: the start state cannot be
-    /// carried through the corridor within the limits.
+    /// Clarabel or the active set certified (Clarabel: or nearly certified) the QP infeasible:
+    /// the start state cannot be carried through the corridor within the limits.
     Infeasible {
-        /// Clarabel's status.
+        /// Clarabel's status, or `ActiveSetInfeasible`.
         status: String,
     },
     /// Clarabel stopped without a solution (iterations, numerical error, no progress).
@@ -467,11 +476,10 @@ impl Structure {
         Some((cols, m))
     }
 
-    fn build_clarabel(&self) -> ClarabelData {
-        let n = self.key.degree;
+    fn build_clarabel(key: Key, nv: usize, eq: &[(Row, Rhs)], hess: &[f64]) -> ClarabelData {
+        let n = key.degree;
         let n1 = n + 1;
-        let np = self.key.pieces;
-        let nv = self.nv;
+        let np = key.pieces;
         // P: upper triangle of blockdiag(H) for x and y.
         let (mut pi, mut pj, mut pv) = (Vec::new(), Vec::new(), Vec::new());
         for axis in 0..2 {
@@ -481,7 +489,7 @@ impl Structure {
                     for b in a..n1 {
                         pi.push(off + a);
                         pj.push(off + b);
-                        pv.push(self.hess[a * n1 + b]);
+                        pv.push(hess[a * n1 + b]);
                     }
                 }
             }
@@ -489,9 +497,9 @@ impl Structure {
         let p = CscMatrix::new_from_triplets(2 * nv, 2 * nv, pi, pj, pv);
         let (mut ai, mut aj, mut av) = (Vec::new(), Vec::new(), Vec::new());
         let mut row = 0usize;
-        let m_eq = self.eq.len();
+        let m_eq = eq.len();
         for axis in 0..2 {
-            for (r, _) in &self.eq {
+            for (r, _) in eq {
                 for &(c, v) in r {
                     ai.push(row);
                     aj.push(axis * nv + c);
@@ -613,12 +621,47 @@ const SIGN_TOL: f64 = 1e-6;
 /// Tightening of bounds handed to Clarabel, relative.
 const TIGHTEN: f64 = 1e-6;
 
+/// Counters of what the solve chain did, summed over all calls of a [`Refiner`] since its
+/// creation or the last [`Refiner::reset_stats`] (diagnostics and behaviour tests).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct RefineStats {
+    /// Calls of [`Refiner::refine`] that got to the solvers.
+    pub calls: u64,
+    /// Problems (ladder rungs) posed to the cheap solvers.
+    pub rungs: u64,
+    /// Solved by the equality-only fast path.
+    pub fast_path: u64,
+    /// Solved by the active-set solver.
+    pub active_set: u64,
+    /// Active-set give-ups: iteration cap.
+    pub active_cap: u64,
+    /// Active-set give-ups: dependent or singular working set.
+    pub active_dependent: u64,
+    /// Active-set give-ups: its result failed verification.
+    pub active_verify: u64,
+    /// Active-set give-ups: the problem is infeasible (certified by the active set).
+    pub active_infeasible: u64,
+    /// Rungs certified infeasible by a prefix relaxation (counted in `active_infeasible` too).
+    pub prefix_infeasible: u64,
+    /// Active-set steps (constraints added or dropped), summed.
+    pub active_iterations: u64,
+    /// Clarabel solves.
+    pub clarabel: u64,
+    /// KKT factorisations (structure cache misses).
+    pub factorisations: u64,
+    /// Clarabel solves that were accepted.
+    pub clarabel_solved: u64,
+    /// Braking fallbacks.
+    pub fallback: u64,
+}
+
 /// Refines corridors into smooth trajectories; holds cached factorisations and solvers, so keep
 /// one per planner (all vehicles can share it).
 pub struct Refiner {
     degree: usize,
     options: RefineOptions,
     cache: Vec<Structure>,
+    stats: RefineStats,
 }
 
 impl std::fmt::Debug for Refiner {
@@ -628,7 +671,26 @@ impl std::fmt::Debug for Refiner {
 }
 
 /// Cached structures kept at most.
-const CACHE_CAP: usize = 8;
+const CACHE_CAP: usize = 24;
+
+/// Active-set iteration cap: base plus per piece.
+const ACTIVE_CAP_BASE: usize = 60;
+/// See [`ACTIVE_CAP_BASE`].
+const ACTIVE_CAP_PER_PIECE: usize = 12;
+
+/// Clarabel-style status text of an infeasibility certified by the active set.
+const ACTIVE_SET_INFEASIBLE: &str = "ActiveSetInfeasible";
+
+/// Piece counts of the prefix relaxations tried before the active set on a whole rung.
+const PREFIX_PIECES: [usize; 3] = [1, 2, 4];
+
+/// Result of the cheap solvers on one rung.
+enum Cheap {
+    Solved(Refinement),
+    /// Certified infeasible (for the exact discs).
+    Infeasible,
+    GaveUp,
+}
 
 impl Refiner {
     /// A refiner with `settings.bezier_degree` and `options`.
@@ -637,11 +699,17 @@ impl Refiner {
         if !(4..=bezier::MAX_DEGREE as u32).contains(&d) {
             return Err(RefineError::BadDegree(d));
         }
-        Ok(Self { degree: d as usize, options, cache: Vec::new() })
+        Ok(Self { degree: d as usize, options, cache: Vec::new(), stats: RefineStats::default() })
     }
 
     /// The options in use.
     pub fn options(&self) -> &RefineOptions { &self.options }
+
+    /// What the solve chain did so far.
+    pub fn stats(&self) -> &RefineStats { &self.stats }
+
+    /// Zeroes [`Refiner::stats`].
+    pub fn reset_stats(&mut self) { self.stats = RefineStats::default(); }
 
     /// Changes the options (the caches stay valid).
     pub fn set_options(&mut self, options: RefineOptions) { self.options = options; }
@@ -653,6 +721,7 @@ impl Refiner {
         if self.cache.len() >= CACHE_CAP {
             self.cache.remove(0);
         }
+        self.stats.factorisations += 1;
         self.cache.push(Structure::new(key));
         self.cache.len() - 1
     }
@@ -682,88 +751,197 @@ impl Refiner {
                 ladder.push((EndCondition::Free, f, Some(Relaxation::TimeStretch { factor: f })));
             }
         }
+        self.stats.calls += 1;
+        let rung = |&(end, factor, _): &(EndCondition, f64, Option<Relaxation>)| {
+            let t = step * factor;
+            (Key { pieces: np, degree: n, step: t, end }, make_bounds(corridor, start, limits, n, t, opts.no_reverse))
+        };
         // Pass 1: the cheap solvers (fast path, active set) on every rung; pass 2: Clarabel on
-        // every rung. A rung that the cheap solvers miss but Clarabel would solve may thus be
-        // skipped for a relaxed one — still a valid trajectory, and reported as relaxed — in
-        // exchange for not paying Clarabel's slow infeasibility certificates on the common
-        // "start from rest" case.
-        let passes: &[bool] = if opts.fast_path { &[false, true] } else { &[true] };
-        let mut first: Option<(FallbackReason, Option<QpDump>)> = None;
-        for &use_clarabel in passes {
-            for &(end, factor, relaxed) in &ladder {
-                let t = step * factor;
-                let key = Key { pieces: np, degree: n, step: t, end };
-                let bounds = make_bounds(corridor, start, limits, n, t, opts.no_reverse);
-                match self.attempt(key, corridor, &bounds, start.pos, use_clarabel) {
-                    Ok(mut r) => {
-                        r.relaxed = relaxed;
-                        return Ok(r);
+        // every rung the active set did not certify infeasible. A rung that the cheap solvers
+        // miss but Clarabel would solve may thus be skipped for a relaxed one — still a valid
+        // trajectory, and reported as relaxed — in exchange for not paying Clarabel on the
+        // common "start from rest" case.
+        let mut certified = vec![false; ladder.len()];
+        let mut prefixes: Vec<(f64, bool)> = Vec::new();
+        if opts.fast_path {
+            for (ri, r) in ladder.iter().enumerate() {
+                let (key, bounds) = rung(r);
+                match self.cheap(key, corridor, &bounds, start.pos, &mut prefixes) {
+                    Cheap::Solved(mut res) => {
+                        res.relaxed = r.2;
+                        return Ok(res);
                     }
-                    Err(e) => {
-                        if use_clarabel && first.is_none() {
-                            first = Some(e);
-                        }
+                    Cheap::Infeasible => certified[ri] = true,
+                    Cheap::GaveUp => {}
+                }
+            }
+        }
+        let mut first: Option<(FallbackReason, Option<QpDump>)> = None;
+        for (ri, r) in ladder.iter().enumerate() {
+            if certified[ri] {
+                continue;
+            }
+            let (key, bounds) = rung(r);
+            match self.clarabel(key, corridor, &bounds, start.pos) {
+                Ok(mut res) => {
+                    res.relaxed = r.2;
+                    return Ok(res);
+                }
+                Err(e) => {
+                    if first.is_none() {
+                        first = Some(e);
                     }
                 }
             }
         }
-        let (reason, dump) = first.unwrap_or((FallbackReason::SetupFailed { detail: "no attempt".into() }, None));
+        self.stats.fallback += 1;
+        let (reason, dump) = match first {
+            Some(f) if !certified[0] => f,
+            _ => {
+                // the configured problem was certified infeasible by the active set
+                let reason = FallbackReason::Infeasible { status: ACTIVE_SET_INFEASIBLE.into() };
+                let (key, bounds) = rung(&ladder[0]);
+                let dump = self.dump(key, &bounds, start.pos, &reason);
+                (reason, Some(dump))
+            }
+        };
         Ok(fallback(corridor, start, limits, n, reason, dump.into_iter().collect()))
     }
 
-    /// One solve of the structure `key`: fast path, then Clarabel. On failure the reason and the
-    /// dump of the problem.
-    fn attempt(&mut self, key: Key, corridor: &Corridor, bounds: &Bounds, origin: Point2, use_clarabel: bool) -> Result<Refinement, (FallbackReason, Option<QpDump>)> {
+    /// The cheap solvers on the structure `key`: the fast path, then the active set.
+    fn cheap(&mut self, key: Key, corridor: &Corridor, bounds: &Bounds, origin: Point2, prefixes: &mut Vec<(f64, bool)>) -> Cheap {
         let opts = self.options;
+        self.stats.rungs += 1;
         let si = self.structure(key);
-        let st = &mut self.cache[si];
-
+        let st = &self.cache[si];
         // Fast path: equality-constrained optimum.
-        if opts.fast_path && !use_clarabel {
-            if let Some(cols) = &st.fast_cols {
-                let mut z = [vec![0.0; st.nv], vec![0.0; st.nv]];
-                for (rhs, col) in cols {
-                    for (axis, za) in z.iter_mut().enumerate() {
-                        let v = rhs_value(*rhs, bounds, axis);
-                        if v != 0.0 {
-                            for (zi, ci) in za.iter_mut().zip(col) {
-                                *zi += v * ci;
-                            }
-                        }
-                    }
+        let Some(z) = eq_optimum(st, bounds) else { return Cheap::GaveUp };
+        if violation(&z, bounds, key, FAST_TOL * bounds.scale, FAST_TOL * bounds.v_rad).is_none() {
+            self.stats.fast_path += 1;
+            return Cheap::Solved(finish(corridor, key, &st.hess, &z, origin, RefineStatus::FastPath));
+        }
+        if !opts.active_set {
+            return Cheap::GaveUp;
+        }
+        // Prefix relaxations (once per piece duration): infeasible there → infeasible here.
+        let pre = match prefixes.iter().find(|(t, _)| *t == key.step) {
+            Some(&(_, p)) => p,
+            None => {
+                let p = self.prefix_infeasible(key, bounds);
+                prefixes.push((key.step, p));
+                p
+            }
+        };
+        if pre {
+            self.stats.prefix_infeasible += 1;
+            self.stats.active_infeasible += 1;
+            return Cheap::Infeasible;
+        }
+        let si = self.structure(key);
+        let st = &self.cache[si];
+        let stats = &mut self.stats;
+        let Some(m) = &st.m_inv else { return Cheap::GaveUp };
+        let z0: Vec<f64> = z[0].iter().chain(z[1].iter()).copied().collect();
+        let cap = ACTIVE_CAP_BASE + ACTIVE_CAP_PER_PIECE * key.pieces;
+        let mut outcome = active::solve(&z0, m, st.nv, bounds, key, active::inscribed(), cap);
+        if let active::Outcome::Infeasible { polygon: true, iterations } = outcome {
+            stats.active_iterations += iterations as u64;
+            // the inscribed polygons are a restriction: confirm with circumscribed ones
+            outcome = match active::solve(&z0, m, st.nv, bounds, key, 1.0, cap) {
+                o @ active::Outcome::Infeasible { .. } => o,
+                _ => active::Outcome::GaveUp("infeasible only with the inscribed polygons"),
+            };
+        }
+        match outcome {
+            active::Outcome::Optimal(zz, iterations) => {
+                stats.active_iterations += iterations as u64;
+                let z = [zz[..st.nv].to_vec(), zz[st.nv..].to_vec()];
+                // positions and discs strictly (the solver kept a margin), the no-reversing sign
+                // bounds (shape, not safety; at 0 they have no margin) like Clarabel's
+                let tol = FAST_TOL * bounds.scale;
+                if violation(&z, bounds, key, tol, SIGN_TOL * bounds.v_rad).is_none() && eq_violation(&st.eq, &z, bounds, VERIFY_TOL * bounds.scale).is_none() {
+                    stats.active_set += 1;
+                    return Cheap::Solved(finish(corridor, key, &st.hess, &z, origin, RefineStatus::ActiveSet { iterations }));
                 }
-                if violation(&z, bounds, key, FAST_TOL * bounds.scale, FAST_TOL * bounds.v_rad).is_none() {
-                    return Ok(finish(corridor, key, &st.hess, &z, origin, RefineStatus::FastPath));
+                stats.active_verify += 1;
+                Cheap::GaveUp
+            }
+            active::Outcome::Infeasible { iterations, .. } => {
+                stats.active_iterations += iterations as u64;
+                stats.active_infeasible += 1;
+                Cheap::Infeasible
+            }
+            active::Outcome::GaveUp(why) => {
+                if why == "active-set iteration cap" {
+                    stats.active_cap += 1;
+                } else {
+                    stats.active_dependent += 1;
                 }
-                if opts.active_set {
-                    if let Some(m) = &st.m_inv {
-                        let z0: Vec<f64> = z[0].iter().chain(z[1].iter()).copied().collect();
-                        let cap = 12 + 2 * key.pieces;
-                        if let Ok((zz, iterations)) = active::solve(&z0, m, st.nv, bounds, key, cap) {
-                            let z = [zz[..st.nv].to_vec(), zz[st.nv..].to_vec()];
-                            let tol = FAST_TOL * bounds.scale;
-                            if violation(&z, bounds, key, tol, FAST_TOL * bounds.v_rad).is_none() && eq_violation(&st.eq, &z, bounds, VERIFY_TOL * bounds.scale).is_none() {
-                                return Ok(finish(corridor, key, &st.hess, &z, origin, RefineStatus::ActiveSet { iterations }));
-                            }
-                        }
-                    }
-                }
+                Cheap::GaveUp
             }
         }
+    }
 
-        if !use_clarabel {
-            return Err((FallbackReason::SolverFailed { status: "cheap solvers gave up".into() }, None));
+    /// Whether the free-end problem on the first `k` pieces ([`PREFIX_PIECES`], fewer than the
+    /// corridor's) is certified infeasible by the active set: it is a relaxation of every
+    /// rung with the same piece duration (fewer constraints), so they are all infeasible then.
+    /// This catches the common "too fast to stay in the reserved cell" case with a few small
+    /// problems instead of the whole one.
+    fn prefix_infeasible(&mut self, key: Key, bounds: &Bounds) -> bool {
+        for k in PREFIX_PIECES {
+            if k >= key.pieces {
+                break;
+            }
+            let pkey = Key { pieces: k, end: EndCondition::Free, ..key };
+            let si = self.structure(pkey);
+            let st = &self.cache[si];
+            let (Some(z), Some(m)) = (eq_optimum(st, bounds), &st.m_inv) else { continue };
+            if violation(&z, bounds, pkey, FAST_TOL * bounds.scale, FAST_TOL * bounds.v_rad).is_none() {
+                continue;
+            }
+            let z0: Vec<f64> = z[0].iter().chain(z[1].iter()).copied().collect();
+            let cap = ACTIVE_CAP_BASE + ACTIVE_CAP_PER_PIECE * k;
+            let out = match active::solve(&z0, m, st.nv, bounds, pkey, active::inscribed(), cap) {
+                active::Outcome::Infeasible { polygon: true, iterations } => {
+                    self.stats.active_iterations += iterations as u64;
+                    active::solve(&z0, m, st.nv, bounds, pkey, 1.0, cap)
+                }
+                o => o,
+            };
+            match out {
+                active::Outcome::Infeasible { iterations, .. } => {
+                    self.stats.active_iterations += iterations as u64;
+                    return true;
+                }
+                active::Outcome::Optimal(_, iterations) => self.stats.active_iterations += iterations as u64,
+                active::Outcome::GaveUp(_) => {}
+            }
         }
+        false
+    }
 
-        // Full QP with Clarabel.
-        if st.qp.is_none() {
-            st.qp = Some(st.build_clarabel());
-        }
-        let eq = &st.eq;
-        let nv = st.nv;
-        let Some(qp) = st.qp.as_mut() else {
-            return Err((FallbackReason::SetupFailed { detail: "no QP data".into() }, None));
-        };
+    /// The Clarabel data of `key`'s structure (built once), the equality rows, the Hessian and
+    /// the number of variables per axis.
+    fn clarabel_data(&mut self, key: Key) -> (&mut ClarabelData, &[(Row, Rhs)], &[f64], usize) {
+        let si = self.structure(key);
+        let Structure { qp, eq, hess, nv, key, .. } = &mut self.cache[si];
+        let qp = qp.get_or_insert_with(|| Structure::build_clarabel(*key, *nv, eq, hess));
+        (qp, eq, hess, *nv)
+    }
+
+    /// The problem `key` with `bounds` as Clarabel JSON.
+    fn dump(&mut self, key: Key, bounds: &Bounds, origin: Point2, reason: &FallbackReason) -> QpDump {
+        let (qp, eq, _, nv) = self.clarabel_data(key);
+        let b = clarabel_b(qp.layout, eq, nv, key, bounds);
+        make_dump(qp, &vec![0.0; 2 * nv], &b, origin, reason)
+    }
+
+    /// Clarabel on the full QP of the structure `key`. On failure the reason and the dump of the
+    /// problem.
+    fn clarabel(&mut self, key: Key, corridor: &Corridor, bounds: &Bounds, origin: Point2) -> Result<Refinement, (FallbackReason, Option<QpDump>)> {
+        let opts = self.options;
+        self.stats.clarabel += 1;
+        let (qp, eq, hess, nv) = self.clarabel_data(key);
         let b = clarabel_b(qp.layout, eq, nv, key, bounds);
         let q = vec![0.0; 2 * nv];
         if opts.reuse_solver {
@@ -799,7 +977,9 @@ impl Refiner {
                 match violation(&z, bounds, key, tol, SIGN_TOL * bounds.v_rad).or_else(|| eq_violation(eq, &z, bounds, tol)) {
                     None => {
                         let status = RefineStatus::Optimal { iterations };
-                        return Ok(finish(corridor, key, &st.hess, &z, origin, status));
+                        let res = finish(corridor, key, hess, &z, origin, status);
+                        self.stats.clarabel_solved += 1;
+                        return Ok(res);
                     }
                     Some(detail) => FallbackReason::Verification { detail: format!("{detail} (Clarabel {status:?})") },
                 }
@@ -810,6 +990,23 @@ impl Refiner {
         let dump = make_dump(qp, &q, &b, origin, &reason);
         Err((reason, Some(dump)))
     }
+}
+
+/// The equality-only optimum of `st` for the data in `bounds` (x and y control points).
+fn eq_optimum(st: &Structure, bounds: &Bounds) -> Option<[Vec<f64>; 2]> {
+    let cols = st.fast_cols.as_ref()?;
+    let mut z = [vec![0.0; st.nv], vec![0.0; st.nv]];
+    for (rhs, col) in cols {
+        for (axis, za) in z.iter_mut().enumerate() {
+            let v = rhs_value(*rhs, bounds, axis);
+            if v != 0.0 {
+                for (zi, ci) in za.iter_mut().zip(col) {
+                    *zi += v * ci;
+                }
+            }
+        }
+    }
+    Some(z)
 }
 
 fn clarabel_settings() -> DefaultSettings<f64> {
