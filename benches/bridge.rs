@@ -49,7 +49,7 @@ fn fixture() -> Fixture {
     let limits = VehicleLimits { max_accel_mps2: MetersPerSecond2(2.0), max_decel_mps2: MetersPerSecond2(3.0), ..VehicleLimits::default() };
     let mut refiner = Refiner::new(&settings, RefineOptions::default()).expect("refiner");
     let traj = refiner.refine(&corridor, &start, &limits).expect("refine").trajectory;
-    let reference = Reference::from_refined(&traj, Seconds(0.0), Seconds(0.02), &route, Radians(std::f64::consts::FRAC_PI_2));
+    let reference = Reference::from_refined(&traj, Seconds(0.0), Seconds(0.02), &route, Radians(std::f64::consts::FRAC_PI_2)).expect("reference");
     let header = Header { seq: 42, stamp: Stamp::from_secs_f64(1.7e9), frame_id: "world".into(), version: RosVersion::Ros1 };
     let pose_frame = Op::publish("/vrpn_client_node/car1/pose", &PoseStamped::planar_msg(header, 0.151, -0.62, 1.56)).encode();
     let along = route.project(start.pos);

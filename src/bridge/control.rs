@@ -1,22 +1,23 @@
 //! Tracking control and the safety state machine, pure (no sockets, no clock: time is an
 //! argument).
 //!
-//! * [`Reference`]: a car's refined 2-D trajectory from one plan, sampled in time, with each
-//!   sample's distance along the car's route.
+//! * [`Reference`]: a car's refined 2-D trajectory from one plan (the planner's own
+//!   `VehiclePlan::refinement`), sampled in time with heading and curvature, with each sample's
+//!   distance along the car's route.
 //! * [`track`]: pure pursuit on the reference (steering) and speed feed-forward from the
 //!   reference speed plus feedback on the along-route error, clamped to the car's limits.
 //! * [`cruise`]: pure pursuit on the route itself at a given speed (outside the control zone).
+//! * [`footprint_guard`]: the last-line footprint guard, in the right-of-way order shared with
+//!   the SUMO controller ([`crate::core::priority`]); [`drive_is_free`] for the deadlock breaker.
 //! * [`decide`] / [`CarSafety`]: the watchdog: which stop cause, if any, overrides the
 //!   controller for a car, and the transitions to log.
 
 use super::config::{wrap_angle, CarConfig, ControlConfig};
-use crate::core::corridor::{Corridor, GridFrame};
 use crate::core::geometry::RoutePolyline;
-use crate::core::grid::Grid;
-use crate::core::ids::Cell;
-use crate::core::planner::VehiclePlan;
 use crate::core::grid::GridPath;
-use crate::core::refine::{RefinedTrajectory, Refinement, Refiner, StartState};
+use crate::core::ids::VehicleId;
+use crate::core::priority::{has_priority, PriorityKey};
+use crate::core::refine::{ProfileError, RefinedTrajectory};
 use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 
 /// A command for one car.
@@ -77,6 +78,8 @@ pub struct RefSample {
     pub speed: MetersPerSecond,
     /// Acceleration along the path.
     pub accel: MetersPerSecond2,
+    /// Signed curvature of the path, 1/m (0 on the grid reference, which follows the route).
+    pub curvature: f64,
     /// Projection onto the car's route.
     pub along: Meters,
 }
@@ -90,61 +93,20 @@ pub struct Reference {
     pub samples: Vec<RefSample>,
 }
 
-/// Why no reference could be made from a plan.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ReferenceError {
-    /// The plan's grid trajectory is too short for a corridor.
-    #[error("grid trajectory has {0} cells (need at least 2)")]
-    TooShort(usize),
-    /// Corridor or refinement failed.
-    #[error("{0}")]
-    Refine(String),
-}
-
-/// Refine one planned vehicle: corridor from its sampled grid trajectory (`t = 0` now), start at
-/// the observed position and heading with speed `speed` and tangential acceleration `accel`
-/// (the previous reference's, for continuity of the receding horizon, or the observed speed),
-/// minimum-jerk QP of the core refiner. A braking fallback of the refiner is still a trajectory
-/// (it is tracked: it stops the car).
-#[allow(clippy::too_many_arguments)]
-pub fn refine_plan(
-    refiner: &mut Refiner,
-    grid: &Grid,
-    step: Seconds,
-    vp: &VehiclePlan,
-    obs: &Observed,
-    speed: MetersPerSecond,
-    accel: MetersPerSecond2,
-    limits: &crate::core::settings::VehicleLimits,
-) -> Result<Refinement, ReferenceError> {
-    if vp.trajectory.len() < 2 {
-        return Err(ReferenceError::TooShort(vp.trajectory.len()));
-    }
-    let r = grid.cell_rect(Cell::new(0, 0));
-    let frame = GridFrame::new(Point2 { x: r.x0, y: r.y0 }, grid.cell_size()).map_err(|e| ReferenceError::Refine(e.to_string()))?;
-    let corridor = Corridor::build(&vp.trajectory, &frame, step, obs.pos).map_err(|e| ReferenceError::Refine(e.to_string()))?;
-    let start = StartState::from_speed_heading(obs.pos, speed, obs.heading, accel);
-    let out = refiner.refine(&corridor, &start, limits).map_err(|e| ReferenceError::Refine(e.to_string()))?;
-    Ok(out)
-}
-
 impl Reference {
-    /// Sample a refined trajectory every `dt` over its duration; `route` gives each sample's
+    /// The 2-D reference of a refined trajectory (the planner's `VehiclePlan::refinement`):
+    /// its state at `t = 0` and [`RefinedTrajectory::reference`] every `dt` over its duration
+    /// (position, heading, curvature, speed, acceleration); `route` gives each sample's
     /// along-route distance, `heading` is carried while the trajectory is at rest.
-    pub fn from_refined(traj: &RefinedTrajectory, t0: Seconds, dt: Seconds, route: &RoutePolyline, heading: Radians) -> Reference {
-        let dur = traj.duration().0.max(0.0);
-        let n = if dt.0 > 0.0 { (dur / dt.0).ceil() as usize } else { 0 };
-        let mut samples = Vec::with_capacity(n + 1);
-        let mut h = heading;
-        for k in 0..=n.min(100_000) {
-            let t = Seconds((k as f64 * dt.0).min(dur));
-            let st = traj.eval(t);
-            if let Some(hh) = st.heading() {
-                h = hh;
-            }
-            samples.push(RefSample { t, pos: st.pos, heading: h, speed: st.speed(), accel: st.tangential_accel(), along: route.project(st.pos) });
-        }
-        Reference { t0, samples }
+    pub fn from_refined(traj: &RefinedTrajectory, t0: Seconds, dt: Seconds, route: &RoutePolyline, heading: Radians) -> Result<Reference, ProfileError> {
+        let st = traj.eval(Seconds::ZERO);
+        let h0 = st.heading().unwrap_or(heading);
+        let first = RefSample { t: Seconds::ZERO, pos: st.pos, heading: h0, speed: st.speed(), accel: st.tangential_accel(), curvature: st.curvature(), along: route.project(st.pos) };
+        let rest = traj.reference(dt, traj.duration(), h0)?;
+        let mut samples = Vec::with_capacity(rest.len() + 1);
+        samples.push(first);
+        samples.extend(rest.iter().map(|p| RefSample { t: p.t, pos: p.pos, heading: p.heading, speed: p.speed, accel: p.accel, curvature: p.curvature, along: route.project(p.pos) }));
+        Ok(Reference { t0, samples })
     }
 
     /// The along-route reference of a sampled grid trajectory, used when the refinement QP is
@@ -193,6 +155,7 @@ impl Reference {
                 heading: route.heading_at(Meters(s)),
                 speed: MetersPerSecond(v),
                 accel: MetersPerSecond2::ZERO,
+                curvature: 0.0,
                 along: Meters(s),
             });
         }
@@ -201,7 +164,7 @@ impl Reference {
 
     /// A reference standing at `pos` (used for tests and holds).
     pub fn standing(t0: Seconds, pos: Point2, heading: Radians, route: &RoutePolyline) -> Reference {
-        Reference { t0, samples: vec![RefSample { t: Seconds::ZERO, pos, heading, speed: MetersPerSecond::ZERO, accel: MetersPerSecond2::ZERO, along: route.project(pos) }] }
+        Reference { t0, samples: vec![RefSample { t: Seconds::ZERO, pos, heading, speed: MetersPerSecond::ZERO, accel: MetersPerSecond2::ZERO, curvature: 0.0, along: route.project(pos) }] }
     }
 
     /// Linear interpolation at time `tau` since the plan (clamped to the samples).
@@ -225,6 +188,7 @@ impl Reference {
             heading: Radians(a.heading.0 + f * wrap_angle(b.heading.0 - a.heading.0)),
             speed: MetersPerSecond(lerp(a.speed.0, b.speed.0)),
             accel: MetersPerSecond2(lerp(a.accel.0, b.accel.0)),
+            curvature: lerp(a.curvature, b.curvature),
             along: Meters(lerp(a.along.0, b.along.0)),
         }
     }
@@ -318,6 +282,8 @@ pub fn cruise(route: &RoutePolyline, obs: &Observed, speed: MetersPerSecond, slo
 /// One car as the footprint guard sees it.
 #[derive(Debug, Clone, Copy)]
 pub struct GuardCar<'a> {
+    /// Its id (the last tie-break of the right-of-way order).
+    pub id: &'a VehicleId,
     /// Observed state.
     pub obs: Observed,
     /// The speed it is about to be commanded.
@@ -326,43 +292,98 @@ pub struct GuardCar<'a> {
     pub route: &'a RoutePolyline,
     /// Length and width.
     pub size: (Meters, Meters),
-    /// Distance along its route at which it has left the junction box.
-    pub box_exit: Meters,
+    /// Distance along its route at which it enters the junction box.
+    pub box_entry: Meters,
+}
+
+/// Number of instants (after `t = 0`) at which the guard predicts the footprints.
+const GUARD_STEPS: usize = 12;
+
+impl GuardCar<'_> {
+    fn key(&self) -> PriorityKey<'_> { PriorityKey::new(self.id, self.obs.along, self.size.0, self.box_entry) }
+
+    /// Footprints (inflated by `margin`) at `t = 0` (the observed pose) and at
+    /// `horizon·k/GUARD_STEPS` driving along the route at `speed`, or standing if `stopped`.
+    fn bodies(&self, horizon: Seconds, margin: Meters, stopped: bool, speed: MetersPerSecond) -> Vec<[(f64, f64); 4]> {
+        use super::labsim::footprint;
+        let (l, w) = (self.size.0 .0 + 2.0 * margin.0, self.size.1 .0 + 2.0 * margin.0);
+        (0..=GUARD_STEPS)
+            .map(|k| {
+                let tau = horizon.0 * k as f64 / GUARD_STEPS as f64;
+                if k == 0 || stopped {
+                    footprint(self.obs.pos, self.obs.heading.0, l, w)
+                } else {
+                    let s = self.obs.along + speed * Seconds(tau);
+                    footprint(self.route.point_at(s), self.route.heading_at(s).0, l, w)
+                }
+            })
+            .collect()
+    }
+}
+
+fn bodies_overlap(a: &[[(f64, f64); 4]], b: &[[(f64, f64); 4]]) -> bool {
+    use super::labsim::rects_overlap;
+    a.iter().zip(b).any(|(x, y)| rects_overlap(x, y))
 }
 
 /// The last-line footprint guard: each car's footprint (inflated by `margin` on every side) is
-/// predicted along its route at its about-to-be-commanded speed over `[0, horizon]`; for every
-/// pair that would overlap, the less advanced car (farther from leaving the box) must yield.
-/// Returns, per car, the index of the car it yields to.
+/// predicted along its route at its about-to-be-commanded speed over `[0, horizon]`. For every
+/// pair that would overlap, in the right-of-way order shared with the SUMO controller
+/// ([`crate::core::priority`]: front in the box, then further past its box entry, then the
+/// smaller id): the lower-priority car stops if that clears the pair; else the higher-priority
+/// one stops if that clears it (the other is the one driving out of the way); else, if they
+/// overlap even both standing (already touching), the lower-priority one stops and the other
+/// drives out; else both stop. Stopped cars are predicted standing and the pairs are checked
+/// again until nothing changes. The order is total, so two cars never yield to each other for
+/// a conflict that one of them stopping clears. Returns, per car, the index of the car it
+/// yields to.
 pub fn footprint_guard(cars: &[GuardCar<'_>], horizon: Seconds, margin: Meters) -> Vec<Option<usize>> {
-    use super::labsim::{footprint, rects_overlap};
-    let steps = 12;
-    let fp = |c: &GuardCar<'_>, tau: f64| {
-        let (pos, h) = if tau <= 0.0 {
-            (c.obs.pos, c.obs.heading.0)
-        } else {
-            let s = c.obs.along + c.speed * Seconds(tau);
-            (c.route.point_at(s), c.route.heading_at(s).0)
-        };
-        footprint(pos, h, c.size.0 .0 + 2.0 * margin.0, c.size.1 .0 + 2.0 * margin.0)
-    };
-    let mut out = vec![None; cars.len()];
-    for a in 0..cars.len() {
-        for b in a + 1..cars.len() {
-            let hit = (0..=steps).any(|k| {
-                let tau = horizon.0 * k as f64 / steps as f64;
-                rects_overlap(&fp(&cars[a], tau), &fp(&cars[b], tau))
-            });
-            if hit {
-                let rem = |c: &GuardCar<'_>| c.box_exit.0 - c.obs.along.0;
-                let (y, other) = if rem(&cars[a]) >= rem(&cars[b]) { (a, b) } else { (b, a) };
-                if out[y].is_none() {
-                    out[y] = Some(other);
+    let n = cars.len();
+    let mut out: Vec<Option<usize>> = vec![None; n];
+    let standing: Vec<_> = cars.iter().map(|c| c.bodies(horizon, margin, true, MetersPerSecond::ZERO)).collect();
+    for _ in 0..=n {
+        let bodies: Vec<_> = cars.iter().enumerate().map(|(k, c)| if out[k].is_some() { standing[k].clone() } else { c.bodies(horizon, margin, false, c.speed) }).collect();
+        let mut changed = false;
+        for a in 0..n {
+            for b in a + 1..n {
+                if !bodies_overlap(&bodies[a], &bodies[b]) {
+                    continue;
+                }
+                let (hi, lo) = if has_priority(&cars[a].key(), &cars[b].key()) { (a, b) } else { (b, a) };
+                // Whether car k standing clears the pair (the other as predicted now).
+                let clears = |k: usize| !bodies_overlap(&standing[k], &bodies[if k == lo { hi } else { lo }]);
+                let touching = bodies_overlap(&standing[a], &standing[b]);
+                let picks: &[usize] = if clears(lo) || touching {
+                    &[lo]
+                } else if clears(hi) {
+                    &[hi]
+                } else {
+                    &[lo, hi]
+                };
+                for &k in picks {
+                    if out[k].is_none() {
+                        out[k] = Some(if k == lo { hi } else { lo });
+                        changed = true;
+                    }
                 }
             }
         }
+        if !changed {
+            break;
+        }
     }
     out
+}
+
+/// Whether car `i` driving along its route at `speed` over `[0, horizon]` stays clear
+/// (footprints inflated by `margin`) of every other car, each standing if `standing[k]`, else
+/// driving on at its own `speed` (the deadlock breaker's test before it releases a car).
+pub fn drive_is_free(cars: &[GuardCar<'_>], standing: &[bool], i: usize, speed: MetersPerSecond, horizon: Seconds, margin: Meters) -> bool {
+    let mine = cars[i].bodies(horizon, margin, false, speed);
+    cars.iter().enumerate().filter(|&(k, _)| k != i).all(|(k, c)| {
+        let stopped = standing.get(k).copied().unwrap_or(true);
+        !bodies_overlap(&mine, &c.bodies(horizon, margin, stopped, c.speed))
+    })
 }
 
 /// Why a car is commanded to stop.
@@ -556,7 +577,7 @@ mod tests {
         let g = ControlConfig::default();
         let mk = |s: f64, v: f64, t: f64| {
             let p = route.point_at(Meters(s));
-            RefSample { t: Seconds(t), pos: p, heading: Radians(0.0), speed: MetersPerSecond(v), accel: MetersPerSecond2::ZERO, along: Meters(s) }
+            RefSample { t: Seconds(t), pos: p, heading: Radians(0.0), speed: MetersPerSecond(v), accel: MetersPerSecond2::ZERO, curvature: 0.0, along: Meters(s) }
         };
         let reference = Reference { t0: Seconds(10.0), samples: (0..=10).map(|k| mk(1.0 + 0.05 * k as f64, 0.5, 0.1 * k as f64)).collect() };
         let at = |s: f64| Observed { pos: route.point_at(Meters(s)), heading: Radians(0.0), speed: MetersPerSecond(0.5), along: Meters(s) };
@@ -570,6 +591,64 @@ mod tests {
         let stand = Reference::standing(Seconds(0.0), route.point_at(Meters(1.0)), Radians(0.0), &route);
         assert_eq!(track(&stand, &route, &at(1.0), Seconds(1.0), &car(), &g).speed.0, 0.0);
         assert_eq!(track(&stand, &route, &at(1.2), Seconds(1.0), &car(), &g).speed.0, 0.0);
+    }
+
+    /// A 0.3 m × 0.15 m car `along` its straight route from `approach` (default 0.3 m geometry,
+    /// box entry at 3 m) about to drive at `speed`.
+    fn guard_car<'a>(id: &'a VehicleId, route: &'a RoutePolyline, along: f64, speed: f64) -> GuardCar<'a> {
+        let s = Meters(along);
+        GuardCar {
+            id,
+            obs: Observed { pos: route.point_at(s), heading: route.heading_at(s), speed: MetersPerSecond(speed), along: s },
+            speed: MetersPerSecond(speed),
+            route,
+            size: (Meters(0.3), Meters(0.15)),
+            box_entry: Meters(3.0),
+        }
+    }
+
+    #[test]
+    fn guard_yields_in_the_shared_order_whichever_car_comes_first() {
+        let geom = CrossroadGeometry::default();
+        let (w, n) = (crossroad_route(&geom, Approach::West, Turn::Straight, 0).unwrap(), crossroad_route(&geom, Approach::South, Turn::Straight, 0).unwrap());
+        let (a, b) = (VehicleId::new("a_west"), VehicleId::new("b_south"));
+        let h = Seconds(2.0);
+        // Both before the box, the westbound one 5 cm closer to its entry: the other yields.
+        let cars = [guard_car(&a, &w, 2.6, 0.5), guard_car(&b, &n, 2.55, 0.5)];
+        assert_eq!(footprint_guard(&cars, h, Meters(0.02)), vec![None, Some(0)]);
+        let swapped = [cars[1], cars[0]];
+        assert_eq!(footprint_guard(&swapped, h, Meters(0.02)), vec![Some(1), None]);
+        // Level: the smaller id goes first, in either order.
+        let level = [guard_car(&b, &n, 2.6, 0.5), guard_car(&a, &w, 2.6, 0.5)];
+        assert_eq!(footprint_guard(&level, h, Meters(0.02)), vec![Some(1), None]);
+        // Already touching in the box: only the lower-priority one stops, the other drives out.
+        let touching = [guard_car(&a, &w, 3.45, 0.5), guard_car(&b, &n, 3.3, 0.5)];
+        assert_eq!(footprint_guard(&touching, h, Meters(0.02)), vec![None, Some(0)]);
+        // A standing car in the box blocks the crossing one, which yields; out of reach, nobody does.
+        let blocked = [guard_car(&a, &w, 3.3, 0.0), guard_car(&b, &n, 2.55, 0.5)];
+        assert_eq!(footprint_guard(&blocked, h, Meters(0.02)), vec![None, Some(0)]);
+        assert!(!drive_is_free(&blocked, &[true, true], 1, MetersPerSecond(0.5), h, Meters(0.02)));
+        let far = [guard_car(&a, &w, 1.0, 0.0), guard_car(&b, &n, 2.55, 0.5)];
+        assert_eq!(footprint_guard(&far, h, Meters(0.02)), vec![None, None]);
+        assert!(drive_is_free(&far, &[true, true], 1, MetersPerSecond(0.5), h, Meters(0.02)));
+        // ... unless that car drives on too.
+        assert!(!drive_is_free(&[guard_car(&a, &w, 2.6, 0.5), far[1]], &[false, true], 1, MetersPerSecond(0.5), h, Meters(0.02)));
+    }
+
+    #[test]
+    fn reference_from_the_planners_refinement_has_heading_and_curvature() {
+        use crate::core::refine::BezierPiece;
+        // A quarter circle-ish quadratic from (0,0) heading east to (1,1) heading north in 2 s.
+        let piece = BezierPiece { start_time: Seconds(0.0), duration: Seconds(2.0), segment: None, x: vec![0.0, 1.0, 1.0], y: vec![0.0, 0.0, 1.0] };
+        let traj = RefinedTrajectory { degree: 2, pieces: vec![piece] };
+        let route = RoutePolyline::new(vec![Point2::new(0.0, 0.0), Point2::new(1.0, 0.0), Point2::new(1.0, 1.0)]).unwrap();
+        let r = Reference::from_refined(&traj, Seconds(5.0), Seconds(0.1), &route, Radians(0.0)).unwrap();
+        assert_eq!(r.samples.len(), 21);
+        assert_eq!(r.samples[0].t, Seconds(0.0));
+        assert!(r.samples[0].heading.0.abs() < 1e-9 && (r.samples[20].heading.0 - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+        assert!(r.samples.iter().all(|s| s.curvature > 0.0), "left turn: positive curvature");
+        assert!((r.samples[20].along.0 - 2.0).abs() < 1e-9);
+        assert!(Reference::from_refined(&traj, Seconds(5.0), Seconds(0.0), &route, Radians(0.0)).is_err());
     }
 
     #[test]

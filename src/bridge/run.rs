@@ -5,11 +5,15 @@
 //!    `along`, speed estimated from successive poses), the e-stop, (re)connects and losses;
 //! 2. every planning period, once every car has been seen: build a [`Snapshot`] (a car whose
 //!    pose is stale enters at its last pose with speed 0) and call the shared
-//!    [`Planner::step`]; each planned car's sampled grid trajectory is refined by the core
-//!    refiner into its 2-D reference; cars before or past the grid cruise along their route;
-//! 3. per car, the watchdog ([`decide`]) either lets the controller ([`track`] / [`cruise`])
+//!    [`Planner::step`]; each planned car's refined trajectory (the planner's own
+//!    `VehiclePlan::refinement`, started from the previous reference's speed and acceleration)
+//!    becomes its 2-D reference; cars before or past the grid cruise along their route;
+//! 3. the footprint guard ([`footprint_guard`]) and, when every planned car has stood still for
+//!    [`STALL_PERIODS`] planning periods, the deadlock breaker (releases the first car in the
+//!    shared right-of-way order whose drive is free: it cruises out);
+//! 4. per car, the watchdog ([`decide`]) either lets the controller ([`track`] / [`cruise`])
 //!    command it or sends a stop; every stop and resume is reported with its cause;
-//! 4. publish the commands (`AckermannDriveStamped`) and, after each plan, the planned paths
+//! 5. publish the commands (`AckermannDriveStamped`) and, after each plan, the planned paths
 //!    (`nav_msgs/Path`, mocap frame).
 //!
 //! On exit (stop flag, e.g. Ctrl-C, or the time limit, or every car at its route's end) a stop
@@ -17,15 +21,15 @@
 
 use super::config::{CarConfig, LabConfig};
 use super::control::{
-    cruise, decide, footprint_guard, refine_plan, track, CarModel, CarSafety, Command, GuardCar, Observed, Reference, SafetyInputs, StopCause,
+    cruise, decide, drive_is_free, footprint_guard, track, CarModel, CarSafety, Command, GuardCar, Observed, Reference, SafetyInputs, StopCause,
     Transition,
 };
 use super::link::{Backoff, Link, LinkEvent, LinkSetup};
 use super::rosbridge::{AckermannDrive, AckermannDriveStamped, BoolMsg, Header, MsgType, Op, PathMsg, PoseStamped, RosVersion, Stamp};
-use crate::core::geometry::{crossroad_route, GeometryError, RoutePolyline};
+use crate::core::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
 use crate::core::ids::VehicleId;
 use crate::core::planner::{Planner, PlannerError, Snapshot, StageClock, VehicleState, VehicleStatus};
-use crate::core::refine::{RefineError, RefineOptions, Refiner};
+use crate::core::priority::{priority_order, PriorityKey};
 use crate::core::settings::{InvalidSetting, VehicleLimits};
 use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 use std::path::PathBuf;
@@ -42,9 +46,6 @@ pub enum BridgeError {
     /// The planner could not be built.
     #[error("planner: {0}")]
     Planner(#[from] PlannerError),
-    /// The refiner could not be built.
-    #[error("refiner: {0}")]
-    Refiner(#[from] RefineError),
     /// A car's route could not be built.
     #[error("car {car}: route: {source}")]
     Route {
@@ -116,6 +117,15 @@ pub enum Event {
         /// The planner's error.
         error: String,
     },
+    /// The deadlock breaker released a car: every planned car had stood still for
+    /// [`STALL_PERIODS`] planning periods; this one (the first in the right-of-way order whose
+    /// drive is free) cruises out instead of following the plan, until it leaves the grid.
+    DeadlockBreak {
+        /// Bridge time, seconds.
+        t: f64,
+        /// The car.
+        car: String,
+    },
     /// A frame could not be used, or the server reported an error.
     BadFrame {
         /// Bridge time, seconds.
@@ -135,6 +145,7 @@ impl std::fmt::Display for Event {
             Event::Resume { t, car } => write!(f, "[{t:8.3}] drive {car}"),
             Event::EStop { t, on } => write!(f, "[{t:8.3}] e-stop {}", if *on { "ENGAGED" } else { "released" }),
             Event::PlanFailed { t, error } => write!(f, "[{t:8.3}] planner failed: {error}"),
+            Event::DeadlockBreak { t, car } => write!(f, "[{t:8.3}] deadlock breaker: {car} drives on (every planned car stood still)"),
             Event::BadFrame { t, detail } => write!(f, "[{t:8.3}] bad frame: {detail}"),
         }
     }
@@ -185,6 +196,8 @@ pub struct RunSummary {
     pub all_done: bool,
     /// Stop events reported.
     pub stops: u64,
+    /// Times the deadlock breaker released a car.
+    pub deadlock_breaks: u64,
     /// Largest distance between a tracking car's observed centre and its reference position at
     /// the same instant, metres.
     pub max_tracking_error_m: f64,
@@ -217,6 +230,13 @@ struct CarRt {
     safety: CarSafety,
     last_steer: Radians,
     arrived: bool,
+    /// Released by the deadlock breaker: cruises along its route (the guard still applies)
+    /// instead of following the plan, until the plan lets it leave the grid.
+    forced: bool,
+    /// Since when (bridge time) the car has not advanced more than [`STILL_DIST_M`] from
+    /// `still_along`.
+    still_since: f64,
+    still_along: Meters,
 }
 
 struct Recorder {
@@ -263,6 +283,14 @@ const GUARD_MARGIN_M: f64 = 0.02;
 const EXIT_CELLS: usize = 2;
 /// A plan older than this many planning periods is not followed.
 const PLAN_STALE_PERIODS: f64 = 5.0;
+/// Planning periods every planned car must have stood still before the deadlock breaker acts
+/// (the SUMO controller's `STALL_PERIODS` is 3 at 0.2 s; the lab cars' speed lag and pose noise
+/// ask for a little more).
+pub const STALL_PERIODS: f64 = 5.0;
+/// A car that has moved less than this along its route stands still (pose noise is ~2 mm).
+const STILL_DIST_M: f64 = 0.03;
+/// Horizon over which a released car's drive at cruise speed must be free of the others.
+const BREAK_HORIZON_S: f64 = 2.0;
 
 struct Bridge<'a> {
     cfg: &'a LabConfig,
@@ -280,6 +308,8 @@ struct Bridge<'a> {
     plan_times: Vec<f64>,
     link_events: Vec<LinkEvent>,
     seq: u32,
+    /// Earliest time of the deadlock breaker's next attempt.
+    next_break: f64,
 }
 
 fn header(version: RosVersion, seq: u32, t: f64, frame_id: &str) -> Header {
@@ -306,6 +336,7 @@ impl<'a> Bridge<'a> {
                 | Event::Resume { t, .. }
                 | Event::EStop { t, .. }
                 | Event::PlanFailed { t, .. }
+                | Event::DeadlockBreak { t, .. }
                 | Event::BadFrame { t, .. } => *t,
             };
             // Recording is best effort once running: a full disk must not stop the cars' control.
@@ -338,6 +369,7 @@ impl<'a> Bridge<'a> {
                     self.epoch += 1;
                     for c in &mut self.cars {
                         c.guidance = Guidance::None;
+                        c.forced = false;
                     }
                     self.summary.connects = attempt;
                     self.emit(Event::Connected { t, attempt });
@@ -348,6 +380,7 @@ impl<'a> Bridge<'a> {
                         self.epoch += 1;
                         for i in 0..self.cars.len() {
                             self.cars[i].guidance = Guidance::None;
+                            self.cars[i].forced = false;
                             let tr = self.cars[i].safety.force(StopCause::LinkLost);
                             self.transition(i, tr);
                         }
@@ -400,6 +433,10 @@ impl<'a> Bridge<'a> {
         }
         car.obs = Some(Observed { pos, heading, speed, along });
         car.last_pose = Some(t);
+        if !((along - car.still_along).0.abs() <= STILL_DIST_M) {
+            car.still_along = along;
+            car.still_since = t;
+        }
         if let Some(r) = self.rec.as_mut() {
             let _ = r.poses.write_record([
                 format!("{t:.4}"),
@@ -420,7 +457,6 @@ impl<'a> Bridge<'a> {
         }
         let t = self.now();
         let timeout = self.cfg.pose_timeout_s;
-        let mut starts = Vec::with_capacity(self.cars.len());
         let vehicles: Vec<VehicleState> = self
             .cars
             .iter()
@@ -428,23 +464,23 @@ impl<'a> Bridge<'a> {
                 let o = c.obs?;
                 let fresh = c.last_pose.is_some_and(|lp| t - lp <= timeout);
                 let speed = if fresh { o.speed } else { MetersPerSecond::ZERO };
-                // Receding-horizon continuity: start from the previous reference's speed and
-                // acceleration while the car follows it; otherwise from the observation.
-                let start = match (&c.guidance, c.safety.stop_cause()) {
+                // Receding-horizon continuity: the planner refines from the previous reference's
+                // speed and acceleration while the car follows it; otherwise from the
+                // observation (the speed enters only the refinement's start state).
+                let (speed, accel) = match (&c.guidance, c.safety.stop_cause()) {
                     (Guidance::Track(r), None) => {
                         let s = r.at(Seconds(t) - r.t0);
                         if (s.speed.0 - speed.0).abs() <= CONTINUITY_SPEED_TOL { (s.speed, s.accel) } else { (speed, MetersPerSecond2::ZERO) }
                     }
                     _ => (speed, MetersPerSecond2::ZERO),
                 };
-                starts.push(start);
                 Some(VehicleState {
                     id: c.id.clone(),
                     approach: c.cfg.approach,
                     position: o.pos,
                     heading: o.heading,
                     speed,
-                    accel: MetersPerSecond2::ZERO,
+                    accel,
                     along: o.along,
                     route: c.route.clone(),
                     preference: c.cfg.preference(),
@@ -452,7 +488,7 @@ impl<'a> Bridge<'a> {
                 })
             })
             .collect();
-        let req = PlanRequest { epoch: self.epoch, snapshot: Snapshot { time: Seconds(t), vehicles }, starts };
+        let req = PlanRequest { epoch: self.epoch, snapshot: Snapshot { time: Seconds(t), vehicles } };
         if self.plan_tx.send(req).is_ok() {
             self.in_flight = true;
         }
@@ -483,6 +519,16 @@ impl<'a> Bridge<'a> {
             Ok(gs) => {
                 for (id, g) in gs {
                     if let Some(c) = self.cars.iter_mut().find(|c| c.id == id) {
+                        if c.forced && matches!(g, Guidance::Track(_)) {
+                            // Released by the deadlock breaker: keeps cruising out.
+                            c.guidance_t = t;
+                            continue;
+                        }
+                        c.forced = false;
+                        if !matches!(c.guidance, Guidance::Track(_)) {
+                            // Stand-still is counted from the first plan it follows.
+                            c.still_since = c.still_since.max(t);
+                        }
                         c.guidance = g;
                         c.guidance_t = t;
                     }
@@ -534,24 +580,108 @@ impl<'a> Bridge<'a> {
         }
     }
 
+    /// The cars with a pose, and the speed each is about to be commanded (0 if it is stopped
+    /// for a reason other than a footprint conflict).
+    fn guard_speeds(&self, t: f64) -> (Vec<usize>, Vec<MetersPerSecond>) {
+        let mut idx = Vec::new();
+        let mut speeds = Vec::new();
+        for (i, c) in self.cars.iter().enumerate() {
+            if c.obs.is_none() {
+                continue;
+            }
+            let speed = match c.safety.stop_cause() {
+                Some(StopCause::Conflict(_)) | None => self.nominal(i, t).map_or(MetersPerSecond::ZERO, |m| m.speed),
+                Some(_) => MetersPerSecond::ZERO,
+            };
+            idx.push(i);
+            speeds.push(speed);
+        }
+        (idx, speeds)
+    }
+
+    fn guard_cars<'s>(&'s self, idx: &[usize], speeds: &[MetersPerSecond]) -> Vec<GuardCar<'s>> {
+        idx.iter()
+            .zip(speeds)
+            .filter_map(|(&i, &speed)| {
+                let c = &self.cars[i];
+                Some(GuardCar {
+                    id: &c.id,
+                    obs: c.obs?,
+                    speed,
+                    route: &c.route,
+                    size: (Meters(c.cfg.length_m), Meters(c.cfg.width_m)),
+                    box_entry: box_entry_along(&self.cfg.geometry),
+                })
+            })
+            .collect()
+    }
+
+    /// The deadlock breaker (as the SUMO controller's, beyond the paper): the receding horizon
+    /// can re-sample "wait first" for every car cycle after cycle, or the guard can hold the
+    /// cars the plan lets go. When every car that follows a plan has stood still for
+    /// [`STALL_PERIODS`] planning periods (and none is stopped for a safety cause other than a
+    /// footprint conflict), the first of them in the shared right-of-way order whose drive along
+    /// its route at cruise speed over [`BREAK_HORIZON_S`] is clear of every other car (those
+    /// candidates standing, the rest as about to be commanded) is released: it cruises out
+    /// instead of following the plan, until the plan lets it leave the grid; the guard still
+    /// stops it if a conflict appears.
+    fn break_deadlock(&mut self, t: f64) {
+        let period = self.cfg.planning_period().0;
+        let cand: Vec<usize> = (0..self.cars.len())
+            .filter(|&i| {
+                let c = &self.cars[i];
+                c.obs.is_some() && !c.forced && !c.arrived && matches!(c.guidance, Guidance::Track(_))
+            })
+            .collect();
+        if cand.is_empty() || t < self.next_break {
+            return;
+        }
+        let stalled = cand.iter().all(|&i| {
+            let c = &self.cars[i];
+            matches!(c.safety.stop_cause(), None | Some(StopCause::Conflict(_))) && t - c.still_since >= STALL_PERIODS * period
+        });
+        if !stalled {
+            return;
+        }
+        self.next_break = t + STALL_PERIODS * period;
+        let (idx, mut speeds) = self.guard_speeds(t);
+        let mut standing = vec![false; idx.len()];
+        for (k, i) in idx.iter().enumerate() {
+            if cand.contains(i) {
+                standing[k] = true;
+                speeds[k] = MetersPerSecond::ZERO;
+            }
+        }
+        let cruise_v = MetersPerSecond(self.cfg.control.cruise_speed_mps);
+        let released = {
+            let cars = self.guard_cars(&idx, &speeds);
+            let keys: Vec<PriorityKey<'_>> = cars.iter().map(|g| PriorityKey::new(g.id, g.obs.along, g.size.0, g.box_entry)).collect();
+            priority_order(&keys)
+                .into_iter()
+                .filter(|&k| standing[k])
+                .find(|&k| drive_is_free(&cars, &standing, k, cruise_v, Seconds(BREAK_HORIZON_S), Meters(GUARD_MARGIN_M)))
+                .map(|k| idx[k])
+        };
+        if let Some(i) = released {
+            let c = &mut self.cars[i];
+            c.forced = true;
+            c.guidance = Guidance::Cruise;
+            c.guidance_t = t;
+            self.summary.deadlock_breaks += 1;
+            let car = c.cfg.id.clone();
+            self.emit(Event::DeadlockBreak { t, car });
+        }
+    }
+
     fn control(&mut self, shutdown: bool) {
         let t = self.now();
         let period = self.cfg.planning_period().0;
-        // Footprint guard over the cars that have a pose.
-        let box_exit = |c: &CarRt| c.route.length() - self.cfg.geometry.arm_length_m + Meters(0.5 * c.cfg.length_m);
-        let mut guard_idx = Vec::new();
-        let mut guard_cars = Vec::new();
-        for i in 0..self.cars.len() {
-            let c = &self.cars[i];
-            let Some(obs) = c.obs else { continue };
-            let speed = if c.safety.stop_cause().is_some() && !matches!(c.safety.stop_cause(), Some(StopCause::Conflict(_))) {
-                MetersPerSecond::ZERO
-            } else {
-                self.nominal(i, t).map_or(MetersPerSecond::ZERO, |m| m.speed)
-            };
-            guard_idx.push(i);
-            guard_cars.push(GuardCar { obs, speed, route: &c.route, size: (Meters(c.cfg.length_m), Meters(c.cfg.width_m)), box_exit: box_exit(c) });
+        if !shutdown {
+            self.break_deadlock(t);
         }
+        // Footprint guard over the cars that have a pose.
+        let (guard_idx, guard_speeds) = self.guard_speeds(t);
+        let guard_cars = self.guard_cars(&guard_idx, &guard_speeds);
         let yields = footprint_guard(&guard_cars, Seconds(GUARD_HORIZON_S), Meters(GUARD_MARGIN_M));
         let mut conflict: Vec<Option<String>> = vec![None; self.cars.len()];
         for (k, y) in yields.iter().enumerate() {
@@ -628,8 +758,6 @@ impl<'a> Bridge<'a> {
 struct PlanRequest {
     epoch: u64,
     snapshot: Snapshot,
-    /// Start speed and acceleration of each snapshot vehicle's refinement.
-    starts: Vec<(MetersPerSecond, MetersPerSecond2)>,
 }
 
 struct PlanOutcome {
@@ -641,11 +769,10 @@ struct PlanOutcome {
     grid_references: u64,
 }
 
-/// The planning worker: owns the planner and the refiner, so that a slow cycle never delays
-/// the watchdog and the commands of the control loop.
+/// The planning worker: owns the planner (which also refines), so that a slow cycle never
+/// delays the watchdog and the commands of the control loop.
 struct PlanWorker {
     planner: Planner,
-    refiner: Refiner,
     max_speed: Vec<(VehicleId, MetersPerSecond)>,
     dt: Seconds,
     clock: WallClock,
@@ -661,27 +788,30 @@ impl PlanWorker {
             Ok(plan) => {
                 let step = self.planner.settings().step_s;
                 let mut out = Vec::with_capacity(plan.vehicles.len());
-                for ((vp, vs), &(v0, a0)) in plan.vehicles.iter().zip(&req.snapshot.vehicles).zip(&req.starts) {
-                    let obs = Observed { pos: vs.position, heading: vs.heading, speed: vs.speed, along: vs.along };
+                for (vp, vs) in plan.vehicles.iter().zip(&req.snapshot.vehicles) {
                     let max_v = self.max_speed.iter().find(|(id, _)| *id == vp.id).map_or(vs.limits.max_speed_mps, |x| x.1);
                     // The planner parks a car at the last cell of its grid path (the edge of the
                     // control zone); from the last cells on it leaves along its route.
                     let leaving = matches!((&vp.path, vp.l), (Some(p), Some(l)) if l + EXIT_CELLS >= p.len());
                     let g = match &vp.status {
                         VehicleStatus::Planned if leaving => Guidance::Cruise,
-                        VehicleStatus::Planned => match refine_plan(&mut self.refiner, self.planner.grid(), step, vp, &obs, v0, a0, &vs.limits) {
-                            Ok(r) if !r.status.is_fallback() => {
-                                refined += 1;
-                                Guidance::Track(Reference::from_refined(&r.trajectory, Seconds(t), self.dt, &vs.route, vs.heading))
-                            }
-                            Ok(_) => match &vp.path {
+                        // The planner's own refinement (from the snapshot's start state).
+                        VehicleStatus::Planned => match (&vp.refinement, &vp.refine_error) {
+                            (Some(r), _) if !r.status.is_fallback() => match Reference::from_refined(&r.trajectory, Seconds(t), self.dt, &vs.route, vs.heading) {
+                                Ok(reference) => {
+                                    refined += 1;
+                                    Guidance::Track(reference)
+                                }
+                                Err(e) => Guidance::Failed(format!("refinement: {e}")),
+                            },
+                            (Some(_), _) => match &vp.path {
                                 Some(path) => {
                                     grid_references += 1;
                                     Guidance::Track(Reference::from_grid(path, &vp.path_indices, vs.along, Seconds(t), step, self.dt, &vs.route, max_v))
                                 }
                                 None => Guidance::Failed("refinement infeasible and no grid path".into()),
                             },
-                            Err(e) => Guidance::Failed(format!("refinement: {e}")),
+                            (None, e) => Guidance::Failed(format!("refinement: {}", e.as_deref().unwrap_or("no refinement"))),
                         },
                         VehicleStatus::NotYetInGrid | VehicleStatus::LeftGrid => Guidance::Cruise,
                         VehicleStatus::NoPath(r) => Guidance::Failed(format!("no grid path: {r}")),
@@ -728,10 +858,8 @@ fn median(v: &mut [f64]) -> f64 {
 pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError> {
     cfg.validate()?;
     let planner = Planner::new(cfg.planner.clone(), cfg.geometry.clone())?.with_seed(cfg.seed);
-    let refiner = Refiner::new(&cfg.planner, RefineOptions::default())?;
     let mut worker = PlanWorker {
         planner,
-        refiner,
         max_speed: cfg.cars.iter().map(|c| (c.vehicle_id(), MetersPerSecond(c.max_speed_mps))).collect(),
         dt: cfg.control_period(),
         clock: WallClock(Instant::now()),
@@ -765,6 +893,9 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
             safety: CarSafety::default(),
             last_steer: Radians(0.0),
             arrived: false,
+            forced: false,
+            still_since: 0.0,
+            still_along: Meters(f64::NAN),
         });
     }
     let rec = match &opts.record_dir {
@@ -794,6 +925,7 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
         plan_times: Vec::new(),
         link_events: Vec::new(),
         seq: 0,
+        next_break: 0.0,
     };
     let control_dt = Duration::from_secs_f64(cfg.control_period().0);
     let plan_dt = cfg.planning_period().0;

@@ -10,6 +10,7 @@ pub mod grid;
 pub mod ids;
 pub mod library;
 pub mod planner;
+pub mod priority;
 pub mod refine;
 pub mod risk;
 pub mod sample;

@@ -26,6 +26,7 @@ use crate::core::ids::VehicleId;
 use crate::core::refine::RefineStatus;
 use crate::core::baselines::{self, Method, SpeedSchedule};
 use crate::core::planner::{Plan, PlannerError, Snapshot, StageClock, VehiclePlan, VehicleState, VehicleStatus};
+use crate::core::priority::{has_priority, right_of_way, PriorityKey};
 use crate::core::settings::PlannerSettings;
 use crate::core::settings::{Approach, Turn, VehicleLimits};
 use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
@@ -490,19 +491,8 @@ impl Controller {
             .fold(0.0, f64::max)
             + GUARD_EXTRA_S;
         let steps = ((horizon / dt).ceil() as usize).clamp(1, 400);
-        let key = guard_key;
-        // Whether a has priority over b.
-        let before = |a: &Tracked, b: &Tracked| {
-            let (ia, fa) = key(a);
-            let (ib, fb) = key(b);
-            if ia != ib {
-                return ia;
-            }
-            if (fa - fb).abs() > 1e-9 {
-                return fa > fb;
-            }
-            a.id.as_str() < b.id.as_str()
-        };
+        // Whether a has priority over b (the order shared with the lab bridge).
+        let before = |a: &Tracked, b: &Tracked| has_priority(&guard_key(a), &guard_key(b));
         for _ in 0..=n {
             let bodies: Vec<Option<Vec<Body>>> =
                 (0..n).map(|i| self.vehicles[i].present.then(|| self.predict(i, now, dt, steps, stop[i]))).collect();
@@ -574,9 +564,7 @@ impl Controller {
         let mut order = ctl.clone();
         order.sort_by(|&a, &b| {
             let (va, vb) = (&self.vehicles[a], &self.vehicles[b]);
-            let ka = guard_key(va);
-            let kb = guard_key(vb);
-            kb.0.cmp(&ka.0).then(kb.1.partial_cmp(&ka.1).unwrap_or(std::cmp::Ordering::Equal)).then(va.id.as_str().cmp(vb.id.as_str()))
+            right_of_way(&guard_key(va), &guard_key(vb))
         });
         let dt = self.sumo_step.0.max(1e-3);
         for &i in &order {
@@ -715,12 +703,9 @@ fn profile_of_schedule(ss: &SpeedSchedule, along: Meters, now: Seconds) -> Profi
     Profile { t0: now, dt: ss.dt, along: a }
 }
 
-/// The guard's priority key of a vehicle: whether its front is past its box entry, and how far.
-fn guard_key(v: &Tracked) -> (bool, f64) {
-    let front = v.along.0 + 0.5 * v.limits.length_m.0;
-    let entry = v.path.junction_entry().0;
-    (front > entry, front - entry)
-}
+/// The guard's priority key of a vehicle: how far its front is past its box entry
+/// ([`crate::core::priority`]).
+fn guard_key(v: &Tracked) -> PriorityKey<'_> { PriorityKey::new(&v.id, v.along, v.limits.length_m, v.path.junction_entry()) }
 
 /// A profile driving on along the route at `v_max` from `along` to `end` (the deadlock breaker's).
 fn drive_on(along: Meters, end: Meters, now: Seconds, step: Seconds, v_max: MetersPerSecond) -> Profile {

@@ -35,7 +35,7 @@ pub fn start(mut cfg: LabConfig) -> Running {
     let ev2 = events.clone();
     let opts = RunOptions {
         record_dir: None,
-        max_duration: Some(Duration::from_secs(60)),
+        max_duration: Some(Duration::from_secs(90)),
         until_done: false,
         stop: stop.clone(),
         on_event: Box::new(move |e| ev2.lock().unwrap().push(e.clone())),
