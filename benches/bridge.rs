@@ -1,9 +1,12 @@
 //! Hot paths of `ceim-bridge`: decoding one pose frame (JSON → planar pose → crossroad frame →
 //! route projection), one control step of one car (pure pursuit + speed tracking), sampling a
-//! refined trajectory into a reference, and encoding one command frame. Prints medians.
+//! refined trajectory into a reference, the footprint guard of four cars converging on the box
+//! (one control tick), and encoding one command frame. Prints medians.
 
 use ceim::bridge::config::{ControlConfig, LabFrame};
-use ceim::bridge::control::{track, CarModel, Observed, Reference};
+use ceim::bridge::control::{footprint_guard, track, CarModel, GuardCar, Observed, Reference};
+use ceim::core::geometry::RoutePolyline;
+use ceim::core::ids::VehicleId;
 use ceim::bridge::rosbridge::{AckermannDrive, AckermannDriveStamped, Header, Op, PoseStamped, RosVersion, Stamp};
 use ceim::core::corridor::{Corridor, GridFrame};
 use ceim::core::geometry::crossroad_route;
@@ -65,6 +68,35 @@ fn fixture() -> Fixture {
     }
 }
 
+/// Four cars, one per arm, straight, their fronts just inside the box at 0.5 m/s (the crossing
+/// pairs conflict within the horizon, so the guard iterates).
+fn guard_fixture() -> (Vec<VehicleId>, Vec<RoutePolyline>) {
+    let geom = CrossroadGeometry::default();
+    let ids = ["east_0", "north_0", "west_0", "south_0"].iter().map(VehicleId::new).collect();
+    let routes = [Approach::West, Approach::South, Approach::East, Approach::North].iter().map(|&a| crossroad_route(&geom, a, Turn::Straight, 0).expect("route")).collect();
+    (ids, routes)
+}
+
+fn guard_tick(ids: &[VehicleId], routes: &[RoutePolyline]) -> usize {
+    let cars: Vec<GuardCar<'_>> = ids
+        .iter()
+        .zip(routes)
+        .enumerate()
+        .map(|(k, (id, r))| {
+            let s = Meters(2.9 + 0.02 * k as f64);
+            GuardCar {
+                id,
+                obs: Observed { pos: r.point_at(s), heading: r.heading_at(s), speed: MetersPerSecond(0.5), along: s },
+                speed: MetersPerSecond(0.5),
+                route: r,
+                size: (Meters(0.3), Meters(0.15)),
+                box_entry: Meters(3.0),
+            }
+        })
+        .collect();
+    footprint_guard(&cars, Seconds(0.6), Meters(0.02)).iter().filter(|y| y.is_some()).count()
+}
+
 fn decode_pose(f: &Fixture) -> Meters {
     let Ok(Op::Publish { msg, .. }) = Op::decode(&f.pose_frame) else { return Meters(f64::NAN) };
     let p = PoseStamped::from_json(&msg).and_then(|p| p.planar()).expect("pose");
@@ -85,7 +117,10 @@ fn print_medians() {
     println!("bridge medians (µs):");
     println!("  decode pose frame + project  {:>8.2}", median_us(|| { black_box(decode_pose(&f)); }, 2000));
     println!("  control step (track)         {:>8.2}", median_us(|| { black_box(track(&f.reference, &f.route, &f.obs, Seconds(0.3), &f.car, &f.gains)); }, 2000));
-    println!("  reference from refined (3 s) {:>8.2}", median_us(|| { black_box(Reference::from_refined(&f.traj, Seconds(0.0), Seconds(0.02), &f.route, Radians(0.0))); }, 500));
+    println!("  reference from refined (3 s) {:>8.2}", median_us(|| { let _ = black_box(Reference::from_refined(&f.traj, Seconds(0.0), Seconds(0.02), &f.route, Radians(0.0))); }, 500));
+    let (ids, routes) = guard_fixture();
+    assert!(guard_tick(&ids, &routes) > 0, "the guard fixture has no conflict");
+    println!("  footprint guard (4 cars)     {:>8.2}", median_us(|| { black_box(guard_tick(&ids, &routes)); }, 2000));
     println!("  encode command frame         {:>8.2}", median_us(|| { black_box(encode_command()); }, 2000));
 }
 
@@ -96,6 +131,8 @@ fn bench(cr: &mut Criterion) {
     g.bench_function("decode_pose", |b| b.iter(|| black_box(decode_pose(&f))));
     g.bench_function("track", |b| b.iter(|| black_box(track(&f.reference, &f.route, &f.obs, Seconds(0.3), &f.car, &f.gains))));
     g.bench_function("reference_from_refined", |b| b.iter(|| black_box(Reference::from_refined(&f.traj, Seconds(0.0), Seconds(0.02), &f.route, Radians(0.0)))));
+    let (ids, routes) = guard_fixture();
+    g.bench_function("footprint_guard_4", |b| b.iter(|| black_box(guard_tick(&ids, &routes))));
     g.bench_function("encode_command", |b| b.iter(|| black_box(encode_command())));
     g.finish();
 }

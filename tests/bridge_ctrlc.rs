@@ -56,5 +56,21 @@ fn ctrl_c_stops_every_car_and_record_writes_csv() {
     assert!(commands.lines().any(|l| l.ends_with(",track,")), "no tracked command recorded");
     assert!(commands.lines().last().is_some_and(|l| l.ends_with(",stop,shutdown")), "{:?}", commands.lines().last());
     assert!(events.contains("STOP east_0: shutdown"));
+    // Every row parses, both cars are in both files, and time never goes back (replayable).
+    for (name, text, n_fields) in [("poses.csv", &poses, 7), ("commands.csv", &commands, 6)] {
+        let mut last_t = f64::NEG_INFINITY;
+        let mut cars = std::collections::BTreeSet::new();
+        for line in text.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            assert_eq!(f.len(), n_fields, "{name}: {line}");
+            let t: f64 = f[0].parse().unwrap_or_else(|_| panic!("{name}: bad t_s in {line}"));
+            assert!(t >= last_t, "{name}: time goes back at {line}");
+            last_t = t;
+            cars.insert(f[1].to_string());
+            let numeric = if name == "poses.csv" { &f[2..7] } else { &f[2..4] };
+            assert!(numeric.iter().all(|x| x.parse::<f64>().is_ok_and(f64::is_finite)), "{name}: {line}");
+        }
+        assert_eq!(cars.into_iter().collect::<Vec<_>>(), vec!["east_0".to_string(), "north_0".to_string()], "{name}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
