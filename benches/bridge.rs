@@ -91,6 +91,7 @@ fn guard_tick(ids: &[VehicleId], routes: &[RoutePolyline]) -> usize {
                 route: r,
                 size: (Meters(0.3), Meters(0.15)),
                 box_entry: Meters(3.0),
+                box_exit: r.length() - Meters(3.0),
             }
         })
         .collect();

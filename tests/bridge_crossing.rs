@@ -9,7 +9,12 @@ use bridge_common::*;
 use ceim::bridge::run::Event;
 use std::time::{Duration, Instant};
 
+/// The crossings run one at a time (each is a real-time lab with its own planner thread; CI has
+/// two cores).
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn crossing(name: &str, bound_s: f64, max_tracking_m: f64) {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let mut r = start(lab(name));
     let t0 = Instant::now();
     let clear = r.clear_of_box();

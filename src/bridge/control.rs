@@ -294,10 +294,14 @@ pub struct GuardCar<'a> {
     pub size: (Meters, Meters),
     /// Distance along its route at which it enters the junction box.
     pub box_entry: Meters,
+    /// Distance along its route at which it leaves the junction box.
+    pub box_exit: Meters,
 }
 
 /// Number of instants (after `t = 0`) at which the guard predicts the footprints.
 const GUARD_STEPS: usize = 12;
+/// Spacing of the footprints of the box-entry check's swept path, metres.
+const SWEEP_STEP_M: f64 = 0.04;
 
 impl GuardCar<'_> {
     fn key(&self) -> PriorityKey<'_> { PriorityKey::new(self.id, self.obs.along, self.size.0, self.box_entry) }
@@ -321,12 +325,39 @@ impl GuardCar<'_> {
     }
 }
 
+impl GuardCar<'_> {
+    /// Footprints (inflated by `margin`) along its route from where it is until its rear has
+    /// left the junction box, every [`SWEEP_STEP_M`].
+    fn swept_through_box(&self, margin: Meters) -> Vec<[(f64, f64); 4]> {
+        use super::labsim::footprint;
+        let (l, w) = (self.size.0 .0 + 2.0 * margin.0, self.size.1 .0 + 2.0 * margin.0);
+        let end = (self.box_exit.0 + 0.5 * self.size.0 .0).min(self.route.length().0);
+        let n = (((end - self.obs.along.0) / SWEEP_STEP_M).ceil().max(0.0) as usize).min(1000);
+        (0..=n)
+            .map(|k| {
+                let s = Meters((self.obs.along.0 + SWEEP_STEP_M * k as f64).min(end));
+                footprint(self.route.point_at(s), self.route.heading_at(s).0, l, w)
+            })
+            .collect()
+    }
+}
+
+fn any_overlap(a: &[[(f64, f64); 4]], b: &[[(f64, f64); 4]]) -> bool {
+    use super::labsim::rects_overlap;
+    a.iter().any(|x| b.iter().any(|y| rects_overlap(x, y)))
+}
+
 fn bodies_overlap(a: &[[(f64, f64); 4]], b: &[[(f64, f64); 4]]) -> bool {
     use super::labsim::rects_overlap;
     a.iter().zip(b).any(|(x, y)| rects_overlap(x, y))
 }
 
-/// The last-line footprint guard: each car's footprint (inflated by `margin` on every side) is
+/// The last-line footprint guard. First, don't block the box: a car whose front is before its
+/// box entry and would pass it within `horizon` stops if its path through the box (its
+/// footprints along its route until its rear has left the box) meets the present footprint
+/// of a car whose front is in the box (those have priority anyway; this keeps a car out until
+/// its way through is clear, so that cars cannot lock each other inside the box). Then each
+/// car's footprint (inflated by `margin` on every side) is
 /// predicted along its route at its about-to-be-commanded speed over `[0, horizon]`. For every
 /// pair that would overlap, in the right-of-way order shared with the SUMO controller
 /// ([`crate::core::priority`]: front in the box, then further past its box entry, then the
@@ -341,6 +372,21 @@ pub fn footprint_guard(cars: &[GuardCar<'_>], horizon: Seconds, margin: Meters) 
     let n = cars.len();
     let mut out: Vec<Option<usize>> = vec![None; n];
     let standing: Vec<_> = cars.iter().map(|c| c.bodies(horizon, margin, true, MetersPerSecond::ZERO)).collect();
+    let keys: Vec<PriorityKey<'_>> = cars.iter().map(GuardCar::key).collect();
+    for (c, car) in cars.iter().enumerate() {
+        let k = &keys[c];
+        if k.in_box() || car.speed.0 <= 0.0 || (k.front_past_entry + car.speed * horizon + margin).0 <= 0.0 {
+            continue;
+        }
+        let mut path: Option<Vec<[(f64, f64); 4]>> = None;
+        for o in (0..n).filter(|&o| o != c && keys[o].in_box()) {
+            let path = path.get_or_insert_with(|| car.swept_through_box(margin));
+            if any_overlap(path, &standing[o][..1]) {
+                out[c] = Some(o);
+                break;
+            }
+        }
+    }
     for _ in 0..=n {
         let bodies: Vec<_> = cars.iter().enumerate().map(|(k, c)| if out[k].is_some() { standing[k].clone() } else { c.bodies(horizon, margin, false, c.speed) }).collect();
         let mut changed = false;
@@ -349,7 +395,7 @@ pub fn footprint_guard(cars: &[GuardCar<'_>], horizon: Seconds, margin: Meters) 
                 if !bodies_overlap(&bodies[a], &bodies[b]) {
                     continue;
                 }
-                let (hi, lo) = if has_priority(&cars[a].key(), &cars[b].key()) { (a, b) } else { (b, a) };
+                let (hi, lo) = if has_priority(&keys[a], &keys[b]) { (a, b) } else { (b, a) };
                 // Whether car k standing clears the pair (the other as predicted now).
                 let clears = |k: usize| !bodies_overlap(&standing[k], &bodies[if k == lo { hi } else { lo }]);
                 let touching = bodies_overlap(&standing[a], &standing[b]);
@@ -604,6 +650,7 @@ mod tests {
             route,
             size: (Meters(0.3), Meters(0.15)),
             box_entry: Meters(3.0),
+            box_exit: Meters(3.6),
         }
     }
 
@@ -631,6 +678,14 @@ mod tests {
         let far = [guard_car(&a, &w, 1.0, 0.0), guard_car(&b, &n, 2.55, 0.5)];
         assert_eq!(footprint_guard(&far, h, Meters(0.02)), vec![None, None]);
         assert!(drive_is_free(&far, &[true, true], 1, MetersPerSecond(0.5), h, Meters(0.02)));
+        // Don't block the box: about to enter (slowly: the pairwise prediction sees nothing
+        // within the horizon) while a car in the box stands on its way through: it waits; a car
+        // in the box on the opposite lane is no reason to wait.
+        let slow = [guard_car(&a, &w, 3.3, 0.0), guard_car(&b, &n, 2.8, 0.1)];
+        assert_eq!(footprint_guard(&slow, Seconds(0.6), Meters(0.02)), vec![None, Some(0)]);
+        let s_route = crossroad_route(&geom, Approach::North, Turn::Straight, 0).unwrap();
+        let opposite = [guard_car(&a, &s_route, 3.3, 0.0), guard_car(&b, &n, 2.8, 0.1)];
+        assert_eq!(footprint_guard(&opposite, Seconds(0.6), Meters(0.02)), vec![None, None]);
         // ... unless that car drives on too.
         assert!(!drive_is_free(&[guard_car(&a, &w, 2.6, 0.5), far[1]], &[false, true], 1, MetersPerSecond(0.5), h, Meters(0.02)));
     }

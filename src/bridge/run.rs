@@ -611,6 +611,7 @@ impl<'a> Bridge<'a> {
                     route: &c.route,
                     size: (Meters(c.cfg.length_m), Meters(c.cfg.width_m)),
                     box_entry: box_entry_along(&self.cfg.geometry),
+                    box_exit: c.route.length() - self.cfg.geometry.arm_length_m,
                 })
             })
             .collect()
@@ -996,4 +997,54 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
         r.flush().map_err(|e| BridgeError::Record { path: "record dir".into(), reason: e.to_string() })?;
     }
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn worker(cfg: &LabConfig) -> PlanWorker {
+        let planner = Planner::new(cfg.planner.clone(), cfg.geometry.clone()).unwrap().with_seed(cfg.seed);
+        PlanWorker { planner, max_speed: vec![], dt: cfg.control_period(), clock: WallClock(Instant::now()) }
+    }
+
+    fn snapshot(cfg: &LabConfig, offsets: &[f64]) -> Snapshot {
+        let vehicles = cfg
+            .cars
+            .iter()
+            .zip(offsets)
+            .map(|(c, &off)| {
+                VehicleState::on_crossroad_route(c.vehicle_id(), &cfg.geometry, c.approach, c.turn, c.lane, Meters(off), MetersPerSecond(0.3), c.preference(), c.limits())
+                    .unwrap()
+            })
+            .collect();
+        Snapshot { time: Seconds(1.0), vehicles }
+    }
+
+    #[test]
+    fn plan_worker_tracks_the_planners_refinement_and_reports_failures() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/lab/two-vehicle.toml");
+        let cfg = LabConfig::load(&path).unwrap();
+        let mut w = worker(&cfg);
+        // Both cars in the control zone: each tracks a reference that starts where it stands
+        // (the planner's refinement from the snapshot state), with heading and curvature.
+        let snap = snapshot(&cfg, &[1.0, 1.2]);
+        let out = w.compute(PlanRequest { epoch: 3, snapshot: snap.clone() });
+        assert_eq!(out.epoch, 3);
+        let gs = out.result.expect("plan");
+        assert_eq!(gs.len(), 2);
+        assert_eq!(out.refined + out.grid_references, 2, "both planned cars got a reference");
+        for ((id, g), v) in gs.iter().zip(&snap.vehicles) {
+            assert_eq!(*id, v.id);
+            let Guidance::Track(r) = g else { panic!("{id}: not tracking") };
+            assert_eq!(r.t0, Seconds(1.0));
+            assert!(r.samples[0].pos.dist(v.position).0 < 1e-6, "{id}: reference starts at {:?}", r.samples[0].pos);
+            assert!(r.samples.windows(2).all(|p| p[1].along.0 >= p[0].along.0 - 1e-3), "{id}: reference goes backwards");
+        }
+        // A snapshot the planner rejects (a non-finite speed) is a failed cycle: every car stops.
+        let mut bad = snap;
+        bad.vehicles[1].speed = MetersPerSecond(f64::NAN);
+        let out = w.compute(PlanRequest { epoch: 4, snapshot: bad });
+        assert!(out.result.is_err());
+    }
 }
