@@ -26,6 +26,7 @@ use crate::core::ids::VehicleId;
 use crate::core::refine::RefineStatus;
 use crate::core::baselines::{self, Method, SpeedSchedule};
 use crate::core::planner::{Plan, PlannerError, Snapshot, StageClock, VehiclePlan, VehicleState, VehicleStatus};
+use crate::core::priority::{has_priority, right_of_way, PriorityKey};
 use crate::core::settings::PlannerSettings;
 use crate::core::settings::{Approach, Turn, VehicleLimits};
 use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
@@ -231,6 +232,8 @@ pub struct Controller {
     pub cycles: u64,
     /// Cycles whose CE stage fell back to `p0`.
     pub ce_fallbacks: u64,
+    /// Whether the safety guard and the deadlock breaker act (`[controller] guard`).
+    guard_on: bool,
     /// Stop commands of the last-line safety guard (vehicles × steps), see `Controller::guard`.
     pub guard_interventions: u64,
     /// Times the deadlock breaker released a vehicle, see `Controller::break_deadlock`.
@@ -290,6 +293,7 @@ impl Controller {
             overlaps: OverlapDetector::default(),
             cycles: 0,
             ce_fallbacks: 0,
+            guard_on: scenario.controller.guard,
             guard_interventions: 0,
             deadlock_breaks: 0,
             stall: Seconds::ZERO,
@@ -341,6 +345,9 @@ impl Controller {
 
     /// The method's name (`None` for SUMO's own control).
     pub fn method_name(&self) -> Option<&'static str> { self.method.as_ref().map(|m| m.name()) }
+
+    /// Whether the safety guard and the deadlock breaker act (`[controller] guard`).
+    pub fn guard_enabled(&self) -> bool { self.guard_on }
 
     /// Whether every scenario vehicle has arrived.
     pub fn all_arrived(&self) -> bool { self.vehicles.iter().all(|v| v.arrived) }
@@ -426,8 +433,13 @@ impl Controller {
         }
 
         // 3. Commands (the plan's, the deadlock breaker, then the last-line guard) and rows.
-        self.break_deadlock(now);
-        let stop = self.guard(now);
+        // With the guard off (`[controller] guard = false`) the vehicles execute the plan as is.
+        let stop = if self.guard_on {
+            self.break_deadlock(now);
+            self.guard(now)
+        } else {
+            vec![false; self.vehicles.len()]
+        };
         for (i, v) in self.vehicles.iter_mut().enumerate() {
             if !v.present {
                 continue;
@@ -490,19 +502,8 @@ impl Controller {
             .fold(0.0, f64::max)
             + GUARD_EXTRA_S;
         let steps = ((horizon / dt).ceil() as usize).clamp(1, 400);
-        let key = guard_key;
-        // Whether a has priority over b.
-        let before = |a: &Tracked, b: &Tracked| {
-            let (ia, fa) = key(a);
-            let (ib, fb) = key(b);
-            if ia != ib {
-                return ia;
-            }
-            if (fa - fb).abs() > 1e-9 {
-                return fa > fb;
-            }
-            a.id.as_str() < b.id.as_str()
-        };
+        // Whether a has priority over b (the order shared with the lab bridge).
+        let before = |a: &Tracked, b: &Tracked| has_priority(&guard_key(a), &guard_key(b));
         for _ in 0..=n {
             let bodies: Vec<Option<Vec<Body>>> =
                 (0..n).map(|i| self.vehicles[i].present.then(|| self.predict(i, now, dt, steps, stop[i]))).collect();
@@ -574,9 +575,7 @@ impl Controller {
         let mut order = ctl.clone();
         order.sort_by(|&a, &b| {
             let (va, vb) = (&self.vehicles[a], &self.vehicles[b]);
-            let ka = guard_key(va);
-            let kb = guard_key(vb);
-            kb.0.cmp(&ka.0).then(kb.1.partial_cmp(&ka.1).unwrap_or(std::cmp::Ordering::Equal)).then(va.id.as_str().cmp(vb.id.as_str()))
+            right_of_way(&guard_key(va), &guard_key(vb))
         });
         let dt = self.sumo_step.0.max(1e-3);
         for &i in &order {
@@ -715,12 +714,9 @@ fn profile_of_schedule(ss: &SpeedSchedule, along: Meters, now: Seconds) -> Profi
     Profile { t0: now, dt: ss.dt, along: a }
 }
 
-/// The guard's priority key of a vehicle: whether its front is past its box entry, and how far.
-fn guard_key(v: &Tracked) -> (bool, f64) {
-    let front = v.along.0 + 0.5 * v.limits.length_m.0;
-    let entry = v.path.junction_entry().0;
-    (front > entry, front - entry)
-}
+/// The guard's priority key of a vehicle: how far its front is past its box entry
+/// ([`crate::core::priority`]).
+fn guard_key(v: &Tracked) -> PriorityKey<'_> { PriorityKey::new(&v.id, v.along, v.limits.length_m, v.path.junction_entry()) }
 
 /// A profile driving on along the route at `v_max` from `along` to `end` (the deadlock breaker's).
 fn drive_on(along: Meters, end: Meters, now: Seconds, step: Seconds, v_max: MetersPerSecond) -> Profile {
