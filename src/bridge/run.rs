@@ -712,7 +712,13 @@ impl<'a> Bridge<'a> {
                 conflict: conflict[i].take(),
             };
             let decision = decide(&inputs, Seconds(self.cfg.pose_timeout_s));
+            let held = |c: Option<&StopCause>| matches!(c, Some(cause) if !matches!(cause, StopCause::Conflict(_)));
+            let was_held = held(self.cars[i].safety.stop_cause());
             let tr = self.cars[i].safety.update(decision);
+            if was_held && !held(self.cars[i].safety.stop_cause()) {
+                // Standing still for a safety stop (e-stop, pose timeout, ...) is no deadlock.
+                self.cars[i].still_since = self.cars[i].still_since.max(t);
+            }
             self.transition(i, tr);
             let c = &self.cars[i];
             if let (None, Guidance::Track(r), Some(o)) = (c.safety.stop_cause(), &c.guidance, c.obs) {
