@@ -433,7 +433,7 @@ impl<'a> Bridge<'a> {
         }
         car.obs = Some(Observed { pos, heading, speed, along });
         car.last_pose = Some(t);
-        if !((along - car.still_along).0.abs() <= STILL_DIST_M) {
+        if car.still_along.0.is_nan() || (along - car.still_along).0.abs() > STILL_DIST_M {
             car.still_along = along;
             car.still_since = t;
         }
