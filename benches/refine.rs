@@ -1,9 +1,13 @@
 //! Refinement of one vehicle: 6 and 12 segments, fast path and Clarabel path, solver reuse on
-//! and off, and a cold start (new `Refiner`, KKT factorisation included). Prints medians.
+//! and off, and a cold start (new `Refiner`, KKT factorisation included); then the stored
+//! planner corridors of `tests/fixtures/refine/planner_corridors.json` (what `Planner::step`
+//! refines; many infeasible) with the stage counts. Prints wall-clock medians and CPU time per
+//! call (the thread's CPU clock: the machine is shared, so wall-clock includes waiting).
 
 use ceim::core::corridor::{Corridor, GridFrame};
+use serde::Deserialize;
 use ceim::core::ids::Cell;
-use ceim::core::refine::{RefineOptions, Refiner, StartState};
+use ceim::core::refine::{RefineOptions, RefineStatus, Refiner, StartState};
 use ceim::core::settings::{PlannerSettings, VehicleLimits};
 use ceim::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 use criterion::{criterion_group, Criterion};
@@ -88,6 +92,92 @@ fn median_us(mut f: impl FnMut(), iters: usize) -> f64 {
     t[t.len() / 2]
 }
 
+/// CPU time of the calling thread, seconds (`NAN` if unavailable).
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Mean CPU µs per call of `f`, repeated until 0.2 s of CPU time.
+fn cpu_us(mut f: impl FnMut()) -> f64 {
+    let c0 = thread_cpu_s();
+    let mut runs = 0usize;
+    loop {
+        f();
+        runs += 1;
+        let c = thread_cpu_s() - c0;
+        if !(c < 0.2) || runs >= 100_000 {
+            return c * 1e6 / runs as f64;
+        }
+    }
+}
+
+#[derive(Deserialize)]
+struct FixtureCase {
+    step: f64,
+    cells: Vec<Cell>,
+    start: StartState,
+}
+
+#[derive(Deserialize)]
+struct Fixture {
+    frame: GridFrame,
+    limits: VehicleLimits,
+    cases: Vec<FixtureCase>,
+}
+
+fn planner_corridors() -> (Vec<(Corridor, StartState)>, VehicleLimits) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/refine/planner_corridors.json");
+    let f: Fixture = serde_json::from_str(&std::fs::read_to_string(path).expect("fixture")).expect("fixture JSON");
+    let cs = f.cases.iter().map(|c| (Corridor::build(&c.cells, &f.frame, Seconds(c.step), c.start.pos).expect("corridor"), c.start)).collect();
+    (cs, f.limits)
+}
+
+fn print_planner_corridors() {
+    let (cases, limits) = planner_corridors();
+    let mut r = Refiner::new(&PlannerSettings::default(), RefineOptions::default()).expect("refiner");
+    for (c, s) in &cases {
+        black_box(r.refine(c, s, &limits).ok());
+    }
+    r.reset_stats();
+    let mut by: std::collections::BTreeMap<&'static str, Vec<f64>> = Default::default();
+    let mut all = Vec::new();
+    for _ in 0..5 {
+        for (c, s) in &cases {
+            let t = Instant::now();
+            let res = r.refine(c, s, &limits).expect("refine");
+            let us = t.elapsed().as_secs_f64() * 1e6;
+            let k = match res.status {
+                RefineStatus::FastPath => "fast_path",
+                RefineStatus::ActiveSet { .. } => "active_set",
+                RefineStatus::Optimal { .. } => "clarabel",
+                RefineStatus::Fallback { .. } => "fallback",
+            };
+            by.entry(k).or_default().push(us);
+            all.push(us);
+        }
+    }
+    let med = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let cpu = cpu_us(|| {
+        for (c, s) in &cases {
+            black_box(r.refine(c, s, &limits).ok());
+        }
+    }) / cases.len() as f64;
+    println!("planner corridors ({} stored, 5 passes): median {:.1} µs wall, mean {:.1} µs CPU per vehicle", cases.len(), med(&mut all), cpu);
+    for (k, v) in by.iter_mut() {
+        println!("  {:<12} {:>5} calls  median {:>9.1} µs wall", k, v.len(), med(v));
+    }
+    println!("  stats (5 passes): {:?}", r.stats());
+}
+
 fn print_medians() {
     println!("refine medians (µs), one vehicle:");
     for c in cases() {
@@ -98,7 +188,10 @@ fn print_medians() {
             let us = median_us(|| {
                 black_box(r.refine(&c.corridor, &c.start, &c.limits).ok());
             }, 300);
-            println!("  {:<16} {:<15} {:>9.1} µs  pieces {:>2}  status {status} relaxed {:?}", c.name, vname, us, res.trajectory.pieces.len(), res.relaxed);
+            let cpu = cpu_us(|| {
+                black_box(r.refine(&c.corridor, &c.start, &c.limits).ok());
+            });
+            println!("  {:<16} {:<15} {:>9.1} µs  cpu {:>9.1} µs  pieces {:>2}  status {status} relaxed {:?}", c.name, vname, us, cpu, res.trajectory.pieces.len(), res.relaxed);
         }
         let us = median_us(|| {
             let mut r = Refiner::new(&c.settings, RefineOptions::default()).expect("refiner");
@@ -126,6 +219,7 @@ criterion_group!(benches, bench);
 
 fn main() {
     print_medians();
+    print_planner_corridors();
     benches();
     Criterion::default().configure_from_args().final_summary();
 }

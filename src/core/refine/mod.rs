@@ -360,6 +360,8 @@ struct ClarabelData {
     cones: Vec<SupportedConeT<f64>>,
     layout: Layout,
     solver: Option<DefaultSolver<f64>>,
+    /// JSON of `P`, `A` and the cones (constant per structure), for [`make_dump`].
+    json: Option<[String; 3]>,
 }
 
 /// Row layout of the Clarabel constraint matrix.
@@ -583,7 +585,7 @@ impl Structure {
         let mut cones = vec![ZeroConeT(2 * m_eq), NonnegativeConeT(vsoc0 - pos0)];
         cones.extend(std::iter::repeat_n(SecondOrderConeT(3), n_vsoc + n_asoc));
         let layout = Layout { m_eq, pos0, vbox0, vsoc0, n_vsoc, asoc0, n_asoc, rows: row };
-        ClarabelData { p, a, cones, layout, solver: None }
+        ClarabelData { p, a, cones, layout, solver: None, json: None }
     }
 }
 
@@ -1184,6 +1186,7 @@ fn clarabel_b(l: Layout, eq: &[(Row, Rhs)], nv: usize, key: Key, b: &Bounds) -> 
     out
 }
 
+#[cfg(test)]
 #[derive(Serialize)]
 #[allow(non_snake_case)]
 struct ClarabelJson<'a> {
@@ -1194,9 +1197,13 @@ struct ClarabelJson<'a> {
     cones: &'a [SupportedConeT<f64>],
 }
 
-fn make_dump(qp: &ClarabelData, q: &[f64], b: &[f64], origin: Point2, reason: &FallbackReason) -> QpDump {
-    let j = ClarabelJson { P: &qp.p, q, A: &qp.a, b, cones: &qp.cones };
-    let clarabel_json = serde_json::to_string(&j).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"));
+/// Clarabel's JSON problem (as `serde_json` writes the whole problem struct), with the constant parts
+/// serialised once per structure.
+fn make_dump(qp: &mut ClarabelData, q: &[f64], b: &[f64], origin: Point2, reason: &FallbackReason) -> QpDump {
+    let ser = |v: Result<String, serde_json::Error>| v.unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"));
+    let [p, a, cones] = qp.json.get_or_insert_with(|| [ser(serde_json::to_string(&qp.p)), ser(serde_json::to_string(&qp.a)), ser(serde_json::to_string(&qp.cones))]);
+    let (qj, bj) = (ser(serde_json::to_string(q)), ser(serde_json::to_string(b)));
+    let clarabel_json = format!("{{\"P\":{p},\"q\":{qj},\"A\":{a},\"b\":{bj},\"cones\":{cones}}}");
     QpDump { reason: reason.to_string(), origin, clarabel_json }
 }
 
@@ -1288,4 +1295,24 @@ pub fn quintic_bezier(p0: f64, v0: f64, a0: f64, p1: f64, v1: f64, a1: f64, t: f
     let c1 = t / n;
     let c2 = t * t / (n * (n - 1.0));
     [p0, p0 + v0 * c1, p0 + 2.0 * v0 * c1 + a0 * c2, p1 - 2.0 * v1 * c1 + a1 * c2, p1 - v1 * c1, p1]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dump_equals_serde_of_the_whole_problem() {
+        let key = Key { pieces: 3, degree: 5, step: 0.6, end: EndCondition::CellCentre };
+        let st = Structure::new(key);
+        let mut qp = Structure::build_clarabel(key, st.nv, &st.eq, &st.hess);
+        let b: Vec<f64> = (0..qp.layout.rows).map(|i| (i as f64 * 0.37).sin()).collect();
+        let q = vec![0.0; 2 * st.nv];
+        let want = serde_json::to_string(&ClarabelJson { P: &qp.p, q: &q, A: &qp.a, b: &b, cones: &qp.cones }).unwrap();
+        let reason = FallbackReason::Infeasible { status: "x".into() };
+        for _ in 0..2 {
+            let d = make_dump(&mut qp, &q, &b, Point2::new(0.0, 0.0), &reason);
+            assert_eq!(d.clarabel_json, want);
+        }
+    }
 }
