@@ -175,7 +175,7 @@ fn print_planner_corridors() {
     for (k, v) in by.iter_mut() {
         println!("  {:<12} {:>5} calls  median {:>9.1} µs wall", k, v.len(), med(v));
     }
-    println!("  stats (5 passes): {:?}", r.stats());
+    println!("  stats (5 passes + the CPU-time loop): {:?}", r.stats());
 }
 
 fn print_medians() {
