@@ -394,3 +394,31 @@ pub(super) fn solve(z0: &[f64], m: &[f64], nv: usize, b: &Bounds, key: Key, ap: 
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cholesky_helpers_solve_spd_systems_and_reject_singular_ones() {
+        let s = vec![vec![4.0, 2.0, 0.4], vec![2.0, 3.0, 0.5], vec![0.4, 0.5, 2.0]];
+        let l = factor(&s).expect("positive definite");
+        let b = [1.0, -2.0, 0.5];
+        let x = backward(&l, &forward(&l, &b));
+        for (i, row) in s.iter().enumerate() {
+            let v: f64 = row.iter().zip(&x).map(|(a, b)| a * b).sum();
+            assert!((v - b[i]).abs() < 1e-12, "row {i}: {v} vs {}", b[i]);
+        }
+        // rank 1: the second row is twice the first
+        assert!(factor(&[vec![1.0, 2.0], vec![2.0, 4.0]]).is_none());
+    }
+
+    #[test]
+    fn polygon_side_of_a_direction_faces_it() {
+        for k in 0..POLYGON_SIDES {
+            let (nx, ny) = side_normal(k);
+            assert_eq!(side_of(nx, ny), k);
+        }
+        assert!(inscribed() < 1.0 && inscribed() > 0.99);
+    }
+}
