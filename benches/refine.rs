@@ -111,7 +111,7 @@ fn cpu_us(mut f: impl FnMut()) -> f64 {
         f();
         runs += 1;
         let c = thread_cpu_s() - c0;
-        if !(c < 0.2) || runs >= 100_000 {
+        if c.is_nan() || c >= 0.2 || runs >= 100_000 {
             return c * 1e6 / runs as f64;
         }
     }

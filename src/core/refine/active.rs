@@ -250,7 +250,7 @@ fn factor(s: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
                 v -= row[p] * lj[p];
             }
             if i == j {
-                if !(v > DEP_REL * s[i][i].abs()) || !v.is_finite() {
+                if v.is_nan() || v <= DEP_REL * s[i][i].abs() || !v.is_finite() {
                     return None;
                 }
                 row[i] = v.sqrt();

@@ -688,7 +688,7 @@ const PREFIX_PIECES: [usize; 3] = [1, 2, 4];
 
 /// Result of the cheap solvers on one rung.
 enum Cheap {
-    Solved(Refinement),
+    Solved(Box<Refinement>),
     /// Certified infeasible (for the exact discs).
     Infeasible,
     GaveUp,
@@ -771,7 +771,7 @@ impl Refiner {
                 match self.cheap(key, corridor, &bounds, start.pos, &mut prefixes) {
                     Cheap::Solved(mut res) => {
                         res.relaxed = r.2;
-                        return Ok(res);
+                        return Ok(*res);
                     }
                     Cheap::Infeasible => certified[ri] = true,
                     Cheap::GaveUp => {}
@@ -820,7 +820,7 @@ impl Refiner {
         let Some(z) = eq_optimum(st, bounds) else { return Cheap::GaveUp };
         if violation(&z, bounds, key, FAST_TOL * bounds.scale, FAST_TOL * bounds.v_rad).is_none() {
             self.stats.fast_path += 1;
-            return Cheap::Solved(finish(corridor, key, &st.hess, &z, origin, RefineStatus::FastPath));
+            return Cheap::Solved(Box::new(finish(corridor, key, &st.hess, &z, origin, RefineStatus::FastPath)));
         }
         if !opts.active_set {
             return Cheap::GaveUp;
@@ -863,7 +863,7 @@ impl Refiner {
                 let tol = FAST_TOL * bounds.scale;
                 if violation(&z, bounds, key, tol, SIGN_TOL * bounds.v_rad).is_none() && eq_violation(&st.eq, &z, bounds, VERIFY_TOL * bounds.scale).is_none() {
                     stats.active_set += 1;
-                    return Cheap::Solved(finish(corridor, key, &st.hess, &z, origin, RefineStatus::ActiveSet { iterations }));
+                    return Cheap::Solved(Box::new(finish(corridor, key, &st.hess, &z, origin, RefineStatus::ActiveSet { iterations })));
                 }
                 stats.active_verify += 1;
                 Cheap::GaveUp
