@@ -280,12 +280,11 @@ impl Ipm {
                 converged = true;
                 break;
             }
-            let mut err_mu = (rd_inf / sd).max(rg_inf).max(comp_inf / sd);
-            while err_mu <= 10.0 * mu && mu > opt.tol / 10.0 {
+            // Monotone barrier update (Ipopt's rule), one decrease per iteration: the barrier
+            // error is recomputed at the next iterate.
+            let err_mu = (rd_inf / sd).max(rg_inf).max(comp_inf / sd);
+            if err_mu <= 10.0 * mu && mu > opt.tol / 10.0 {
                 mu = (0.2 * mu).min(mu.powf(1.5)).max(opt.tol / 10.0);
-                err_mu = 0.0; // recomputed next iteration; one decrease per check is enough
-                let _ = err_mu;
-                break;
             }
             let _ = rdmu_inf;
             // Build K = W + Sigma_x + J^T Sigma_t J.
