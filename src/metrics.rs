@@ -100,6 +100,11 @@ pub struct TripInfo {
     pub waiting_count: u32,
     /// Time spent waiting, in seconds.
     pub waiting_time_s: f64,
+    /// SUMO's `timeLoss`: time lost to driving below the ideal speed, in seconds (0 if absent).
+    pub time_loss_s: f64,
+    /// SUMO's `departDelay`: insertion later than scheduled (blocked insertion point), in
+    /// seconds (0 if absent).
+    pub depart_delay_s: f64,
 }
 
 fn attr(e: &BytesStart, name: &str) -> Option<String> {
@@ -194,6 +199,8 @@ pub fn parse_tripinfo(path: &Path) -> Result<Vec<TripInfo>, OutputParseError> {
                 route_length_m: num(e, "routeLength", &what)?,
                 waiting_count: num(e, "waitingCount", &what)? as u32,
                 waiting_time_s: num(e, "waitingTime", &what)?,
+                time_loss_s: attr(e, "timeLoss").and_then(|a| a.parse().ok()).unwrap_or(0.0),
+                depart_delay_s: attr(e, "departDelay").and_then(|a| a.parse().ok()).unwrap_or(0.0),
                 id,
             });
         }

@@ -195,6 +195,9 @@ pub struct Summary {
     pub real_time_factor: f64,
     /// Per-vehicle summaries.
     pub vehicles: Vec<VehicleSummary>,
+    /// Continuous-traffic metrics (scenarios with a `[flow]` section), from SUMO's tripinfo.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flow: Option<crate::flows::FlowMetrics>,
 }
 
 impl Summary {

@@ -30,8 +30,44 @@ fn all_scenarios_load() {
     for f in files {
         let s = Scenario::load(&f).unwrap_or_else(|e| panic!("{e}"));
         assert!(!s.description.is_empty(), "{}: no description", f.display());
-        assert!(!s.vehicles.is_empty());
+        assert!(!s.vehicles.is_empty() || s.flow.is_some(), "{}: no vehicles and no flow", f.display());
     }
+}
+
+/// Flow scenarios: the generated vehicles depend only on the seed, respect the minimum headway
+/// per approach, and a flow error names the field.
+#[test]
+fn flow_scenarios_expand_deterministically() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/road");
+    for d in [300.0, 600.0, 900.0, 1200.0] {
+        let f = root.join(format!("flow-{d}.toml"));
+        let s = Scenario::load(&f).unwrap_or_else(|e| panic!("{e}"));
+        let flow = s.flow.clone().unwrap();
+        assert!((flow.total_vehicles_per_hour() - d).abs() < 1e-9);
+        let (mut a, mut b, mut c) = (s.clone(), s.clone(), s.clone());
+        a.expand_flows(1).unwrap();
+        b.expand_flows(1).unwrap();
+        c.expand_flows(2).unwrap();
+        assert_eq!(a.vehicles, b.vehicles);
+        assert_ne!(a.vehicles, c.vehicles);
+        // Expected count d/6 over 600 s; Poisson spread.
+        let n = a.vehicles.len() as f64;
+        assert!((n - d / 6.0).abs() < 5.0 * (d / 6.0).sqrt(), "{}: {n} vehicles", f.display());
+        for app in ceim::core::settings::Approach::ALL {
+            let t: Vec<f64> = a.vehicles.iter().filter(|v| v.approach == app).map(|v| v.depart_s.0).collect();
+            assert!(t.windows(2).all(|w| w[1] - w[0] >= flow.min_headway_s.0 - 1e-3), "{app:?}: {t:?}");
+            assert!(t.iter().all(|&x| x < flow.duration_s.0));
+        }
+        a.expand_flows(1).unwrap();
+        assert_eq!(a.vehicles, b.vehicles, "a second expansion is a no-op");
+    }
+    let text = std::fs::read_to_string(root.join("flow-600.toml")).unwrap();
+    let bad = text.replacen("vehicles_per_hour = 150", "vehicles_per_hour = -1", 1);
+    let e = Scenario::parse(&bad).unwrap().validate().unwrap_err();
+    assert_eq!(e.field, "flow.approaches[0].vehicles_per_hour");
+    let e = Scenario::parse(&text.replacen("warmup_s = 60.0", "warmup_s = 600.0", 1)).unwrap().validate().unwrap_err();
+    assert_eq!(e.field, "flow.warmup_s");
+    assert!(Scenario::parse(&text.replacen("min_headway_s", "min_headway", 1)).unwrap_err().contains("min_headway"));
 }
 
 #[test]

@@ -168,6 +168,9 @@ struct Tracked {
     /// Released by the deadlock breaker: drives on along its route (the guard still applies)
     /// instead of following the plan, until it is handed back.
     forced: bool,
+    /// Released by the deadlock breaker's second pass: the guard predicts its body without the
+    /// [`GUARD_MARGIN`] (its real size), see `Controller::break_deadlock`.
+    tight: bool,
     zone_entry: Option<Seconds>,
     zone_exit: Option<Seconds>,
     brakes: BrakeCounter,
@@ -235,6 +238,8 @@ pub struct Controller {
     pub guard_interventions: u64,
     /// Times the deadlock breaker released a vehicle, see `Controller::break_deadlock`.
     pub deadlock_breaks: u64,
+    /// Largest number of present vehicles inside the control zone at one step.
+    pub max_in_zone: usize,
     stall: Seconds,
     /// Wall time per stage and cycle, seconds: library, risk, ce, sample, refine, cycle.
     pub stage_samples: [Vec<f64>; 6],
@@ -292,6 +297,7 @@ impl Controller {
             ce_fallbacks: 0,
             guard_interventions: 0,
             deadlock_breaks: 0,
+            max_in_zone: 0,
             stall: Seconds::ZERO,
             stage_samples: Default::default(),
             snapshot: Snapshot::default(),
@@ -319,6 +325,7 @@ impl Controller {
             left_zone: false,
             released: false,
             forced: false,
+            tight: false,
             zone_entry: None,
             zone_exit: None,
             brakes: BrakeCounter::new(limits.max_speed_mps.0),
@@ -406,6 +413,7 @@ impl Controller {
         let group: Vec<(&str, Approach, Point2)> =
             self.vehicles.iter().filter(|v| v.present).map(|v| (v.id.as_str(), v.approach, v.centre)).collect();
         self.min_distance.step(now, &group);
+        self.max_in_zone = self.max_in_zone.max(group.iter().filter(|g| in_zone(g.2, self.zone)).count());
         let bodies: Vec<(&str, Body)> = self
             .vehicles
             .iter()
@@ -510,11 +518,14 @@ impl Controller {
             for i in 0..n {
                 for j in i + 1..n {
                     let (a, b) = (&self.vehicles[i], &self.vehicles[j]);
-                    if a.approach == b.approach {
+                    // Same approach: car following (SUMO's, speed mode bit 0) keeps them apart
+                    // on a shared lane; only where their routes part inside the box (different
+                    // turns, one of them in it) is the pair checked.
+                    if a.approach == b.approach && (a.turn == b.turn || !(key(a).0 || key(b).0)) {
                         continue;
                     }
                     let (Some(pa), Some(pb)) = (&bodies[i], &bodies[j]) else { continue };
-                    if !pa.iter().zip(pb).any(|(x, y)| x.overlaps(y)) {
+                    if !any_overlap(pa, pb) {
                         continue;
                     }
                     let (hi, lo) = if before(a, b) { (i, j) } else { (j, i) };
@@ -523,7 +534,7 @@ impl Controller {
                     let clears = |k: usize| {
                         let other = if k == i { pb } else { pa };
                         let stopped = self.predict(k, now, dt, steps, true);
-                        !stopped.iter().zip(other).any(|(x, y)| x.overlaps(y))
+                        !any_overlap(&stopped, other)
                     };
                     // The lower-priority vehicle stops; if that cannot clear the conflict but
                     // stopping the other can (it is the one in the way), the other stops.
@@ -554,13 +565,17 @@ impl Controller {
     /// [`STALL_PERIODS`] planning periods, the vehicle first in the guard's priority order whose
     /// drive along its route at `v_max` the guard finds free of conflicts with the others
     /// (standing as they are) is released: it drives on and no longer follows the plan until it
-    /// is handed back; the guard still stops it if a conflict appears.
+    /// is handed back; the guard still stops it if a conflict appears. Vehicles already released
+    /// count as standing when they stand (the guard stopped them). If no vehicle's drive is free
+    /// with the guard's margin, a second pass tries each (released ones too) with its real body:
+    /// one that passes is released *tight* and the guard predicts its body without margin until it
+    /// is handed back (the others keep theirs).
     fn break_deadlock(&mut self, now: Seconds) {
         let ctl: Vec<usize> = (0..self.vehicles.len()).filter(|&i| self.vehicles[i].present && self.vehicles[i].controlled).collect();
         let still = !ctl.is_empty()
             && ctl.iter().all(|&i| {
                 let v = &self.vehicles[i];
-                !v.forced && v.speed.0 < 0.05 * v.limits.max_speed_mps.0
+                v.speed.0 < 0.05 * v.limits.max_speed_mps.0
             });
         if !still {
             self.stall = Seconds::ZERO;
@@ -579,24 +594,34 @@ impl Controller {
             kb.0.cmp(&ka.0).then(kb.1.partial_cmp(&ka.1).unwrap_or(std::cmp::Ordering::Equal)).then(va.id.as_str().cmp(vb.id.as_str()))
         });
         let dt = self.sumo_step.0.max(1e-3);
-        for &i in &order {
-            let saved = self.vehicles[i].profile.take();
-            let v = &self.vehicles[i];
-            let steps = (((v.limits.max_speed_mps.0 / v.limits.max_accel_mps2.0.max(1e-6)) + 2.0 * GUARD_EXTRA_S + 1.0) / dt).ceil() as usize;
-            let end = self.vehicles[i].route.length();
-            self.vehicles[i].profile = Some(drive_on(self.vehicles[i].along, end, now, self.sumo_step, self.vehicles[i].limits.max_speed_mps));
-            self.vehicles[i].forced = true;
-            let mine = self.predict(i, now, dt, steps.clamp(1, 400), false);
-            let free = ctl.iter().filter(|&&j| j != i && self.vehicles[j].approach != self.vehicles[i].approach).all(|&j| {
-                let theirs = self.predict(j, now, dt, steps.clamp(1, 400), true);
-                !mine.iter().zip(&theirs).any(|(x, y)| x.overlaps(y))
-            });
-            if free {
-                self.deadlock_breaks += 1;
-                return;
+        // First pass with the guard's margin; if no vehicle can go, a second pass with the
+        // released vehicle's real body (a vehicle standing at the box edge can intrude on the
+        // enlarged body of one crossing diagonally in front of it while the real bodies are
+        // clear; each then waits for the other forever). Already released vehicles that stand
+        // again (the guard stopped them) are candidates again in the second pass.
+        for tight in [false, true] {
+            for &i in &order {
+                if self.vehicles[i].forced && (!tight || self.vehicles[i].tight) {
+                    continue;
+                }
+                let saved = (self.vehicles[i].profile.take(), self.vehicles[i].forced, self.vehicles[i].tight);
+                let v = &self.vehicles[i];
+                let steps = (((v.limits.max_speed_mps.0 / v.limits.max_accel_mps2.0.max(1e-6)) + 2.0 * GUARD_EXTRA_S + 1.0) / dt).ceil() as usize;
+                let end = self.vehicles[i].route.length();
+                self.vehicles[i].profile = Some(drive_on(self.vehicles[i].along, end, now, self.sumo_step, self.vehicles[i].limits.max_speed_mps));
+                self.vehicles[i].forced = true;
+                self.vehicles[i].tight = tight;
+                let mine = self.predict(i, now, dt, steps.clamp(1, 400), false);
+                let free = ctl.iter().filter(|&&j| j != i && self.vehicles[j].approach != self.vehicles[i].approach).all(|&j| {
+                    let theirs = self.predict(j, now, dt, steps.clamp(1, 400), true);
+                    !any_overlap(&mine, &theirs)
+                });
+                if free {
+                    self.deadlock_breaks += 1;
+                    return;
+                }
+                (self.vehicles[i].profile, self.vehicles[i].forced, self.vehicles[i].tight) = saved;
             }
-            self.vehicles[i].forced = false;
-            self.vehicles[i].profile = saved;
         }
     }
 
@@ -604,7 +629,7 @@ impl Controller {
     fn predict(&self, i: usize, now: Seconds, dt: f64, steps: usize, stop: bool) -> Vec<Body> {
         let v = &self.vehicles[i];
         let l = &v.limits;
-        let margin = GUARD_MARGIN * l.length_m.0;
+        let margin = if v.tight { 0.0 } else { GUARD_MARGIN * l.length_m.0 };
         let (mut s, mut speed) = (v.along.0, v.speed.0);
         let mut out = Vec::with_capacity(steps);
         for k in 0..steps {
@@ -715,6 +740,16 @@ fn profile_of_schedule(ss: &SpeedSchedule, along: Meters, now: Seconds) -> Profi
     Profile { t0: now, dt: ss.dt, along: a }
 }
 
+/// Whether two predictions overlap at some common step. A bounding-circle test per step skips
+/// the separating-axis test for bodies far apart (the common case with many vehicles).
+fn any_overlap(a: &[Body], b: &[Body]) -> bool {
+    a.iter().zip(b).any(|(x, y)| {
+        let r = 0.5 * (x.length.hypot(x.width) + y.length.hypot(y.width));
+        let (dx, dy) = (x.centre.x.0 - y.centre.x.0, x.centre.y.0 - y.centre.y.0);
+        dx * dx + dy * dy < r * r && x.overlaps(y)
+    })
+}
+
 /// The guard's priority key of a vehicle: whether its front is past its box entry, and how far.
 fn guard_key(v: &Tracked) -> (bool, f64) {
     let front = v.along.0 + 0.5 * v.limits.length_m.0;
@@ -738,6 +773,14 @@ fn drive_on(along: Meters, end: Meters, now: Seconds, step: Seconds, v_max: Mete
 fn profile_of(vp: &VehiclePlan, v: &Tracked, now: Seconds, step_s: Seconds, sumo_step: Seconds) -> Option<Profile> {
     let path = vp.path.as_ref()?;
     let Some(refined) = vp.refinement.as_ref() else { return grid_profile(vp, v, now, step_s) };
+    // A braking fallback of a vehicle standing still is "stay", whatever the grid trajectory the
+    // IM checked says: at some positions in a cell no Bézier in the corridor restarts from rest,
+    // and the vehicle would stay there cycle after cycle (seen under continuous traffic: queues
+    // frozen for minutes). Such a vehicle follows its grid trajectory instead (cell middles at
+    // the grid steps; SUMO clips the acceleration), the guard still applies.
+    if refined.status.is_fallback() && v.speed.0 < 0.05 * v.limits.max_speed_mps.0 && vp.path_indices.windows(2).any(|w| w[1] > w[0]) {
+        return grid_profile(vp, v, now, step_s);
+    }
     let traj = &refined.trajectory;
     let last = path.len().saturating_sub(1);
     let k_exit = vp.path_indices.iter().position(|&ix| ix as usize >= last);

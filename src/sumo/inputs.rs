@@ -139,11 +139,17 @@ pub fn route_xml(net: &Network, scenario: &Scenario) -> Result<String, InputsErr
         net.lane_path(&from, v.lane, &to)?;
         let _ = writeln!(s, "    <route id=\"r_{}\" edges=\"{from} {to}\"/>", xml_escape(&v.id));
     }
+    let generated: std::collections::HashSet<&str> =
+        scenario.vehicles.iter().enumerate().filter(|(i, _)| scenario.is_generated(*i)).map(|(_, v)| v.id.as_str()).collect();
     for v in &order {
         let pos = depart_pos(net, scenario, v)?;
+        // Placed vehicles are inserted exactly where the scenario puts them; generated (flow)
+        // vehicles keep SUMO's insertion checks, so a queue reaching their insertion point delays
+        // them (tripinfo departDelay) instead of inserting them into it.
+        let checks = if generated.contains(v.id.as_str()) { "" } else { " insertionChecks=\"none\"" };
         let _ = writeln!(
             s,
-            "    <vehicle id=\"{id}\" type=\"{vt}\" route=\"r_{id}\" depart=\"{d:.3}\" departLane=\"{l}\" departPos=\"{p:.4}\" departSpeed=\"{sp}\" insertionChecks=\"none\"/>",
+            "    <vehicle id=\"{id}\" type=\"{vt}\" route=\"r_{id}\" depart=\"{d:.3}\" departLane=\"{l}\" departPos=\"{p:.4}\" departSpeed=\"{sp}\"{checks}/>",
             id = xml_escape(&v.id),
             vt = xml_escape(&v.vtype),
             d = v.depart_s.0,

@@ -6,6 +6,7 @@
 //! turns a non-ok status into a non-zero exit code.
 
 use crate::config::Scenario;
+use crate::flows::FlowMetrics;
 use crate::core::planner::StageClock;
 use crate::core::units::Seconds;
 use crate::metrics::{parse_collisions, parse_tripinfo};
@@ -155,6 +156,7 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         planning_wall_s: 0.0,
         real_time_factor: 0.0,
         vehicles: Vec::new(),
+        flow: None,
     };
     let result = run_inner(opts, &mut summary);
     if let Err(f) = result {
@@ -181,6 +183,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         scenario.sumo.net = net;
     }
     let seed = opts.seed.unwrap_or(scenario.seed);
+    scenario.expand_flows(seed).map_err(|e| fail(RunStatus::SetupError, format!("{}: {e}", opts.scenario.display())))?;
     summary.scenario = scenario.name.clone();
     summary.seed = seed;
     let net = Network::load(&scenario.sumo.net).map_err(|e| fail(RunStatus::SetupError, e))?;
@@ -340,10 +343,15 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     }
     // Tripinfo confirms arrivals independently of TraCI.
     if let Ok(trips) = parse_tripinfo(&files.tripinfo) {
+        let ids: std::collections::HashSet<&str> = trips.iter().map(|t| t.id.as_str()).collect();
         for v in &mut summary.vehicles {
-            if trips.iter().any(|t| t.id == v.id) {
+            if ids.contains(v.id.as_str()) {
                 v.arrived = true;
             }
+        }
+        if let Some(flow) = &scenario.flow {
+            let generated = scenario.vehicles.len() - scenario.generated_from.unwrap_or(scenario.vehicles.len());
+            summary.flow = Some(FlowMetrics::from_trips(flow, &trips, generated, ctl.max_in_zone));
         }
     }
     loop_result?;

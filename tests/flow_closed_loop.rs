@@ -1,0 +1,50 @@
+//! Continuous traffic through a real SUMO (issue 9): `scenarios/road/flow-600.toml`, 600 veh/h in
+//! total for 10 simulated minutes of arrivals, with the CE manager. Zero SUMO collisions, no body
+//! overlap, no teleport (SUMO's log), every vehicle that entered the network leaves it (no
+//! deadlock: the run ends before `max_sim_time_s` with every generated vehicle in tripinfo), and
+//! the flow metrics are consistent with the tripinfo file.
+//!
+//! Wall time: the planning cycle dominates (≈ 30–50 ms per cycle on this machine with 5–15
+//! vehicles in the zone, ≈ 650 cycles), so this test takes about 30–60 s; see docs/flows.md.
+
+mod closed_loop_support;
+
+use ceim::config::Scenario;
+use ceim::metrics::parse_tripinfo;
+use ceim::output::RunStatus;
+use closed_loop_support::{root, run_scenario, tmp_dir};
+
+#[test]
+fn flow_600_ten_minutes_no_collision_no_deadlock() {
+    let scenario = "scenarios/road/flow-600.toml";
+    let out = tmp_dir("flow-600");
+    let s = run_scenario(scenario, &out, None);
+    assert_eq!(s.status, RunStatus::Ok, "{:?}", s.message);
+    assert_eq!(s.collisions, 0, "SUMO collisions {:?}", s.collision_events);
+    assert_eq!(s.overlaps, 0, "body overlaps {:?}", s.overlap_events);
+    let log = std::fs::read_to_string(out.join("sumo/sumo.log")).unwrap();
+    assert!(!log.to_lowercase().contains("teleport"), "teleport in SUMO's log:\n{log}");
+
+    let mut sc = Scenario::load(&root().join(scenario)).unwrap();
+    let flow = sc.flow.clone().unwrap();
+    assert!((flow.duration_s.0 - 600.0).abs() < 1e-9 && (flow.total_vehicles_per_hour() - 600.0).abs() < 1e-9);
+    sc.expand_flows(sc.seed).unwrap();
+    let generated = sc.vehicles.len();
+    // Poisson arrivals at 600 veh/h over 10 min: 100 expected.
+    assert!((70..=130).contains(&generated), "{generated} vehicles generated");
+    // Every generated vehicle entered and left (tripinfo is written at arrival).
+    let trips = parse_tripinfo(&out.join("sumo/tripinfo.xml")).unwrap();
+    assert_eq!(trips.len(), generated, "vehicles in tripinfo");
+    assert!(s.vehicles.iter().all(|v| v.arrived && v.zone_entry_s.is_some() && v.zone_exit_s.is_some()));
+    assert!(s.sim_time_s < sc.sumo.max_sim_time_s.0);
+
+    let m = s.flow.as_ref().expect("flow metrics in the summary");
+    assert_eq!(m.generated, generated);
+    assert_eq!(m.measured, m.measured_arrived);
+    assert!(m.measured > 0 && m.measured < generated, "warm-up excluded: {m:?}");
+    // Throughput in the window is the demand give or take the Poisson noise and the queue.
+    assert!(m.throughput_veh_h > 300.0 && m.throughput_veh_h < 900.0, "{m:?}");
+    let (mean, p95) = (m.delay_mean_s.unwrap(), m.delay_p95_s.unwrap());
+    assert!(mean >= 0.0 && p95 >= mean, "{m:?}");
+    assert!(m.max_in_zone >= 4, "{m:?}");
+}
