@@ -19,6 +19,7 @@
 //! the ordering of the paper's Fig. 8 (its bar heights are not given in the text).
 
 pub mod figures;
+pub mod flows;
 pub mod runner;
 
 

@@ -8,7 +8,7 @@
 //! order (scenario, method, seed) whatever the completion order, so `--jobs 2` gives the same
 //! file as `--jobs 1` apart from the timing column `planning_hz`.
 
-use super::{figures, summarize, table_md, CompareRow};
+use super::{figures, flows, summarize, table_md, CompareRow};
 use crate::config::Scenario;
 use crate::output::{read_csv, Summary, VehicleRow};
 use crate::sumo::run::{run, RunOptions};
@@ -176,8 +176,26 @@ pub fn compare(opts: &CompareOptions) -> Result<Vec<CompareRow>, CompareError> {
     write(&opts.out.join("table.md"), &table_md(&sums, &opts.command))?;
     write(&opts.out.join("weights.svg"), &figures::weights_svg(&sums))?;
     write(&opts.out.join("metrics.svg"), &figures::metrics_svg(&sums))?;
-    // One space-time diagram per scenario and method: the first seed.
-    for job in jobs.iter().filter(|j| j.seed == jobs.iter().find(|k| k.scenario == j.scenario).map_or(j.seed, |k| k.seed)) {
+    // Flow scenarios: flows.csv, flows.md, delay_vs_demand.svg.
+    let flow_rows: Vec<flows::FlowRow> = jobs
+        .iter()
+        .zip(&rows)
+        .filter_map(|(job, row)| Summary::read(&job.dir).ok().and_then(|s| flows::FlowRow::of(&s, &job.scenario, &job.method, job.seed, &row.status)))
+        .collect();
+    if !flow_rows.is_empty() {
+        let file = opts.out.join("flows.csv");
+        let mut w = csv::Writer::from_writer(Vec::new());
+        for r in &flow_rows {
+            w.serialize(r).map_err(|e| CompareError::Write { file: file.clone(), message: e.to_string() })?;
+        }
+        let bytes = w.into_inner().map_err(|e| CompareError::Write { file: file.clone(), message: e.to_string() })?;
+        write(&file, &String::from_utf8_lossy(&bytes))?;
+        write(&opts.out.join("flows.md"), &flows::flows_md(&flow_rows, &opts.methods, &opts.command))?;
+        write(&opts.out.join("delay_vs_demand.svg"), &flows::delay_vs_demand_svg(&flow_rows, &opts.methods))?;
+    }
+    // One space-time diagram per scenario and method: the first seed (not for flow scenarios:
+    // a hundred vehicles make it unreadable).
+    for job in jobs.iter().filter(|j| !flow_rows.iter().any(|f| f.scenario == j.scenario)).filter(|j| j.seed == jobs.iter().find(|k| k.scenario == j.scenario).map_or(j.seed, |k| k.seed)) {
         let (Ok(summary), Ok(vrows)) = (Summary::read(&job.dir), read_csv::<VehicleRow>(&job.dir.join("vehicles.csv"))) else { continue };
         if vrows.is_empty() {
             continue;

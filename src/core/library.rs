@@ -196,6 +196,22 @@ impl TrajectoryLibrary {
     /// All path indices, trajectory after trajectory.
     pub fn flat(&self) -> &[u32] { &self.idx }
 
+    /// Keep only the trajectories for which `keep` is true (order preserved); returns how many
+    /// are left.
+    pub fn retain(&mut self, mut keep: impl FnMut(&[u32]) -> bool) -> usize {
+        let n = self.horizon.max(1);
+        let mut w = 0;
+        for k in 0..self.len() {
+            let (a, b) = (k * n, (k + 1) * n);
+            if keep(&self.idx[a..b]) {
+                self.idx.copy_within(a..b, w * n);
+                w += 1;
+            }
+        }
+        self.idx.truncate(w * n);
+        w
+    }
+
     /// Iterate over the trajectories.
     pub fn iter(&self) -> impl Iterator<Item = &[u32]> + '_ { self.idx.chunks_exact(self.horizon.max(1)) }
 }

@@ -287,6 +287,10 @@ pub struct Planner {
     offsets: Vec<Vec<u32>>,
     risk: RiskMap,
     last_instance: Option<CeInstance>,
+    /// Each vehicle's last sampled trajectory (path indices) and its cycle time, for
+    /// `commit_box`.
+    previous: HashMap<VehicleId, (Seconds, Vec<u32>)>,
+    last_committed: Vec<VehicleId>,
 }
 
 /// The checks every planner (CE and the baselines) makes before building its grid: the settings
@@ -330,6 +334,8 @@ impl Planner {
             offsets: Vec::new(),
             risk: RiskMap::default(),
             last_instance: None,
+            previous: HashMap::new(),
+            last_committed: Vec::new(),
         })
     }
 
@@ -353,6 +359,43 @@ impl Planner {
 
     /// The CE instance of the last cycle (for inspection and `solve-ce` dumps).
     pub fn last_instance(&self) -> Option<&CeInstance> { self.last_instance.as_ref() }
+
+    /// The vehicles whose previous plan was committed in the last cycle (`commit_box`).
+    pub fn last_committed(&self) -> &[VehicleId] { &self.last_committed }
+
+    /// Whether grid cell `c` lies in the junction box.
+    fn in_box(&self, c: Cell) -> bool {
+        let p = self.grid.cell_center(c);
+        let h = self.geometry.half_box().0;
+        p.x.0.abs() < h && p.y.0.abs() < h
+    }
+
+    /// The committed trajectory of a vehicle at path index `l` now (`commit_box`): its previous
+    /// sampled trajectory shifted by the grid steps elapsed, re-anchored at `l` and extended by
+    /// advancing one cell per step; `None` when it is not committed (no previous plan, neither in
+    /// the box now nor entering it at the next step by that plan).
+    fn committed_trajectory(&self, id: &VehicleId, now: Seconds, path: &GridPath, l: usize) -> Option<Vec<u32>> {
+        let (t0, prev) = self.previous.get(id)?;
+        let n = self.settings.horizon_steps as usize;
+        let shift = ((now.0 - t0.0) / self.settings.step_s.0).round().max(0.0) as usize;
+        if prev.len() != n || shift >= n {
+            return None;
+        }
+        let last = path.len().checked_sub(1)? as i64;
+        let off = l as i64 - i64::from(prev[shift]);
+        let mut traj: Vec<u32> = Vec::with_capacity(n);
+        for k in 0..n {
+            let ix = match prev.get(shift + k) {
+                Some(&p) => (i64::from(p) + off).clamp(0, last),
+                None => (i64::from(traj[k - 1]) + 1).min(last),
+            };
+            traj.push(ix as u32);
+        }
+        let cells = path.cells();
+        let now_in = self.in_box(cells[l]);
+        let next_in = traj.get(1).is_some_and(|&i| self.in_box(cells[i as usize]));
+        (now_in || next_in).then_some(traj)
+    }
 
     /// The cached grid path of a vehicle, computing it if needed.
     fn path_for(&mut self, v: &VehicleState) -> Result<Arc<GridPath>, GridError> {
@@ -441,8 +484,18 @@ impl Planner {
             let v = &snapshot.vehicles[i];
             let vp = &out[i];
             let (Some(path), Some(l)) = (vp.path.as_ref(), vp.l) else { continue };
+            self.libs[j].regenerate(l, path.len() - 1, m, n).map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })?;
+        }
+        if self.settings.commit_box {
+            self.commit(snapshot, &out, &planned);
+        } else {
+            self.last_committed.clear();
+        }
+        for (j, &i) in planned.iter().enumerate() {
+            let v = &snapshot.vehicles[i];
+            let vp = &out[i];
+            let (Some(path), Some(l)) = (vp.path.as_ref(), vp.l) else { continue };
             let lib = &mut self.libs[j];
-            lib.regenerate(l, path.len() - 1, m, n).map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })?;
             preferences_into(lib, v.preference, self.settings.efficiency_unit, self.settings.cell_size_m, self.settings.epsilon, &mut self.prefs[j])
                 .map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })?;
             let cells = &mut self.cells[j];
@@ -558,6 +611,15 @@ impl Planner {
             }
         }
         let t_refine = clock.now();
+        if self.settings.commit_box {
+            self.previous.clear();
+            for &i in &planned {
+                let vp = &out[i];
+                if vp.chosen.is_some() {
+                    self.previous.insert(vp.id.clone(), (snapshot.time, vp.path_indices.clone()));
+                }
+            }
+        }
         let plan = Plan {
             time: snapshot.time,
             cycle: self.cycle,
@@ -579,6 +641,53 @@ impl Planner {
         self.last_instance = Some(instance);
         self.cycle += 1;
         Ok(plan)
+    }
+}
+
+impl Planner {
+    /// `commit_box` (see [`PlannerSettings::commit_box`]): restrict each committed vehicle's
+    /// library (`self.libs[j]`, already generated) to its committed trajectory, then drop from
+    /// the others' libraries the trajectories that meet a committed one.
+    fn commit(&mut self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize]) {
+        self.last_committed.clear();
+        let mut fixed: Vec<(usize, Approach, Vec<Cell>)> = Vec::new();
+        for (j, &i) in planned.iter().enumerate() {
+            let vp = &out[i];
+            let (Some(path), Some(l)) = (vp.path.as_ref(), vp.l) else { continue };
+            let Some(traj) = self.committed_trajectory(&vp.id, snapshot.time, path, l) else { continue };
+            // Only a trajectory of the library (the shift can leave it, e.g. after the guard
+            // held the vehicle): then the vehicle is not committed this cycle.
+            if self.libs[j].iter().any(|t| t == traj.as_slice()) {
+                self.libs[j].retain(|t| t == traj.as_slice());
+                let cells = traj.iter().map(|&ix| path.cells()[ix as usize]).collect();
+                fixed.push((j, snapshot.vehicles[i].approach, cells));
+                self.last_committed.push(vp.id.clone());
+            }
+        }
+        if fixed.is_empty() {
+            return;
+        }
+        for (j, &i) in planned.iter().enumerate() {
+            if fixed.iter().any(|f| f.0 == j) {
+                continue;
+            }
+            let Some(path) = out[i].path.as_ref() else { continue };
+            let pc = path.cells();
+            let approach = snapshot.vehicles[i].approach;
+            let meets = |t: &[u32]| {
+                fixed.iter().any(|(_, fa, fc)| {
+                    let swept = *fa != approach;
+                    (1..t.len().min(fc.len())).any(|k| {
+                        let (a, a0) = (pc[t[k] as usize], pc[t[k - 1] as usize]);
+                        a == fc[k] || (swept && (a0 == fc[k] || a == fc[k - 1]))
+                    })
+                })
+            };
+            let lib = &mut self.libs[j];
+            if lib.iter().any(|t| !meets(t)) {
+                lib.retain(|t| !meets(t));
+            }
+        }
     }
 }
 

@@ -74,6 +74,11 @@ pub struct PlannerSettings {
     pub planning_period_s: Seconds,
     /// Safety layer: redraw conflicting joint samples (on by default; off reproduces the paper).
     pub safety_layer: bool,
+    /// Committed cells (beyond the paper; off by default): a vehicle inside the junction box, or
+    /// entering it at the next step by its previous plan, keeps that plan (shifted to now) as its
+    /// only trajectory, and the other vehicles' libraries drop the trajectories that would meet
+    /// its cells (same cell and step, or swept across approaches), unless none would be left.
+    pub commit_box: bool,
     /// Degree of the Bézier pieces of the refined trajectory (dimensionless, ≥ 4).
     pub bezier_degree: u32,
 }
@@ -91,6 +96,7 @@ impl Default for PlannerSettings {
             risk_form: RiskForm::Product,
             planning_period_s: Seconds(0.2),
             safety_layer: true,
+            commit_box: false,
             bezier_degree: 5,
         }
     }
