@@ -195,6 +195,10 @@ pub struct Summary {
     pub real_time_factor: f64,
     /// Per-vehicle summaries.
     pub vehicles: Vec<VehicleSummary>,
+    /// Planning cycles whose wall time exceeded `planner.planning_period_s` (SUMO waits for the
+    /// planner: the commands still apply at the same simulated time).
+    #[serde(default)]
+    pub cycles_over_budget: u64,
     /// Continuous-traffic metrics (scenarios with a `[flow]` section), from SUMO's tripinfo.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flow: Option<crate::flows::FlowMetrics>,

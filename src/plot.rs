@@ -397,6 +397,7 @@ mod tests {
             planning_wall_s: 0.0,
             real_time_factor: 0.0,
             vehicles: vec![],
+            cycles_over_budget: 0,
             flow: None,
         };
         let svg = probabilities_svg(&summary, &plans, 1);

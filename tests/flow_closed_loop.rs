@@ -47,4 +47,6 @@ fn flow_600_ten_minutes_no_collision_no_deadlock() {
     let (mean, p95) = (m.delay_mean_s.unwrap(), m.delay_p95_s.unwrap());
     assert!(mean >= 0.0 && p95 >= mean, "{m:?}");
     assert!(m.max_in_zone >= 4, "{m:?}");
+    // Over-budget cycles (wall time > planning period) are counted, never fatal.
+    assert!(s.cycles_over_budget <= s.planning_cycles);
 }

@@ -240,6 +240,9 @@ pub struct Controller {
     pub deadlock_breaks: u64,
     /// Largest number of present vehicles inside the control zone at one step.
     pub max_in_zone: usize,
+    /// Planning cycles whose wall time exceeded the planning period (the co-simulation waits for
+    /// the planner, so such a cycle costs wall time only; counted for the report).
+    pub cycles_over_budget: u64,
     stall: Seconds,
     /// Wall time per stage and cycle, seconds: library, risk, ce, sample, refine, cycle.
     pub stage_samples: [Vec<f64>; 6],
@@ -298,6 +301,7 @@ impl Controller {
             guard_interventions: 0,
             deadlock_breaks: 0,
             max_in_zone: 0,
+            cycles_over_budget: 0,
             stall: Seconds::ZERO,
             stage_samples: Default::default(),
             snapshot: Snapshot::default(),
@@ -687,6 +691,9 @@ impl Controller {
             self.ce_fallbacks += 1;
         }
         let t = &plan.timings;
+        if t.cycle.0 > self.period.0 {
+            self.cycles_over_budget += 1;
+        }
         for (k, d) in [t.library, t.risk, t.ce, t.sample, t.refine, t.cycle].into_iter().enumerate() {
             self.stage_samples[k].push(d.0);
         }

@@ -156,6 +156,7 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         planning_wall_s: 0.0,
         real_time_factor: 0.0,
         vehicles: Vec::new(),
+        cycles_over_budget: 0,
         flow: None,
     };
     let result = run_inner(opts, &mut summary);
@@ -295,6 +296,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     summary.ce_fallbacks = ctl.ce_fallbacks;
     summary.guard_interventions = ctl.guard_interventions;
     summary.deadlock_breaks = ctl.deadlock_breaks;
+    summary.cycles_over_budget = ctl.cycles_over_budget;
     let s = &ctl.stage_samples;
     summary.stages = StageStats {
         library: Stat::of(&s[0]),
