@@ -4,8 +4,8 @@
 //! deadlock: the run ends before `max_sim_time_s` with every generated vehicle in tripinfo), and
 //! the flow metrics are consistent with the tripinfo file.
 //!
-//! Wall time: the planning cycle dominates (≈ 30–50 ms per cycle on this machine with 5–15
-//! vehicles in the zone, ≈ 650 cycles), so this test takes about 30–60 s; see docs/flows.md.
+//! Wall time: the planning cycle dominates; with main's CE and refinement (≈ 4 ms per cycle with
+//! 5–15 vehicles in the zone, ≈ 620 cycles) the test takes ≈ 7 s; see docs/flows.md.
 
 mod closed_loop_support;
 
