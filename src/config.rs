@@ -78,6 +78,20 @@ impl Default for ControllerSettings {
     fn default() -> Self { Self { guard: true } }
 }
 
+/// Result-folder settings of `ceim run` (`[output]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OutputSettings {
+    /// Most failed refinement QPs written to `<out>/qp-dumps/` per run (files, no unit); only
+    /// the first per vehicle and distinct reason is written, the rest are counted in
+    /// `summary.json` (`qp_dumps_skipped`). 0 writes none.
+    pub max_qp_dumps: usize,
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self { Self { max_qp_dumps: 20 } }
+}
+
 /// One vehicle of a scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -139,6 +153,8 @@ pub struct Scenario {
     pub sumo: SumoSettings,
     /// Closed-loop controller settings.
     pub controller: ControllerSettings,
+    /// Result-folder settings.
+    pub output: OutputSettings,
     /// Vehicle types by name.
     pub vtypes: BTreeMap<String, VehicleLimits>,
     /// The vehicles.
@@ -157,6 +173,7 @@ impl Default for Scenario {
             planner: PlannerSettings::default(),
             sumo: SumoSettings::default(),
             controller: ControllerSettings::default(),
+            output: OutputSettings::default(),
             vtypes,
             vehicles: Vec::new(),
         }

@@ -11,6 +11,7 @@ pub mod metrics;
 pub mod output;
 pub mod plot;
 pub mod plot_hist;
+pub mod qp_dumps;
 pub mod core;
 pub mod sumo;
 pub mod traci;

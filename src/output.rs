@@ -183,6 +183,17 @@ pub struct Summary {
     /// Vehicles the controller's deadlock breaker released (see `crate::sumo::cosim`).
     #[serde(default)]
     pub deadlock_breaks: u64,
+    /// Vehicle-cycles whose trajectory refinement fell back (braking profile, see
+    /// `crate::core::refine`).
+    #[serde(default)]
+    pub qp_fallbacks: u64,
+    /// Failed refinement QPs written to `qp-dumps/` (see `crate::qp_dumps`).
+    #[serde(default)]
+    pub qp_dumps_written: u64,
+    /// Failed refinement QPs not written (repeated vehicle and reason, or past
+    /// `[output] max_qp_dumps`).
+    #[serde(default)]
+    pub qp_dumps_skipped: u64,
     /// Wall time per planner stage.
     pub stages: StageStats,
     /// Controller overhead per SUMO step (everything but the step round trip), in seconds.

@@ -9,6 +9,7 @@ use crate::config::Scenario;
 use crate::core::planner::StageClock;
 use crate::core::units::Seconds;
 use crate::metrics::{parse_collisions, parse_tripinfo};
+use crate::qp_dumps::DumpWriter;
 use crate::output::{CsvLog, OutputError, RunStatus, Stat, StageStats, Summary, VehicleSummary, Versions};
 use crate::sumo::cosim::{Command, Controller, StepOutput};
 use crate::sumo::inputs::{prepare, SumoFiles};
@@ -150,6 +151,9 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         guard: opts.guard.unwrap_or(true),
         guard_interventions: 0,
         deadlock_breaks: 0,
+        qp_fallbacks: 0,
+        qp_dumps_written: 0,
+        qp_dumps_skipped: 0,
         stages: StageStats::default(),
         controller_step: Stat::default(),
         sumo_step: Stat::default(),
@@ -198,6 +202,12 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     let out_err = |e: OutputError| fail(RunStatus::SetupError, e);
     let mut vlog = CsvLog::create(&opts.out.join("vehicles.csv")).map_err(out_err)?;
     let mut plog = CsvLog::create(&opts.out.join("plans.csv")).map_err(out_err)?;
+    let dump_dir = opts.out.join("qp-dumps");
+    // Dumps of an earlier run into the same folder would mix with this run's.
+    if dump_dir.exists() {
+        std::fs::remove_dir_all(&dump_dir).map_err(|e| fail(RunStatus::SetupError, format!("{}: {e}", dump_dir.display())))?;
+    }
+    let mut dumps = DumpWriter::new(&dump_dir, scenario.output.max_qp_dumps, &scenario.name, seed);
     // A summary exists from the start: a run killed hard still leaves one saying `running`.
     summary.write(&opts.out).map_err(out_err)?;
 
@@ -260,6 +270,12 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
             loop_result = Err(fail(RunStatus::SetupError, e));
             break;
         }
+        if let Some(plan) = &out.plan {
+            if let Err(e) = dumps.record(res.time, plan) {
+                loop_result = Err(fail(RunStatus::SetupError, e));
+                break;
+            }
+        }
         ctrl_times.push(t_ctrl.elapsed().as_secs_f64());
         if res.min_expected <= 0 {
             break;
@@ -300,6 +316,9 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     summary.ce_fallbacks = ctl.ce_fallbacks;
     summary.guard_interventions = ctl.guard_interventions;
     summary.deadlock_breaks = ctl.deadlock_breaks;
+    summary.qp_fallbacks = dumps.fallbacks;
+    summary.qp_dumps_written = dumps.written;
+    summary.qp_dumps_skipped = dumps.skipped;
     let s = &ctl.stage_samples;
     summary.stages = StageStats {
         library: Stat::of(&s[0]),

@@ -1,4 +1,4 @@
-//! `ceim plan SCENARIO.toml [--seed S] [--json]`: one planning cycle from a scenario's initial
+//! `ceim plan SCENARIO.toml [--seed S] [--json] [--dump-dir DIR]`: one planning cycle from a scenario's initial
 //! vehicle states, without SUMO. Each vehicle starts on the analytic centreline of its route,
 //! `start_offset_m` before the junction box, at `depart_speed_mps` (all vehicles of the file are
 //! placed, whatever their `depart_s`).
@@ -25,6 +25,11 @@ pub struct Args {
     /// Print machine-readable JSON instead of text.
     #[arg(long)]
     json: bool,
+    /// Write each failed refinement QP (a fallback's Clarabel problem, as `ceim run` writes to
+    /// `<out>/qp-dumps/`) to this folder as `t<time>_<vehicle>.json`. The `--json` output
+    /// holds them too (`refinement.dumps`).
+    #[arg(long, value_name = "DIR")]
+    dump_dir: Option<PathBuf>,
 }
 
 /// A [`StageClock`] on `std::time::Instant`.
@@ -88,6 +93,11 @@ pub fn run(args: Args) -> Result<ExitCode> {
         .with_seed(seed);
     let clock = InstantClock::new();
     let plan = planner.step(&snapshot, &clock)?;
+    if let Some(dir) = &args.dump_dir {
+        let mut w = ceim::qp_dumps::DumpWriter::new(dir, sc.output.max_qp_dumps, &sc.name, seed);
+        w.record(snapshot.time, &plan)?;
+        eprintln!("{} refinement fallbacks, {} QP dumps written to {}, {} skipped", w.fallbacks, w.written, dir.display(), w.skipped);
+    }
     if args.json {
         let out = JsonOut {
             scenario: &sc.name,

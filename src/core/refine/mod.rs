@@ -1011,7 +1011,9 @@ fn eq_optimum(st: &Structure, bounds: &Bounds) -> Option<[Vec<f64>; 2]> {
     Some(z)
 }
 
-fn clarabel_settings() -> DefaultSettings<f64> {
+/// The Clarabel settings the refiner solves with (quiet, no presolve, 100 iterations, 1e-10
+/// tolerances); re-solving a [`QpDump`] with them reproduces the refiner's verdict.
+pub fn clarabel_settings() -> DefaultSettings<f64> {
     DefaultSettings {
         verbose: false,
         presolve_enable: false,
