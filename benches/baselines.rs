@@ -3,7 +3,7 @@
 //! iteration, so FCFS and NE really allocate/solve instead of driving a commitment). Prints a
 //! table of medians after criterion's report. Run: `cargo bench --bench baselines`.
 
-use ceim::core::baselines::{build, Method};
+use ceim::core::baselines::build;
 use ceim::core::planner::{Snapshot, StageClock};
 use ceim::core::settings::{CrossroadGeometry, PlannerSettings};
 use ceim::core::units::Seconds;

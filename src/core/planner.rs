@@ -209,6 +209,28 @@ pub struct VehiclePlan {
     pub refine_error: Option<String>,
 }
 
+impl VehiclePlan {
+    /// A plan entry with no path or trajectory yet (status `Planned`).
+    pub fn empty(id: VehicleId) -> VehiclePlan {
+        VehiclePlan {
+            id,
+            status: VehicleStatus::Planned,
+            path: None,
+            l: None,
+            library_size: 0,
+            p0: Vec::new(),
+            s: Vec::new(),
+            p: Vec::new(),
+            chosen: None,
+            sample_kind: None,
+            path_indices: Vec::new(),
+            trajectory: Vec::new(),
+            refinement: None,
+            refine_error: None,
+        }
+    }
+}
+
 /// The CE stage's outcome.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CeReport {
@@ -443,22 +465,7 @@ impl Planner {
         let mut out: Vec<VehiclePlan> = Vec::with_capacity(snapshot.vehicles.len());
         let mut planned: Vec<usize> = Vec::new(); // indices into snapshot / out
         for v in &snapshot.vehicles {
-            let mut vp = VehiclePlan {
-                id: v.id.clone(),
-                status: VehicleStatus::Planned,
-                path: None,
-                l: None,
-                library_size: 0,
-                p0: Vec::new(),
-                s: Vec::new(),
-                p: Vec::new(),
-                chosen: None,
-                sample_kind: None,
-                path_indices: Vec::new(),
-                trajectory: Vec::new(),
-                refinement: None,
-                refine_error: None,
-            };
+            let mut vp = VehiclePlan::empty(v.id.clone());
             match self.path_for(v) {
                 Err(e) => vp.status = VehicleStatus::NoPath(e.to_string()),
                 Ok(path) => {

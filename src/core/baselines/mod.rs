@@ -211,7 +211,7 @@ impl GridStage {
         let mut out = Vec::with_capacity(snapshot.vehicles.len());
         let mut planned = Vec::new();
         for (i, v) in snapshot.vehicles.iter().enumerate() {
-            let mut vp = empty_plan(v.id.clone());
+            let mut vp = VehiclePlan::empty(v.id.clone());
             match self.path_for(v) {
                 Err(e) => vp.status = VehicleStatus::NoPath(e.to_string()),
                 Ok(path) => {
@@ -275,26 +275,6 @@ fn check_vehicle(v: &VehicleState) -> Result<(), PlannerError> {
         return bad("preference alpha/beta is not finite");
     }
     v.limits.validate("limits").map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })
-}
-
-/// A plan entry with no trajectory yet.
-pub fn empty_plan(id: VehicleId) -> VehiclePlan {
-    VehiclePlan {
-        id,
-        status: VehicleStatus::Planned,
-        path: None,
-        l: None,
-        library_size: 0,
-        p0: Vec::new(),
-        s: Vec::new(),
-        p: Vec::new(),
-        chosen: None,
-        sample_kind: None,
-        path_indices: Vec::new(),
-        trajectory: Vec::new(),
-        refinement: None,
-        refine_error: None,
-    }
 }
 
 /// Fill a plan entry with the chosen trajectory (library index or hold) of a prepared vehicle;
