@@ -31,13 +31,14 @@ fn killed_sumo_is_an_error_row_and_the_batch_goes_on() {
     let _ = std::fs::remove_dir_all(&dir);
     let mut child = Command::new(env!("CARGO_BIN_EXE_ceim"))
         .current_dir(root())
-        .args(["batch", "scenarios/paper/two-vehicle.toml", "--runs", "3", "--seed", "2", "--jobs", "1", "--out"])
+        .args(["batch", "scenarios/road/burst-32.toml", "--runs", "3", "--seed", "2", "--jobs", "1", "--out"])
         .arg(&dir)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    // Kill the first SUMO the batch starts.
+    // Kill the first SUMO the batch starts (a run of this scenario lasts about 2 s of wall time,
+    // so 100 ms after its SUMO appears it is mid-run; the paper two-vehicle run became too short).
     let t0 = Instant::now();
     let victim = loop {
         if let Some(p) = children_named(child.id(), "sumo").first() {

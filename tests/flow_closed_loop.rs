@@ -50,3 +50,33 @@ fn flow_600_ten_minutes_no_collision_no_deadlock() {
     // Over-budget cycles (wall time > planning period) are counted, never fatal.
     assert!(s.cycles_over_budget <= s.planning_cycles);
 }
+
+/// Issue 9's scale test: 32 vehicles forced into the control zone at once
+/// (`scenarios/road/burst-32.toml`: eight standing in a queue on every approach, the first at the
+/// box). Zero SUMO collisions, no overlap, no teleport, and every vehicle leaves (no deadlock):
+/// the run must end well before `max_sim_time_s`. Before the safety layer settled conflicts in
+/// right-of-way order, 24 of the 32 stood still from t ≈ 50 s until the time limit.
+#[test]
+fn burst_32_at_once_no_collision_no_deadlock() {
+    let scenario = "scenarios/road/burst-32.toml";
+    let out = tmp_dir("burst-32");
+    let s = run_scenario(scenario, &out, None);
+    assert_eq!(s.status, RunStatus::Ok, "{:?}", s.message);
+    assert_eq!(s.collisions, 0, "SUMO collisions {:?}", s.collision_events);
+    assert_eq!(s.overlaps, 0, "body overlaps {:?}", s.overlap_events);
+    let log = std::fs::read_to_string(out.join("sumo/sumo.log")).unwrap();
+    assert!(!log.to_lowercase().contains("teleport"), "teleport in SUMO's log:\n{log}");
+    assert_eq!(s.vehicles.len(), 32);
+    assert!(s.vehicles.iter().all(|v| v.arrived && v.zone_exit_s.is_some()), "not all left the zone");
+    let trips = parse_tripinfo(&out.join("sumo/tripinfo.xml")).unwrap();
+    assert_eq!(trips.len(), 32, "vehicles in tripinfo");
+    let sc = Scenario::load(&root().join(scenario)).unwrap();
+    assert!(s.sim_time_s < 0.5 * sc.sumo.max_sim_time_s.0, "took {} s", s.sim_time_s);
+    // All 32 were in the planner's first cycle at once.
+    let mut rd = csv::Reader::from_path(out.join("plans.csv")).unwrap();
+    let h = rd.headers().unwrap().clone();
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let (cyc, status) = (col("cycle"), col("status"));
+    let first = rd.records().map(|r| r.unwrap()).filter(|r| &r[cyc] == "0" && &r[status] == "planned").count();
+    assert_eq!(first, 32, "vehicles planned in cycle 0");
+}

@@ -92,7 +92,10 @@ fn lib_for(approach: Approach, offset_cells: f64, m: u32, n: u32) -> Lib {
 }
 
 fn views(libs: &[Lib]) -> Vec<SampleVehicle<'_>> {
-    libs.iter().map(|l| SampleVehicle { approach: l.approach, p: &l.p, cells: &l.cells, offsets: &l.offsets, horizon: l.n }).collect()
+    libs.iter()
+        .enumerate()
+        .map(|(k, l)| SampleVehicle { approach: l.approach, p: &l.p, cells: &l.cells, offsets: &l.offsets, horizon: l.n, rank: k as u32 })
+        .collect()
 }
 
 #[test]
@@ -120,19 +123,28 @@ fn safety_layer_resolves_a_constructed_crossing_conflict() {
 }
 
 #[test]
-fn safety_layer_holds_the_farther_vehicle_when_the_library_cannot_avoid() {
+fn safety_layer_holds_the_lower_ranked_vehicle_when_the_library_cannot_avoid() {
     // m = 1: one trajectory each (constant speed). East is 4 cells from the crossing cell, north
     // 3: north is in it at t = 3, east at t = 4 — a swept conflict no library trajectory avoids.
     let libs = [lib_for(Approach::West, 2.5, 1, 6), lib_for(Approach::South, 2.5, 1, 6)];
-    let vs = views(&libs);
+    let mut vs = views(&libs);
+    // North (closer) goes first, as the planner's right-of-way order has it.
+    vs[0].rank = 1;
+    vs[1].rank = 0;
     let out = sample_profile(&vs, &mut cycle_rng(1, 0), true);
     assert!(out.safety.initial_conflicts > 0);
     assert_eq!(out.safety.final_conflicts, 0);
     assert_eq!(out.safety.holds, 1);
-    // East is farther from the shared cell (d = 4 vs 3): it holds.
+    // East is ranked second: it holds.
     assert_eq!(out.choices[0].kind, SampleKind::Hold);
     assert_eq!(out.choices[0].trajectory, None);
     assert_eq!(out.choices[1].trajectory, Some(0));
+    // The other order: north holds, east keeps its only trajectory.
+    vs[0].rank = 0;
+    vs[1].rank = 1;
+    let out = sample_profile(&vs, &mut cycle_rng(1, 0), true);
+    assert_eq!(out.safety.final_conflicts, 0);
+    assert_eq!((out.choices[0].trajectory, out.choices[1].kind), (Some(0), SampleKind::Hold));
 }
 
 /// Sampler inputs for the vehicles of a synthetic snapshot, with random distributions

@@ -26,6 +26,7 @@ use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
 use super::library::{library_size_bound, preferences_into, Preferences, TrajectoryLibrary, MAX_LIBRARY};
 use super::risk::{LibraryCells, RiskMap};
+use super::priority::{priority_order, PriorityKey};
 use super::sample::{cycle_rng, sample_profile, SafetyReport, SampleKind, SampleVehicle};
 use super::settings::{Approach, CrossroadGeometry, EfficiencyUnit, InvalidSetting, PlannerSettings, Preference, Turn, VehicleLimits};
 use super::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
@@ -563,7 +564,8 @@ impl Planner {
         };
         let t_ce = clock.now();
 
-        // 5. Sampling and safety layer.
+        // 5. Sampling and safety layer (resolving in the guards' right-of-way order).
+        let ranks = self.ranks(snapshot, &out, &planned);
         let sv: Vec<SampleVehicle<'_>> = planned
             .iter()
             .enumerate()
@@ -573,6 +575,7 @@ impl Planner {
                 cells: &self.cells[j],
                 offsets: &self.offsets[j],
                 horizon: self.libs[j].horizon(),
+                rank: ranks[j],
             })
             .collect();
         let mut rng = cycle_rng(self.seed, self.cycle);
@@ -652,6 +655,29 @@ impl Planner {
 }
 
 impl Planner {
+    /// The right-of-way rank of each planned vehicle ([`crate::core::priority`]: front in the
+    /// box, then further past / closer to its box entry, then the smaller id), 0 first. The box
+    /// entry is where its grid path's first box cell begins.
+    fn ranks(&self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize]) -> Vec<u32> {
+        let keys: Vec<PriorityKey<'_>> = planned
+            .iter()
+            .map(|&i| {
+                let v = &snapshot.vehicles[i];
+                let entry = out[i]
+                    .path
+                    .as_ref()
+                    .and_then(|path| path.cells().iter().position(|&c| self.in_box(c)).map(|k| path.along_range(k).0))
+                    .unwrap_or(Meters(f64::INFINITY));
+                PriorityKey::new(&v.id, v.along, v.limits.length_m, entry)
+            })
+            .collect();
+        let mut ranks = vec![0u32; keys.len()];
+        for (r, j) in priority_order(&keys).into_iter().enumerate() {
+            ranks[j] = r as u32;
+        }
+        ranks
+    }
+
     /// `commit_box` (see [`PlannerSettings::commit_box`]): restrict each committed vehicle's
     /// library (`self.libs[j]`, already generated) to its committed trajectory, then drop from
     /// the others' libraries the trajectories that meet a committed one.

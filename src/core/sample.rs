@@ -18,12 +18,22 @@
 //! 1. up to [`MAX_REDRAWS`] rounds: redraw every vehicle involved in a conflict (ascending vehicle
 //!    order) from its own `p`, the other vehicles fixed — rejection sampling from the product of
 //!    the conflicting vehicles' distributions conditioned on a conflict-free profile;
-//! 2. if conflicts remain, one conflict at a time (earliest first), the vehicle *farther* from the
-//!    conflict cell (larger `d`, path cells from its current index; ties: the later vehicle)
-//!    yields: it takes its most probable library trajectory that conflicts with nobody
-//!    (`Override`), or, if there is none, holds its current cell for the whole horizon (`Hold`, a
-//!    trajectory outside the library, flagged). Conflicts between two holding vehicles cannot be
-//!    resolved and are reported as `unresolved`.
+//! 2. if conflicts remain, the vehicles are settled one at a time in right-of-way order
+//!    ([`SampleVehicle::rank`]; the planner gives the order of `core::priority`: in the junction
+//!    box first, then the one closer to — or further past — its box entry, then the smaller id):
+//!    a vehicle keeps its draw when it conflicts with no vehicle settled before it, else takes its
+//!    most probable library trajectory that conflicts with none of them (`Override`), else holds
+//!    its current cell for the whole horizon (`Hold`, a trajectory outside the library, flagged);
+//! 3. a hold can block a vehicle settled earlier (its trajectory runs through the holder's cell):
+//!    that vehicle then takes its most probable trajectory free of every other vehicle, or holds
+//!    too, until no such conflict is left. Conflicts between two holding vehicles (two vehicles in
+//!    one cell now) cannot be resolved and are reported as `unresolved`.
+//!
+//! The order matters for liveness: an earlier version let the vehicle farther from each conflict
+//! cell yield, one conflict at a time, and never revisited a hold — in a dense queue at the box
+//! every vehicle could end up holding although the first in the order had a free way (a
+//! 32-vehicle burst stood still for minutes). Settling in right-of-way order always lets the first
+//! vehicle keep a conflict-free trajectory unless a vehicle stands in its way.
 
 use super::ids::Cell;
 use super::settings::Approach;
@@ -54,6 +64,9 @@ pub struct SampleVehicle<'a> {
     pub offsets: &'a [u32],
     /// Points per trajectory `N`.
     pub horizon: usize,
+    /// Right-of-way rank in the deterministic resolution: smaller goes first (ties: the smaller
+    /// index).
+    pub rank: u32,
 }
 
 /// How a vehicle's trajectory was chosen.
@@ -206,8 +219,50 @@ pub fn find_conflicts(vs: &[SampleVehicle<'_>], choices: &[Choice]) -> Vec<Confl
     out
 }
 
-fn conflicts_with_others(vs: &[SampleVehicle<'_>], choices: &[Choice], i: usize, ci: Choice) -> bool {
-    (0..vs.len()).any(|j| j != i && pair_conflict(&vs[i], ci, &vs[j], choices[j], (i, j)).is_some())
+/// The most probable library trajectory of vehicle `y` that conflicts with none of the vehicles
+/// `j` with `against(j)` (their current choices), or the hold when there is none.
+fn best_free(vs: &[SampleVehicle<'_>], choices: &[Choice], y: usize, against: impl Fn(usize) -> bool) -> Choice {
+    let v = &vs[y];
+    let mut order: Vec<usize> = (0..v.p.len()).collect();
+    order.sort_by(|&i, &j| v.p[j].total_cmp(&v.p[i]).then(i.cmp(&j)));
+    let free = |k: usize| {
+        let c = Choice { trajectory: Some(k), kind: SampleKind::Override };
+        (0..vs.len()).all(|j| j == y || !against(j) || pair_conflict(v, c, &vs[j], choices[j], (y, j)).is_none())
+    };
+    match order.into_iter().find(|&k| free(k)) {
+        Some(k) => Choice { trajectory: Some(k), kind: SampleKind::Override },
+        None => Choice { trajectory: None, kind: SampleKind::Hold },
+    }
+}
+
+/// Steps 2 and 3 of the module doc: settle the vehicles in right-of-way order, then release the
+/// vehicles a later hold blocks.
+fn settle_in_order(vs: &[SampleVehicle<'_>], choices: &mut [Choice]) {
+    let mut order: Vec<usize> = (0..vs.len()).collect();
+    order.sort_by_key(|&i| (vs[i].rank, i));
+    let mut settled = vec![false; vs.len()];
+    for &i in &order {
+        let clash = (0..vs.len()).any(|j| j != i && settled[j] && pair_conflict(&vs[i], choices[i], &vs[j], choices[j], (i, j)).is_some());
+        if clash {
+            choices[i] = best_free(vs, choices, i, |j| settled[j]);
+        }
+        settled[i] = true;
+    }
+    // Each pass turns one blocked vehicle into a conflict-free trajectory or a hold; holds only
+    // grow, so this ends; the budget is a belt on top.
+    let mut budget = 4 * vs.len() + 4;
+    while budget > 0 {
+        budget -= 1;
+        let conflicts = find_conflicts(vs, choices);
+        let blocked = conflicts.iter().find_map(|c| match (choices[c.a].trajectory, choices[c.b].trajectory) {
+            (Some(_), None) => Some(c.a),
+            (None, Some(_)) => Some(c.b),
+            (Some(_), Some(_)) => Some(if (vs[c.a].rank, c.a) > (vs[c.b].rank, c.b) { c.a } else { c.b }),
+            (None, None) => None,
+        });
+        let Some(y) = blocked else { break };
+        choices[y] = best_free(vs, choices, y, |_| true);
+    }
 }
 
 /// Sample a joint profile; with `safety` the safety layer resolves conflicts (module doc).
@@ -243,36 +298,8 @@ pub fn sample_profile(vs: &[SampleVehicle<'_>], rng: &mut ChaCha8Rng, safety: bo
             rep.redraw_rounds += 1;
             conflicts = find_conflicts(vs, &choices);
         }
-        // Deterministic resolution.
-        let mut ignored: Vec<(usize, usize)> = Vec::new();
-        let mut guard = 4 * vs.len() + 4;
-        while let Some(c) = conflicts.iter().find(|c| !ignored.contains(&(c.a, c.b))).copied() {
-            if guard == 0 {
-                break;
-            }
-            guard -= 1;
-            let (ha, hb) = (choices[c.a].trajectory.is_none(), choices[c.b].trajectory.is_none());
-            let y = match (ha, hb) {
-                (true, true) => {
-                    ignored.push((c.a, c.b));
-                    continue;
-                }
-                (true, false) => c.b,
-                (false, true) => c.a,
-                _ => {
-                    if c.d.0 > c.d.1 { c.a } else { c.b }
-                }
-            };
-            let v = &vs[y];
-            let mut order: Vec<usize> = (0..v.p.len()).collect();
-            order.sort_by(|&i, &j| v.p[j].total_cmp(&v.p[i]).then(i.cmp(&j)));
-            let pick = order.into_iter().find(|&k| {
-                !conflicts_with_others(vs, &choices, y, Choice { trajectory: Some(k), kind: SampleKind::Override })
-            });
-            choices[y] = match pick {
-                Some(k) => Choice { trajectory: Some(k), kind: SampleKind::Override },
-                None => Choice { trajectory: None, kind: SampleKind::Hold },
-            };
+        if !conflicts.is_empty() {
+            settle_in_order(vs, &mut choices);
             conflicts = find_conflicts(vs, &choices);
         }
         rep.overrides = choices.iter().filter(|c| c.kind == SampleKind::Override).count() as u32;
