@@ -314,6 +314,57 @@ pub struct Planner {
     /// `commit_box`.
     previous: HashMap<VehicleId, (Seconds, Vec<u32>)>,
     last_committed: Vec<VehicleId>,
+    /// Each vehicle's last recommendation for `ce_warm_start`: cycle time, library (flat path
+    /// indices), its horizon and `p`.
+    recommended: HashMap<VehicleId, Recommended>,
+}
+
+/// A vehicle's recommendation of the last cycle (`ce_warm_start`).
+#[derive(Debug, Clone)]
+struct Recommended {
+    time: Seconds,
+    library: Vec<u32>,
+    horizon: usize,
+    p: Vec<f64>,
+}
+
+/// The warm start of one vehicle from its last recommendation `prev`: after `shift` grid steps a
+/// trajectory of the new library `lib` continues an old one when its moves over the first
+/// `N - shift` steps are the old one's from step `shift` on; it gets the old trajectories'
+/// probability mass, mixed 95/5 with `p0` (every trajectory keeps some mass). `None` when
+/// nothing continues (or the shift is a whole horizon).
+fn warm_row(prev: &Recommended, shift: usize, lib: &TrajectoryLibrary, p0: &[f64]) -> Option<Vec<f64>> {
+    let n = lib.horizon();
+    if prev.horizon != n || shift >= n || n == 0 {
+        return None;
+    }
+    let keep = n - shift;
+    let mut mass: HashMap<Vec<i64>, f64> = HashMap::with_capacity(prev.p.len());
+    for (q, &pq) in prev.library.chunks_exact(n).zip(&prev.p) {
+        let key: Vec<i64> = (0..keep).map(|k| i64::from(q[k + shift]) - i64::from(q[shift])).collect();
+        *mass.entry(key).or_insert(0.0) += pq;
+    }
+    let mut w: Vec<f64> = lib
+        .iter()
+        .map(|t| {
+            let key: Vec<i64> = (0..keep).map(|k| i64::from(t[k]) - i64::from(t[0])).collect();
+            mass.get(&key).copied().unwrap_or(0.0)
+        })
+        .collect();
+    // Several new trajectories can continue one old one: share its mass among them.
+    let mut count: HashMap<Vec<i64>, usize> = HashMap::new();
+    for t in lib.iter() {
+        *count.entry((0..keep).map(|k| i64::from(t[k]) - i64::from(t[0])).collect()).or_insert(0) += 1;
+    }
+    for (wk, t) in w.iter_mut().zip(lib.iter()) {
+        let key: Vec<i64> = (0..keep).map(|k| i64::from(t[k]) - i64::from(t[0])).collect();
+        *wk /= count[&key] as f64;
+    }
+    let total: f64 = w.iter().sum();
+    if !(total > 1e-12) || p0.len() != w.len() {
+        return None;
+    }
+    Some(w.iter().zip(p0).map(|(x, q)| 0.95 * x / total + 0.05 * q).collect())
 }
 
 /// The checks every planner (CE and the baselines) makes before building its grid: the settings
@@ -359,6 +410,7 @@ impl Planner {
             last_instance: None,
             previous: HashMap::new(),
             last_committed: Vec::new(),
+            recommended: HashMap::new(),
         })
     }
 
@@ -539,8 +591,23 @@ impl Planner {
         let instance = self.risk.to_ce_instance(ce_vehicles, self.settings.epsilon, self.settings.d_tor, self.settings.risk_form);
         let t_risk = clock.now();
 
-        // 4. CE recommendation.
-        let (p, ce) = match self.solver.solve(&instance, None) {
+        // 4. CE recommendation (warm-started from the last cycle's when `ce_warm_start`).
+        let warm: Option<Vec<Vec<f64>>> = if self.settings.ce_warm_start && !planned.is_empty() {
+            let rows: Vec<Option<Vec<f64>>> = planned
+                .iter()
+                .enumerate()
+                .map(|(j, &i)| {
+                    let prev = self.recommended.get(&out[i].id)?;
+                    let shift = ((snapshot.time.0 - prev.time.0) / self.settings.step_s.0).round().max(0.0) as usize;
+                    warm_row(prev, shift, &self.libs[j], &instance.vehicles[j].p0)
+                })
+                .collect();
+            // Vehicles without a previous recommendation start from their p0.
+            rows.iter().any(Option::is_some).then(|| rows.into_iter().enumerate().map(|(j, r)| r.unwrap_or_else(|| instance.vehicles[j].p0.clone())).collect())
+        } else {
+            None
+        };
+        let (p, ce) = match self.solver.solve(&instance, warm.as_deref()) {
             Ok(sol) if solution_fits(&sol, &instance) => {
                 let rep = CeReport {
                     status: sol.status,
@@ -621,6 +688,13 @@ impl Planner {
             }
         }
         let t_refine = clock.now();
+        if self.settings.ce_warm_start {
+            self.recommended.clear();
+            for (j, &i) in planned.iter().enumerate() {
+                let lib = &self.libs[j];
+                self.recommended.insert(out[i].id.clone(), Recommended { time: snapshot.time, library: lib.flat().to_vec(), horizon: lib.horizon(), p: p[j].clone() });
+            }
+        }
         if self.settings.commit_box {
             self.previous.clear();
             for &i in &planned {
@@ -740,4 +814,50 @@ fn objective_at(inst: &CeInstance, p: &[Vec<f64>]) -> f64 {
                 .product::<f64>()
         })
         .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn uniform(k: usize) -> Vec<f64> { vec![1.0 / k as f64; k] }
+
+    #[test]
+    fn warm_row_carries_the_mass_to_the_continuing_trajectories() {
+        let old = TrajectoryLibrary::generate(0, 20, 2, 6).unwrap();
+        let fastest = old.iter().position(|t| t == [0, 1, 2, 3, 4, 5]).unwrap();
+        let mut p = vec![0.0; old.len()];
+        p[fastest] = 1.0;
+        let prev = Recommended { time: Seconds(0.0), library: old.flat().to_vec(), horizon: 6, p };
+        // One step later the vehicle is one cell on.
+        let new = TrajectoryLibrary::generate(1, 20, 2, 6).unwrap();
+        let p0 = uniform(new.len());
+        let w = warm_row(&prev, 1, &new, &p0).unwrap();
+        assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        // The two trajectories that continue [0..5] by its last five moves share its mass.
+        let cont: Vec<usize> = new.iter().enumerate().filter(|(_, t)| t[..5] == [1, 2, 3, 4, 5]).map(|(k, _)| k).collect();
+        assert_eq!(cont.len(), 2);
+        for (k, &x) in w.iter().enumerate() {
+            let expect = if cont.contains(&k) { 0.95 * 0.5 + 0.05 * p0[k] } else { 0.05 * p0[k] };
+            assert!((x - expect).abs() < 1e-12, "trajectory {k}: {x} vs {expect}");
+        }
+        // A whole horizon later nothing carries over; neither does another horizon length.
+        assert!(warm_row(&prev, 6, &new, &p0).is_none());
+        let short = TrajectoryLibrary::generate(1, 20, 2, 5).unwrap();
+        assert!(warm_row(&prev, 1, &short, &uniform(short.len())).is_none());
+    }
+
+    #[test]
+    fn warm_row_is_none_when_nothing_continues() {
+        // All old mass on a trajectory that holds every cell; the new library (m = 1) only has
+        // the trajectory that moves every step, which continues none of it.
+        let old = TrajectoryLibrary::generate(0, 20, 2, 6).unwrap();
+        let hold = old.iter().position(|t| t == [0, 0, 1, 1, 2, 2]).unwrap();
+        let mut p = vec![0.0; old.len()];
+        p[hold] = 1.0;
+        let prev = Recommended { time: Seconds(0.0), library: old.flat().to_vec(), horizon: 6, p };
+        let new = TrajectoryLibrary::generate(0, 20, 1, 6).unwrap();
+        assert_eq!(new.len(), 1);
+        assert!(warm_row(&prev, 1, &new, &[1.0]).is_none());
+    }
 }

@@ -79,6 +79,12 @@ pub struct PlannerSettings {
     /// only trajectory, and the other vehicles' libraries drop the trajectories that would meet
     /// its cells (same cell and step, or swept across approaches), unless none would be left.
     pub commit_box: bool,
+    /// Warm-start the CE solver from the previous cycle (on/off): each vehicle's previous
+    /// recommendation, shifted by the grid steps elapsed, is carried over to the trajectories of
+    /// its new library that continue the old ones; the solver uses it as one more candidate
+    /// (only if it passes its feasibility check) and its pure rounding as the first start of
+    /// its pure search (kept on ties). Off by default: measured without gain (docs/flows.md).
+    pub ce_warm_start: bool,
     /// Degree of the Bézier pieces of the refined trajectory (dimensionless, ≥ 4).
     pub bezier_degree: u32,
 }
@@ -97,6 +103,7 @@ impl Default for PlannerSettings {
             planning_period_s: Seconds(0.2),
             safety_layer: true,
             commit_box: false,
+            ce_warm_start: false,
             bezier_degree: 5,
         }
     }

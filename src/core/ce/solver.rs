@@ -160,6 +160,28 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
             sc.pure.greedy_profile(pb, &mut sc.cur, order);
             profiles.push(sc.cur.clone());
         }
+        // The warm start rounded to a pure profile (each vehicle on its most probable
+        // trajectory) goes first: on ties with later starts it is kept, so the recommendation
+        // keeps the previous cycle's decisions when nothing better exists.
+        if let Some(ws) = warm.filter(|ws| ws.len() == n) {
+            sc.cur.clear();
+            sc.cur.extend_from_slice(&pb.p0);
+            for i in 0..pb.nv {
+                let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+                let best = (lo..hi).fold(lo, |b, g| if ws[g] > ws[b] { g } else { b }) - lo;
+                pb.set_pure(&mut sc.cur, i, best);
+            }
+            if sc.pure.check(pb, &sc.cur).0 {
+                let f = sc.pure.descend(pb, &mut sc.cur, &orders[0], 0);
+                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
+                    if f < pure_best {
+                        pure_best = fv;
+                        pure_x.clear();
+                        pure_x.extend_from_slice(&sc.cur);
+                    }
+                }
+            }
+        }
         for (pi, prof) in profiles.iter().enumerate() {
             if profiles[..pi].contains(prof) {
                 continue;
@@ -403,8 +425,9 @@ impl CeSolver {
         &self.pb
     }
 
-    /// Solve `inst`. `warm_start` (one row per vehicle) is an extra start, used only if it
-    /// passes verification. Never returns a point worse than `p0` nor an infeasible one.
+    /// Solve `inst`. `warm_start` (one row per vehicle) is an extra candidate, used only if it
+    /// passes verification, and its pure rounding an extra start of the pure search, tried first
+    /// (kept on ties). Never returns a point worse than `p0` nor an infeasible one.
     ///
     /// Vehicles are split into connected components of the vehicle–risk-point graph (vehicles
     /// without risk points keep `p0`), each component is reduced exactly by grouping
@@ -420,8 +443,10 @@ impl CeSolver {
         if let Some(ws) = warm_start {
             if ws.len() == pb.nv && ws.iter().enumerate().all(|(i, r)| r.len() == pb.off[i + 1] - pb.off[i]) {
                 let mut w: Vec<f64> = ws.iter().flatten().cloned().collect();
-                project(pb, &mut w);
-                if verify(pb, &w, &mut sc.work, &mut sc.slack).is_some() {
+                if w.iter().all(|x| x.is_finite()) {
+                    // Not verified here: each component checks it as a candidate point and
+                    // checks its pure rounding as a start.
+                    project(pb, &mut w);
                     warm = Some(w);
                 }
             }
