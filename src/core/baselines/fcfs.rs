@@ -36,12 +36,14 @@
 //! their grants ([`Committed`]). Deterministic: no randomness at all.
 
 use super::{assemble, choice, fill_choice, Committed, GridStage, MethodDiagnostics, MethodPlan, Method, SpeedSchedule};
+use crate::core::grid::GridPath;
 use crate::core::ids::{Cell, VehicleId};
-use crate::core::planner::{PlannerError, Snapshot, StageClock};
+use crate::core::planner::{PlannerError, Snapshot, StageClock, VehicleState};
+use crate::core::priority::{right_of_way, PriorityKey};
 use crate::core::sample::{find_conflicts, SafetyReport, SampleKind, SampleVehicle};
-use crate::core::settings::{Approach, CrossroadGeometry, PlannerSettings};
-use crate::core::units::Seconds;
-use std::collections::HashMap;
+use crate::core::settings::{Approach, CrossroadGeometry, PlannerSettings, VehicleLimits};
+use crate::core::units::{Meters, MetersPerSecond, Seconds};
+use std::collections::{HashMap, HashSet};
 
 /// One reservation: `vehicle` occupies `cell` during `[from, to]` (simulation seconds).
 #[derive(Debug, Clone, PartialEq)]
@@ -111,20 +113,230 @@ pub fn padded_entries(vehicle: &VehicleId, approach: Approach, path: &[Cell], in
     out
 }
 
+/// A vehicle without a reservation brakes towards its wait point with this fraction of its
+/// maximal deceleration (the rest is the margin for the cycle it learns that it must wait).
+pub const WAIT_DECEL_FRACTION: f64 = 0.5;
+/// A waiting vehicle stops with its front this far before the box entry, as a fraction of its
+/// length (more than the controller guard's body margin of 0.1 length, so that a vehicle waiting
+/// at the box edge does not intrude on the guard's body of one crossing in front of it).
+pub const WAIT_GAP_FRACTION: f64 = 0.2;
+/// Speeds per grid step in the schedules FCFS hands to the loop.
+pub const SCHEDULE_SUBSTEPS: usize = 10;
+/// Tolerance of the kinematic reachability check, as a fraction of a cell.
+pub const REACH_TOLERANCE: f64 = 0.25;
+
+/// The farthest advance (metres) in `t` seconds from speed `v0` accelerating at `a` up to `v_max`.
+pub fn max_advance(v0: f64, a: f64, v_max: f64, t: f64) -> f64 {
+    let v0 = v0.clamp(0.0, v_max);
+    if a <= 0.0 {
+        return v0 * t;
+    }
+    let ta = (v_max - v0) / a;
+    if t <= ta {
+        v0 * t + 0.5 * a * t * t
+    } else {
+        v0 * ta + 0.5 * a * ta * ta + v_max * (t - ta)
+    }
+}
+
+/// The shortest advance (metres) in `t` seconds from speed `v0` braking at `b` to a standstill.
+pub fn min_advance(v0: f64, b: f64, t: f64) -> f64 {
+    let v0 = v0.max(0.0);
+    if b <= 0.0 {
+        return v0 * t;
+    }
+    let ts = v0 / b;
+    if t >= ts {
+        v0 * v0 / (2.0 * b)
+    } else {
+        v0 * t - 0.5 * b * t * t
+    }
+}
+
+/// Whether a grid trajectory (absolute path `indices`, one per grid step, the first the current
+/// cell) is kinematically reachable by a vehicle at `along` with `speed` and `limits`: at every
+/// step `t` the cell must overlap the along-route interval the vehicle can be in after `t·step`
+/// (between braking at its maximal deceleration and accelerating at its maximal acceleration,
+/// up to `v_max`), within `tol` metres. The path's last cell is the way out (open-ended).
+pub fn reachable(path: &GridPath, indices: &[u32], along: Meters, speed: f64, limits: &VehicleLimits, step: Seconds, tol: f64) -> bool {
+    let (a, b, v_max) = (limits.max_accel_mps2.0, limits.max_decel_mps2.0, limits.max_speed_mps.0);
+    indices.iter().enumerate().skip(1).all(|(t, &ix)| {
+        let tt = t as f64 * step.0;
+        let (lo, hi) = (along.0 + min_advance(speed, b, tt), along.0 + max_advance(speed, a, v_max, tt));
+        let (c_in, c_out) = path.along_range(ix as usize);
+        c_in.0 <= hi + tol && (ix as usize + 1 >= path.len() || c_out.0 >= lo - tol)
+    })
+}
+
+/// The path index whose cell holds along-route distance `s`, searching from `from` on.
+fn index_at(path: &GridPath, s: f64, from: usize) -> usize {
+    let mut i = from;
+    while i + 1 < path.len() && path.along_range(i + 1).0 .0 <= s {
+        i += 1;
+    }
+    i
+}
+
+/// The wait trajectory of a vehicle without a reservation (outside the library): it drives on
+/// (accelerating up to `v_max`) and brakes with [`WAIT_DECEL_FRACTION`] of its deceleration so
+/// as to stop at `stop` (its centre's along-route distance); the grid cells it is in at the grid
+/// steps, never past `last_cell`.
+pub fn wait_indices(path: &GridPath, l: usize, last_cell: usize, along: Meters, speed: f64, limits: &VehicleLimits, stop: Meters, step: Seconds, n: usize) -> Vec<u32> {
+    let (a, b, v_max) = (limits.max_accel_mps2.0, limits.max_decel_mps2.0, limits.max_speed_mps.0);
+    let bw = WAIT_DECEL_FRACTION * b;
+    let sub = 20;
+    let dt = step.0 / sub as f64;
+    let (mut s, mut v) = (along.0, speed.max(0.0));
+    let mut out = Vec::with_capacity(n);
+    let mut ix = l;
+    for t in 0..n {
+        if t > 0 {
+            for _ in 0..sub {
+                let cap = (2.0 * bw * (stop.0 - s).max(0.0)).sqrt();
+                v = (v + a * dt).min(v_max).min(cap).max(v - b * dt).max(0.0);
+                s += v * dt;
+            }
+        }
+        ix = index_at(path, s, ix).min(last_cell.max(l));
+        out.push(ix as u32);
+    }
+    out
+}
+
+/// The speed schedule of a waiting vehicle at `along` with `speed` (`m` speeds `dt` apart): it
+/// accelerates up to `v_max` and brakes with [`WAIT_DECEL_FRACTION`] of its deceleration so as
+/// to stop at `stop` — each speed is at most `sqrt(2·b·d)` and `d / dt`, `d` the distance left.
+/// Kinematic, not through the cells: a vehicle standing short of its wait point creeps up to it
+/// (a grid trajectory from a standstill would start with a stay and replay it).
+pub fn wait_schedule(along: Meters, speed: f64, limits: &VehicleLimits, stop: Meters, dt: Seconds, m: usize) -> SpeedSchedule {
+    let (a, v_max) = (limits.max_accel_mps2.0, limits.max_speed_mps.0);
+    let b = WAIT_DECEL_FRACTION * limits.max_decel_mps2.0;
+    let dt_s = dt.0.max(1e-9);
+    let (mut s, mut v) = (along.0, speed.max(0.0));
+    let mut speeds = Vec::with_capacity(m);
+    for _ in 0..m.max(1) {
+        let d = (stop.0 - s).max(0.0);
+        v = (v + a * dt_s).min(v_max).min((2.0 * b * d).sqrt()).min(d / dt_s).max(0.0);
+        s += v * dt_s;
+        speeds.push(MetersPerSecond(v));
+    }
+    SpeedSchedule { dt, speeds }
+}
+
+/// The speed schedule that drives a granted grid trajectory (absolute path `indices` planned
+/// `since` seconds ago, one per grid step) from the vehicle's current `along` and `speed`: as
+/// fast as its limits allow (accelerating up to `v_max`) while it can still be, braking with
+/// [`WAIT_DECEL_FRACTION`] of its deceleration, within the reserved cell at every later grid
+/// step (its centre at most at the cell's far end; the path's last cell is open; with
+/// `before_box = Some((first, stop))`, in a cell before the box entry `first` that is not
+/// followed by a box cell at the next step, at most at `stop`: its front stays out of the box
+/// until the reservation takes it in). Unlike
+/// [`Committed::schedule`] (from cell middle to cell middle), a vehicle standing in its cell is
+/// never frozen by a trajectory that starts with a stay: it creeps to the cell's end.
+#[allow(clippy::too_many_arguments)]
+pub fn reservation_schedule(path: &GridPath, indices: &[u32], before_box: Option<(usize, Meters)>, step: Seconds, since: f64, along: Meters, speed: f64, limits: &VehicleLimits, dt: Seconds, m: usize) -> SpeedSchedule {
+    let (a, v_max) = (limits.max_accel_mps2.0, limits.max_speed_mps.0);
+    let b = WAIT_DECEL_FRACTION * limits.max_decel_mps2.0;
+    let dt_s = dt.0.max(1e-9);
+    let n = indices.len();
+    // Bounds: (time after the plan, farthest centre position).
+    let bounds: Vec<(f64, f64)> = (1..n)
+        .filter(|&k| (indices[k] as usize) + 1 < path.len())
+        .map(|k| {
+            let end = path.along_range(indices[k] as usize).1 .0;
+            let outside = |i: usize| before_box.is_some_and(|(first, _)| (indices[i] as usize) < first);
+            let end = match before_box {
+                Some((_, stop)) if outside(k) && (k + 1 == n || outside(k + 1)) => end.min(stop.0.max(along.0)),
+                _ => end,
+            };
+            (k as f64 * step.0, end)
+        })
+        .collect();
+    // Whether from (s, v) at time tau every bound is still met when braking.
+    let ok = |tau: f64, s: f64, v: f64| bounds.iter().all(|&(tk, bk)| s + min_advance(v, b, (tk - tau).max(0.0)) <= bk + 1e-9);
+    let (mut s, mut v) = (along.0, speed.max(0.0));
+    let mut speeds = Vec::with_capacity(m);
+    for j in 0..m.max(1) {
+        let tau = since + (j + 1) as f64 * dt_s;
+        let hi = (v + a * dt_s).min(v_max).max(0.0);
+        let next = if ok(tau, s + hi * dt_s, hi) {
+            hi
+        } else {
+            let (mut lo_v, mut hi_v) = (0.0, hi);
+            for _ in 0..30 {
+                let mid = 0.5 * (lo_v + hi_v);
+                if ok(tau, s + mid * dt_s, mid) {
+                    lo_v = mid;
+                } else {
+                    hi_v = mid;
+                }
+            }
+            lo_v
+        };
+        v = next;
+        s += v * dt_s;
+        speeds.push(MetersPerSecond(v));
+    }
+    SpeedSchedule { dt, speeds }
+}
+
+/// Where a vehicle's grant stands with respect to the junction box (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Phase {
+    /// Its centre is past the box (or its path has no box cell): it drives on.
+    Past,
+    /// Its centre is in a box cell or its front is past the box entry: it must leave the box.
+    InBox,
+    /// It holds a reservation through the box.
+    Reserved,
+    /// It waits for one.
+    Waiting,
+}
+
+/// A vehicle's grant as it drives it until the next allocation.
+#[derive(Debug, Clone)]
+struct Grant {
+    committed: Committed,
+    /// Its wait point when it has no reservation (centre along-route distance).
+    wait: Option<Meters>,
+    /// Its first box index and the point before the box its centre keeps to while its grant
+    /// does not take it in (see [`reservation_schedule`]).
+    before_box: Option<(usize, Meters)>,
+}
+
+impl Grant {
+    fn schedule(&self, since: f64, v: &VehicleState, settings: &PlannerSettings) -> SpeedSchedule {
+        // Over the committed horizon, sampled SCHEDULE_SUBSTEPS times per grid step: the loop
+        // tracks the positions, so a coarse schedule would make it rush at a stop point.
+        let step = settings.step_s;
+        let dt = Seconds(step.0 / SCHEDULE_SUBSTEPS as f64);
+        let horizon = (settings.horizon_steps as f64 - 1.0) * step.0 - since;
+        let m = (horizon / dt.0).ceil().max(1.0) as usize;
+        let c = &self.committed;
+        match self.wait {
+            Some(stop) => wait_schedule(v.along, v.speed.0, &v.limits, stop, dt, m),
+            None => reservation_schedule(&c.path, &c.indices, self.before_box, step, since, v.along, v.speed.0, &v.limits, dt, m),
+        }
+    }
+}
+
 /// The FCFS reservation manager (see the module doc).
 pub struct Fcfs {
     stage: GridStage,
     arrivals: HashMap<VehicleId, Seconds>,
+    /// Vehicles holding a reservation through the box, with the time it was granted.
+    reserved: HashMap<VehicleId, Seconds>,
     table: Vec<Reservation>,
     cycle: u64,
-    /// Time of the last allocation and each vehicle's granted trajectory.
-    commit: Option<(Seconds, HashMap<VehicleId, Committed>)>,
+    /// Time of the last allocation and each vehicle's granted trajectory with, for a waiting
+    /// vehicle, its wait point (centre along-route distance).
+    commit: Option<(Seconds, HashMap<VehicleId, Grant>)>,
 }
 
 impl Fcfs {
     /// A manager for a crossroad (validates the settings like `Planner::new`).
     pub fn new(settings: PlannerSettings, geometry: CrossroadGeometry) -> Result<Fcfs, PlannerError> {
-        Ok(Fcfs { stage: GridStage::new(settings, geometry)?, arrivals: HashMap::new(), table: Vec::new(), cycle: 0, commit: None })
+        Ok(Fcfs { stage: GridStage::new(settings, geometry)?, arrivals: HashMap::new(), reserved: HashMap::new(), table: Vec::new(), cycle: 0, commit: None })
     }
 
     /// The current reservation table.
@@ -132,6 +344,10 @@ impl Fcfs {
 
     /// The arrival (control-zone entry) time recorded for a vehicle.
     pub fn arrival(&self, id: &VehicleId) -> Option<Seconds> { self.arrivals.get(id).copied() }
+
+    /// When the vehicle's reservation through the box was granted (`None`: it has none, or it
+    /// has cleared the box).
+    pub fn reserved_since(&self, id: &VehicleId) -> Option<Seconds> { self.reserved.get(id).copied() }
 }
 
 impl Method for Fcfs {
@@ -147,7 +363,7 @@ impl Method for Fcfs {
         for pv in &planned {
             self.arrivals.entry(snapshot.vehicles[pv.index].id.clone()).or_insert(now);
         }
-        let present: std::collections::HashSet<&VehicleId> = snapshot.vehicles.iter().map(|v| &v.id).collect();
+        let present: HashSet<&VehicleId> = snapshot.vehicles.iter().map(|v| &v.id).collect();
         self.arrivals.retain(|id, _| present.contains(id));
         // Allocate at every grid step (or when a vehicle without a grant appears); in between
         // the vehicles drive their grants.
@@ -161,13 +377,14 @@ impl Method for Fcfs {
             if let Some((t_plan, commits)) = &self.commit {
                 for pv in &planned {
                     let v = &snapshot.vehicles[pv.index];
-                    let Some(c) = commits.get(&v.id) else { continue };
+                    let Some(g) = commits.get(&v.id) else { continue };
+                    let c = &g.committed;
                     let vp = &mut out[pv.index];
                     vp.sample_kind = Some(c.kind);
                     vp.p = super::one_hot(pv.lib.len(), None);
                     vp.path_indices = c.indices.clone();
                     vp.trajectory = c.indices.iter().map(|&ix| c.path.cells()[ix as usize]).collect();
-                    speeds[pv.index] = Some(c.schedule(now.0 - t_plan.0, v.along, v.limits.max_speed_mps, self.stage.settings()));
+                    speeds[pv.index] = Some(g.schedule(now.0 - t_plan.0, v, self.stage.settings()));
                 }
             }
             self.stage.refine(snapshot, &mut out, &planned);
@@ -176,112 +393,174 @@ impl Method for Fcfs {
             self.cycle += 1;
             return Ok(MethodPlan { plan, speeds, diagnostics: MethodDiagnostics::default() });
         }
-        // 1. Keep the committed parts of the previous grants of vehicles still planned.
-        let planned_ids: std::collections::HashSet<&VehicleId> = planned.iter().map(|p| &snapshot.vehicles[p.index].id).collect();
-        self.table.retain(|r| planned_ids.contains(&r.vehicle) && r.to.0 >= now.0 - step.0 && r.from.0 < now.0 + step.0 - 1e-9);
-        // 2. Serve: vehicles in the box first, then in arrival order.
+        let settings = self.stage.settings().clone();
+        let n = settings.horizon_steps as usize;
         let h = self.stage.geometry().half_box().0;
         let grid = self.stage.grid();
+        let is_box = |c: Cell| {
+            let p = grid.cell_center(c);
+            p.x.0.abs() < h && p.y.0.abs() < h
+        };
+        // Each planned vehicle's box cells (first and last path index) and phase.
         let boxes: Vec<Option<(usize, usize)>> = planned
             .iter()
             .map(|pv| {
-                let inside: Vec<usize> = pv
-                    .path
-                    .cells()
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, &c)| {
-                        let p = grid.cell_center(c);
-                        p.x.0.abs() < h && p.y.0.abs() < h
-                    })
-                    .map(|(j, _)| j)
-                    .collect();
-                Some((*inside.first()?, *inside.last()?))
+                let cells = pv.path.cells();
+                let first = cells.iter().position(|&c| is_box(c))?;
+                let last = cells.iter().rposition(|&c| is_box(c))?;
+                Some((first, last))
             })
             .collect();
-        let in_box = |j: usize| boxes[j].is_some_and(|(a, b)| planned[j].l >= a && planned[j].l <= b);
+        // Each vehicle's wait point: its front WAIT_GAP_FRACTION of its length before the box
+        // entry (within the cell before the box, never behind the vehicle).
+        let stops: Vec<Option<(usize, Meters)>> = planned
+            .iter()
+            .zip(&boxes)
+            .map(|(pv, b)| {
+                let (first, _) = (*b)?;
+                let v = &snapshot.vehicles[pv.index];
+                let entry = pv.path.along_range(first).0 .0;
+                let len = v.limits.length_m.0;
+                let floor = if first > 0 { pv.path.along_range(first - 1).0 .0 } else { entry };
+                Some((first, Meters((entry - 0.5 * len - WAIT_GAP_FRACTION * len).max(floor).max(v.along.0))))
+            })
+            .collect();
+        let phases: Vec<Phase> = planned
+            .iter()
+            .zip(&boxes)
+            .map(|(pv, b)| {
+                let v = &snapshot.vehicles[pv.index];
+                match *b {
+                    None => Phase::Past,
+                    Some((_, last)) if pv.l > last => Phase::Past,
+                    Some((first, _)) if pv.l >= first || v.along.0 + 0.5 * v.limits.length_m.0 > pv.path.along_range(first).0 .0 => Phase::InBox,
+                    Some(_) if self.reserved.contains_key(&v.id) => Phase::Reserved,
+                    Some(_) => Phase::Waiting,
+                }
+            })
+            .collect();
+        // 1. Reservations end when the vehicle has cleared the box (or left); of the previous
+        // grants only the committed part is kept: the entries starting before `now + step_s`,
+        // cut at `now + step_s`.
+        let planned_ids: HashSet<&VehicleId> = planned.iter().map(|p| &snapshot.vehicles[p.index].id).collect();
+        let keep: HashSet<&VehicleId> = planned.iter().zip(&phases).filter(|(_, ph)| **ph != Phase::Past).map(|(p, _)| &snapshot.vehicles[p.index].id).collect();
+        self.reserved.retain(|id, _| keep.contains(id));
+        let horizon_end = now.0 + step.0;
+        self.table.retain(|r| planned_ids.contains(&r.vehicle) && r.to.0 >= now.0 - step.0 && r.from.0 < horizon_end - 1e-9);
+        for r in &mut self.table {
+            r.to = Seconds(r.to.0.min(horizon_end));
+        }
+        // 2. Serve: past the box, in the box, reserved (by grant time), then the others, each
+        // class in arrival order (ties by id).
+        let keys: Vec<PriorityKey<'_>> = planned
+            .iter()
+            .zip(&boxes)
+            .map(|(pv, b)| {
+                let v = &snapshot.vehicles[pv.index];
+                let entry = b.map_or(Meters(0.0), |(first, _)| pv.path.along_range(first).0);
+                PriorityKey::new(&v.id, v.along, v.limits.length_m, entry)
+            })
+            .collect();
         let mut order: Vec<usize> = (0..planned.len()).collect();
         order.sort_by(|&a, &b| {
             let (va, vb) = (&snapshot.vehicles[planned[a].index], &snapshot.vehicles[planned[b].index]);
+            let ra = self.reserved.get(&va.id).map_or(f64::INFINITY, |t| t.0);
+            let rb = self.reserved.get(&vb.id).map_or(f64::INFINITY, |t| t.0);
             let (ta, tb) = (self.arrivals[&va.id], self.arrivals[&vb.id]);
-            in_box(b).cmp(&in_box(a)).then(ta.0.total_cmp(&tb.0)).then_with(|| va.id.cmp(&vb.id))
+            let by_grant = || ra.total_cmp(&rb).then(ta.0.total_cmp(&tb.0)).then_with(|| va.id.cmp(&vb.id));
+            match (phases[a], phases[b]) {
+                (Phase::InBox, Phase::InBox) => right_of_way(&keys[a], &keys[b]),
+                (pa, pb) => pa.cmp(&pb).then_with(by_grant),
+            }
         });
+        let prev = self.commit.take();
         let mut grants: Vec<Reservation> = Vec::new();
         let mut choices = vec![choice(None, SampleKind::Hold); planned.len()];
+        let mut waits: Vec<Option<(Vec<u32>, Meters)>> = vec![None; planned.len()];
         let mut denied_first = 0u32;
-        let mut approaches: Vec<Option<Vec<u32>>> = vec![None; planned.len()];
         for j in order {
             let pv = &planned[j];
             let v = &snapshot.vehicles[pv.index];
-            let allowed = |k: usize| {
-                let tr = pv.lib.trajectory(k);
-                match boxes[j] {
-                    Some((first, last)) if !in_box(j) => {
-                        let end = tr[tr.len() - 1] as usize;
-                        end > last || end < first
-                    }
-                    _ => true,
-                }
-            };
-            let free = |ix: &[u32]| {
+            let speed = v.speed.0;
+            // Vehicles in or past the box are checked against this cycle's grants only (the
+            // others are served after them and must give way); the others against the committed
+            // parts too.
+            let committed: &[Reservation] = if matches!(phases[j], Phase::InBox | Phase::Past) { &[] } else { &self.table };
+            let free = |ix: &[u32], grants: &[Reservation]| {
                 let mine = padded_entries(&v.id, v.approach, pv.path.cells(), ix, now, step);
-                !mine.iter().any(|e| self.table.iter().chain(grants.iter()).any(|r| reservations_conflict(e, r, step)))
+                !mine.iter().any(|e| committed.iter().chain(grants.iter()).any(|r| reservations_conflict(e, r, step)))
             };
-            // Candidates: library trajectories that cross the box (or, inside it, any), fastest
-            // first; then driving up to the box at one cell per step and waiting there (outside
-            // the library: its stays are longer than m); then library trajectories that stay
-            // before the box; then holding the current cell.
-            let n = pv.lib.horizon();
-            let order = pv.fastest_first();
-            let stays_before = |k: usize| boxes[j].is_some_and(|(first, _)| (pv.lib.trajectory(k)[n - 1] as usize) < first);
-            let approach: Option<Vec<u32>> = match boxes[j] {
-                Some((first, _)) if !in_box(j) && pv.l + 1 < first => Some((0..n).map(|t| (pv.l + t).min(first - 1) as u32).collect()),
-                _ => None,
-            };
-            let mut pick: Option<(usize, Option<usize>)> = None;
-            for (rank, &k) in order.iter().enumerate() {
-                if allowed(k) && !stays_before(k) && free(pv.lib.trajectory(k)) {
-                    pick = Some((rank, Some(k)));
-                    break;
+            let reach = |ix: &[u32]| reachable(&pv.path, ix, v.along, speed, &v.limits, step, REACH_TOLERANCE * settings.cell_size_m.0);
+            let crosses = |ix: &[u32]| boxes[j].is_none_or(|(_, last)| ix[ix.len() - 1] as usize > last);
+            let fastest = pv.fastest_first();
+            // The continuation of its previous grant (the same cells, one allocation later).
+            let cont: Option<usize> = prev.as_ref().and_then(|(t0, c)| {
+                let cm = &c.get(&v.id)?.committed;
+                let shift = ((now.0 - t0.0) / step.0).round().max(0.0) as usize;
+                if shift == 0 || shift >= n || cm.indices.len() != n {
+                    return None;
                 }
-            }
-            let mut use_approach = false;
-            if pick.is_none() {
-                if let Some(a) = &approach {
-                    if free(a) {
-                        use_approach = true;
+                fastest.iter().copied().find(|&k| pv.lib.trajectory(k)[..n - shift] == cm.indices[shift..])
+            });
+            let candidates: Vec<usize> = cont.into_iter().chain(fastest.iter().copied().filter(|&k| Some(k) != cont)).collect();
+            let pick = |cond: &dyn Fn(&[u32]) -> bool| candidates.iter().copied().find(|&k| cond(pv.lib.trajectory(k)));
+            let mut pick_k: Option<usize>;
+            let mut wait = false;
+            match phases[j] {
+                Phase::Past => {
+                    pick_k = pick(&|ix| reach(ix) && free(ix, &grants)).or_else(|| pick(&|ix| reach(ix))).or_else(|| candidates.first().copied());
+                }
+                Phase::InBox => {
+                    pick_k = pick(&|ix| reach(ix) && free(ix, &grants)).or_else(|| pick(&|ix| free(ix, &grants)));
+                }
+                Phase::Reserved | Phase::Waiting => {
+                    pick_k = pick(&|ix| crosses(ix) && reach(ix) && free(ix, &grants));
+                    if pick_k.is_none() {
+                        let (first, _) = boxes[j].expect("a box");
+                        let entry = pv.path.along_range(first).0 .0;
+                        let stop_dist = speed * speed / (2.0 * v.limits.max_decel_mps2.0);
+                        let can_stop = v.along.0 + 0.5 * v.limits.length_m.0 + stop_dist <= entry;
+                        if phases[j] == Phase::Reserved && !can_stop {
+                            pick_k = pick(&|ix| crosses(ix) && free(ix, &grants));
+                        }
+                        wait = pick_k.is_none();
                     }
                 }
             }
-            if pick.is_none() && !use_approach {
-                for (rank, &k) in order.iter().enumerate() {
-                    if allowed(k) && stays_before(k) && free(pv.lib.trajectory(k)) {
-                        pick = Some((rank, Some(k)));
-                        break;
-                    }
+            let ix: Vec<u32> = if wait {
+                // No reservation: drive up to the wait point before the box and stop there.
+                self.reserved.remove(&v.id);
+                let (first, stop) = stops[j].expect("a box");
+                let w = wait_indices(&pv.path, pv.l, first.saturating_sub(1), v.along, speed, &v.limits, stop, step, n);
+                waits[j] = Some((w.clone(), stop));
+                w
+            } else {
+                match pick_k {
+                    Some(k) => pv.lib.trajectory(k).to_vec(),
+                    None => vec![pv.l as u32; n],
                 }
+            };
+            if !wait && phases[j] != Phase::Past && pick_k.is_some() {
+                self.reserved.entry(v.id.clone()).or_insert(now);
             }
-            let c = match pick {
-                Some((0, k)) => choice(k, SampleKind::Sampled),
-                Some((_, k)) => {
+            let first_choice = candidates.first().copied();
+            choices[j] = match pick_k {
+                Some(k) if Some(k) == first_choice => choice(Some(k), SampleKind::Sampled),
+                Some(k) => {
                     denied_first += 1;
-                    choice(k, SampleKind::Override)
+                    choice(Some(k), SampleKind::Override)
                 }
                 None => {
                     denied_first += 1;
                     choice(None, SampleKind::Hold)
                 }
             };
-            choices[j] = c;
-            let ix: Vec<u32> = match (&approach, use_approach, c.trajectory) {
-                (Some(a), true, _) => {
-                    approaches[j] = Some(a.clone());
-                    a.clone()
-                }
-                (_, _, Some(k)) => pv.lib.trajectory(k).to_vec(),
-                (_, _, None) => vec![pv.l as u32; n],
-            };
-            grants.extend(padded_entries(&v.id, v.approach, pv.path.cells(), &ix, now, step));
+            let mut mine = padded_entries(&v.id, v.approach, pv.path.cells(), &ix, now, step);
+            if wait {
+                // A waiting vehicle stops before the box: it covers none of its cells.
+                mine.retain(|r| !(r.pad && is_box(r.cell)));
+            }
+            grants.extend(mine);
         }
         // 3. Grants replace the future entries.
         self.table.extend(grants);
@@ -300,16 +579,17 @@ impl Method for Fcfs {
         }
         let mut commits = HashMap::new();
         let mut speeds: Vec<Option<SpeedSchedule>> = vec![None; out.len()];
-        for ((pv, c), a) in planned.iter().zip(&choices).zip(&approaches) {
+        for (((pv, c), w), bb) in planned.iter().zip(&choices).zip(&waits).zip(&stops) {
             fill_choice(&mut out[pv.index], pv, *c);
-            if let Some(a) = a {
-                out[pv.index].path_indices = a.clone();
-                out[pv.index].trajectory = a.iter().map(|&ix| pv.path.cells()[ix as usize]).collect();
+            if let Some((w, _)) = w {
+                out[pv.index].path_indices = w.clone();
+                out[pv.index].trajectory = w.iter().map(|&ix| pv.path.cells()[ix as usize]).collect();
             }
             let v = &snapshot.vehicles[pv.index];
             let cm = Committed { along: v.along, path: pv.path.clone(), indices: out[pv.index].path_indices.clone(), trajectory: c.trajectory, kind: c.kind };
-            speeds[pv.index] = Some(cm.schedule(0.0, v.along, v.limits.max_speed_mps, self.stage.settings()));
-            commits.insert(v.id.clone(), cm);
+            let g = Grant { committed: cm, wait: w.as_ref().map(|(_, s)| *s), before_box: *bb };
+            speeds[pv.index] = Some(g.schedule(0.0, v, &settings));
+            commits.insert(v.id.clone(), g);
         }
         self.commit = Some((now, commits));
         let safety = SafetyReport {
