@@ -662,10 +662,13 @@ mod tests {
         assert_eq!(mp2.plan.vehicles[1].path_indices, mp.plan.vehicles[1].path_indices);
         assert_eq!(mp2.plan.vehicles[0].path_indices, mp.plan.vehicles[0].path_indices);
         assert!(mp2.speeds.iter().all(|s| s.is_some()));
-        // Next grid step: s keeps priority (arrived as early, smaller id) and its fastest one.
-        let s3 = snapshot(0.6, vec![vehicle("w", Approach::West, Turn::Straight, 0.15, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.45, 0.5)]);
+        // Next grid step (w waiting short of the box, s on its reservation): s keeps its
+        // reservation and drives on along it (the continuation of its grant).
+        let s3 = snapshot(0.6, vec![vehicle("w", Approach::West, Turn::Straight, 0.2, 0.0), vehicle("s", Approach::South, Turn::Straight, 0.45, 0.5)]);
         let mp3 = f.step(&s3, &FakeClock).unwrap();
-        assert_eq!(mp3.plan.vehicles[1].chosen, Some(0));
+        assert_eq!(f.reserved_since(&VehicleId::new("s")), Some(Seconds(0.0)));
+        assert_eq!(mp3.plan.vehicles[1].path_indices[..5], mp.plan.vehicles[1].path_indices[1..]);
+        assert_eq!(mp3.plan.vehicles[1].sample_kind, Some(SampleKind::Sampled));
         assert_eq!(mp3.diagnostics.executed_conflicts, 0);
     }
 
@@ -702,5 +705,126 @@ mod tests {
         assert!(mp.plan.safety.initial_conflicts >= 1, "some request must have been denied");
         // The first served (smallest id at equal arrival: "e") got its fastest trajectory.
         assert_eq!(mp.plan.vehicles[1].chosen, Some(0));
+    }
+
+    fn standing(id: &str, a: Approach, offset: f64) -> crate::core::planner::VehicleState {
+        let mut v = vehicle(id, a, Turn::Straight, offset, 0.0);
+        v.speed = crate::core::units::MetersPerSecond(0.0);
+        v
+    }
+
+    #[test]
+    fn kinematic_envelope() {
+        // From 1 m/s at 1 m/s² up to 2 m/s: 1 s accelerating (1.5 m), then 2 m/s.
+        assert!((max_advance(1.0, 1.0, 2.0, 1.0) - 1.5).abs() < 1e-12);
+        assert!((max_advance(1.0, 1.0, 2.0, 2.0) - 3.5).abs() < 1e-12);
+        // Braking from 2 m/s at 2 m/s²: standstill after 1 s and 1 m.
+        assert!((min_advance(2.0, 2.0, 0.5) - 0.75).abs() < 1e-12);
+        assert!((min_advance(2.0, 2.0, 3.0) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn reachability_rejects_jumps_from_a_standstill_and_stays_at_speed() {
+        let s = snapshot(0.0, vec![standing("w", Approach::West, 0.9)]);
+        let mut f = fcfs();
+        let (_, planned) = f.stage.prepare(&s).unwrap();
+        let pv = &planned[0];
+        let v = &s.vehicles[0];
+        let st = f.stage.settings().step_s;
+        let l = pv.l as u32;
+        // Two cells in the first 0.6 s from a standstill at 1 m/s²: out of reach; a stay is fine.
+        assert!(!reachable(&pv.path, &[l, l + 2, l + 4], v.along, 0.0, &v.limits, st, 0.0));
+        assert!(reachable(&pv.path, &[l, l, l], v.along, 0.0, &v.limits, st, 0.0));
+        // At 1 m/s the vehicle cannot stand still for 1.2 s (it needs 0.25 m to stop).
+        assert!(reachable(&pv.path, &[l, l + 2, l + 4], v.along, 1.0, &v.limits, st, 0.0));
+    }
+
+    #[test]
+    fn wait_schedule_stops_at_the_point_without_overshoot() {
+        let lim = VehicleLimits::default();
+        let ss = wait_schedule(Meters(0.0), 1.0, &lim, Meters(0.8), Seconds(0.06), 100);
+        let (mut s, mut v_prev) = (0.0, 1.0);
+        for v in &ss.speeds {
+            // Never faster than the limit, never braking harder than the vehicle can (the
+            // planned fraction of it but for the last steps' discretisation).
+            assert!(v.0 <= lim.max_speed_mps.0 + 1e-12);
+            assert!(v_prev - v.0 <= lim.max_decel_mps2.0 * 0.06 + 1e-9, "{v_prev} -> {}", v.0);
+            s += v.0 * 0.06;
+            v_prev = v.0;
+        }
+        assert!(s <= 0.8 + 1e-9 && s > 0.75, "stopped at {s}");
+        assert!(ss.speeds.last().unwrap().0 < 1e-6);
+    }
+
+    #[test]
+    fn a_stay_first_does_not_freeze_a_standing_vehicle() {
+        // A grid trajectory that starts with a stay, driven from a standstill in the middle of
+        // the cell: the cell-middle targets would command 0 for the first step (and the next
+        // allocation replays the stay); the reservation schedule creeps to the cell's end.
+        let s = snapshot(0.0, vec![standing("w", Approach::West, 1.5)]);
+        let mut f = fcfs();
+        let (_, planned) = f.stage.prepare(&s).unwrap();
+        let pv = &planned[0];
+        let v = &s.vehicles[0];
+        let st = f.stage.settings().step_s;
+        let l = pv.l as u32;
+        let ix = [l, l, l + 1, l + 2, l + 3, l + 4];
+        let ss = reservation_schedule(&pv.path, &ix, None, st, 0.0, v.along, 0.0, &v.limits, Seconds(0.06), 50);
+        let first_step: f64 = ss.speeds.iter().take(10).map(|x| x.0 * 0.06).sum();
+        assert!(first_step > 0.0, "frozen");
+        // ... but within its cell at the end of the stay.
+        assert!(v.along.0 + first_step <= pv.path.along_range(l as usize).1 .0 + 1e-9);
+    }
+
+    #[test]
+    fn four_standing_at_the_box_edge_do_not_deadlock_and_reservations_persist() {
+        // The stall of issue 9: one vehicle standing at each box edge. Before, each one's hold
+        // reserved the box cell in front of it (a padding entry) over the whole horizon and kept
+        // it as "committed" from cycle to cycle: every crossing met another's hold, nobody moved.
+        let mut f = fcfs();
+        let vs = || vec![standing("n", Approach::North, 0.2), standing("e", Approach::East, 0.2), standing("s", Approach::South, 0.2), standing("w", Approach::West, 0.2)];
+        let mp = f.step(&snapshot(0.0, vs()), &FakeClock).unwrap();
+        let crossing: Vec<usize> = (0..4).filter(|&k| mp.plan.vehicles[k].chosen.is_some()).collect();
+        assert!(!crossing.is_empty(), "{:?}", mp.plan.vehicles.iter().map(|v| (&v.id, v.sample_kind)).collect::<Vec<_>>());
+        let first = mp.plan.vehicles[crossing[0]].id.clone();
+        assert!(f.reserved_since(&first).is_some());
+        assert_eq!(mp.diagnostics.executed_conflicts, 0);
+        // Waiting vehicles reserve no box cell (not even as padding).
+        let h = CrossroadGeometry::default().half_box().0;
+        let grid = f.stage.grid().clone();
+        for r in f.reservations() {
+            let p = grid.cell_center(r.cell);
+            if p.x.0.abs() < h && p.y.0.abs() < h {
+                assert!(f.reserved_since(&r.vehicle).is_some(), "{r:?} in the box without a reservation");
+            }
+        }
+        // The next allocation (nobody has moved: SUMO may lag): the reservation holder keeps a
+        // crossing trajectory, and is served before the others.
+        for t in [0.6, 1.2, 1.8] {
+            let mp = f.step(&snapshot(t, vs()), &FakeClock).unwrap();
+            let vp = mp.plan.vehicles.iter().find(|v| v.id == first).unwrap();
+            assert!(vp.chosen.is_some(), "t = {t}: {:?} lost its crossing: {:?}", first, vp.path_indices);
+            assert_eq!(f.reserved_since(&first), Some(Seconds(0.0)));
+            assert_eq!(mp.diagnostics.executed_conflicts, 0);
+        }
+    }
+
+    #[test]
+    fn a_reservation_holder_goes_before_an_earlier_arrival_without_one() {
+        let mut f = fcfs();
+        // w arrives first but far out; s arrives later at the box edge and gets the box.
+        let w0 = vehicle("w", Approach::West, Turn::Straight, 2.0, 0.0);
+        f.step(&snapshot(0.0, vec![w0.clone(), vehicle("s", Approach::South, Turn::Straight, 3.0, 0.0)]), &FakeClock).unwrap();
+        let mp = f.step(&snapshot(0.6, vec![w0, standing("s", Approach::South, 0.2)]), &FakeClock).unwrap();
+        assert!(f.arrival(&VehicleId::new("w")) < f.arrival(&VehicleId::new("s")));
+        if f.reserved_since(&VehicleId::new("s")).is_some() {
+            // Later, w (still without one) arrives at the edge: s keeps its crossing.
+            let s_ix = mp.plan.vehicles[1].path_indices.clone();
+            let mp2 = f.step(&snapshot(1.2, vec![standing("w", Approach::West, 0.2), standing("s", Approach::South, 0.2)]), &FakeClock).unwrap();
+            assert!(mp2.plan.vehicles[1].chosen.is_some(), "s lost its reservation: {:?} then {:?}", s_ix, mp2.plan.vehicles[1].path_indices);
+            assert_eq!(mp2.diagnostics.executed_conflicts, 0);
+        } else {
+            panic!("s at the box edge with a free box got no reservation");
+        }
     }
 }
