@@ -18,10 +18,13 @@ pub fn tmp_dir(name: &str) -> PathBuf {
 }
 
 /// Run `scenario` (path relative to the crate root) with CE into `out`.
-pub fn run_scenario(scenario: &str, out: &Path, seed: Option<u64>) -> Summary {
+pub fn run_scenario(scenario: &str, out: &Path, seed: Option<u64>) -> Summary { run_scenario_with(scenario, out, seed, "ce") }
+
+/// [`run_scenario`] with another method (`--method`).
+pub fn run_scenario_with(scenario: &str, out: &Path, seed: Option<u64>, method: &str) -> Summary {
     let opts = RunOptions {
         scenario: root().join(scenario),
-        method: "ce".into(),
+        method: method.into(),
         seed,
         out: out.to_path_buf(),
         gui: false,
