@@ -4,7 +4,8 @@
 //! grid cell over a time interval `[from, to]` (seconds). A trajectory of the library planned at
 //! time `now` occupies its cell at step `t` at `now + t·step_s`; consecutive steps in one cell
 //! merge into one interval. The current cell at `t = 0` is part of it: the cell a vehicle
-//! occupies (perhaps longer than planned: SUMO may hold it back) stays reserved.
+//! occupies (perhaps longer than planned: SUMO may hold it back) stays reserved. Each cell also
+//! reserves, as padding, the previous and next path cell (a car is about a cell long).
 //!
 //! Two entries of the same cell conflict when their intervals come closer than the planner's
 //! safety rule allows (`core::sample`) plus a buffer: vehicles from different approaches may
@@ -12,28 +13,48 @@
 //! AIM pads reservations with a buffer); vehicles from the same approach may follow cell by
 //! cell (gap < half a step is a conflict).
 //!
-//! Each cycle (receding horizon):
-//! 1. vehicles that left are dropped with their entries; past entries are dropped; of each
-//!    vehicle's previous grant only the *committed part* is kept: the entries starting before
-//!    `now + step_s` (the cell it is entering within the next grid step cannot be given away);
-//! 2. the planned vehicles are served in order: first those already inside the junction box
-//!    (their passage is committed), then in arrival order (the first cycle at which each was in
-//!    the grid = its control-zone entry; ties by id); each requests its fastest library
-//!    trajectory (efficiency descending, then `p0`); the IM grants the first whose entries
-//!    conflict with no other vehicle's entries (committed parts of everybody, and this cycle's
-//!    grants of the vehicles served before it) and — AIM's rule — which, for a vehicle not yet in
-//!    the box, either stays before the box or crosses it completely within the horizon (a
-//!    vehicle is never let into the box without a reservation out of it: partial entries
-//!    gridlock the box); failing that, it drives up to the box at one cell per step and waits at
-//!    its edge (a trajectory outside the library, whose stays exceed `m`), failing that the
-//!    slower library trajectories that stay before the box; if none is free the vehicle holds
-//!    its current cell (granted anyway and counted as a hold: holding is what it physically
-//!    does);
-//! 3. the grants replace the vehicles' future entries.
+//! As in AIM, the junction box is entered only with a reservation through it, and a reservation,
+//! once granted, is the vehicle's until it has cleared the box. Each allocation (once per grid
+//! step; in between the vehicles drive their grants):
+//! 1. reservations of vehicles whose centre is past the box (or that left) end; of each
+//!    vehicle's previous grant only the *committed part* is kept: its entries starting before
+//!    `now + step_s`, cut at `now + step_s`;
+//! 2. the planned vehicles are served in this order: those past the box (they drive on: SUMO
+//!    has them once their body is out), those in the box (centre in a box cell, or front past
+//!    the box entry) in the right-of-way order of `core::priority` (the controller guard's: the
+//!    two never disagree on who goes first), those holding a reservation in the order it was
+//!    granted, then the others in arrival order (the first cycle at which each was in the grid =
+//!    its control-zone entry); ties by arrival, then id. Each vehicle requests, in turn: the
+//!    continuation of its previous grant (the same cells one allocation later), then its library
+//!    trajectories fastest first (efficiency descending, then earliest progress, then `p0`).
+//!    The IM grants the first that is *reachable* (every cell within what the vehicle can cover
+//!    from its speed with its acceleration and deceleration limits, [`reachable`]: a grid
+//!    trajectory out of reach is a reservation the vehicle would miss) and *free* (conflicts with
+//!    none of this cycle's earlier grants nor, for a vehicle before the box, anybody's committed
+//!    part); a vehicle before the box is granted only trajectories that cross it completely
+//!    within the horizon, and gets (or keeps) its reservation with it;
+//! 3. a vehicle before the box that gets none *waits*: it drops its reservation if it had one
+//!    (only if it can still stop before the box; one that cannot takes any free crossing), and
+//!    its grant is a wait trajectory outside the library ([`wait_indices`]): driving on and
+//!    braking with [`WAIT_DECEL_FRACTION`] of its deceleration to a wait point with its front
+//!    [`WAIT_GAP_FRACTION`] of its length short of the box. Its entries reserve no box cell, not
+//!    even as padding: a vehicle waiting at the box edge does not block the box. (Before, the
+//!    hold of a vehicle at each of the four box edges padded the box cell in front of it and was
+//!    kept from cycle to cycle as committed; every crossing met another's hold and dense traffic
+//!    froze.) A vehicle in the box that gets no free trajectory takes any free one, failing that
+//!    it holds its cell (granted anyway and counted as a hold: holding is what it physically
+//!    does); one past the box takes its fastest reachable trajectory;
+//! 4. the grants replace the vehicles' future entries.
 //!
-//! An earlier vehicle is therefore never displaced by a later one except by the later one's
-//! committed next cell. Allocation happens once per grid step; in between the vehicles drive
-//! their grants ([`Committed`]). Deterministic: no randomness at all.
+//! The loop gets explicit speed schedules (sampled [`SCHEDULE_SUBSTEPS`] times a grid step; the
+//! loop tracks their positions): a granted trajectory is driven as fast as the vehicle's limits
+//! allow while it can still keep within each later step's reserved cell
+//! ([`reservation_schedule`]; a vehicle at rest is never frozen by a trajectory that starts with
+//! a stay), a wait trajectory kinematically to the wait point ([`wait_schedule`]).
+//!
+//! A vehicle with a reservation is therefore never displaced by a later one, and one without
+//! never blocks the box; the vehicles in the box are served first and leave it. Deterministic:
+//! no randomness at all.
 
 use super::{assemble, choice, fill_choice, Committed, GridStage, MethodDiagnostics, MethodPlan, Method, SpeedSchedule};
 use crate::core::grid::GridPath;
@@ -181,6 +202,7 @@ fn index_at(path: &GridPath, s: f64, from: usize) -> usize {
 /// (accelerating up to `v_max`) and brakes with [`WAIT_DECEL_FRACTION`] of its deceleration so
 /// as to stop at `stop` (its centre's along-route distance); the grid cells it is in at the grid
 /// steps, never past `last_cell`.
+#[allow(clippy::too_many_arguments)]
 pub fn wait_indices(path: &GridPath, l: usize, last_cell: usize, along: Meters, speed: f64, limits: &VehicleLimits, stop: Meters, step: Seconds, n: usize) -> Vec<u32> {
     let (a, b, v_max) = (limits.max_accel_mps2.0, limits.max_decel_mps2.0, limits.max_speed_mps.0);
     let bw = WAIT_DECEL_FRACTION * b;
