@@ -4,7 +4,8 @@
 //! grid cell over a time interval `[from, to]` (seconds). A trajectory of the library planned at
 //! time `now` occupies its cell at step `t` at `now + t·step_s`; consecutive steps in one cell
 //! merge into one interval. The current cell at `t = 0` is part of it: the cell a vehicle
-//! occupies (perhaps longer than planned: SUMO may hold it back) stays reserved.
+//! occupies (perhaps longer than planned: SUMO may hold it back) stays reserved. Each cell also
+//! reserves, as padding, the previous and next path cell (a car is about a cell long).
 //!
 //! Two entries of the same cell conflict when their intervals come closer than the planner's
 //! safety rule allows (`core::sample`) plus a buffer: vehicles from different approaches may
@@ -12,36 +13,58 @@
 //! AIM pads reservations with a buffer); vehicles from the same approach may follow cell by
 //! cell (gap < half a step is a conflict).
 //!
-//! Each cycle (receding horizon):
-//! 1. vehicles that left are dropped with their entries; past entries are dropped; of each
-//!    vehicle's previous grant only the *committed part* is kept: the entries starting before
-//!    `now + step_s` (the cell it is entering within the next grid step cannot be given away);
-//! 2. the planned vehicles are served in order: first those already inside the junction box
-//!    (their passage is committed), then in arrival order (the first cycle at which each was in
-//!    the grid = its control-zone entry; ties by id); each requests its fastest library
-//!    trajectory (efficiency descending, then `p0`); the IM grants the first whose entries
-//!    conflict with no other vehicle's entries (committed parts of everybody, and this cycle's
-//!    grants of the vehicles served before it) and — AIM's rule — which, for a vehicle not yet in
-//!    the box, either stays before the box or crosses it completely within the horizon (a
-//!    vehicle is never let into the box without a reservation out of it: partial entries
-//!    gridlock the box); failing that, it drives up to the box at one cell per step and waits at
-//!    its edge (a trajectory outside the library, whose stays exceed `m`), failing that the
-//!    slower library trajectories that stay before the box; if none is free the vehicle holds
-//!    its current cell (granted anyway and counted as a hold: holding is what it physically
-//!    does);
-//! 3. the grants replace the vehicles' future entries.
+//! As in AIM, the junction box is entered only with a reservation through it, and a reservation,
+//! once granted, is the vehicle's until it has cleared the box. Each allocation (once per grid
+//! step; in between the vehicles drive their grants):
+//! 1. reservations of vehicles whose centre is past the box (or that left) end; of each
+//!    vehicle's previous grant only the *committed part* is kept: its entries starting before
+//!    `now + step_s`, cut at `now + step_s`;
+//! 2. the planned vehicles are served in this order: those past the box (they drive on: SUMO
+//!    has them once their body is out), those in the box (centre in a box cell, or front past
+//!    the box entry) in the right-of-way order of `core::priority` (the controller guard's: the
+//!    two never disagree on who goes first), those holding a reservation in the order it was
+//!    granted, then the others in arrival order (the first cycle at which each was in the grid =
+//!    its control-zone entry); ties by arrival, then id. Each vehicle requests, in turn: the
+//!    continuation of its previous grant (the same cells one allocation later), then its library
+//!    trajectories fastest first (efficiency descending, then earliest progress, then `p0`).
+//!    The IM grants the first that is *reachable* (every cell within what the vehicle can cover
+//!    from its speed with its acceleration and deceleration limits, [`reachable`]: a grid
+//!    trajectory out of reach is a reservation the vehicle would miss) and *free* (conflicts with
+//!    none of this cycle's earlier grants nor, for a vehicle before the box, anybody's committed
+//!    part); a vehicle before the box is granted only trajectories that cross it completely
+//!    within the horizon, and gets (or keeps) its reservation with it;
+//! 3. a vehicle before the box that gets none *waits*: it drops its reservation if it had one
+//!    (only if it can still stop before the box; one that cannot takes any free crossing), and
+//!    its grant is a wait trajectory outside the library ([`wait_indices`]): driving on and
+//!    braking with [`WAIT_DECEL_FRACTION`] of its deceleration to a wait point with its front
+//!    [`WAIT_GAP_FRACTION`] of its length short of the box. Its entries reserve no box cell, not
+//!    even as padding: a vehicle waiting at the box edge does not block the box. (Before, the
+//!    hold of a vehicle at each of the four box edges padded the box cell in front of it and was
+//!    kept from cycle to cycle as committed; every crossing met another's hold and dense traffic
+//!    froze.) A vehicle in the box that gets no free trajectory takes any free one, failing that
+//!    it holds its cell (granted anyway and counted as a hold: holding is what it physically
+//!    does); one past the box takes its fastest reachable trajectory;
+//! 4. the grants replace the vehicles' future entries.
 //!
-//! An earlier vehicle is therefore never displaced by a later one except by the later one's
-//! committed next cell. Allocation happens once per grid step; in between the vehicles drive
-//! their grants ([`Committed`]). Deterministic: no randomness at all.
+//! The loop gets explicit speed schedules (sampled [`SCHEDULE_SUBSTEPS`] times a grid step; the
+//! loop tracks their positions): a granted trajectory is driven as fast as the vehicle's limits
+//! allow while it can still keep within each later step's reserved cell
+//! ([`reservation_schedule`]; a vehicle at rest is never frozen by a trajectory that starts with
+//! a stay), a wait trajectory kinematically to the wait point ([`wait_schedule`]).
+//!
+//! A vehicle with a reservation is therefore never displaced by a later one, and one without
+//! never blocks the box; the vehicles in the box are served first and leave it. Deterministic:
+//! no randomness at all.
 
 use super::{assemble, choice, fill_choice, Committed, GridStage, MethodDiagnostics, MethodPlan, Method, SpeedSchedule};
+use crate::core::grid::GridPath;
 use crate::core::ids::{Cell, VehicleId};
-use crate::core::planner::{PlannerError, Snapshot, StageClock};
+use crate::core::planner::{PlannerError, Snapshot, StageClock, VehicleState};
+use crate::core::priority::{right_of_way, PriorityKey};
 use crate::core::sample::{find_conflicts, SafetyReport, SampleKind, SampleVehicle};
-use crate::core::settings::{Approach, CrossroadGeometry, PlannerSettings};
-use crate::core::units::Seconds;
-use std::collections::HashMap;
+use crate::core::settings::{Approach, CrossroadGeometry, PlannerSettings, VehicleLimits};
+use crate::core::units::{Meters, MetersPerSecond, Seconds};
+use std::collections::{HashMap, HashSet};
 
 /// One reservation: `vehicle` occupies `cell` during `[from, to]` (simulation seconds).
 #[derive(Debug, Clone, PartialEq)]
@@ -111,20 +134,231 @@ pub fn padded_entries(vehicle: &VehicleId, approach: Approach, path: &[Cell], in
     out
 }
 
+/// A vehicle without a reservation brakes towards its wait point with this fraction of its
+/// maximal deceleration (the rest is the margin for the cycle it learns that it must wait).
+pub const WAIT_DECEL_FRACTION: f64 = 0.5;
+/// A waiting vehicle stops with its front this far before the box entry, as a fraction of its
+/// length (more than the controller guard's body margin of 0.1 length, so that a vehicle waiting
+/// at the box edge does not intrude on the guard's body of one crossing in front of it).
+pub const WAIT_GAP_FRACTION: f64 = 0.2;
+/// Speeds per grid step in the schedules FCFS hands to the loop.
+pub const SCHEDULE_SUBSTEPS: usize = 10;
+/// Tolerance of the kinematic reachability check, as a fraction of a cell.
+pub const REACH_TOLERANCE: f64 = 0.25;
+
+/// The farthest advance (metres) in `t` seconds from speed `v0` accelerating at `a` up to `v_max`.
+pub fn max_advance(v0: f64, a: f64, v_max: f64, t: f64) -> f64 {
+    let v0 = v0.clamp(0.0, v_max);
+    if a <= 0.0 {
+        return v0 * t;
+    }
+    let ta = (v_max - v0) / a;
+    if t <= ta {
+        v0 * t + 0.5 * a * t * t
+    } else {
+        v0 * ta + 0.5 * a * ta * ta + v_max * (t - ta)
+    }
+}
+
+/// The shortest advance (metres) in `t` seconds from speed `v0` braking at `b` to a standstill.
+pub fn min_advance(v0: f64, b: f64, t: f64) -> f64 {
+    let v0 = v0.max(0.0);
+    if b <= 0.0 {
+        return v0 * t;
+    }
+    let ts = v0 / b;
+    if t >= ts {
+        v0 * v0 / (2.0 * b)
+    } else {
+        v0 * t - 0.5 * b * t * t
+    }
+}
+
+/// Whether a grid trajectory (absolute path `indices`, one per grid step, the first the current
+/// cell) is kinematically reachable by a vehicle at `along` with `speed` and `limits`: at every
+/// step `t` the cell must overlap the along-route interval the vehicle can be in after `t·step`
+/// (between braking at its maximal deceleration and accelerating at its maximal acceleration,
+/// up to `v_max`), within `tol` metres. The path's last cell is the way out (open-ended).
+pub fn reachable(path: &GridPath, indices: &[u32], along: Meters, speed: f64, limits: &VehicleLimits, step: Seconds, tol: f64) -> bool {
+    let (a, b, v_max) = (limits.max_accel_mps2.0, limits.max_decel_mps2.0, limits.max_speed_mps.0);
+    indices.iter().enumerate().skip(1).all(|(t, &ix)| {
+        let tt = t as f64 * step.0;
+        let (lo, hi) = (along.0 + min_advance(speed, b, tt), along.0 + max_advance(speed, a, v_max, tt));
+        let (c_in, c_out) = path.along_range(ix as usize);
+        c_in.0 <= hi + tol && (ix as usize + 1 >= path.len() || c_out.0 >= lo - tol)
+    })
+}
+
+/// The path index whose cell holds along-route distance `s`, searching from `from` on.
+fn index_at(path: &GridPath, s: f64, from: usize) -> usize {
+    let mut i = from;
+    while i + 1 < path.len() && path.along_range(i + 1).0 .0 <= s {
+        i += 1;
+    }
+    i
+}
+
+/// The wait trajectory of a vehicle without a reservation (outside the library): it drives on
+/// (accelerating up to `v_max`) and brakes with [`WAIT_DECEL_FRACTION`] of its deceleration so
+/// as to stop at `stop` (its centre's along-route distance); the grid cells it is in at the grid
+/// steps, never past `last_cell`.
+#[allow(clippy::too_many_arguments)]
+pub fn wait_indices(path: &GridPath, l: usize, last_cell: usize, along: Meters, speed: f64, limits: &VehicleLimits, stop: Meters, step: Seconds, n: usize) -> Vec<u32> {
+    let (a, b, v_max) = (limits.max_accel_mps2.0, limits.max_decel_mps2.0, limits.max_speed_mps.0);
+    let bw = WAIT_DECEL_FRACTION * b;
+    let sub = 20;
+    let dt = step.0 / sub as f64;
+    let (mut s, mut v) = (along.0, speed.max(0.0));
+    let mut out = Vec::with_capacity(n);
+    let mut ix = l;
+    for t in 0..n {
+        if t > 0 {
+            for _ in 0..sub {
+                let cap = (2.0 * bw * (stop.0 - s).max(0.0)).sqrt();
+                v = (v + a * dt).min(v_max).min(cap).max(v - b * dt).max(0.0);
+                s += v * dt;
+            }
+        }
+        ix = index_at(path, s, ix).min(last_cell.max(l));
+        out.push(ix as u32);
+    }
+    out
+}
+
+/// The speed schedule of a waiting vehicle at `along` with `speed` (`m` speeds `dt` apart): it
+/// accelerates up to `v_max` and brakes with [`WAIT_DECEL_FRACTION`] of its deceleration so as
+/// to stop at `stop` — each speed is at most `sqrt(2·b·d)` and `d / dt`, `d` the distance left.
+/// Kinematic, not through the cells: a vehicle standing short of its wait point creeps up to it
+/// (a grid trajectory from a standstill would start with a stay and replay it).
+pub fn wait_schedule(along: Meters, speed: f64, limits: &VehicleLimits, stop: Meters, dt: Seconds, m: usize) -> SpeedSchedule {
+    let (a, v_max) = (limits.max_accel_mps2.0, limits.max_speed_mps.0);
+    let b = WAIT_DECEL_FRACTION * limits.max_decel_mps2.0;
+    let dt_s = dt.0.max(1e-9);
+    let (mut s, mut v) = (along.0, speed.max(0.0));
+    let mut speeds = Vec::with_capacity(m);
+    for _ in 0..m.max(1) {
+        let d = (stop.0 - s).max(0.0);
+        v = (v + a * dt_s).min(v_max).min((2.0 * b * d).sqrt()).min(d / dt_s).max(0.0);
+        s += v * dt_s;
+        speeds.push(MetersPerSecond(v));
+    }
+    SpeedSchedule { dt, speeds }
+}
+
+/// The speed schedule that drives a granted grid trajectory (absolute path `indices` planned
+/// `since` seconds ago, one per grid step) from the vehicle's current `along` and `speed`: as
+/// fast as its limits allow (accelerating up to `v_max`) while it can still be, braking with
+/// [`WAIT_DECEL_FRACTION`] of its deceleration, within the reserved cell at every later grid
+/// step (its centre at most at the cell's far end; the path's last cell is open; with
+/// `before_box = Some((first, stop))`, in a cell before the box entry `first` that is not
+/// followed by a box cell at the next step, at most at `stop`: its front stays out of the box
+/// until the reservation takes it in). Unlike
+/// [`Committed::schedule`] (from cell middle to cell middle), a vehicle standing in its cell is
+/// never frozen by a trajectory that starts with a stay: it creeps to the cell's end.
+#[allow(clippy::too_many_arguments)]
+pub fn reservation_schedule(path: &GridPath, indices: &[u32], before_box: Option<(usize, Meters)>, step: Seconds, since: f64, along: Meters, speed: f64, limits: &VehicleLimits, dt: Seconds, m: usize) -> SpeedSchedule {
+    let (a, v_max) = (limits.max_accel_mps2.0, limits.max_speed_mps.0);
+    let b = WAIT_DECEL_FRACTION * limits.max_decel_mps2.0;
+    let dt_s = dt.0.max(1e-9);
+    let n = indices.len();
+    // Bounds: (time after the plan, farthest centre position).
+    let bounds: Vec<(f64, f64)> = (1..n)
+        .filter(|&k| (indices[k] as usize) + 1 < path.len())
+        .map(|k| {
+            let end = path.along_range(indices[k] as usize).1 .0;
+            let outside = |i: usize| before_box.is_some_and(|(first, _)| (indices[i] as usize) < first);
+            let end = match before_box {
+                Some((_, stop)) if outside(k) && (k + 1 == n || outside(k + 1)) => end.min(stop.0.max(along.0)),
+                _ => end,
+            };
+            (k as f64 * step.0, end)
+        })
+        .collect();
+    // Whether from (s, v) at time tau every bound is still met when braking.
+    let ok = |tau: f64, s: f64, v: f64| bounds.iter().all(|&(tk, bk)| s + min_advance(v, b, (tk - tau).max(0.0)) <= bk + 1e-9);
+    let (mut s, mut v) = (along.0, speed.max(0.0));
+    let mut speeds = Vec::with_capacity(m);
+    for j in 0..m.max(1) {
+        let tau = since + (j + 1) as f64 * dt_s;
+        let hi = (v + a * dt_s).min(v_max).max(0.0);
+        let next = if ok(tau, s + hi * dt_s, hi) {
+            hi
+        } else {
+            let (mut lo_v, mut hi_v) = (0.0, hi);
+            for _ in 0..30 {
+                let mid = 0.5 * (lo_v + hi_v);
+                if ok(tau, s + mid * dt_s, mid) {
+                    lo_v = mid;
+                } else {
+                    hi_v = mid;
+                }
+            }
+            lo_v
+        };
+        v = next;
+        s += v * dt_s;
+        speeds.push(MetersPerSecond(v));
+    }
+    SpeedSchedule { dt, speeds }
+}
+
+/// Where a vehicle's grant stands with respect to the junction box (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Phase {
+    /// Its centre is past the box (or its path has no box cell): it drives on.
+    Past,
+    /// Its centre is in a box cell or its front is past the box entry: it must leave the box.
+    InBox,
+    /// It holds a reservation through the box.
+    Reserved,
+    /// It waits for one.
+    Waiting,
+}
+
+/// A vehicle's grant as it drives it until the next allocation.
+#[derive(Debug, Clone)]
+struct Grant {
+    committed: Committed,
+    /// Its wait point when it has no reservation (centre along-route distance).
+    wait: Option<Meters>,
+    /// Its first box index and the point before the box its centre keeps to while its grant
+    /// does not take it in (see [`reservation_schedule`]).
+    before_box: Option<(usize, Meters)>,
+}
+
+impl Grant {
+    fn schedule(&self, since: f64, v: &VehicleState, settings: &PlannerSettings) -> SpeedSchedule {
+        // Over the committed horizon, sampled SCHEDULE_SUBSTEPS times per grid step: the loop
+        // tracks the positions, so a coarse schedule would make it rush at a stop point.
+        let step = settings.step_s;
+        let dt = Seconds(step.0 / SCHEDULE_SUBSTEPS as f64);
+        let horizon = (settings.horizon_steps as f64 - 1.0) * step.0 - since;
+        let m = (horizon / dt.0).ceil().max(1.0) as usize;
+        let c = &self.committed;
+        match self.wait {
+            Some(stop) => wait_schedule(v.along, v.speed.0, &v.limits, stop, dt, m),
+            None => reservation_schedule(&c.path, &c.indices, self.before_box, step, since, v.along, v.speed.0, &v.limits, dt, m),
+        }
+    }
+}
+
 /// The FCFS reservation manager (see the module doc).
 pub struct Fcfs {
     stage: GridStage,
     arrivals: HashMap<VehicleId, Seconds>,
+    /// Vehicles holding a reservation through the box, with the time it was granted.
+    reserved: HashMap<VehicleId, Seconds>,
     table: Vec<Reservation>,
     cycle: u64,
-    /// Time of the last allocation and each vehicle's granted trajectory.
-    commit: Option<(Seconds, HashMap<VehicleId, Committed>)>,
+    /// Time of the last allocation and each vehicle's granted trajectory with, for a waiting
+    /// vehicle, its wait point (centre along-route distance).
+    commit: Option<(Seconds, HashMap<VehicleId, Grant>)>,
 }
 
 impl Fcfs {
     /// A manager for a crossroad (validates the settings like `Planner::new`).
     pub fn new(settings: PlannerSettings, geometry: CrossroadGeometry) -> Result<Fcfs, PlannerError> {
-        Ok(Fcfs { stage: GridStage::new(settings, geometry)?, arrivals: HashMap::new(), table: Vec::new(), cycle: 0, commit: None })
+        Ok(Fcfs { stage: GridStage::new(settings, geometry)?, arrivals: HashMap::new(), reserved: HashMap::new(), table: Vec::new(), cycle: 0, commit: None })
     }
 
     /// The current reservation table.
@@ -132,6 +366,10 @@ impl Fcfs {
 
     /// The arrival (control-zone entry) time recorded for a vehicle.
     pub fn arrival(&self, id: &VehicleId) -> Option<Seconds> { self.arrivals.get(id).copied() }
+
+    /// When the vehicle's reservation through the box was granted (`None`: it has none, or it
+    /// has cleared the box).
+    pub fn reserved_since(&self, id: &VehicleId) -> Option<Seconds> { self.reserved.get(id).copied() }
 }
 
 impl Method for Fcfs {
@@ -147,7 +385,7 @@ impl Method for Fcfs {
         for pv in &planned {
             self.arrivals.entry(snapshot.vehicles[pv.index].id.clone()).or_insert(now);
         }
-        let present: std::collections::HashSet<&VehicleId> = snapshot.vehicles.iter().map(|v| &v.id).collect();
+        let present: HashSet<&VehicleId> = snapshot.vehicles.iter().map(|v| &v.id).collect();
         self.arrivals.retain(|id, _| present.contains(id));
         // Allocate at every grid step (or when a vehicle without a grant appears); in between
         // the vehicles drive their grants.
@@ -161,13 +399,14 @@ impl Method for Fcfs {
             if let Some((t_plan, commits)) = &self.commit {
                 for pv in &planned {
                     let v = &snapshot.vehicles[pv.index];
-                    let Some(c) = commits.get(&v.id) else { continue };
+                    let Some(g) = commits.get(&v.id) else { continue };
+                    let c = &g.committed;
                     let vp = &mut out[pv.index];
                     vp.sample_kind = Some(c.kind);
                     vp.p = super::one_hot(pv.lib.len(), None);
                     vp.path_indices = c.indices.clone();
                     vp.trajectory = c.indices.iter().map(|&ix| c.path.cells()[ix as usize]).collect();
-                    speeds[pv.index] = Some(c.schedule(now.0 - t_plan.0, v.along, v.limits.max_speed_mps, self.stage.settings()));
+                    speeds[pv.index] = Some(g.schedule(now.0 - t_plan.0, v, self.stage.settings()));
                 }
             }
             self.stage.refine(snapshot, &mut out, &planned);
@@ -176,112 +415,174 @@ impl Method for Fcfs {
             self.cycle += 1;
             return Ok(MethodPlan { plan, speeds, diagnostics: MethodDiagnostics::default() });
         }
-        // 1. Keep the committed parts of the previous grants of vehicles still planned.
-        let planned_ids: std::collections::HashSet<&VehicleId> = planned.iter().map(|p| &snapshot.vehicles[p.index].id).collect();
-        self.table.retain(|r| planned_ids.contains(&r.vehicle) && r.to.0 >= now.0 - step.0 && r.from.0 < now.0 + step.0 - 1e-9);
-        // 2. Serve: vehicles in the box first, then in arrival order.
+        let settings = self.stage.settings().clone();
+        let n = settings.horizon_steps as usize;
         let h = self.stage.geometry().half_box().0;
         let grid = self.stage.grid();
+        let is_box = |c: Cell| {
+            let p = grid.cell_center(c);
+            p.x.0.abs() < h && p.y.0.abs() < h
+        };
+        // Each planned vehicle's box cells (first and last path index) and phase.
         let boxes: Vec<Option<(usize, usize)>> = planned
             .iter()
             .map(|pv| {
-                let inside: Vec<usize> = pv
-                    .path
-                    .cells()
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, &c)| {
-                        let p = grid.cell_center(c);
-                        p.x.0.abs() < h && p.y.0.abs() < h
-                    })
-                    .map(|(j, _)| j)
-                    .collect();
-                Some((*inside.first()?, *inside.last()?))
+                let cells = pv.path.cells();
+                let first = cells.iter().position(|&c| is_box(c))?;
+                let last = cells.iter().rposition(|&c| is_box(c))?;
+                Some((first, last))
             })
             .collect();
-        let in_box = |j: usize| boxes[j].is_some_and(|(a, b)| planned[j].l >= a && planned[j].l <= b);
+        // Each vehicle's wait point: its front WAIT_GAP_FRACTION of its length before the box
+        // entry (within the cell before the box, never behind the vehicle).
+        let stops: Vec<Option<(usize, Meters)>> = planned
+            .iter()
+            .zip(&boxes)
+            .map(|(pv, b)| {
+                let (first, _) = (*b)?;
+                let v = &snapshot.vehicles[pv.index];
+                let entry = pv.path.along_range(first).0 .0;
+                let len = v.limits.length_m.0;
+                let floor = if first > 0 { pv.path.along_range(first - 1).0 .0 } else { entry };
+                Some((first, Meters((entry - 0.5 * len - WAIT_GAP_FRACTION * len).max(floor).max(v.along.0))))
+            })
+            .collect();
+        let phases: Vec<Phase> = planned
+            .iter()
+            .zip(&boxes)
+            .map(|(pv, b)| {
+                let v = &snapshot.vehicles[pv.index];
+                match *b {
+                    None => Phase::Past,
+                    Some((_, last)) if pv.l > last => Phase::Past,
+                    Some((first, _)) if pv.l >= first || v.along.0 + 0.5 * v.limits.length_m.0 > pv.path.along_range(first).0 .0 => Phase::InBox,
+                    Some(_) if self.reserved.contains_key(&v.id) => Phase::Reserved,
+                    Some(_) => Phase::Waiting,
+                }
+            })
+            .collect();
+        // 1. Reservations end when the vehicle has cleared the box (or left); of the previous
+        // grants only the committed part is kept: the entries starting before `now + step_s`,
+        // cut at `now + step_s`.
+        let planned_ids: HashSet<&VehicleId> = planned.iter().map(|p| &snapshot.vehicles[p.index].id).collect();
+        let keep: HashSet<&VehicleId> = planned.iter().zip(&phases).filter(|(_, ph)| **ph != Phase::Past).map(|(p, _)| &snapshot.vehicles[p.index].id).collect();
+        self.reserved.retain(|id, _| keep.contains(id));
+        let horizon_end = now.0 + step.0;
+        self.table.retain(|r| planned_ids.contains(&r.vehicle) && r.to.0 >= now.0 - step.0 && r.from.0 < horizon_end - 1e-9);
+        for r in &mut self.table {
+            r.to = Seconds(r.to.0.min(horizon_end));
+        }
+        // 2. Serve: past the box, in the box, reserved (by grant time), then the others, each
+        // class in arrival order (ties by id).
+        let keys: Vec<PriorityKey<'_>> = planned
+            .iter()
+            .zip(&boxes)
+            .map(|(pv, b)| {
+                let v = &snapshot.vehicles[pv.index];
+                let entry = b.map_or(Meters(0.0), |(first, _)| pv.path.along_range(first).0);
+                PriorityKey::new(&v.id, v.along, v.limits.length_m, entry)
+            })
+            .collect();
         let mut order: Vec<usize> = (0..planned.len()).collect();
         order.sort_by(|&a, &b| {
             let (va, vb) = (&snapshot.vehicles[planned[a].index], &snapshot.vehicles[planned[b].index]);
+            let ra = self.reserved.get(&va.id).map_or(f64::INFINITY, |t| t.0);
+            let rb = self.reserved.get(&vb.id).map_or(f64::INFINITY, |t| t.0);
             let (ta, tb) = (self.arrivals[&va.id], self.arrivals[&vb.id]);
-            in_box(b).cmp(&in_box(a)).then(ta.0.total_cmp(&tb.0)).then_with(|| va.id.cmp(&vb.id))
+            let by_grant = || ra.total_cmp(&rb).then(ta.0.total_cmp(&tb.0)).then_with(|| va.id.cmp(&vb.id));
+            match (phases[a], phases[b]) {
+                (Phase::InBox, Phase::InBox) => right_of_way(&keys[a], &keys[b]),
+                (pa, pb) => pa.cmp(&pb).then_with(by_grant),
+            }
         });
+        let prev = self.commit.take();
         let mut grants: Vec<Reservation> = Vec::new();
         let mut choices = vec![choice(None, SampleKind::Hold); planned.len()];
+        let mut waits: Vec<Option<(Vec<u32>, Meters)>> = vec![None; planned.len()];
         let mut denied_first = 0u32;
-        let mut approaches: Vec<Option<Vec<u32>>> = vec![None; planned.len()];
         for j in order {
             let pv = &planned[j];
             let v = &snapshot.vehicles[pv.index];
-            let allowed = |k: usize| {
-                let tr = pv.lib.trajectory(k);
-                match boxes[j] {
-                    Some((first, last)) if !in_box(j) => {
-                        let end = tr[tr.len() - 1] as usize;
-                        end > last || end < first
-                    }
-                    _ => true,
-                }
-            };
-            let free = |ix: &[u32]| {
+            let speed = v.speed.0;
+            // Vehicles in or past the box are checked against this cycle's grants only (the
+            // others are served after them and must give way); the others against the committed
+            // parts too.
+            let committed: &[Reservation] = if matches!(phases[j], Phase::InBox | Phase::Past) { &[] } else { &self.table };
+            let free = |ix: &[u32], grants: &[Reservation]| {
                 let mine = padded_entries(&v.id, v.approach, pv.path.cells(), ix, now, step);
-                !mine.iter().any(|e| self.table.iter().chain(grants.iter()).any(|r| reservations_conflict(e, r, step)))
+                !mine.iter().any(|e| committed.iter().chain(grants.iter()).any(|r| reservations_conflict(e, r, step)))
             };
-            // Candidates: library trajectories that cross the box (or, inside it, any), fastest
-            // first; then driving up to the box at one cell per step and waiting there (outside
-            // the library: its stays are longer than m); then library trajectories that stay
-            // before the box; then holding the current cell.
-            let n = pv.lib.horizon();
-            let order = pv.fastest_first();
-            let stays_before = |k: usize| boxes[j].is_some_and(|(first, _)| (pv.lib.trajectory(k)[n - 1] as usize) < first);
-            let approach: Option<Vec<u32>> = match boxes[j] {
-                Some((first, _)) if !in_box(j) && pv.l + 1 < first => Some((0..n).map(|t| (pv.l + t).min(first - 1) as u32).collect()),
-                _ => None,
-            };
-            let mut pick: Option<(usize, Option<usize>)> = None;
-            for (rank, &k) in order.iter().enumerate() {
-                if allowed(k) && !stays_before(k) && free(pv.lib.trajectory(k)) {
-                    pick = Some((rank, Some(k)));
-                    break;
+            let reach = |ix: &[u32]| reachable(&pv.path, ix, v.along, speed, &v.limits, step, REACH_TOLERANCE * settings.cell_size_m.0);
+            let crosses = |ix: &[u32]| boxes[j].is_none_or(|(_, last)| ix[ix.len() - 1] as usize > last);
+            let fastest = pv.fastest_first();
+            // The continuation of its previous grant (the same cells, one allocation later).
+            let cont: Option<usize> = prev.as_ref().and_then(|(t0, c)| {
+                let cm = &c.get(&v.id)?.committed;
+                let shift = ((now.0 - t0.0) / step.0).round().max(0.0) as usize;
+                if shift == 0 || shift >= n || cm.indices.len() != n {
+                    return None;
                 }
-            }
-            let mut use_approach = false;
-            if pick.is_none() {
-                if let Some(a) = &approach {
-                    if free(a) {
-                        use_approach = true;
+                fastest.iter().copied().find(|&k| pv.lib.trajectory(k)[..n - shift] == cm.indices[shift..])
+            });
+            let candidates: Vec<usize> = cont.into_iter().chain(fastest.iter().copied().filter(|&k| Some(k) != cont)).collect();
+            let pick = |cond: &dyn Fn(&[u32]) -> bool| candidates.iter().copied().find(|&k| cond(pv.lib.trajectory(k)));
+            let mut pick_k: Option<usize>;
+            let mut wait = false;
+            match phases[j] {
+                Phase::Past => {
+                    pick_k = pick(&|ix| reach(ix) && free(ix, &grants)).or_else(|| pick(&|ix| reach(ix))).or_else(|| candidates.first().copied());
+                }
+                Phase::InBox => {
+                    pick_k = pick(&|ix| reach(ix) && free(ix, &grants)).or_else(|| pick(&|ix| free(ix, &grants)));
+                }
+                Phase::Reserved | Phase::Waiting => {
+                    pick_k = pick(&|ix| crosses(ix) && reach(ix) && free(ix, &grants));
+                    if pick_k.is_none() {
+                        let (first, _) = boxes[j].expect("a box");
+                        let entry = pv.path.along_range(first).0 .0;
+                        let stop_dist = speed * speed / (2.0 * v.limits.max_decel_mps2.0);
+                        let can_stop = v.along.0 + 0.5 * v.limits.length_m.0 + stop_dist <= entry;
+                        if phases[j] == Phase::Reserved && !can_stop {
+                            pick_k = pick(&|ix| crosses(ix) && free(ix, &grants));
+                        }
+                        wait = pick_k.is_none();
                     }
                 }
             }
-            if pick.is_none() && !use_approach {
-                for (rank, &k) in order.iter().enumerate() {
-                    if allowed(k) && stays_before(k) && free(pv.lib.trajectory(k)) {
-                        pick = Some((rank, Some(k)));
-                        break;
-                    }
+            let ix: Vec<u32> = if wait {
+                // No reservation: drive up to the wait point before the box and stop there.
+                self.reserved.remove(&v.id);
+                let (first, stop) = stops[j].expect("a box");
+                let w = wait_indices(&pv.path, pv.l, first.saturating_sub(1), v.along, speed, &v.limits, stop, step, n);
+                waits[j] = Some((w.clone(), stop));
+                w
+            } else {
+                match pick_k {
+                    Some(k) => pv.lib.trajectory(k).to_vec(),
+                    None => vec![pv.l as u32; n],
                 }
+            };
+            if !wait && phases[j] != Phase::Past && pick_k.is_some() {
+                self.reserved.entry(v.id.clone()).or_insert(now);
             }
-            let c = match pick {
-                Some((0, k)) => choice(k, SampleKind::Sampled),
-                Some((_, k)) => {
+            let first_choice = candidates.first().copied();
+            choices[j] = match pick_k {
+                Some(k) if Some(k) == first_choice => choice(Some(k), SampleKind::Sampled),
+                Some(k) => {
                     denied_first += 1;
-                    choice(k, SampleKind::Override)
+                    choice(Some(k), SampleKind::Override)
                 }
                 None => {
                     denied_first += 1;
                     choice(None, SampleKind::Hold)
                 }
             };
-            choices[j] = c;
-            let ix: Vec<u32> = match (&approach, use_approach, c.trajectory) {
-                (Some(a), true, _) => {
-                    approaches[j] = Some(a.clone());
-                    a.clone()
-                }
-                (_, _, Some(k)) => pv.lib.trajectory(k).to_vec(),
-                (_, _, None) => vec![pv.l as u32; n],
-            };
-            grants.extend(padded_entries(&v.id, v.approach, pv.path.cells(), &ix, now, step));
+            let mut mine = padded_entries(&v.id, v.approach, pv.path.cells(), &ix, now, step);
+            if wait {
+                // A waiting vehicle stops before the box: it covers none of its cells.
+                mine.retain(|r| !(r.pad && is_box(r.cell)));
+            }
+            grants.extend(mine);
         }
         // 3. Grants replace the future entries.
         self.table.extend(grants);
@@ -300,16 +601,17 @@ impl Method for Fcfs {
         }
         let mut commits = HashMap::new();
         let mut speeds: Vec<Option<SpeedSchedule>> = vec![None; out.len()];
-        for ((pv, c), a) in planned.iter().zip(&choices).zip(&approaches) {
+        for (((pv, c), w), bb) in planned.iter().zip(&choices).zip(&waits).zip(&stops) {
             fill_choice(&mut out[pv.index], pv, *c);
-            if let Some(a) = a {
-                out[pv.index].path_indices = a.clone();
-                out[pv.index].trajectory = a.iter().map(|&ix| pv.path.cells()[ix as usize]).collect();
+            if let Some((w, _)) = w {
+                out[pv.index].path_indices = w.clone();
+                out[pv.index].trajectory = w.iter().map(|&ix| pv.path.cells()[ix as usize]).collect();
             }
             let v = &snapshot.vehicles[pv.index];
             let cm = Committed { along: v.along, path: pv.path.clone(), indices: out[pv.index].path_indices.clone(), trajectory: c.trajectory, kind: c.kind };
-            speeds[pv.index] = Some(cm.schedule(0.0, v.along, v.limits.max_speed_mps, self.stage.settings()));
-            commits.insert(v.id.clone(), cm);
+            let g = Grant { committed: cm, wait: w.as_ref().map(|(_, s)| *s), before_box: *bb };
+            speeds[pv.index] = Some(g.schedule(0.0, v, &settings));
+            commits.insert(v.id.clone(), g);
         }
         self.commit = Some((now, commits));
         let safety = SafetyReport {
@@ -382,10 +684,13 @@ mod tests {
         assert_eq!(mp2.plan.vehicles[1].path_indices, mp.plan.vehicles[1].path_indices);
         assert_eq!(mp2.plan.vehicles[0].path_indices, mp.plan.vehicles[0].path_indices);
         assert!(mp2.speeds.iter().all(|s| s.is_some()));
-        // Next grid step: s keeps priority (arrived as early, smaller id) and its fastest one.
-        let s3 = snapshot(0.6, vec![vehicle("w", Approach::West, Turn::Straight, 0.15, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.45, 0.5)]);
+        // Next grid step (w waiting short of the box, s on its reservation): s keeps its
+        // reservation and drives on along it (the continuation of its grant).
+        let s3 = snapshot(0.6, vec![vehicle("w", Approach::West, Turn::Straight, 0.2, 0.0), vehicle("s", Approach::South, Turn::Straight, 0.45, 0.5)]);
         let mp3 = f.step(&s3, &FakeClock).unwrap();
-        assert_eq!(mp3.plan.vehicles[1].chosen, Some(0));
+        assert_eq!(f.reserved_since(&VehicleId::new("s")), Some(Seconds(0.0)));
+        assert_eq!(mp3.plan.vehicles[1].path_indices[..5], mp.plan.vehicles[1].path_indices[1..]);
+        assert_eq!(mp3.plan.vehicles[1].sample_kind, Some(SampleKind::Sampled));
         assert_eq!(mp3.diagnostics.executed_conflicts, 0);
     }
 
@@ -422,5 +727,126 @@ mod tests {
         assert!(mp.plan.safety.initial_conflicts >= 1, "some request must have been denied");
         // The first served (smallest id at equal arrival: "e") got its fastest trajectory.
         assert_eq!(mp.plan.vehicles[1].chosen, Some(0));
+    }
+
+    fn standing(id: &str, a: Approach, offset: f64) -> crate::core::planner::VehicleState {
+        let mut v = vehicle(id, a, Turn::Straight, offset, 0.0);
+        v.speed = crate::core::units::MetersPerSecond(0.0);
+        v
+    }
+
+    #[test]
+    fn kinematic_envelope() {
+        // From 1 m/s at 1 m/s² up to 2 m/s: 1 s accelerating (1.5 m), then 2 m/s.
+        assert!((max_advance(1.0, 1.0, 2.0, 1.0) - 1.5).abs() < 1e-12);
+        assert!((max_advance(1.0, 1.0, 2.0, 2.0) - 3.5).abs() < 1e-12);
+        // Braking from 2 m/s at 2 m/s²: standstill after 1 s and 1 m.
+        assert!((min_advance(2.0, 2.0, 0.5) - 0.75).abs() < 1e-12);
+        assert!((min_advance(2.0, 2.0, 3.0) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn reachability_rejects_jumps_from_a_standstill_and_stays_at_speed() {
+        let s = snapshot(0.0, vec![standing("w", Approach::West, 0.9)]);
+        let mut f = fcfs();
+        let (_, planned) = f.stage.prepare(&s).unwrap();
+        let pv = &planned[0];
+        let v = &s.vehicles[0];
+        let st = f.stage.settings().step_s;
+        let l = pv.l as u32;
+        // Two cells in the first 0.6 s from a standstill at 1 m/s²: out of reach; a stay is fine.
+        assert!(!reachable(&pv.path, &[l, l + 2, l + 4], v.along, 0.0, &v.limits, st, 0.0));
+        assert!(reachable(&pv.path, &[l, l, l], v.along, 0.0, &v.limits, st, 0.0));
+        // At 1 m/s the vehicle cannot stand still for 1.2 s (it needs 0.25 m to stop).
+        assert!(reachable(&pv.path, &[l, l + 2, l + 4], v.along, 1.0, &v.limits, st, 0.0));
+    }
+
+    #[test]
+    fn wait_schedule_stops_at_the_point_without_overshoot() {
+        let lim = VehicleLimits::default();
+        let ss = wait_schedule(Meters(0.0), 1.0, &lim, Meters(0.8), Seconds(0.06), 100);
+        let (mut s, mut v_prev) = (0.0, 1.0);
+        for v in &ss.speeds {
+            // Never faster than the limit, never braking harder than the vehicle can (the
+            // planned fraction of it but for the last steps' discretisation).
+            assert!(v.0 <= lim.max_speed_mps.0 + 1e-12);
+            assert!(v_prev - v.0 <= lim.max_decel_mps2.0 * 0.06 + 1e-9, "{v_prev} -> {}", v.0);
+            s += v.0 * 0.06;
+            v_prev = v.0;
+        }
+        assert!(s <= 0.8 + 1e-9 && s > 0.75, "stopped at {s}");
+        assert!(ss.speeds.last().unwrap().0 < 1e-6);
+    }
+
+    #[test]
+    fn a_stay_first_does_not_freeze_a_standing_vehicle() {
+        // A grid trajectory that starts with a stay, driven from a standstill in the middle of
+        // the cell: the cell-middle targets would command 0 for the first step (and the next
+        // allocation replays the stay); the reservation schedule creeps to the cell's end.
+        let s = snapshot(0.0, vec![standing("w", Approach::West, 1.5)]);
+        let mut f = fcfs();
+        let (_, planned) = f.stage.prepare(&s).unwrap();
+        let pv = &planned[0];
+        let v = &s.vehicles[0];
+        let st = f.stage.settings().step_s;
+        let l = pv.l as u32;
+        let ix = [l, l, l + 1, l + 2, l + 3, l + 4];
+        let ss = reservation_schedule(&pv.path, &ix, None, st, 0.0, v.along, 0.0, &v.limits, Seconds(0.06), 50);
+        let first_step: f64 = ss.speeds.iter().take(10).map(|x| x.0 * 0.06).sum();
+        assert!(first_step > 0.0, "frozen");
+        // ... but within its cell at the end of the stay.
+        assert!(v.along.0 + first_step <= pv.path.along_range(l as usize).1 .0 + 1e-9);
+    }
+
+    #[test]
+    fn four_standing_at_the_box_edge_do_not_deadlock_and_reservations_persist() {
+        // The stall of issue 9: one vehicle standing at each box edge. Before, each one's hold
+        // reserved the box cell in front of it (a padding entry) over the whole horizon and kept
+        // it as "committed" from cycle to cycle: every crossing met another's hold, nobody moved.
+        let mut f = fcfs();
+        let vs = || vec![standing("n", Approach::North, 0.2), standing("e", Approach::East, 0.2), standing("s", Approach::South, 0.2), standing("w", Approach::West, 0.2)];
+        let mp = f.step(&snapshot(0.0, vs()), &FakeClock).unwrap();
+        let crossing: Vec<usize> = (0..4).filter(|&k| mp.plan.vehicles[k].chosen.is_some()).collect();
+        assert!(!crossing.is_empty(), "{:?}", mp.plan.vehicles.iter().map(|v| (&v.id, v.sample_kind)).collect::<Vec<_>>());
+        let first = mp.plan.vehicles[crossing[0]].id.clone();
+        assert!(f.reserved_since(&first).is_some());
+        assert_eq!(mp.diagnostics.executed_conflicts, 0);
+        // Waiting vehicles reserve no box cell (not even as padding).
+        let h = CrossroadGeometry::default().half_box().0;
+        let grid = f.stage.grid().clone();
+        for r in f.reservations() {
+            let p = grid.cell_center(r.cell);
+            if p.x.0.abs() < h && p.y.0.abs() < h {
+                assert!(f.reserved_since(&r.vehicle).is_some(), "{r:?} in the box without a reservation");
+            }
+        }
+        // The next allocation (nobody has moved: SUMO may lag): the reservation holder keeps a
+        // crossing trajectory, and is served before the others.
+        for t in [0.6, 1.2, 1.8] {
+            let mp = f.step(&snapshot(t, vs()), &FakeClock).unwrap();
+            let vp = mp.plan.vehicles.iter().find(|v| v.id == first).unwrap();
+            assert!(vp.chosen.is_some(), "t = {t}: {:?} lost its crossing: {:?}", first, vp.path_indices);
+            assert_eq!(f.reserved_since(&first), Some(Seconds(0.0)));
+            assert_eq!(mp.diagnostics.executed_conflicts, 0);
+        }
+    }
+
+    #[test]
+    fn a_reservation_holder_goes_before_an_earlier_arrival_without_one() {
+        let mut f = fcfs();
+        // w arrives first but far out; s arrives later at the box edge and gets the box.
+        let w0 = vehicle("w", Approach::West, Turn::Straight, 2.0, 0.0);
+        f.step(&snapshot(0.0, vec![w0.clone(), vehicle("s", Approach::South, Turn::Straight, 3.0, 0.0)]), &FakeClock).unwrap();
+        let mp = f.step(&snapshot(0.6, vec![w0, standing("s", Approach::South, 0.2)]), &FakeClock).unwrap();
+        assert!(f.arrival(&VehicleId::new("w")) < f.arrival(&VehicleId::new("s")));
+        if f.reserved_since(&VehicleId::new("s")).is_some() {
+            // Later, w (still without one) arrives at the edge: s keeps its crossing.
+            let s_ix = mp.plan.vehicles[1].path_indices.clone();
+            let mp2 = f.step(&snapshot(1.2, vec![standing("w", Approach::West, 0.2), standing("s", Approach::South, 0.2)]), &FakeClock).unwrap();
+            assert!(mp2.plan.vehicles[1].chosen.is_some(), "s lost its reservation: {:?} then {:?}", s_ix, mp2.plan.vehicles[1].path_indices);
+            assert_eq!(mp2.diagnostics.executed_conflicts, 0);
+        } else {
+            panic!("s at the box edge with a free box got no reservation");
+        }
     }
 }
