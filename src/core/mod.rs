@@ -5,6 +5,7 @@
 pub mod baselines;
 pub mod ce;
 pub mod corridor;
+pub mod feasibility;
 pub mod geometry;
 pub mod grid;
 pub mod ids;

@@ -5,7 +5,11 @@
 //! 1. *path*: each vehicle's grid path, computed once per vehicle from its route polyline and
 //!    cached (recomputed only if the route changes; entries of vehicles that left the snapshot
 //!    are dropped); its along-route distance projects onto the path index `l`;
-//! 2. *library*: Alg. 1 from `l`, comfort/efficiency/MNL `p0` (`core::library`);
+//! 2. *library*: Alg. 1 from `l` (`core::library`); with `commit_box` the committed vehicles'
+//!    libraries shrink to their committed trajectory; with `kinematic_filter` the others keep
+//!    only the trajectories they can drive from their speed (`core::feasibility`); then with
+//!    `commit_box` the others drop the trajectories meeting committed cells; then
+//!    comfort/efficiency/MNL `p0`;
 //! 3. *risk*: the space-time risk map and the `ce-instance/1` (`core::risk`);
 //! 4. *ce*: the CE recommendation `p` (`core::ce`); a solver error falls back to `p0` (status);
 //! 5. *sample*: seeded joint sample and the safety layer (`core::sample`);
@@ -20,6 +24,7 @@
 
 use super::ce::{CeInstance, CeOptions, CeSolution, CeSolver, CeStatus, CeVehicle};
 use super::corridor::{Corridor, GridFrame};
+use super::feasibility::{filter_library, AlongState, FilterOutcome, Kinematics};
 use super::refine::{RefineOptions, Refinement, Refiner, StartState};
 use super::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
 use super::grid::{Grid, GridError, GridPath, Projection};
@@ -208,6 +213,9 @@ pub struct VehiclePlan {
     pub refinement: Option<Refinement>,
     /// Why refinement could not start (bad corridor or start state), if so.
     pub refine_error: Option<String>,
+    /// What the kinematic feasibility filter did to its library (`None` when the filter is off
+    /// or the vehicle was committed by `commit_box`).
+    pub kinematic: Option<FilterOutcome>,
 }
 
 impl VehiclePlan {
@@ -228,6 +236,7 @@ impl VehiclePlan {
             trajectory: Vec::new(),
             refinement: None,
             refine_error: None,
+            kinematic: None,
         }
     }
 }
@@ -494,10 +503,24 @@ impl Planner {
             let (Some(path), Some(l)) = (vp.path.as_ref(), vp.l) else { continue };
             self.libs[j].regenerate(l, path.len() - 1, m, n).map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })?;
         }
-        if self.settings.commit_box {
-            self.commit(snapshot, &out, &planned);
-        } else {
-            self.last_committed.clear();
+        let fixed = if self.settings.commit_box { self.select_committed(snapshot, &out, &planned) } else { Vec::new() };
+        self.last_committed.clear();
+        self.last_committed.extend(fixed.iter().map(|f| out[planned[f.0]].id.clone()));
+        if self.settings.kinematic_filter {
+            for (j, &i) in planned.iter().enumerate() {
+                if fixed.iter().any(|f| f.0 == j) {
+                    continue;
+                }
+                let v = &snapshot.vehicles[i];
+                let Some(path) = out[i].path.as_ref() else { continue };
+                let start = AlongState { along: v.along, speed: v.speed, accel: v.accel };
+                let kin = Kinematics::of_refiner(&v.limits, self.settings.bezier_degree);
+                let outcome = filter_library(&mut self.libs[j], path, start, &kin, self.settings.step_s, self.settings.cell_size_m, self.settings.kinematic_slack_m);
+                out[i].kinematic = Some(outcome);
+            }
+        }
+        if !fixed.is_empty() {
+            self.drop_meeting(snapshot, &out, &planned, &fixed);
         }
         for (j, &i) in planned.iter().enumerate() {
             let v = &snapshot.vehicles[i];
@@ -678,11 +701,10 @@ impl Planner {
         ranks
     }
 
-    /// `commit_box` (see [`PlannerSettings::commit_box`]): restrict each committed vehicle's
-    /// library (`self.libs[j]`, already generated) to its committed trajectory, then drop from
-    /// the others' libraries the trajectories that meet a committed one.
-    fn commit(&mut self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize]) {
-        self.last_committed.clear();
+    /// `commit_box` (see [`PlannerSettings::commit_box`]), first half: restrict each committed
+    /// vehicle's library (`self.libs[j]`, already generated) to its committed trajectory; returns
+    /// the committed vehicles (library slot, approach, cells).
+    fn select_committed(&mut self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize]) -> Vec<(usize, Approach, Vec<Cell>)> {
         let mut fixed: Vec<(usize, Approach, Vec<Cell>)> = Vec::new();
         for (j, &i) in planned.iter().enumerate() {
             let vp = &out[i];
@@ -694,12 +716,15 @@ impl Planner {
                 self.libs[j].retain(|t| t == traj.as_slice());
                 let cells = traj.iter().map(|&ix| path.cells()[ix as usize]).collect();
                 fixed.push((j, snapshot.vehicles[i].approach, cells));
-                self.last_committed.push(vp.id.clone());
             }
         }
-        if fixed.is_empty() {
-            return;
-        }
+        fixed
+    }
+
+    /// `commit_box`, second half: drop from the other vehicles' libraries the trajectories that
+    /// meet a committed one (same cell and step, or swept across approaches), unless none would
+    /// be left.
+    fn drop_meeting(&mut self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize], fixed: &[(usize, Approach, Vec<Cell>)]) {
         for (j, &i) in planned.iter().enumerate() {
             if fixed.iter().any(|f| f.0 == j) {
                 continue;

@@ -79,6 +79,15 @@ pub struct PlannerSettings {
     /// only trajectory, and the other vehicles' libraries drop the trajectories that would meet
     /// its cells (same cell and step, or swept across approaches), unless none would be left.
     pub commit_box: bool,
+    /// Kinematic feasibility filter (beyond the paper; off by default): before preferences,
+    /// risk and CE, each vehicle's library keeps only the trajectories whose cell sequence admits
+    /// a 1-D motion along its route from its current along-route position and speed within the
+    /// refiner's limits (`core::feasibility`); a library where none passes stays unchanged.
+    /// Vehicles committed by `commit_box` keep their committed trajectory.
+    pub kinematic_filter: bool,
+    /// Tolerance of the kinematic filter on every cell's along-route range, in metres (≥ 0;
+    /// larger keeps more trajectories).
+    pub kinematic_slack_m: Meters,
     /// Degree of the Bézier pieces of the refined trajectory (dimensionless, ≥ 4).
     pub bezier_degree: u32,
 }
@@ -97,6 +106,8 @@ impl Default for PlannerSettings {
             planning_period_s: Seconds(0.2),
             safety_layer: true,
             commit_box: false,
+            kinematic_filter: false,
+            kinematic_slack_m: Meters(0.0),
             bezier_degree: 5,
         }
     }
@@ -115,6 +126,11 @@ impl PlannerSettings {
             self.planning_period_s.0.is_finite() && self.planning_period_s.0 > 0.0,
             &f("planning_period_s"),
             "must be > 0",
+        )?;
+        check(
+            self.kinematic_slack_m.0.is_finite() && self.kinematic_slack_m.0 >= 0.0,
+            &f("kinematic_slack_m"),
+            "must be >= 0",
         )?;
         check(self.bezier_degree >= 4 && self.bezier_degree <= 9, &f("bezier_degree"), "must be in 4..=9")?;
         Ok(())

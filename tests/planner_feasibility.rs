@@ -1,0 +1,121 @@
+//! The kinematic feasibility filter (`core::feasibility`) against the real refiner: on a
+//! straight road-scale corridor (5 m cells, 1 s steps, the flow scenarios' car), for a sweep of
+//! start positions, speeds and accelerations and every trajectory of the m = 2, N = 6 library,
+//! the filter (with the refiner's limits and start model) never drops a trajectory the refiner
+//! follows without stretching time, and it drops the typical infeasible ones (a hold at speed,
+//! a first move from the far end of a cell at rest).
+
+use ceim::core::corridor::{Corridor, GridFrame};
+use ceim::core::feasibility::{admits_motion, AlongState, Kinematics};
+use ceim::core::grid::GridPath;
+use ceim::core::ids::Cell;
+use ceim::core::library::TrajectoryLibrary;
+use ceim::core::refine::{RefineOptions, Refiner, Relaxation, StartState};
+use ceim::core::settings::{PlannerSettings, VehicleLimits};
+use ceim::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
+
+const CELL: f64 = 5.0;
+
+fn car() -> VehicleLimits {
+    VehicleLimits {
+        length_m: Meters(5.0),
+        width_m: Meters(1.8),
+        max_speed_mps: MetersPerSecond(10.0),
+        max_accel_mps2: MetersPerSecond2(2.6),
+        max_decel_mps2: MetersPerSecond2(4.5),
+    }
+}
+
+struct Setup {
+    path: GridPath,
+    frame: GridFrame,
+    refiner: Refiner,
+    settings: PlannerSettings,
+}
+
+fn setup() -> Setup {
+    let n = 20;
+    let cells: Vec<Cell> = (0..n).map(|i| Cell { x: i, y: 0 }).collect();
+    let ranges = (0..n).map(|i| (Meters(CELL * i as f64), Meters(CELL * (i + 1) as f64))).collect();
+    let path = GridPath::from_parts(cells, ranges).unwrap();
+    let settings = PlannerSettings { cell_size_m: Meters(CELL), step_s: Seconds(1.0), ..PlannerSettings::default() };
+    let frame = GridFrame::new(Point2::new(0.0, 0.0), Meters(CELL)).unwrap();
+    let refiner = Refiner::new(&settings, RefineOptions::default()).unwrap();
+    Setup { path, frame, refiner, settings }
+}
+
+/// The refiner's verdict: `None` = fallback, `Some(stretched)` = followed (time-stretched or not).
+fn refine(su: &mut Setup, traj: &[u32], s0: f64, v0: f64, a0: f64) -> Option<bool> {
+    let cells: Vec<Cell> = traj.iter().map(|&i| su.path.cells()[i as usize]).collect();
+    let pos = Point2::new(s0, 0.5 * CELL);
+    let corridor = Corridor::build(&cells, &su.frame, su.settings.step_s, pos).unwrap();
+    let start = StartState::from_speed_heading(pos, MetersPerSecond(v0), Radians(0.0), MetersPerSecond2(a0));
+    let r = su.refiner.refine(&corridor, &start, &car()).unwrap();
+    if r.status.is_fallback() {
+        None
+    } else {
+        Some(matches!(r.relaxed, Some(Relaxation::TimeStretch { .. })))
+    }
+}
+
+fn keeps(su: &Setup, traj: &[u32], s0: f64, v0: f64, a0: f64) -> bool {
+    let kin = Kinematics::of_refiner(&car(), su.settings.bezier_degree);
+    let st = AlongState { along: Meters(s0), speed: MetersPerSecond(v0), accel: MetersPerSecond2(a0) };
+    admits_motion(traj, &su.path, st, &kin, su.settings.step_s, Meters(CELL), Meters::ZERO)
+}
+
+#[test]
+fn never_drops_what_the_refiner_follows_in_time() {
+    let mut su = setup();
+    let (mut total, mut dropped, mut infeasible, mut kept_infeasible) = (0, 0, 0, 0);
+    for &v0 in &[0.0, 0.5, 2.0, 4.0, 5.0, 6.5, 8.0, 10.0] {
+        for &a0 in &[-2.0, 0.0, 1.0, 2.6] {
+            for q in 0..10 {
+                // start positions through cell 2 (from its start to just before its end)
+                let s0 = 2.0 * CELL + 0.05 + q as f64 * 0.49;
+                let lib = TrajectoryLibrary::generate(2, 19, 2, 6).unwrap();
+                for traj in lib.iter() {
+                    total += 1;
+                    let keep = keeps(&su, traj, s0, v0, a0);
+                    let verdict = refine(&mut su, traj, s0, v0, a0);
+                    if verdict == Some(false) {
+                        assert!(keep, "dropped a trajectory the refiner follows: {traj:?} from s0 = {s0}, v0 = {v0}, a0 = {a0}");
+                    }
+                    if !keep {
+                        dropped += 1;
+                    }
+                    if verdict.is_none() {
+                        infeasible += 1;
+                        if keep {
+                            kept_infeasible += 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("{total} trajectories: {dropped} dropped, {infeasible} fall back in the refiner, {kept_infeasible} of those kept");
+    // The filter must catch most of what the refiner cannot do.
+    assert!(infeasible > 0 && kept_infeasible * 4 < infeasible, "kept {kept_infeasible} of {infeasible} infeasible");
+}
+
+#[test]
+fn typical_infeasible_moves_are_dropped_and_refiner_agrees() {
+    let mut su = setup();
+    // At 8 m/s a hold of the current cell: neither can do it.
+    let hold = [2, 2, 3, 4, 5, 6];
+    assert!(!keeps(&su, &hold, 10.5, 8.0, 0.0));
+    assert_eq!(refine(&mut su, &hold, 10.5, 8.0, 0.0), None);
+    // ... while one cell per step is fine for both.
+    let go = [2, 3, 4, 5, 6, 7];
+    assert!(keeps(&su, &go, 10.5, 8.0, 0.0));
+    assert_eq!(refine(&mut su, &go, 10.5, 8.0, 0.0), Some(false));
+    // Creeping at the very end of a cell with a positive acceleration: the start-fixed
+    // control points leave the cell, so a hold fails (both agree), a move does not.
+    assert!(!keeps(&su, &hold, 14.95, 0.1, 2.6));
+    assert_eq!(refine(&mut su, &hold, 14.95, 0.1, 2.6), None);
+    let step = [2, 3, 3, 4, 4, 5];
+    assert!(keeps(&su, &step, 14.95, 0.1, 2.6));
+    assert!(refine(&mut su, &step, 14.95, 0.1, 2.6).is_some());
+}
+
