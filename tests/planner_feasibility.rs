@@ -2,7 +2,7 @@
 //! straight road-scale corridor (5 m cells, 1 s steps, the flow scenarios' car), for a sweep of
 //! start positions, speeds and accelerations and every trajectory of the m = 2, N = 6 library,
 //! the filter (with the refiner's limits and start model) never drops a trajectory the refiner
-//! follows without stretching time, and it drops the typical infeasible ones (a hold at speed,
+//! follows without stretching time (except by backing up inside a wait cell), and it drops the typical infeasible ones (a hold at speed,
 //! a first move from the far end of a cell at rest).
 
 use ceim::core::corridor::{Corridor, GridFrame};
@@ -46,16 +46,27 @@ fn setup() -> Setup {
 
 /// The refiner's verdict: `None` = fallback, `Some(stretched)` = followed (time-stretched or not).
 fn refine(su: &mut Setup, traj: &[u32], s0: f64, v0: f64, a0: f64) -> Option<bool> {
+    refine_reversing(su, traj, s0, v0, a0).map(|r| r.0)
+}
+
+/// As [`refine`], with whether the refined trajectory moves backwards (by more than 1 mm from
+/// its furthest point so far) anywhere in the first 3 steps.
+fn refine_reversing(su: &mut Setup, traj: &[u32], s0: f64, v0: f64, a0: f64) -> Option<(bool, bool)> {
     let cells: Vec<Cell> = traj.iter().map(|&i| su.path.cells()[i as usize]).collect();
     let pos = Point2::new(s0, 0.5 * CELL);
     let corridor = Corridor::build(&cells, &su.frame, su.settings.step_s, pos).unwrap();
     let start = StartState::from_speed_heading(pos, MetersPerSecond(v0), Radians(0.0), MetersPerSecond2(a0));
     let r = su.refiner.refine(&corridor, &start, &car()).unwrap();
     if r.status.is_fallback() {
-        None
-    } else {
-        Some(matches!(r.relaxed, Some(Relaxation::TimeStretch { .. })))
+        return None;
     }
+    let (mut far, mut back) = (f64::NEG_INFINITY, false);
+    for k in 0..=300 {
+        let x = r.trajectory.eval(Seconds(0.01 * k as f64)).pos.x.0;
+        far = far.max(x);
+        back |= x < far - 1e-3;
+    }
+    Some((matches!(r.relaxed, Some(Relaxation::TimeStretch { .. })), back))
 }
 
 fn keeps(su: &Setup, traj: &[u32], s0: f64, v0: f64, a0: f64) -> bool {
@@ -67,19 +78,25 @@ fn keeps(su: &Setup, traj: &[u32], s0: f64, v0: f64, a0: f64) -> bool {
 #[test]
 fn never_drops_what_the_refiner_follows_in_time() {
     let mut su = setup();
-    let (mut total, mut dropped, mut infeasible, mut kept_infeasible) = (0, 0, 0, 0);
+    let (mut total, mut dropped, mut infeasible, mut kept_infeasible, mut backing) = (0, 0, 0, 0, 0);
     for &v0 in &[0.0, 0.5, 2.0, 4.0, 5.0, 6.5, 8.0, 10.0] {
         for &a0 in &[-2.0, 0.0, 1.0, 2.6] {
-            for q in 0..10 {
+            for q in 0..11 {
                 // start positions through cell 2 (from its start to just before its end)
-                let s0 = 2.0 * CELL + 0.05 + q as f64 * 0.49;
+                let s0 = if q < 10 { 2.0 * CELL + 0.05 + q as f64 * 0.49 } else { 3.0 * CELL - 1e-4 };
                 let lib = TrajectoryLibrary::generate(2, 19, 2, 6).unwrap();
                 for traj in lib.iter() {
                     total += 1;
                     let keep = keeps(&su, traj, s0, v0, a0);
-                    let verdict = refine(&mut su, traj, s0, v0, a0);
-                    if verdict == Some(false) {
-                        assert!(keep, "dropped a trajectory the refiner follows: {traj:?} from s0 = {s0}, v0 = {v0}, a0 = {a0}");
+                    let full = refine_reversing(&mut su, traj, s0, v0, a0);
+                    let verdict = full.map(|r| r.0);
+                    if let Some((false, reversing)) = full {
+                        // The one documented exception: the refiner may back up inside a wait
+                        // cell to gain speed, which the filter (and a real car) does not.
+                        assert!(keep || reversing, "dropped a trajectory the refiner follows: {traj:?} from s0 = {s0}, v0 = {v0}, a0 = {a0}");
+                        if !keep {
+                            backing += 1;
+                        }
                     }
                     if !keep {
                         dropped += 1;
@@ -94,7 +111,7 @@ fn never_drops_what_the_refiner_follows_in_time() {
             }
         }
     }
-    eprintln!("{total} trajectories: {dropped} dropped, {infeasible} fall back in the refiner, {kept_infeasible} of those kept");
+    eprintln!("{total} trajectories: {dropped} dropped ({backing} the refiner follows only by backing up), {infeasible} fall back in the refiner, {kept_infeasible} of those kept");
     // The filter must catch most of what the refiner cannot do.
     assert!(infeasible > 0 && kept_infeasible * 4 < infeasible, "kept {kept_infeasible} of {infeasible} infeasible");
 }

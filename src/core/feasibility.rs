@@ -13,7 +13,7 @@
 //! kept when its cell sequence admits a 1-D motion along the route: a position `s(t)` and speed
 //! `v(t)` from the vehicle's current along-route distance `s_0` and speed `v_0`, with
 //! `0 ≤ v ≤ max(v_max, v_0)`, acceleration in `[-d, a]`, and `s(kT)` inside the along-route range
-//! of cell `x_k` ([`GridPath::along_range`]) for `k = 1..N-1`. Because the motion never reverses
+//! of cell `x_k` ([`GridPath::exact_range`]) for `k = 1..N-1`. Because the motion never reverses
 //! (`v ≥ 0`, as the refiner's no-reversing bound), being in cell `x_k` at every grid time is the
 //! same as staying in the corridor's rectangles between them (a wait step keeps the cell, a move
 //! step the union of both cells) on a straight route.
@@ -76,7 +76,7 @@ impl Kinematics {
 /// Where the vehicle is on its path now.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AlongState {
-    /// Distance along the route polyline (the frame of [`GridPath::along_range`]).
+    /// Distance along the route polyline (the frame of [`GridPath::exact_range`]).
     pub along: Meters,
     /// Speed, m/s (negative values count as 0).
     pub speed: MetersPerSecond,
@@ -120,7 +120,7 @@ fn accelerate(v: f64, a: f64, cap: f64, t: f64) -> (f64, f64) {
 /// `i` of `path`: the cell's range widened by `slack` each side; a range shorter than
 /// `cell_size` (a cell the route only clips) is first widened to `cell_size` around its middle.
 fn cell_interval(path: &GridPath, i: usize, cell_size: f64, slack: f64) -> (f64, f64) {
-    let (a, b) = path.along_range(i);
+    let (a, b) = path.exact_range(i);
     let (mut a, mut b) = (a.0, b.0);
     if b - a < cell_size {
         let mid = 0.5 * (a + b);
@@ -146,6 +146,8 @@ pub fn admits_motion(traj: &[u32], path: &GridPath, start: AlongState, kin: &Kin
     }
     for (k, &ix) in traj.iter().enumerate().skip(1) {
         let (ca, cb) = cell_interval(path, ix as usize, cell_size.0, slack.0);
+        let (lo_prev, v_hi_prev) = (lo, v_hi);
+        let mut a_cap = a;
         match (k, kin.bezier_degree) {
             (1, Some(n)) if n >= 3 => {
                 // The refiner's first piece: control points p0 = s0, p1 = s0 + v0 T/n,
@@ -160,15 +162,21 @@ pub fn admits_motion(traj: &[u32], path: &GridPath, start: AlongState, kin: &Kin
                 if p1 < ra || p1 > rb || p2 < ra || p2 > rb {
                     return false;
                 }
-                // s(T) = s0 + v0 T + T² Σ w_i a_i with w_i = (n-1-i)/((n-1) n), Σ w_i = 1/2;
-                // v(T) = v0 + T (a0 + Σ_{i≥1} a_i)/(n-1).
-                let w0 = 1.0 / nf;
-                let lo1 = s0 + v0 * t + t * t * (w0 * a0 - d * (0.5 - w0));
-                let hi1 = s0 + (v0 * t + t * t * (w0 * a0 + a * (0.5 - w0))).min(cap * t);
-                lo = lo1.max(ca);
-                hi = hi1.min(cb);
-                v_lo = (v0 + t * (a0 - d * (nf - 2.0)) / (nf - 1.0)).max(0.0);
-                v_hi = (v0 + t * (a0 + a * (nf - 2.0)) / (nf - 1.0)).clamp(0.0, cap);
+                let (dl, dh, vl, vh) = bezier_first_piece(v0, a0, a, d, cap, n, t);
+                lo = (s0 + dl).max(ca);
+                hi = (s0 + dh).min(cb);
+                v_lo = vl;
+                v_hi = vh;
+                a_cap = a.max(a0);
+            }
+            (_, Some(n)) if n >= 3 && v_hi <= REST_SPEED => {
+                // At (or all but at) rest at the last grid time: the next piece starts like a
+                // start from rest (acceleration 0 at the joint).
+                let (_, dh, _, vh) = bezier_first_piece(0.0, 0.0, a, d, cap, n, t);
+                lo = lo.max(ca);
+                hi = (hi + v_hi * t + dh).min(cb);
+                v_lo = 0.0;
+                v_hi = (v_hi + vh).min(cap);
             }
             _ => {
                 let (dl, vl) = brake(v_lo, d, t);
@@ -182,8 +190,29 @@ pub fn admits_motion(traj: &[u32], path: &GridPath, start: AlongState, kin: &Kin
         if lo > hi {
             return false;
         }
+        // Without reversing, the vehicle covered at most hi - lo_prev in the step: its speed is
+        // at most sqrt(v² + 2 a (hi - lo_prev)) (this matters when hi was cut by the cell).
+        v_hi = v_hi.min((v_hi_prev * v_hi_prev + 2.0 * a_cap * (hi - lo_prev).max(0.0)).sqrt());
     }
     true
+}
+
+/// Speed at or below which a vehicle counts as at rest at a grid time (SUMO's own "waiting"
+/// threshold), m/s.
+const REST_SPEED: f64 = 0.1;
+
+/// The refiner's first Bézier piece (degree `n`, duration `t`) from speed `v0` and the fixed
+/// acceleration `a0`, the other acceleration control points in `[-d, a]`: the least and the
+/// largest displacement and end speed. `s(T) = v0 T + T² Σ w_i a_i` with
+/// `w_i = (n-1-i)/((n-1) n)` (`Σ w_i = 1/2`), `v(T) = v0 + T (a0 + Σ_{i≥1} a_i)/(n-1)`.
+fn bezier_first_piece(v0: f64, a0: f64, a: f64, d: f64, cap: f64, n: u32, t: f64) -> (f64, f64, f64, f64) {
+    let nf = n as f64;
+    let w0 = 1.0 / nf;
+    let dl = v0 * t + t * t * (w0 * a0 - d * (0.5 - w0));
+    let dh = (v0 * t + t * t * (w0 * a0 + a * (0.5 - w0))).min(cap * t);
+    let vl = (v0 + t * (a0 - d * (nf - 2.0)) / (nf - 1.0)).max(0.0);
+    let vh = (v0 + t * (a0 + a * (nf - 2.0)) / (nf - 1.0)).clamp(0.0, cap);
+    (dl, dh, vl, vh)
 }
 
 /// Keep only the trajectories of `lib` that admit a motion ([`admits_motion`]); if none does,
@@ -280,6 +309,31 @@ mod tests {
         // A vehicle above the cap keeps its speed at most: 12 m in a step from 12 m/s.
         assert!(ok(&[0, 2], 0.0, 12.0));
         assert!(!ok(&[0, 3], 2.9, 12.0));
+    }
+
+    #[test]
+    fn at_rest_at_the_cell_end_hold_then_full_speed_is_dropped() {
+        // The refiner's start model (Bézier degree 5): from rest, 0.78 m in the first step and
+        // 1.95 m/s; a hold at the very end of a cell keeps the vehicle at rest, and the next two
+        // steps then reach 4.03 m < 5 m: "wait, then one cell per step" is not drivable, while
+        // "go, wait, go" is.
+        let p = straight(30);
+        let k = Kinematics { bezier_degree: Some(5), ..kin() };
+        let st = AlongState { along: Meters(5.0 - 1e-7), speed: MetersPerSecond(0.0), accel: MetersPerSecond2::ZERO };
+        let go = |traj: &[u32]| admits_motion(traj, &p, st, &k, Seconds(1.0), Meters(CELL), Meters::ZERO);
+        assert!(!go(&[0, 0, 1, 2, 3, 4]));
+        assert!(go(&[0, 1, 1, 2, 3, 4]));
+        assert!(go(&[0, 0, 1, 1, 2, 2]));
+        // Without the start model (plain double integrator: 5.2 m in two steps) it is kept.
+        assert!(ok(&[0, 0, 1, 2, 3, 4], 5.0 - 1e-7, 0.0));
+        // In the middle of the cell the hold lets it gain speed first: kept.
+        let st = AlongState { along: Meters(2.0), ..st };
+        assert!(admits_motion(&[0, 0, 1, 2, 3, 4], &p, st, &k, Seconds(1.0), Meters(CELL), Meters::ZERO));
+        // The fixed start control points: creeping at 0.1 m/s with 2.6 m/s² at 1 cm before the
+        // end of the cell puts p2 = s0 + 0.04 + 0.13 past it: no hold.
+        let st = AlongState { along: Meters(5.0 - 0.01), speed: MetersPerSecond(0.1), accel: MetersPerSecond2(2.6) };
+        assert!(!admits_motion(&[0, 0, 1, 1, 2, 2], &p, st, &k, Seconds(1.0), Meters(CELL), Meters::ZERO));
+        assert!(admits_motion(&[0, 1, 1, 2, 2, 3], &p, st, &k, Seconds(1.0), Meters(CELL), Meters::ZERO));
     }
 
     #[test]

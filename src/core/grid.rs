@@ -13,7 +13,12 @@
 //! `s/8`, diagonal steps are closed through the corner cell nearest the polyline, and larger gaps
 //! (or a stretch through a non-drivable cell) are bridged by A* over drivable cells. Each path
 //! cell stores the range of along-route distance for which the route is inside it; bridging
-//! cells get an empty range at the transition.
+//! cells get an empty range at the transition. That range ([`GridPath::along_range`], used by
+//! [`GridPath::project`]) puts each transition halfway between the two samples around it, up to
+//! `s/16` off the real cell boundary; [`GridPath::exact_range`] has the transitions located by
+//! bisection (to 1e-6 of a cell), for the kinematic filter (`core::feasibility`), which must know
+//! how much room is left in a cell. (Projecting with the exact ranges too would change every
+//! run's plans near cell boundaries; kept as is.)
 
 use super::geometry::RoutePolyline;
 use super::ids::Cell;
@@ -213,6 +218,24 @@ impl Grid {
         self.astar_between(start, goal)
     }
 
+    /// The along-route distance in `(a, b]` where the route leaves cell `from` (`None`: the
+    /// outside of the drivable grid) — it is in `from` at `a` and not at `b` — by bisection to
+    /// 1e-6 of a cell.
+    fn crossing(&self, route: &RoutePolyline, from: Option<Cell>, a: f64, b: f64) -> f64 {
+        let (mut a, mut b) = (a, b);
+        let tol = 1e-6 * self.cell;
+        while b - a > tol {
+            let m = 0.5 * (a + b);
+            let c = self.cell_of(route.point_at(Meters(m))).filter(|&c| self.is_drivable(c));
+            if c == from {
+                a = m;
+            } else {
+                b = m;
+            }
+        }
+        b
+    }
+
     /// The grid path of a route polyline (see the module doc).
     pub fn path_along(&self, route: &RoutePolyline) -> Result<GridPath, GridError> {
         let len = route.length().0;
@@ -221,6 +244,9 @@ impl Grid {
         let mut cells: Vec<Cell> = Vec::new();
         let mut s_in: Vec<f64> = Vec::new();
         let mut s_out: Vec<f64> = Vec::new();
+        // The same with exact transitions.
+        let mut e_in: Vec<f64> = Vec::new();
+        let mut e_out: Vec<f64> = Vec::new();
         let mut prev_s = 0.0;
         let mut inside = false;
         for k in 0..=steps {
@@ -231,14 +257,21 @@ impl Grid {
                 if let (Some(o), true) = (s_out.last_mut(), inside) {
                     *o = 0.5 * (prev_s + s);
                 }
+                if let (Some(&last), Some(o), true) = (cells.last(), e_out.last_mut(), inside) {
+                    *o = self.crossing(route, Some(last), prev_s, s);
+                }
                 inside = false;
                 prev_s = s;
                 continue;
             };
+            let inside_before = inside;
             inside = true;
             match cells.last().copied() {
                 Some(last) if last == c => {
                     if let Some(o) = s_out.last_mut() {
+                        *o = s;
+                    }
+                    if let Some(o) = e_out.last_mut() {
                         *o = s;
                     }
                 }
@@ -249,12 +282,19 @@ impl Grid {
                         s_in.truncate(j + 1);
                         s_out.truncate(j + 1);
                         s_out[j] = s;
+                        e_in.truncate(j + 1);
+                        e_out.truncate(j + 1);
+                        e_out[j] = s;
                         prev_s = s;
                         continue;
                     }
                     let t = 0.5 * (prev_s + s);
+                    let te = if inside_before { self.crossing(route, Some(last), prev_s, s) } else { t };
                     if let Some(o) = s_out.last_mut() {
                         *o = o.max(t);
+                    }
+                    if let Some(o) = e_out.last_mut() {
+                        *o = o.max(te);
                     }
                     if last.manhattan(c) > 1 {
                         let bridge = self.bridge(last, c, route.point_at(Meters(t)))?;
@@ -262,17 +302,24 @@ impl Grid {
                             cells.push(b);
                             s_in.push(t);
                             s_out.push(t);
+                            e_in.push(te);
+                            e_out.push(te);
                         }
                     }
                     cells.push(c);
                     s_in.push(t);
                     s_out.push(s);
+                    e_in.push(te);
+                    e_out.push(s);
                 }
                 None => {
                     let t = if k == 0 { s } else { 0.5 * (prev_s + s) };
+                    let te = if k == 0 { s } else { self.crossing(route, None, prev_s, s) };
                     cells.push(c);
                     s_in.push(t);
                     s_out.push(s);
+                    e_in.push(te);
+                    e_out.push(s);
                 }
             }
             prev_s = s;
@@ -280,7 +327,7 @@ impl Grid {
         if cells.is_empty() {
             return Err(GridError::RouteOutsideGrid);
         }
-        Ok(GridPath { cells, s_in, s_out })
+        Ok(GridPath { cells, s_in, s_out, e_in, e_out })
     }
 
     /// Interior cells connecting `a` to `b` (exclusive of both), 4-connected over drivable cells.
@@ -322,11 +369,15 @@ pub struct GridPath {
     cells: Vec<Cell>,
     s_in: Vec<f64>,
     s_out: Vec<f64>,
+    /// Exact transitions (see the module doc).
+    e_in: Vec<f64>,
+    e_out: Vec<f64>,
 }
 
 impl GridPath {
     /// A path from explicit cells and along-route ranges (for tests and adapters that compute
-    /// paths themselves). `ranges[i] = (s_in, s_out)` must be non-decreasing.
+    /// paths themselves). `ranges[i] = (s_in, s_out)` must be non-decreasing; they serve as both
+    /// [`GridPath::along_range`] and [`GridPath::exact_range`].
     pub fn from_parts(cells: Vec<Cell>, ranges: Vec<(Meters, Meters)>) -> Option<GridPath> {
         if cells.is_empty() || cells.len() != ranges.len() {
             return None;
@@ -334,7 +385,8 @@ impl GridPath {
         let s_in: Vec<f64> = ranges.iter().map(|r| r.0 .0).collect();
         let s_out: Vec<f64> = ranges.iter().map(|r| r.1 .0).collect();
         let monotone = s_in.windows(2).all(|w| w[0] <= w[1]) && s_in.iter().zip(&s_out).all(|(a, b)| a <= b);
-        monotone.then_some(GridPath { cells, s_in, s_out })
+        let (e_in, e_out) = (s_in.clone(), s_out.clone());
+        monotone.then_some(GridPath { cells, s_in, s_out, e_in, e_out })
     }
 
     /// The cells in driving order.
@@ -348,6 +400,10 @@ impl GridPath {
 
     /// Along-route distance range `[in, out]` of cell `i`.
     pub fn along_range(&self, i: usize) -> (Meters, Meters) { (Meters(self.s_in[i]), Meters(self.s_out[i])) }
+
+    /// Along-route distance range `[in, out]` of cell `i` with the transitions at the real cell
+    /// boundaries (see the module doc).
+    pub fn exact_range(&self, i: usize) -> (Meters, Meters) { (Meters(self.e_in[i]), Meters(self.e_out[i])) }
 
     /// Index of a cell on the path.
     pub fn index_of(&self, c: Cell) -> Option<usize> { self.cells.iter().position(|&q| q == c) }
@@ -402,5 +458,13 @@ mod tests {
         assert_eq!(p.project(Meters(0.9 + 0.01)), Projection::At(0));
         assert_eq!(p.project(Meters(0.9 + 0.31)), Projection::At(1));
         assert_eq!(p.project(r.length()), Projection::After);
+        // Exact ranges meet at the cell boundaries (x = -2.4 + 0.3 k); the sampled ones are
+        // within s/16 of them.
+        for k in 1..p.len() {
+            let (a, _) = p.exact_range(k);
+            assert!((a.0 - (0.9 + 0.3 * k as f64)).abs() < 1e-5, "cell {k} starts at {a}");
+            assert!((p.exact_range(k - 1).1 .0 - a.0).abs() < 1e-12);
+            assert!((p.along_range(k).0 .0 - a.0).abs() <= 0.3 / 16.0 + 1e-9);
+        }
     }
 }
