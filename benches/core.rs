@@ -2,15 +2,19 @@
 //! risk map (+ CE instance), and the whole `Planner::step` cycle, at 2/4/8/16 vehicles with 13
 //! (m = 2, N = 6) and 89 (m = 2, N = 10) trajectories, on synthetic lab-scale crossroad snapshots.
 //! After criterion's own report a table of medians (from `Planner::step`'s stage timings) is
-//! printed (`core` = the cycle without refinement). Run: `cargo bench --bench core`.
+//! printed (`core` = the cycle without refinement), and the cost of the kinematic feasibility
+//! filter (`core::feasibility`, `planner.kinematic_filter`) per library. Run:
+//! `cargo bench --bench core`.
 
-use ceim::core::grid::{Grid, Projection};
+use ceim::core::feasibility::{filter_library, AlongState, Kinematics};
+use ceim::core::grid::{Grid, GridPath, Projection};
 use ceim::core::library::{preferences, TrajectoryLibrary};
 use ceim::core::planner::{Planner, Snapshot, StageClock};
 use ceim::core::risk::{LibraryCells, RiskMap};
 use ceim::core::settings::{CrossroadGeometry, PlannerSettings, RiskForm};
 use ceim::core::ce::CeVehicle;
-use ceim::core::units::Seconds;
+use ceim::core::settings::VehicleLimits;
+use ceim::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Seconds};
 use criterion::{BenchmarkId, Criterion};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -39,6 +43,18 @@ fn paths(geom: &CrossroadGeometry, s: &PlannerSettings, n: usize) -> Vec<(Vec<ce
         .collect()
 }
 
+/// A lab-scale straight path with a vehicle at the centre of its fourth cell at half its top
+/// speed (some trajectories of the library are dropped, most kept).
+fn filter_input(geom: &CrossroadGeometry, s: &PlannerSettings) -> (GridPath, usize, AlongState) {
+    let grid = Grid::new(geom, s).unwrap();
+    let snap = Snapshot::synthetic(geom, s, 1).unwrap();
+    let path = grid.path_along(&snap.vehicles[0].route).unwrap();
+    let l = 3;
+    let (a, b) = path.exact_range(l);
+    let start = AlongState { along: Meters(0.5 * (a.0 + b.0)), speed: MetersPerSecond(0.5), accel: MetersPerSecond2::ZERO };
+    (path, l, start)
+}
+
 fn bench(c: &mut Criterion) {
     let geom = CrossroadGeometry::default();
     let mut g = c.benchmark_group("library");
@@ -49,6 +65,21 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 lib.regenerate(black_box(3), 30, 2, horizon).unwrap();
                 black_box(preferences(&lib, Default::default(), s.efficiency_unit, s.cell_size_m, s.epsilon).unwrap());
+            })
+        });
+    }
+    g.finish();
+
+    let mut g = c.benchmark_group("feasibility");
+    for (horizon, k) in CONFIGS {
+        let s = settings(horizon);
+        let (path, l, start) = filter_input(&geom, &s);
+        let kin = Kinematics::of_refiner(&VehicleLimits::default(), s.bezier_degree);
+        g.bench_function(BenchmarkId::from_parameter(format!("1veh_{k}traj")), |b| {
+            let mut lib = TrajectoryLibrary::default();
+            b.iter(|| {
+                lib.regenerate(l, path.len() - 1, 2, horizon).unwrap();
+                black_box(filter_library(&mut lib, &path, start, &kin, s.step_s, s.cell_size_m, s.kinematic_slack_m));
             })
         });
     }
@@ -101,6 +132,33 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// Median wall time of regenerating a library and filtering it, and of regenerating alone.
+fn print_filter_cost() {
+    let geom = CrossroadGeometry::default();
+    println!("\nkinematic filter (core::feasibility), one library, median of 15 batches of 2000 (µs)");
+    println!("{:>6} {:>11} {:>15} {:>8} {:>7}", "traj", "regenerate", "+ filter", "filter", "kept");
+    for (horizon, k) in CONFIGS {
+        let s = settings(horizon);
+        let (path, l, start) = filter_input(&geom, &s);
+        let kin = Kinematics::of_refiner(&VehicleLimits::default(), s.bezier_degree);
+        let mut lib = TrajectoryLibrary::default();
+        let batch = |filter: bool, lib: &mut TrajectoryLibrary| {
+            let t = Instant::now();
+            for _ in 0..2000 {
+                lib.regenerate(l, path.len() - 1, 2, horizon).unwrap();
+                if filter {
+                    black_box(filter_library(lib, &path, start, &kin, s.step_s, s.cell_size_m, s.kinematic_slack_m));
+                }
+                black_box(&*lib);
+            }
+            t.elapsed().as_secs_f64() / 2000.0 * 1e6
+        };
+        let gen = median((0..15).map(|_| batch(false, &mut lib)).collect());
+        let both = median((0..15).map(|_| batch(true, &mut lib)).collect());
+        println!("{k:>6} {gen:>11.3} {both:>15.3} {:>8.3} {:>7}", both - gen, lib.len());
+    }
+}
+
 fn print_medians() {
     let geom = CrossroadGeometry::default();
     println!("\nmedian stage times of Planner::step (ms), 20 cycles each");
@@ -139,4 +197,5 @@ fn main() {
     bench(&mut c);
     c.final_summary();
     print_medians();
+    print_filter_cost();
 }

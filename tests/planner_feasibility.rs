@@ -136,3 +136,55 @@ fn typical_infeasible_moves_are_dropped_and_refiner_agrees() {
     assert!(refine(&mut su, &step, 14.95, 0.1, 2.6).is_some());
 }
 
+
+mod planner_level {
+    use ceim::config::Scenario;
+    use ceim::core::ids::VehicleId;
+    use ceim::core::planner::{Planner, Snapshot, StageClock, VehicleState};
+    use ceim::core::settings::{Approach, Preference, Turn};
+    use ceim::core::units::{Meters, MetersPerSecond, Seconds};
+    use std::path::Path;
+
+    struct Zero;
+    impl StageClock for Zero {
+        fn now(&self) -> Seconds { Seconds(0.0) }
+    }
+
+    /// One cycle of the flow-600 planner with the filter on or off: a vehicle at 8 m/s four and a
+    /// half cells before the box and one at rest at the cell centre two cells behind it.
+    fn cycle(filter: bool) -> ceim::core::planner::Plan {
+        let mut sc = Scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/road/flow-600.toml")).unwrap();
+        sc.planner.kinematic_filter = filter;
+        let limits = sc.vtypes["car"];
+        let mk = |id: &str, approach, offset: f64, speed: f64| {
+            VehicleState::on_crossroad_route(VehicleId::new(id), &sc.geometry, approach, Turn::Straight, 0, Meters(offset), MetersPerSecond(speed), Preference::default(), limits).unwrap()
+        };
+        let fast = mk("fast", Approach::West, 22.5, 8.0);
+        let rest = mk("rest", Approach::North, 12.5, 0.0);
+        let mut p = Planner::new(sc.planner.clone(), sc.geometry.clone()).unwrap().with_seed(1);
+        p.step(&Snapshot { time: Seconds(0.0), vehicles: vec![fast, rest] }, &Zero).unwrap()
+    }
+
+    #[test]
+    fn the_planner_filters_libraries_when_asked() {
+        let off = cycle(false);
+        assert!(off.vehicles.iter().all(|v| v.kinematic.is_none() && v.library_size == 13), "{:?}", off.vehicles.iter().map(|v| v.library_size).collect::<Vec<_>>());
+        let on = cycle(true);
+        let (fast, rest) = (&on.vehicles[0], &on.vehicles[1]);
+        let kf = fast.kinematic.expect("filter ran");
+        assert!(!kf.none_feasible && kf.dropped > 0 && fast.library_size == 13 - kf.dropped, "{kf:?}");
+        // At 8 m/s nothing that holds in the first two steps is left, so the sample cannot.
+        let ix = &fast.path_indices;
+        assert!(ix[1] > ix[0] && ix[2] > ix[1], "{ix:?}");
+        assert_eq!(fast.p0.len(), fast.library_size);
+        // From rest at a cell centre (2.5 m from the next cell) the first move is impossible:
+        // every kept trajectory holds first.
+        let kr = rest.kinematic.expect("filter ran");
+        assert!(kr.dropped > 0 && !kr.none_feasible, "{kr:?}");
+        assert_eq!(rest.path_indices[1], rest.path_indices[0]);
+        // The refiner follows both samples.
+        for v in &on.vehicles {
+            assert!(!v.refinement.as_ref().unwrap().status.is_fallback(), "{}: {:?}", v.id, v.refinement.as_ref().unwrap().status);
+        }
+    }
+}
