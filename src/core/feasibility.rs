@@ -13,10 +13,11 @@
 //! kept when its cell sequence admits a 1-D motion along the route: a position `s(t)` and speed
 //! `v(t)` from the vehicle's current along-route distance `s_0` and speed `v_0`, with
 //! `0 ≤ v ≤ max(v_max, v_0)`, acceleration in `[-d, a]`, and `s(kT)` inside the along-route range
-//! of cell `x_k` ([`GridPath::exact_range`]) for `k = 1..N-1`. Because the motion never reverses
-//! (`v ≥ 0`, as the refiner's no-reversing bound), being in cell `x_k` at every grid time is the
-//! same as staying in the corridor's rectangles between them (a wait step keeps the cell, a move
-//! step the union of both cells) on a straight route.
+//! of cell `x_k` ([`GridPath::exact_range`]: the real cell boundaries, not the sampled ones) for
+//! `k = 1..N-1`. Because the motion never reverses (`v ≥ 0`, as the refiner's no-reversing
+//! bound), being in cell `x_k` at every grid time is the same as staying in the corridor's
+//! rectangles between them (a wait step keeps the cell, a move step the union of both cells) on a
+//! straight route.
 //!
 //! The check is a forward reachability over the grid steps on an outer approximation: at grid
 //! time `k` the reachable set is kept as a position interval `[lo, hi]` and a speed interval
@@ -24,20 +25,41 @@
 //! stop), the highest from `(hi, v_hi)` accelerating at `a` up to the speed cap; the interval is
 //! then cut to the cell's range (widened by the slack, and a range shorter than a cell — a
 //! corner cell of a turn, a bridging cell — widened to a whole cell around its middle, since the
-//! refined trajectory may cross a cell away from the route). An empty interval means no motion
-//! exists. The approximation only ever contains more states than the exact reachable set, so a
-//! dropped trajectory is certainly not drivable with these limits (no false drops); some kept
-//! ones may still be infeasible for the refiner (its Bézier hull bounds are stricter than the
-//! pointwise limits, and a 2-D trajectory in a turn is not exactly the 1-D motion).
+//! refined trajectory may cross a cell away from the route), and `v_hi` to
+//! `sqrt(v_hi² + 2a (hi - lo_prev))` (the most a vehicle can gain over the distance it covered —
+//! this is what makes a hold at the very end of a cell a stop). An empty interval means no
+//! motion exists.
+//!
+//! With the refiner's start model ([`Kinematics::bezier_degree`], what the planner uses) two
+//! things follow the refiner's Bézier pieces instead of a point mass: the first step, where the
+//! start acceleration `a0` is fixed and the control points `s0 + v0 T/n` and
+//! `s0 + 2 v0 T/n + a0 T²/(n(n-1))` must lie in the first rectangle (a vehicle creeping forward
+//! at the very end of its cell cannot hold it), and a step after a grid time at which the vehicle
+//! is at rest (`v_hi ≤` 0.1 m/s), which restarts like a start from rest (0.78 m and 1.95 m/s in a
+//! 1 s step at 2.6 m/s², not 1.3 m and 2.6 m/s). The latter is stricter than the refiner, which
+//! may back up inside a wait cell to gain speed — something a SUMO vehicle (or a car) does not
+//! do: the refined plan then says "wait, then go" every cycle while the vehicle stands still.
+//!
+//! Otherwise the approximation only ever contains more states than the refiner's (no false
+//! drops, checked against the real refiner in `tests/planner_feasibility.rs`); some kept
+//! trajectories may still be infeasible for it (its Bézier hull bounds are stricter than the
+//! pointwise limits, and a 2-D trajectory in a turn is not exactly the 1-D motion). Trajectories
+//! the refiner can follow only later than the grid times (its time-stretch relaxation) are
+//! dropped: the CE and the safety layer reasoned about the grid times.
 //!
 //! The planner passes the limits the refiner enforces ([`Kinematics::of_refiner`]: the refiner
 //! bounds the whole acceleration vector by `min(max_accel, max_decel)`, so braking harder than
 //! that is not available to it either).
 //!
 //! If no trajectory passes, the library is left unchanged ([`FilterOutcome::none_feasible`]):
-//! then nothing the grid offers can be followed, and the refiner's braking fallback is the
+//! then nothing the grid offers can be followed (typically a vehicle entering the zone faster
+//! than the library's top speed of one cell per step), and the refiner's braking fallback is the
 //! answer. A trajectory that stops (the slowest ones) is never dropped while a stop inside the
 //! cells is possible, because the test is exact on a single braking motion.
+//!
+//! The paper's library (Alg. 1) has no such filter; it is off by default
+//! ([`PlannerSettings::kinematic_filter`](super::settings::PlannerSettings::kinematic_filter)) and
+//! on in the road flow scenarios.
 
 use super::grid::GridPath;
 use super::library::TrajectoryLibrary;
