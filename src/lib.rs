@@ -1,7 +1,7 @@
 //! ceim: a correlated-equilibrium intersection manager (Wang, Yi, Hong) co-simulated with SUMO.
 //!
 //! See `ARCHITECTURE.md` for the module map and data flow.
-#![deny(unsafe_code)] // one audited exception: `sumo::launch::die_with_parent` (prctl in pre_exec)
+#![deny(unsafe_code)] // audited exceptions: `sumo::launch::die_with_parent` (prctl in pre_exec), `sumo::launch::bound_socket` (bind without listen)
 
 pub mod bridge;
 pub mod batch;

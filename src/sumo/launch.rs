@@ -261,8 +261,7 @@ impl Sumo {
         loop {
             attempt += 1;
             match launch_once(&binary, opts) {
-                Err(LaunchError::EarlyExit { ref tail, .. }) if attempt < 3 && port_clash(tail) => continue,
-                Err(LaunchError::WrongPeer { .. }) if attempt < 3 => continue,
+                Err(e) if attempt < 3 && retryable(&e) => continue,
                 r => return r,
             }
         }
@@ -294,6 +293,19 @@ impl Sumo {
 fn port_clash(tail: &str) -> bool {
     let t = tail.to_ascii_lowercase();
     t.contains("address already in use")
+}
+
+/// Whether a failed launch is worth another try on a new port: the port was taken meanwhile
+/// (SUMO could not bind it), the connection reached another process, or the connection broke
+/// during the handshake (SUMO's first client was a connection already gone: SUMO then quits
+/// with "peer shutdown"). A SUMO that cannot start (bad input, wrong version) is not retried.
+fn retryable(e: &LaunchError) -> bool {
+    match e {
+        LaunchError::EarlyExit { tail, .. } => port_clash(tail) || tail.contains("peer shutdown"),
+        LaunchError::WrongPeer { .. } => true,
+        LaunchError::Traci { source: TraciError::Closed(_) | TraciError::Io { .. }, .. } => true,
+        _ => false,
+    }
 }
 
 fn launch_once(binary: &Path, opts: &LaunchOptions) -> Result<Sumo, LaunchError> {
@@ -335,18 +347,22 @@ fn launch_once(binary: &Path, opts: &LaunchOptions) -> Result<Sumo, LaunchError>
                 tail: process.log_tail(15),
             });
         }
-        match TcpStream::connect_timeout(&addr, Duration::from_millis(200)) {
+        // A generous connect timeout: on loopback a connect is answered at once (refused or
+        // established), and giving up on an established connection would make it SUMO's first
+        // (dead) client.
+        match TcpStream::connect_timeout(&addr, Duration::from_secs(2)) {
             // TCP self-connect: with nobody listening yet, the client's own ephemeral port can
             // be the target port; that socket talks to itself. Try again.
             Ok(s) if s.local_addr().ok() == s.peer_addr().ok() => std::thread::sleep(Duration::from_millis(10)),
-            Ok(s) => {
-                // Another SUMO (of this or another process) may have taken the port after
-                // `free_port` released it: make sure the peer is the SUMO started here.
-                if !peer_is(&s, pid) {
-                    return Err(LaunchError::WrongPeer { port, pid });
-                }
-                break s;
-            }
+            // Another process may hold a listener on the port (another SUMO that took it after
+            // `free_port` released it): the connection counts only once SUMO accepted it.
+            Ok(s) => match accepted_by(&s, pid, || process.try_wait().is_some(), start + opts.connect_timeout) {
+                Peer::Ours => break s,
+                // The listener was not SUMO's and is gone (the connection was reset) or SUMO
+                // exited (the next round reports it): connect again.
+                Peer::Reset | Peer::Exited => std::thread::sleep(Duration::from_millis(10)),
+                Peer::Foreign => return Err(LaunchError::WrongPeer { port, pid }),
+            },
             Err(_) if start.elapsed() < opts.connect_timeout => std::thread::sleep(Duration::from_millis(10)),
             Err(_) => {
                 return Err(LaunchError::ConnectTimeout {
@@ -430,42 +446,81 @@ impl Drop for PortLease {
     }
 }
 
-/// Whether the far end of the local TCP connection `s` is a socket of process `pid`: the
-/// connection's server-side socket, or the listening socket on its port (before SUMO accepted),
-/// is among `pid`'s open files (Linux `/proc`; elsewhere always true). Waits up to 2 s for SUMO
-/// to move from listening to accepted.
-fn peer_is(s: &TcpStream, pid: u32) -> bool {
+/// Where a fresh TraCI connection stands ([`accepted_by`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Peer {
+    /// The SUMO started here accepted it.
+    Ours,
+    /// Another process accepted it, or nobody did in time.
+    Foreign,
+    /// It was reset before anyone accepted it (a listener of another process that went away).
+    Reset,
+    /// The SUMO started here exited.
+    Exited,
+}
+
+/// Waits (until `deadline`) until the server side of the local TCP connection `s` is accepted,
+/// and says by whom: it counts as SUMO's only when that accepted socket is among the open files
+/// of process `pid` (Linux `/proc`; elsewhere always [`Peer::Ours`]); `exited` says whether that
+/// process has exited.
+///
+/// A listening socket on the port is no proof: a listener that another process held when the
+/// connection was made (e.g. a copy inherited by a child forked while this process probed a
+/// port, until that child's `exec`) can be gone a moment later and SUMO's own listener in its
+/// place; the connection, queued on the old listener, is then reset and SUMO never sees it.
+fn accepted_by(s: &TcpStream, pid: u32, exited: impl Fn() -> bool, deadline: Instant) -> Peer {
     #[cfg(target_os = "linux")]
     {
-        let (Ok(local), Ok(peer)) = (s.local_addr(), s.peer_addr()) else { return false };
-        let t0 = Instant::now();
+        let (Ok(local), Ok(peer)) = (s.local_addr(), s.peer_addr()) else { return Peer::Reset };
         loop {
-            let inodes = socket_inodes(pid);
-            let tcp = std::fs::read_to_string("/proc/net/tcp").unwrap_or_default();
-            for line in tcp.lines().skip(1) {
-                let f: Vec<&str> = line.split_whitespace().collect();
-                if f.len() < 10 {
-                    continue;
+            match accepted_socket(local.port(), peer.port()) {
+                // Our own end is gone or no longer established: reset.
+                None => return Peer::Reset,
+                Some(Some(inode)) => {
+                    return if socket_inodes(pid).iter().any(|i| *i == inode) { Peer::Ours } else { Peer::Foreign };
                 }
-                let port_of = |a: &str| a.rsplit(':').next().and_then(|h| u16::from_str_radix(h, 16).ok());
-                let (lp, rp, state) = (port_of(f[1]), port_of(f[2]), f[3]);
-                // The accepted socket (peer port ↔ our port) or the listener on the peer port.
-                let ours = (lp == Some(peer.port()) && rp == Some(local.port())) || (lp == Some(peer.port()) && state == "0A");
-                if ours && inodes.iter().any(|i| i == f[9]) {
-                    return true;
-                }
+                Some(None) => {}
             }
-            if t0.elapsed() > Duration::from_secs(2) {
-                return false;
+            if exited() {
+                return Peer::Exited;
             }
-            std::thread::sleep(Duration::from_millis(5));
+            if Instant::now() >= deadline {
+                return Peer::Foreign;
+            }
+            std::thread::sleep(Duration::from_millis(2));
         }
     }
     #[cfg(not(target_os = "linux"))]
     {
-        let _ = (s, pid);
-        true
+        let _ = (s, pid, exited, deadline);
+        Peer::Ours
     }
+}
+
+/// The local TCP connection from `local` to `peer` (ports on 127.0.0.1) in `/proc/net/tcp`:
+/// `None` if the client end is not established (reset or closed); else the inode of the
+/// accepted server end, `None` while it waits in the listener's queue (inode 0).
+#[cfg(target_os = "linux")]
+fn accepted_socket(local: u16, peer: u16) -> Option<Option<String>> {
+    let tcp = std::fs::read_to_string("/proc/net/tcp").unwrap_or_default();
+    let port_of = |a: &str| a.rsplit(':').next().and_then(|h| u16::from_str_radix(h, 16).ok());
+    let mut client = false;
+    let mut server = None;
+    for line in tcp.lines().skip(1) {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        if f.len() < 10 {
+            continue;
+        }
+        let (lp, rp, state, inode) = (port_of(f[1]), port_of(f[2]), f[3], f[9]);
+        // 01: ESTABLISHED (the server end may already be in CLOSE_WAIT if SUMO closed it).
+        if lp == Some(local) && rp == Some(peer) && state == "01" {
+            client = true;
+        }
+        if lp == Some(peer) && rp == Some(local) && inode != "0" {
+            server = Some(inode.to_string());
+        }
+    }
+    client.then_some(server)
 }
 
 /// The socket inodes among the open files of `pid` (`/proc/<pid>/fd/* -> socket:[inode]`).
@@ -478,10 +533,50 @@ fn socket_inodes(pid: u32) -> Vec<String> {
         .collect()
 }
 
-/// Reserves a free local TCP port (bind to port 0, read it, release it).
+/// Finds a free local TCP port (bind to port 0, read it, release it).
+///
+/// On Linux the socket is bound but never listens: a child forked by another thread meanwhile
+/// holds a copy of it until its `exec`, and a listening copy would accept (and then drop) the
+/// TraCI connection of a SUMO started on that port; a bound one only refuses it.
 pub fn free_port() -> std::io::Result<u16> {
-    let l = TcpListener::bind((Ipv4Addr::LOCALHOST, 0))?;
-    Ok(l.local_addr()?.port())
+    #[cfg(target_os = "linux")]
+    {
+        bound_socket().map(|(_socket, port)| port)
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let l = TcpListener::bind((Ipv4Addr::LOCALHOST, 0))?;
+        Ok(l.local_addr()?.port())
+    }
+}
+
+/// A TCP socket bound to 127.0.0.1 port 0 (close-on-exec, not listening) and its port.
+#[cfg(target_os = "linux")]
+#[allow(unsafe_code)]
+fn bound_socket() -> std::io::Result<(std::os::fd::OwnedFd, u16)> {
+    use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+    // SAFETY: plain socket calls on a descriptor this function owns (closed by `OwnedFd`); the
+    // address structs are fully initialised and their sizes passed along.
+    unsafe {
+        let raw = libc::socket(libc::AF_INET, libc::SOCK_STREAM | libc::SOCK_CLOEXEC, 0);
+        if raw < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        let fd = OwnedFd::from_raw_fd(raw);
+        let mut addr: libc::sockaddr_in = std::mem::zeroed();
+        addr.sin_family = libc::AF_INET as libc::sa_family_t;
+        addr.sin_addr.s_addr = u32::from(Ipv4Addr::LOCALHOST).to_be();
+        let len = std::mem::size_of::<libc::sockaddr_in>() as libc::socklen_t;
+        if libc::bind(fd.as_raw_fd(), (&addr as *const libc::sockaddr_in).cast(), len) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        let mut got: libc::sockaddr_in = std::mem::zeroed();
+        let mut got_len = len;
+        if libc::getsockname(fd.as_raw_fd(), (&mut got as *mut libc::sockaddr_in).cast(), &mut got_len) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok((fd, u16::from_be(got.sin_port)))
+    }
 }
 
 /// The last `n` lines of a log file (at most its last 64 KiB), or a note when unreadable.
@@ -627,14 +722,46 @@ mod tests {
         assert!(!lock(&PORTS).contains(&held));
     }
 
+    fn soon() -> Instant { Instant::now() + Duration::from_secs(2) }
+
     #[test]
-    fn a_connection_to_another_process_is_not_our_peer() {
-        // A listener of this process: the peer of a connection to it is this process, not pid 1.
+    fn a_connection_counts_only_once_the_process_accepted_it() {
         let l = TcpListener::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
         let s = TcpStream::connect(l.local_addr().unwrap()).unwrap();
-        assert!(peer_is(&s, std::process::id()));
+        // Queued, not accepted: nobody's yet (and the wait ends when the process exits).
+        assert_eq!(accepted_by(&s, std::process::id(), || true, soon()), Peer::Exited);
+        assert_eq!(accepted_by(&s, std::process::id(), || false, Instant::now()), Peer::Foreign);
+        let (_server, _) = l.accept().unwrap();
+        assert_eq!(accepted_by(&s, std::process::id(), || false, soon()), Peer::Ours);
         #[cfg(target_os = "linux")]
-        assert!(!peer_is(&s, 1));
+        assert_eq!(accepted_by(&s, 1, || false, soon()), Peer::Foreign);
+    }
+
+    /// The launch flake of `ceim compare` (a run `launch_failed`: "SUMO closed the TraCI
+    /// connection while getting the version", empty log): the connection was queued on a
+    /// listener that went away, and SUMO's own listener then on the same port passed for the
+    /// peer. A listener on the port is no proof; only the accepted socket is.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_connection_queued_on_a_listener_that_went_away_is_reset_not_ours() {
+        let old = TcpListener::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
+        let port = old.local_addr().unwrap().port();
+        let s = TcpStream::connect((Ipv4Addr::LOCALHOST, port)).unwrap();
+        drop(old); // the queued connection is reset
+        let new = TcpListener::bind((Ipv4Addr::LOCALHOST, port)).unwrap();
+        assert_eq!(accepted_by(&s, std::process::id(), || false, soon()), Peer::Reset);
+        drop(new);
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn the_free_port_probe_refuses_connections() {
+        // While the probe socket lives (in this process or a copy in a forked child) a
+        // connection to its port is refused, not queued.
+        let (socket, p) = bound_socket().unwrap();
+        assert_eq!(TcpStream::connect((Ipv4Addr::LOCALHOST, p)).unwrap_err().kind(), std::io::ErrorKind::ConnectionRefused);
+        drop(socket);
+        TcpListener::bind((Ipv4Addr::LOCALHOST, p)).unwrap();
     }
 
     #[test]
