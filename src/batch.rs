@@ -10,7 +10,10 @@
 //!   a point mass at `beta = 0`, i.e. a vehicle indifferent to cost).
 //! - **`runs.csv`** gets one whole row per finished run, written with a single `write` and flushed
 //!   as the run finishes, so a kill leaves at most a partial *last line*, which [`RunsFile::open`]
-//!   drops on `--resume`. Messages are folded onto one line so every record is one line.
+//!   drops on `--resume`. Messages are folded onto one line so every record is one line. When the
+//!   batch ends (also on Ctrl-C) the file is rewritten sorted by run id
+//!   ([`RunsFile::finish_sorted`]): the completion order depends on `--jobs` and scheduling, the
+//!   finished file only on the batch (apart from the wall-clock columns `planning_hz`, `wall_s`).
 //! - **Failed runs** (SUMO died, planner error, timeout, even a panic) become rows with status
 //!   `error` and the message; the batch goes on. Interrupted runs (Ctrl-C) write no row, so
 //!   `--resume` redoes them.
@@ -492,6 +495,25 @@ impl RunsFile {
         self.file.write_all(&csv_line(&r.fields())).map_err(io(&self.path))?;
         self.file.flush().map_err(io(&self.path))
     }
+
+    /// Replace the file by `records` sorted by run id (a temporary file renamed over it, so a
+    /// kill leaves either version whole): rows are appended in completion order, which depends
+    /// on `--jobs` and on scheduling; the finished file does not.
+    pub fn finish_sorted(self, spec: &BatchSpec, records: &[RunRecord]) -> Result<(), BatchError> {
+        let RunsFile { path, file } = self;
+        drop(file);
+        let mut sorted: Vec<&RunRecord> = records.iter().collect();
+        sorted.sort_by_key(|r| r.run_id);
+        let mut text = csv_line(&spec.header());
+        for r in sorted {
+            text.extend(csv_line(&r.fields()));
+        }
+        let tmp = path.with_extension("csv.tmp");
+        let mut f = File::create(&tmp).map_err(io(&tmp))?;
+        f.write_all(&text).map_err(io(&tmp))?;
+        f.sync_all().map_err(io(&tmp))?;
+        std::fs::rename(&tmp, &path).map_err(io(&path))
+    }
 }
 
 fn diff(a: &BatchSpec, b: &BatchSpec) -> String {
@@ -772,6 +794,7 @@ pub fn run_batch(opts: &BatchOptions, mut progress: impl FnMut(&Progress)) -> Re
         return Err(e);
     }
     records.sort_by_key(|r| r.run_id);
+    runs_file.finish_sorted(&spec, &records)?;
     let interrupted = (records.len() as u64) < total;
     Ok(BatchOutcome { spec, records, resumed, written, interrupted, wall_s: t0.elapsed().as_secs_f64() })
 }
@@ -1081,6 +1104,61 @@ mod tests {
         let back = RunRecord::parse(&rec, 2).unwrap();
         assert_eq!(back.message, "sumo_died: x, \"y\" | last line");
         assert_eq!(RunRecord { message: back.message.clone(), ..r }, back);
+    }
+
+    #[test]
+    fn finished_runs_file_is_in_run_id_order() {
+        let dir = std::env::temp_dir().join(format!("ceim-batch-sorted-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let b = base();
+        let opts = BatchOptions {
+            scenario: PathBuf::from("x.toml"),
+            runs: 3,
+            noise: Noise::new(0.5, 0.5).unwrap(),
+            method: "ce".into(),
+            seed: 1,
+            jobs: 2,
+            out: dir.clone(),
+            resume: false,
+            shard: None,
+            no_safety_layer: false,
+            no_guard: false,
+            keep_runs: false,
+            interrupt: None,
+        };
+        let spec = spec_for(&opts, &b);
+        let (mut f, _) = RunsFile::open(&dir, &spec, false).unwrap();
+        let rec = |id: u64| RunRecord {
+            run_id: id,
+            seed: id,
+            method: "ce".into(),
+            ok: true,
+            t_total_s: Some(1.0),
+            d_min_m: Some(0.5),
+            brakes_total: Some(0),
+            collisions: 0,
+            overlaps: 0,
+            planning_hz: 1.0,
+            wall_s: 1.0,
+            guard: true,
+            guard_interventions: 0,
+            deadlock_breaks: 0,
+            vehicles: vec![VehicleRecord { alpha: 0.0, beta: 1.0, brakes: Some(0) }; 2],
+            message: String::new(),
+        };
+        // Completion order of two workers.
+        let recs = [rec(2), rec(0), rec(1)];
+        for r in &recs {
+            f.append(r).unwrap();
+        }
+        f.finish_sorted(&spec, &recs).unwrap();
+        let text = std::fs::read_to_string(dir.join(RUNS_CSV)).unwrap();
+        let ids: Vec<&str> = text.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+        assert_eq!(ids, ["0", "1", "2"]);
+        let (rows, _) = read_runs(&dir.join(RUNS_CSV), &spec).unwrap();
+        assert_eq!(rows, [rec(0), rec(1), rec(2)]);
+        assert!(!dir.join("runs.csv.tmp").exists());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

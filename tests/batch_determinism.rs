@@ -1,5 +1,6 @@
 //! Real-SUMO batch determinism: the same batch gives the same rows (timing columns aside) with
-//! `--jobs 1`, `--jobs 2`, and as two shards joined by `ceim merge`.
+//! `--jobs 1`, `--jobs 2`, and as two shards joined by `ceim merge`; the finished `runs.csv` is
+//! in run-id order whatever order the runs finished in.
 
 use ceim::batch::{read_dir, RunRecord};
 use std::path::{Path, PathBuf};
@@ -27,6 +28,12 @@ fn batch(out: &Path, extra: &[&str]) -> String {
     ceim(&a)
 }
 
+/// The run ids of `runs.csv` in file order.
+fn file_order(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join(ceim::batch::RUNS_CSV)).unwrap();
+    text.lines().skip(1).map(|l| l.split(',').next().unwrap_or_default().to_string()).collect()
+}
+
 fn rows(dir: &Path) -> Vec<Vec<String>> {
     let (_, rs) = read_dir(dir).unwrap();
     rs.iter().map(RunRecord::deterministic_fields).collect()
@@ -50,6 +57,9 @@ fn same_rows_for_any_jobs_and_sharding() {
     let alphas: std::collections::BTreeSet<&String> = ra.iter().map(|r| &r[14]).collect();
     assert_eq!(alphas.len(), 4);
     assert_eq!(ra, rows(&b), "--jobs 1 vs --jobs 2");
+    // Two workers finish in any order; the finished file is sorted all the same.
+    assert_eq!(file_order(&a), ["0", "1", "2", "3"]);
+    assert_eq!(file_order(&b), ["0", "1", "2", "3"], "--jobs 2: runs.csv not in run-id order");
     assert_eq!(rows(&s1).len(), 2);
     let text = ceim(&["merge", s1.to_str().unwrap(), s2.to_str().unwrap(), "--out", m.to_str().unwrap()]);
     assert!(text.contains("4 rows"), "{text}");
