@@ -136,7 +136,13 @@ pub struct VehicleSummary {
 
 fn guard_default() -> bool { true }
 
-/// `summary.json`.
+/// The fields of `summary.json` that are wall-clock measurements (timings, rates, counts of
+/// cycles longer than a wall-time budget) and so differ from run to run; every other field
+/// depends only on (scenario, method, seed, guard) — see `docs/reproducibility.md`.
+pub const WALL_CLOCK_FIELDS: &[&str] =
+    &["stages", "planning_hz", "controller_step", "sumo_step", "wall_time_s", "sumo_launch_s", "planning_wall_s", "real_time_factor", "cycles_over_budget"];
+
+/// `summary.json`. Wall-clock fields: [`WALL_CLOCK_FIELDS`] (marked "wall clock" below).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     /// Scenario name.
@@ -169,7 +175,8 @@ pub struct Summary {
     pub overlap_events: Vec<OverlapEvent>,
     /// Planning cycles run.
     pub planning_cycles: u64,
-    /// Planning frequency: cycles per wall second spent planning (1 / mean cycle time), in hertz.
+    /// Planning frequency: cycles per wall second spent planning (1 / mean cycle time), in
+    /// hertz (wall clock).
     pub planning_hz: f64,
     /// Cycles in which the CE solver fell back to `p0` or failed.
     pub ce_fallbacks: u64,
@@ -194,26 +201,28 @@ pub struct Summary {
     /// `[output] max_qp_dumps`).
     #[serde(default)]
     pub qp_dumps_skipped: u64,
-    /// Wall time per planner stage.
+    /// Wall time per planner stage (wall clock).
     pub stages: StageStats,
-    /// Controller overhead per SUMO step (everything but the step round trip), in seconds.
+    /// Controller overhead per SUMO step (everything but the step round trip), in seconds (wall
+    /// clock).
     pub controller_step: Stat,
-    /// SUMO step round trip (TraCI message and SUMO's own step), in seconds.
+    /// SUMO step round trip (TraCI message and SUMO's own step), in seconds (wall clock).
     pub sumo_step: Stat,
     /// Simulated time, in seconds.
     pub sim_time_s: f64,
-    /// Wall time of the whole run (launch to close), in seconds.
+    /// Wall time of the whole run (launch to close), in seconds (wall clock).
     pub wall_time_s: f64,
-    /// Wall time to start SUMO and connect (part of `wall_time_s`), in seconds.
+    /// Wall time to start SUMO and connect (part of `wall_time_s`), in seconds (wall clock).
     pub sumo_launch_s: f64,
-    /// Wall time spent in planning cycles (part of `wall_time_s`), in seconds.
+    /// Wall time spent in planning cycles (part of `wall_time_s`), in seconds (wall clock).
     pub planning_wall_s: f64,
-    /// Simulated over wall time.
+    /// Simulated over wall time (wall clock).
     pub real_time_factor: f64,
     /// Per-vehicle summaries.
     pub vehicles: Vec<VehicleSummary>,
-    /// Planning cycles whose wall time exceeded `planner.planning_period_s` (SUMO waits for the
-    /// planner: the commands still apply at the same simulated time).
+    /// Planning cycles whose wall time exceeded `planner.planning_period_s` (wall clock). A
+    /// count for the report only: SUMO waits for the planner, the commands still apply at the
+    /// same simulated time, and no decision depends on it.
     #[serde(default)]
     pub cycles_over_budget: u64,
     /// Continuous-traffic metrics (scenarios with a `[flow]` section), from SUMO's tripinfo.

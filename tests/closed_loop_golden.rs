@@ -8,7 +8,7 @@ mod closed_loop_support;
 use closed_loop_support::{root, run_scenario, tmp_dir};
 use serde_json::Value;
 
-const WALL_CLOCK: &[&str] = &["stages", "planning_hz", "controller_step", "sumo_step", "wall_time_s", "sumo_launch_s", "planning_wall_s", "real_time_factor", "cycles_over_budget"];
+use ceim::output::WALL_CLOCK_FIELDS as WALL_CLOCK;
 
 fn close(path: &str, a: &Value, b: &Value, diffs: &mut Vec<String>) {
     match (a, b) {

@@ -15,7 +15,7 @@ use crate::traci::{Client, TraciError};
 use std::ffi::OsString;
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
-use std::net::{Ipv4Addr, SocketAddr, TcpListener, TcpStream};
+use std::net::{Ipv4Addr, SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{Arc, Mutex, Weak};
@@ -545,7 +545,7 @@ pub fn free_port() -> std::io::Result<u16> {
     }
     #[cfg(not(target_os = "linux"))]
     {
-        let l = TcpListener::bind((Ipv4Addr::LOCALHOST, 0))?;
+        let l = std::net::TcpListener::bind((Ipv4Addr::LOCALHOST, 0))?;
         Ok(l.local_addr()?.port())
     }
 }
@@ -708,6 +708,7 @@ fn sumo_home_of(binary: &Path) -> Option<PathBuf> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::net::TcpListener;
 
     #[test]
     fn port_leases_are_unique_while_held_and_released_on_drop() {
@@ -737,10 +738,10 @@ mod tests {
         assert_eq!(accepted_by(&s, 1, || false, soon()), Peer::Foreign);
     }
 
-    /// The launch flake of `ceim compare` (a run `launch_failed`: "SUMO closed the TraCI
-    /// connection while getting the version", empty log): the connection was queued on a
-    /// listener that went away, and SUMO's own listener then on the same port passed for the
-    /// peer. A listener on the port is no proof; only the accepted socket is.
+    /// One way to the launch flake of `ceim compare` (a run `launch_failed`: "SUMO closed the
+    /// TraCI connection while getting the version"): a connection queued on a listener that
+    /// went away, with SUMO's own listener on the same port a moment later, passed for SUMO's.
+    /// A listener on the port is no proof; only the accepted socket is.
     #[cfg(target_os = "linux")]
     #[test]
     fn a_connection_queued_on_a_listener_that_went_away_is_reset_not_ours() {
