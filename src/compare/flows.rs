@@ -8,7 +8,8 @@ use crate::output::Summary;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
-/// One flow run (a row of `flows.csv`).
+/// One flow run (a row of `flows.csv`). The wall-clock columns are
+/// [`FlowRow::WALL_CLOCK_COLUMNS`]; every other one depends only on (scenario, method, seed).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FlowRow {
     /// Scenario name.
@@ -43,10 +44,15 @@ pub struct FlowRow {
     pub guard_interventions: u64,
     /// Deadlock-breaker releases.
     pub deadlock_breaks: u64,
-    /// Median planning cycle, in milliseconds (0 without a planner).
+    /// Median planning cycle, in milliseconds (0 without a planner; wall clock).
     pub cycle_median_ms: f64,
-    /// 95th-percentile planning cycle, in milliseconds.
+    /// 95th-percentile planning cycle, in milliseconds (wall clock).
     pub cycle_p95_ms: f64,
+}
+
+impl FlowRow {
+    /// The columns that are wall-clock measurements (they differ from run to run).
+    pub const WALL_CLOCK_COLUMNS: &'static [&'static str] = &["cycle_median_ms", "cycle_p95_ms"];
 }
 
 impl FlowRow {

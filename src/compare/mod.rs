@@ -27,7 +27,9 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-/// One run of `ceim compare` (a row of `compare.csv`; the column order is the contract).
+/// One run of `ceim compare` (a row of `compare.csv`; the column order is the contract). Every
+/// column depends only on (scenario, method, seed, guard) but the wall-clock ones,
+/// [`CompareRow::WALL_CLOCK_COLUMNS`] (see `docs/reproducibility.md`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CompareRow {
     /// Scenario name.
@@ -46,7 +48,8 @@ pub struct CompareRow {
     pub brakes_total: u32,
     /// SUMO collision events.
     pub collisions: u32,
-    /// Planning cycles per second of planning wall time, in Hz (0 for the `sumo-*` methods).
+    /// Planning cycles per second of planning wall time, in Hz (0 for the `sumo-*` methods;
+    /// wall clock).
     pub planning_hz: f64,
     /// Mean `timeLoss` of SUMO's tripinfo over the vehicles, in seconds.
     pub mean_delay_s: Option<f64>,
@@ -58,6 +61,11 @@ pub struct CompareRow {
     pub guard_interventions: u64,
     /// Vehicles released by the deadlock breaker.
     pub deadlock_breaks: u64,
+}
+
+impl CompareRow {
+    /// The columns that are wall-clock measurements (they differ from run to run).
+    pub const WALL_CLOCK_COLUMNS: &'static [&'static str] = &["planning_hz"];
 }
 
 /// Mean and sample standard deviation.
