@@ -472,14 +472,22 @@ fn accepted_by(s: &TcpStream, pid: u32, exited: impl Fn() -> bool, deadline: Ins
     #[cfg(target_os = "linux")]
     {
         let (Ok(local), Ok(peer)) = (s.local_addr(), s.peer_addr()) else { return Peer::Reset };
+        // An accepted socket not among the process's files is another's only if it stays so: the
+        // two `/proc` reads are not atomic (the process may accept just after its files were
+        // read, or close the socket, e.g. SUMO quitting on a bad input, just before).
+        let mut foreign_since: Option<Instant> = None;
         loop {
+            let inodes = socket_inodes(pid);
             match accepted_socket(local.port(), peer.port()) {
-                // Our own end is gone or no longer established: reset.
+                // Our own end is gone or no longer established: reset (or closed by SUMO).
                 None => return Peer::Reset,
-                Some(Some(inode)) => {
-                    return if socket_inodes(pid).iter().any(|i| *i == inode) { Peer::Ours } else { Peer::Foreign };
+                Some(Some(inode)) if inodes.contains(&inode) => return Peer::Ours,
+                Some(Some(_)) => {
+                    if foreign_since.get_or_insert_with(Instant::now).elapsed() > Duration::from_millis(200) {
+                        return Peer::Foreign;
+                    }
                 }
-                Some(None) => {}
+                Some(None) => foreign_since = None,
             }
             if exited() {
                 return Peer::Exited;
