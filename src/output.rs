@@ -194,6 +194,11 @@ pub struct Summary {
     /// `crate::core::refine`).
     #[serde(default)]
     pub qp_fallbacks: u64,
+    /// Of those, the vehicle-cycles of vehicles the controller drove (taken over, not handed
+    /// back to SUMO): the fallbacks that became commands. `qp_fallbacks` also counts vehicles
+    /// already handed back behind the box, whose refinement is computed but not used.
+    #[serde(default)]
+    pub qp_fallbacks_controlled: u64,
     /// Failed refinement QPs written to `qp-dumps/` (see `crate::qp_dumps`).
     #[serde(default)]
     pub qp_dumps_written: u64,

@@ -390,6 +390,7 @@ mod tests {
             guard_interventions: 0,
             deadlock_breaks: 0,
             qp_fallbacks: 0,
+            qp_fallbacks_controlled: 0,
             qp_dumps_written: 0,
             qp_dumps_skipped: 0,
             stages: Default::default(),

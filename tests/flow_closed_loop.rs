@@ -47,6 +47,9 @@ fn flow_600_ten_minutes_no_collision_no_deadlock() {
     let (mean, p95) = (m.delay_mean_s.unwrap(), m.delay_p95_s.unwrap());
     assert!(mean >= 0.0 && p95 >= mean, "{m:?}");
     assert!(m.max_in_zone >= 4, "{m:?}");
+    // Refinement fallbacks of driven vehicles are a part of all fallbacks; most of the rest are
+    // vehicles already handed back behind the box (refined, not used).
+    assert!(s.qp_fallbacks_controlled > 0 && s.qp_fallbacks_controlled < s.qp_fallbacks, "{} of {}", s.qp_fallbacks_controlled, s.qp_fallbacks);
     // Over-budget cycles (wall time > planning period) are counted, never fatal.
     assert!(s.cycles_over_budget <= s.planning_cycles);
 }

@@ -41,6 +41,7 @@ fn run_writes_reloadable_dumps_counted_in_the_summary() {
     assert!(!files.is_empty());
     assert_eq!(s.qp_dumps_written as usize, files.len());
     assert!(s.qp_dumps_written + s.qp_dumps_skipped <= s.qp_fallbacks);
+    assert!(s.qp_fallbacks_controlled <= s.qp_fallbacks);
     // summary.json on disk says the same
     let on_disk: ceim::output::Summary = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!((on_disk.qp_fallbacks, on_disk.qp_dumps_written, on_disk.qp_dumps_skipped), (s.qp_fallbacks, s.qp_dumps_written, s.qp_dumps_skipped));

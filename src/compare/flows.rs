@@ -44,6 +44,8 @@ pub struct FlowRow {
     pub guard_interventions: u64,
     /// Deadlock-breaker releases.
     pub deadlock_breaks: u64,
+    /// Refinement fallbacks (braking profile) of vehicles the controller drove, vehicle-cycles.
+    pub qp_fallbacks_controlled: u64,
     /// Median planning cycle, in milliseconds (0 without a planner; wall clock).
     pub cycle_median_ms: f64,
     /// 95th-percentile planning cycle, in milliseconds (wall clock).
@@ -76,6 +78,7 @@ impl FlowRow {
             max_in_zone: m.max_in_zone,
             guard_interventions: s.guard_interventions,
             deadlock_breaks: s.deadlock_breaks,
+            qp_fallbacks_controlled: s.qp_fallbacks_controlled,
             cycle_median_ms: s.stages.cycle.median_s * 1e3,
             cycle_p95_ms: s.stages.cycle.p95_s * 1e3,
         })
@@ -130,7 +133,7 @@ pub fn flows_md(rows: &[FlowRow], methods: &[String], command: &str) -> String {
             (all, ok)
         };
         type F<'a> = &'a dyn Fn(&[&FlowRow], &[&FlowRow]) -> String;
-        let lines: [(&str, F); 12] = [
+        let lines: [(&str, F); 13] = [
             ("ok/runs", &|a, o| format!("{}/{}", o.len(), a.len())),
             ("throughput (veh/h)", &|_, o| cell(MeanStd::of(o.iter().map(|r| r.throughput_veh_h)), 0)),
             ("mean delay (s)", &|_, o| cell(MeanStd::of(o.iter().filter_map(|r| r.delay_mean_s)), 1)),
@@ -142,6 +145,7 @@ pub fn flows_md(rows: &[FlowRow], methods: &[String], command: &str) -> String {
             ("max in zone", &|_, o| o.iter().map(|r| r.max_in_zone).max().map_or("–".into(), |x| x.to_string())),
             ("guard stops", &|_, o| cell(MeanStd::of(o.iter().map(|r| r.guard_interventions as f64)), 0)),
             ("deadlock breaks", &|_, o| cell(MeanStd::of(o.iter().map(|r| r.deadlock_breaks as f64)), 1)),
+            ("refinement fallbacks of driven vehicles", &|_, o| cell(MeanStd::of(o.iter().map(|r| r.qp_fallbacks_controlled as f64)), 0)),
             ("cycle median / p95 (ms)", &|_, o| {
                 let md = MeanStd::of(o.iter().map(|r| r.cycle_median_ms));
                 let p = MeanStd::of(o.iter().map(|r| r.cycle_p95_ms));
@@ -248,6 +252,7 @@ mod tests {
             max_in_zone: 8,
             guard_interventions: 3,
             deadlock_breaks: 0,
+            qp_fallbacks_controlled: 0,
             cycle_median_ms: 10.0,
             cycle_p95_ms: 20.0,
         }

@@ -235,6 +235,9 @@ pub struct Controller {
     pub cycles: u64,
     /// Cycles whose CE stage fell back to `p0`.
     pub ce_fallbacks: u64,
+    /// Vehicle-cycles whose refinement fell back while the controller drove the vehicle (taken
+    /// over, not handed back): the fallbacks that reach SUMO as commands.
+    pub qp_fallbacks_controlled: u64,
     /// Whether the safety guard and the deadlock breaker act (`[controller] guard`).
     guard_on: bool,
     /// Stop commands of the last-line safety guard (vehicles × steps), see `Controller::guard`.
@@ -301,6 +304,7 @@ impl Controller {
             overlaps: OverlapDetector::default(),
             cycles: 0,
             ce_fallbacks: 0,
+            qp_fallbacks_controlled: 0,
             guard_on: scenario.controller.guard,
             guard_interventions: 0,
             deadlock_breaks: 0,
@@ -708,6 +712,9 @@ impl Controller {
                 if !v.controlled && !v.released && in_zone(v.centre, self.zone) && v.profile.is_some() {
                     v.controlled = true;
                     out.commands.push(Command::SpeedMode(v.id.clone(), SPEED_MODE_IM));
+                }
+                if v.controlled && matches!(vp.refinement.as_ref().map(|r| &r.status), Some(RefineStatus::Fallback { .. })) {
+                    self.qp_fallbacks_controlled += 1;
                 }
             }
             out.plan_rows.push(plan_row(self.seed, &plan, vp, v.along));

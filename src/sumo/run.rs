@@ -153,6 +153,7 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         guard_interventions: 0,
         deadlock_breaks: 0,
         qp_fallbacks: 0,
+        qp_fallbacks_controlled: 0,
         qp_dumps_written: 0,
         qp_dumps_skipped: 0,
         stages: StageStats::default(),
@@ -321,6 +322,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     summary.guard_interventions = ctl.guard_interventions;
     summary.deadlock_breaks = ctl.deadlock_breaks;
     summary.qp_fallbacks = dumps.fallbacks;
+    summary.qp_fallbacks_controlled = ctl.qp_fallbacks_controlled;
     summary.qp_dumps_written = dumps.written;
     summary.qp_dumps_skipped = dumps.skipped;
     summary.cycles_over_budget = ctl.cycles_over_budget;
