@@ -5,7 +5,6 @@
 //! call (the thread's CPU clock: the machine is shared, so wall-clock includes waiting).
 
 use ceim::core::corridor::{Corridor, GridFrame};
-use serde::Deserialize;
 use ceim::core::ids::Cell;
 use ceim::core::refine::{RefineOptions, RefineStatus, Refiner, StartState};
 use ceim::core::settings::{PlannerSettings, VehicleLimits};
@@ -117,26 +116,9 @@ fn cpu_us(mut f: impl FnMut()) -> f64 {
     }
 }
 
-#[derive(Deserialize)]
-struct FixtureCase {
-    step: f64,
-    cells: Vec<Cell>,
-    start: StartState,
-}
-
-#[derive(Deserialize)]
-struct Fixture {
-    frame: GridFrame,
-    limits: VehicleLimits,
-    cases: Vec<FixtureCase>,
-}
-
-fn planner_corridors() -> (Vec<(Corridor, StartState)>, VehicleLimits) {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/refine/planner_corridors.json");
-    let f: Fixture = serde_json::from_str(&std::fs::read_to_string(path).expect("fixture")).expect("fixture JSON");
-    let cs = f.cases.iter().map(|c| (Corridor::build(&c.cells, &f.frame, Seconds(c.step), c.start.pos).expect("corridor"), c.start)).collect();
-    (cs, f.limits)
-}
+#[path = "../tests/refine_support/mod.rs"]
+mod refine_support;
+use refine_support::planner_corridors;
 
 fn print_planner_corridors() {
     let (cases, limits) = planner_corridors();

@@ -11,19 +11,26 @@ mod closed_loop_support;
 
 use ceim::config::Scenario;
 use ceim::metrics::parse_tripinfo;
-use ceim::output::RunStatus;
+use ceim::output::{RunStatus, Summary};
+use std::path::Path;
 use closed_loop_support::{root, run_scenario, tmp_dir};
+
+/// The run ended `ok` (every vehicle left before the time limit) with zero SUMO collisions, no
+/// body overlap and no teleport in SUMO's log.
+fn assert_finished_safely(out: &Path, s: &Summary) {
+    assert_eq!(s.status, RunStatus::Ok, "{:?}", s.message);
+    assert_eq!(s.collisions, 0, "SUMO collisions {:?}", s.collision_events);
+    assert_eq!(s.overlaps, 0, "body overlaps {:?}", s.overlap_events);
+    let log = std::fs::read_to_string(out.join("sumo/sumo.log")).unwrap();
+    assert!(!log.to_lowercase().contains("teleport"), "teleport in SUMO's log:\n{log}");
+}
 
 #[test]
 fn flow_600_ten_minutes_no_collision_no_deadlock() {
     let scenario = "scenarios/road/flow-600.toml";
     let out = tmp_dir("flow-600");
     let s = run_scenario(scenario, &out, None);
-    assert_eq!(s.status, RunStatus::Ok, "{:?}", s.message);
-    assert_eq!(s.collisions, 0, "SUMO collisions {:?}", s.collision_events);
-    assert_eq!(s.overlaps, 0, "body overlaps {:?}", s.overlap_events);
-    let log = std::fs::read_to_string(out.join("sumo/sumo.log")).unwrap();
-    assert!(!log.to_lowercase().contains("teleport"), "teleport in SUMO's log:\n{log}");
+    assert_finished_safely(&out, &s);
 
     let mut sc = Scenario::load(&root().join(scenario)).unwrap();
     let flow = sc.flow.clone().unwrap();
@@ -64,11 +71,7 @@ fn burst_32_at_once_no_collision_no_deadlock() {
     let scenario = "scenarios/road/burst-32.toml";
     let out = tmp_dir("burst-32");
     let s = run_scenario(scenario, &out, None);
-    assert_eq!(s.status, RunStatus::Ok, "{:?}", s.message);
-    assert_eq!(s.collisions, 0, "SUMO collisions {:?}", s.collision_events);
-    assert_eq!(s.overlaps, 0, "body overlaps {:?}", s.overlap_events);
-    let log = std::fs::read_to_string(out.join("sumo/sumo.log")).unwrap();
-    assert!(!log.to_lowercase().contains("teleport"), "teleport in SUMO's log:\n{log}");
+    assert_finished_safely(&out, &s);
     assert_eq!(s.vehicles.len(), 32);
     assert!(s.vehicles.iter().all(|v| v.arrived && v.zone_exit_s.is_some()), "not all left the zone");
     let trips = parse_tripinfo(&out.join("sumo/tripinfo.xml")).unwrap();

@@ -8,33 +8,12 @@
 //! answer nearly every corridor without Clarabel, their infeasibility certificates must agree
 //! with Clarabel's, and every accepted trajectory must pass dense sampling.
 
-use ceim::core::corridor::{Corridor, GridFrame};
-use ceim::core::ids::Cell;
 use ceim::core::refine::{RefineOptions, RefineStatus, Refinement, Refiner, Relaxation, StartState};
 use ceim::core::settings::{PlannerSettings, VehicleLimits};
 use ceim::core::units::{Meters, Seconds};
-use serde::Deserialize;
 
-#[derive(Deserialize)]
-struct Case {
-    step: f64,
-    cells: Vec<Cell>,
-    start: StartState,
-}
-
-#[derive(Deserialize)]
-struct Fixture {
-    frame: GridFrame,
-    limits: VehicleLimits,
-    cases: Vec<Case>,
-}
-
-fn load() -> (Vec<(Corridor, StartState)>, VehicleLimits) {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/refine/planner_corridors.json");
-    let f: Fixture = serde_json::from_str(&std::fs::read_to_string(path).expect("fixture")).expect("fixture JSON");
-    let cs = f.cases.iter().map(|c| (Corridor::build(&c.cells, &f.frame, Seconds(c.step), c.start.pos).expect("corridor"), c.start)).collect();
-    (cs, f.limits)
-}
+mod refine_support;
+use refine_support::planner_corridors as load;
 
 /// Dense sampling (400 points per piece): inside the rectangles to 1e-9 m, within the speed
 /// and acceleration limits; continuity of derivatives 0–3 at the joints; start state.

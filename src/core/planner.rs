@@ -353,22 +353,13 @@ fn warm_row(prev: &Recommended, shift: usize, lib: &TrajectoryLibrary, p0: &[f64
         let key: Vec<i64> = (0..keep).map(|k| i64::from(q[k + shift]) - i64::from(q[shift])).collect();
         *mass.entry(key).or_insert(0.0) += pq;
     }
-    let mut w: Vec<f64> = lib
-        .iter()
-        .map(|t| {
-            let key: Vec<i64> = (0..keep).map(|k| i64::from(t[k]) - i64::from(t[0])).collect();
-            mass.get(&key).copied().unwrap_or(0.0)
-        })
-        .collect();
-    // Several new trajectories can continue one old one: share its mass among them.
-    let mut count: HashMap<Vec<i64>, usize> = HashMap::new();
-    for t in lib.iter() {
-        *count.entry((0..keep).map(|k| i64::from(t[k]) - i64::from(t[0])).collect()).or_insert(0) += 1;
+    // Several new trajectories can continue one old one: they share its mass.
+    let keys: Vec<Vec<i64>> = lib.iter().map(|t| (0..keep).map(|k| i64::from(t[k]) - i64::from(t[0])).collect()).collect();
+    let mut count: HashMap<&[i64], usize> = HashMap::with_capacity(keys.len());
+    for key in &keys {
+        *count.entry(key.as_slice()).or_insert(0) += 1;
     }
-    for (wk, t) in w.iter_mut().zip(lib.iter()) {
-        let key: Vec<i64> = (0..keep).map(|k| i64::from(t[k]) - i64::from(t[0])).collect();
-        *wk /= count[&key] as f64;
-    }
+    let w: Vec<f64> = keys.iter().map(|key| mass.get(key).map_or(0.0, |m| m / count[key.as_slice()] as f64)).collect();
     let total: f64 = w.iter().sum();
     if !(total > 1e-12) || p0.len() != w.len() {
         return None;
@@ -454,6 +445,9 @@ impl Planner {
         p.x.0.abs() < h && p.y.0.abs() < h
     }
 
+    /// Whole grid steps from `then` to `now` (rounded; 0 if `now` is earlier).
+    fn steps_since(&self, then: Seconds, now: Seconds) -> usize { ((now.0 - then.0) / self.settings.step_s.0).round().max(0.0) as usize }
+
     /// The committed trajectory of a vehicle at path index `l` now (`commit_box`): its previous
     /// sampled trajectory shifted by the grid steps elapsed, re-anchored at `l` and extended by
     /// advancing one cell per step; `None` when it is not committed (no previous plan, neither in
@@ -461,7 +455,7 @@ impl Planner {
     fn committed_trajectory(&self, id: &VehicleId, now: Seconds, path: &GridPath, l: usize) -> Option<Vec<u32>> {
         let (t0, prev) = self.previous.get(id)?;
         let n = self.settings.horizon_steps as usize;
-        let shift = ((now.0 - t0.0) / self.settings.step_s.0).round().max(0.0) as usize;
+        let shift = self.steps_since(*t0, now);
         if prev.len() != n || shift >= n {
             return None;
         }
@@ -621,8 +615,7 @@ impl Planner {
                 .enumerate()
                 .map(|(j, &i)| {
                     let prev = self.recommended.get(&out[i].id)?;
-                    let shift = ((snapshot.time.0 - prev.time.0) / self.settings.step_s.0).round().max(0.0) as usize;
-                    warm_row(prev, shift, &self.libs[j], &instance.vehicles[j].p0)
+                    warm_row(prev, self.steps_since(prev.time, snapshot.time), &self.libs[j], &instance.vehicles[j].p0)
                 })
                 .collect();
             // Vehicles without a previous recommendation start from their p0.
