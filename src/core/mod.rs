@@ -10,6 +10,8 @@ pub mod geometry;
 pub mod grid;
 pub mod ids;
 pub mod library;
+pub mod motion;
+pub mod occupancy;
 pub mod planner;
 pub mod priority;
 pub mod refine;

@@ -26,6 +26,10 @@ use super::ce::{CeInstance, CeOptions, CeSolution, CeSolver, CeStatus, CeVehicle
 use super::corridor::{Corridor, GridFrame};
 use super::feasibility::{filter_library, AlongState, FilterOutcome, Kinematics};
 use super::refine::{RefineOptions, Refinement, Refiner, StartState};
+use super::motion::{track, AlongMotion, AlongStart, MotionLimits, Reference, Tail};
+use super::occupancy::{BodySweep, Footprints};
+use super::risk::LibraryFootprints;
+use super::settings::MotionModel;
 use super::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
 use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
@@ -216,6 +220,13 @@ pub struct VehiclePlan {
     /// What the kinematic feasibility filter did to its library (`None` when the filter is off
     /// or the vehicle was committed by `commit_box`).
     pub kinematic: Option<FilterOutcome>,
+    /// The motion along the route it is to execute (`motion = "body"`: the chosen option's
+    /// jerk-limited motion, `core::motion`; `None` in the paper reading, which executes
+    /// `refinement`). Times from `Plan::time`.
+    pub motion: Option<AlongMotion>,
+    /// The cells its body covers at each grid step of `motion` (`t = 0` now), as the IM checked
+    /// them (`motion = "body"`; empty otherwise).
+    pub footprint: Vec<Vec<Cell>>,
 }
 
 impl VehiclePlan {
@@ -237,6 +248,8 @@ impl VehiclePlan {
             refinement: None,
             refine_error: None,
             kinematic: None,
+            motion: None,
+            footprint: Vec::new(),
         }
     }
 }
@@ -326,6 +339,12 @@ pub struct Planner {
     /// Each vehicle's last recommendation for `ce_warm_start`: cycle time, library (flat path
     /// indices), its horizon and `p`.
     recommended: HashMap<VehicleId, Recommended>,
+    /// `motion = "body"`: per planned vehicle, the motions of its options
+    /// (library, then fallback) and their footprints.
+    motions: Vec<Vec<AlongMotion>>,
+    foot: Vec<Footprints>,
+    /// Each vehicle's executed motion of the last cycle (cycle time, motion, tail): its fallback.
+    prev_motion: HashMap<VehicleId, (Seconds, AlongMotion, Tail)>,
 }
 
 /// A vehicle's recommendation of the last cycle (`ce_warm_start`).
@@ -411,6 +430,9 @@ impl Planner {
             previous: HashMap::new(),
             last_committed: Vec::new(),
             recommended: HashMap::new(),
+            motions: Vec::new(),
+            foot: Vec::new(),
+            prev_motion: HashMap::new(),
         })
     }
 
@@ -598,8 +620,26 @@ impl Planner {
                 horizon: self.libs[j].horizon(),
             })
             .collect();
-        self.risk.rebuild(&inputs);
-        drop(inputs);
+        let body = self.settings.motion == MotionModel::Body;
+        if body {
+            drop(inputs);
+            self.body_options(snapshot, &out, &planned);
+            let inputs: Vec<LibraryFootprints<'_>> = planned
+                .iter()
+                .enumerate()
+                .map(|(j, &i)| LibraryFootprints {
+                    foot: &self.foot[j],
+                    library: self.libs[j].len(),
+                    l: out[i].l.unwrap_or(0),
+                    indices: self.libs[j].flat(),
+                    horizon: self.libs[j].horizon(),
+                })
+                .collect();
+            self.risk.rebuild_footprints(&inputs);
+        } else {
+            self.risk.rebuild(&inputs);
+            drop(inputs);
+        }
         let ce_vehicles: Vec<CeVehicle> = planned
             .iter()
             .enumerate()
@@ -659,6 +699,7 @@ impl Planner {
                 offsets: &self.offsets[j],
                 horizon: self.libs[j].horizon(),
                 rank: ranks[j],
+                foot: if body { Some(&self.foot[j]) } else { None },
             })
             .collect();
         let mut rng = cycle_rng(self.seed, self.cycle);
@@ -687,11 +728,29 @@ impl Planner {
                     vp.trajectory = vec![self.cells[j][0]; nn];
                 }
             }
+            if body {
+                let k = choice.trajectory.unwrap_or(lib.len());
+                vp.motion = self.motions[j].get(k).cloned();
+                vp.footprint = (0..self.foot[j].horizon()).map(|t| self.foot[j].get(k, t).to_vec()).collect();
+            }
         }
         let t_sample = clock.now();
 
-        // 6. Refinement from each vehicle's real state.
-        for &i in &planned {
+        // 6. Refinement from each vehicle's real state (the paper's reading; in the body model
+        // the motion is the executed trajectory, already checked).
+        if body {
+            self.prev_motion.clear();
+            for &i in &planned {
+                let vp = &out[i];
+                if let (Some(m), Some(path)) = (vp.motion.as_ref(), vp.path.as_ref()) {
+                    let leaving = vp.path_indices.last().is_some_and(|&ix| ix as usize + 1 >= path.len());
+                    let v_max = snapshot.vehicles[i].limits.max_speed_mps.0;
+                    let tail = if leaving { Tail::Continue(v_max) } else { Tail::Hold };
+                    self.prev_motion.insert(vp.id.clone(), (snapshot.time, m.clone(), tail));
+                }
+            }
+        }
+        for &i in planned.iter().filter(|_| !body) {
             let v = &snapshot.vehicles[i];
             let vp = &mut out[i];
             let start = StartState::from_speed_heading(v.position, v.speed, v.heading, v.accel);
@@ -745,6 +804,47 @@ impl Planner {
 }
 
 impl Planner {
+    /// `motion = "body"`: each planned vehicle's option motions (its library trajectories, then
+    /// its fallback: the previous cycle's motion followed on, or a hold in its cell) and their body
+    /// footprints (`core::motion`, `core::occupancy`).
+    fn body_options(&mut self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize]) {
+        let k = planned.len();
+        self.motions.resize_with(k.max(self.motions.len()), Vec::new);
+        self.foot.resize_with(k.max(self.foot.len()), Footprints::default);
+        let step = self.settings.step_s.0;
+        for (j, &i) in planned.iter().enumerate() {
+            let v = &snapshot.vehicles[i];
+            let (Some(path), Some(_l)) = (out[i].path.as_ref(), out[i].l) else { continue };
+            let lib = &self.libs[j];
+            let n = lib.horizon();
+            let lim = MotionLimits::of(&v.limits, self.settings.max_jerk_mps3);
+            let start = AlongStart { s: v.along.0, v: v.speed.0, a: v.accel.0 };
+            let mid = |ix: usize| {
+                let (a, b) = path.along_range(ix);
+                0.5 * (a.0 + b.0)
+            };
+            let last = path.len().saturating_sub(1);
+            let steps = n.saturating_sub(1);
+            let motions = &mut self.motions[j];
+            motions.clear();
+            for tr in lib.iter() {
+                let r = Reference::of_grid(tr, mid, start.s, step, last, lim.v_max);
+                motions.push(track(start, &r, step, steps, &lim));
+            }
+            let fallback = match self.prev_motion.get(&v.id) {
+                Some((t0, m, tail)) if (snapshot.time.0 - t0.0) < m.duration() => Reference::of_motion(m, snapshot.time.0 - t0.0, *tail),
+                _ => Reference::of_grid(&vec![lib.start() as u32; n], mid, start.s, step, last, lim.v_max),
+            };
+            motions.push(track(start, &fallback, step, steps, &lim));
+            let sweep = BodySweep::new(&v.route, v.limits.length_m.0, v.limits.width_m.0, &self.frame);
+            let f = &mut self.foot[j];
+            f.clear(n);
+            for m in motions.iter() {
+                f.push_motion(m, &sweep);
+            }
+        }
+    }
+
     /// The right-of-way rank of each planned vehicle ([`crate::core::priority`]: front in the
     /// box, then further past / closer to its box entry, then the smaller id), 0 first. The box
     /// entry is where its grid path's first box cell begins.

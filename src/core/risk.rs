@@ -70,6 +70,21 @@ pub struct LibraryCells<'a> {
     pub horizon: usize,
 }
 
+/// One vehicle's library as body footprints ([`RiskMap::rebuild_footprints`]).
+#[derive(Debug, Clone, Copy)]
+pub struct LibraryFootprints<'a> {
+    /// Footprints of its options (library trajectories first).
+    pub foot: &'a crate::core::occupancy::Footprints,
+    /// How many of the options are library trajectories.
+    pub library: usize,
+    /// Its current path index `l`.
+    pub l: usize,
+    /// Absolute path indices, `horizon` per trajectory (a `TrajectoryLibrary::flat()`).
+    pub indices: &'a [u32],
+    /// Points per trajectory.
+    pub horizon: usize,
+}
+
 /// The space-time occupancy of all libraries.
 #[derive(Debug, Clone, Default)]
 pub struct RiskMap {
@@ -132,6 +147,37 @@ impl RiskMap {
                             m.d = m.d.min(d);
                         }
                         _ => members.push(RiskMember { vehicle: vi as u32, trajectories: std::mem::take(list), d }),
+                    }
+                }
+            }
+        }
+    }
+
+    /// Rebuild from body footprints (`motion = "body"`, [`crate::core::occupancy`]): a
+    /// trajectory is a member of every space-time cell its body covers at that step; `d` is its
+    /// grid point's distance `j_t - l` along its path (the smallest over its trajectories through
+    /// the cell). Only the first `library` options of each vehicle enter (its fallback does not).
+    pub fn rebuild_footprints(&mut self, vehicles: &[LibraryFootprints<'_>]) {
+        self.map.clear();
+        for (vi, v) in vehicles.iter().enumerate() {
+            let n = v.horizon;
+            if n == 0 {
+                continue;
+            }
+            for k in 0..v.library {
+                for t in 0..n {
+                    let d = (v.indices[k * n + t] as usize).saturating_sub(v.l) as u32;
+                    for &cell in v.foot.get(k, t) {
+                        let members = self.map.entry(StCell::new(cell, t as u32)).or_default();
+                        match members.last_mut() {
+                            Some(m) if m.vehicle == vi as u32 => {
+                                if m.trajectories.last() != Some(&(k as u32)) {
+                                    m.trajectories.push(k as u32);
+                                }
+                                m.d = m.d.min(d);
+                            }
+                            _ => members.push(RiskMember { vehicle: vi as u32, trajectories: vec![k as u32], d }),
+                        }
                     }
                 }
             }

@@ -36,6 +36,7 @@
 //! vehicle keep a conflict-free trajectory unless a vehicle stands in its way.
 
 use super::ids::Cell;
+use super::occupancy::{share_a_cell, Footprints};
 use super::settings::Approach;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -67,6 +68,11 @@ pub struct SampleVehicle<'a> {
     /// Right-of-way rank in the deterministic resolution: smaller goes first (ties: the smaller
     /// index).
     pub rank: u32,
+    /// Body footprints of its options (`motion = "body"`): one row per library trajectory, then
+    /// its fallback (the "hold" choice). When set, two choices conflict when their bodies share
+    /// a cell at some step `t ≥ 1` ([`ConflictKind::Body`]), for every pair of vehicles, and the
+    /// cell/swept rules above are not used.
+    pub foot: Option<&'a Footprints>,
 }
 
 /// How a vehicle's trajectory was chosen.
@@ -100,6 +106,8 @@ pub enum ConflictKind {
     SameCell,
     /// Same cell at consecutive steps (crossing vehicles).
     Swept,
+    /// The two bodies cover a common cell during the same step (`motion = "body"`).
+    Body,
 }
 
 /// A conflict of a joint sample.
@@ -179,8 +187,22 @@ fn occupancy<'a>(v: &SampleVehicle<'a>, c: Choice) -> (&'a [Cell], Option<&'a [u
 #[inline]
 fn cell_at(cells: &[Cell], hold: bool, t: usize) -> Cell { if hold { cells[0] } else { cells[t] } }
 
+/// The footprint option of a choice (the fallback row after the library).
+fn foot_option(_v: &SampleVehicle<'_>, c: Choice, f: &Footprints) -> usize { c.trajectory.unwrap_or(f.options().saturating_sub(1)) }
+
 /// The first conflict between two vehicles' choices, if any (see the module doc).
 pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: Choice, (ia, ib): (usize, usize)) -> Option<Conflict> {
+    if let (Some(fa), Some(fb)) = (va.foot, vb.foot) {
+        let (ka, kb) = (foot_option(va, ca, fa), foot_option(vb, cb, fb));
+        let n = fa.horizon().min(fb.horizon());
+        let off = |v: &SampleVehicle<'_>, c: Choice, t: usize| c.trajectory.map_or(0, |k| v.offsets.get(k * v.horizon + t).copied().unwrap_or(0));
+        for t in 1..n {
+            if let Some(cell) = share_a_cell(fa.get(ka, t), fb.get(kb, t)) {
+                return Some(Conflict { a: ia, b: ib, t, cell, kind: ConflictKind::Body, d: (off(va, ca, t), off(vb, cb, t)) });
+            }
+        }
+        return None;
+    }
     let (ta, oa) = occupancy(va, ca);
     let (tb, ob) = occupancy(vb, cb);
     let (ha, hb) = (oa.is_none(), ob.is_none());
@@ -275,7 +297,11 @@ pub fn sample_profile(vs: &[SampleVehicle<'_>], rng: &mut ChaCha8Rng, safety: bo
     let mut rep = SafetyReport { enabled: safety, ..Default::default() };
     for a in 0..vs.len() {
         for b in a + 1..vs.len() {
-            if !vs[a].cells.is_empty() && vs[a].cells.first() == vs[b].cells.first() {
+            let now_shared = match (vs[a].foot, vs[b].foot) {
+                (Some(fa), Some(fb)) if fa.options() > 0 && fb.options() > 0 => share_a_cell(fa.get(0, 0), fb.get(0, 0)).is_some(),
+                _ => !vs[a].cells.is_empty() && vs[a].cells.first() == vs[b].cells.first(),
+            };
+            if now_shared {
                 rep.unavoidable += 1;
             }
         }
@@ -313,6 +339,20 @@ pub fn sample_profile(vs: &[SampleVehicle<'_>], rng: &mut ChaCha8Rng, safety: bo
         }
     }
     rep.final_conflicts = conflicts.len() as u32;
+    if std::env::var_os("CEIM_DEBUG_SAMPLE").is_some() {
+        for (i, v) in vs.iter().enumerate() {
+            if let Some(f) = v.foot {
+                let k = foot_option(v, choices[i], f);
+                let rows: Vec<String> = (0..f.horizon()).map(|t| format!("{:?}", f.get(k, t).iter().map(|c| (c.x, c.y)).collect::<Vec<_>>())).collect();
+                eprintln!("veh {i} rank {} choice {:?} first {:?} foot {}", v.rank, choices[i], first[i], rows.join(" "));
+                let alts: Vec<String> = (0..f.options()).map(|k| {
+                    let blockers: Vec<usize> = (0..vs.len()).filter(|&j| j != i && pair_conflict(v, Choice { trajectory: if k + 1 == f.options() { None } else { Some(k) }, kind: SampleKind::Override }, &vs[j], choices[j], (i, j)).is_some()).collect();
+                    format!("{k}:{blockers:?}")
+                }).collect();
+                eprintln!("   alts {}", alts.join(" "));
+            }
+        }
+    }
     SampleOutcome { choices, safety: rep }
 }
 

@@ -50,6 +50,22 @@ pub enum RiskForm {
     Pairwise,
 }
 
+/// What the IM checks and the vehicles execute (`planner.motion`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionModel {
+    /// Beyond the paper (default): each library trajectory is turned into the jerk-limited motion
+    /// along the route the vehicle will drive (`core::motion`; stays merged into the next move),
+    /// and the IM (risk points, CE, safety layer) checks the cells its *body* covers over each
+    /// step (`core::occupancy`); the vehicle executes exactly that motion. The safety layer's
+    /// fallback is the previous cycle's motion, followed on.
+    #[default]
+    Body,
+    /// The paper's reading: one grid cell per vehicle and step, the Bézier corridor refinement of
+    /// the sampled grid trajectory (`core::refine`) as the executed motion.
+    Paper,
+}
+
 /// Planner parameters (paper Sects. III–V).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -96,6 +112,10 @@ pub struct PlannerSettings {
     pub kinematic_slack_m: Meters,
     /// Degree of the Bézier pieces of the refined trajectory (dimensionless, ≥ 4).
     pub bezier_degree: u32,
+    /// What the IM checks and the vehicles execute: `body` (default) or `paper` ([`MotionModel`]).
+    pub motion: MotionModel,
+    /// Jerk limit of the executed motion (`motion = "body"`), in metres per second cubed (> 0).
+    pub max_jerk_mps3: f64,
 }
 
 impl Default for PlannerSettings {
@@ -116,6 +136,8 @@ impl Default for PlannerSettings {
             kinematic_filter: false,
             kinematic_slack_m: Meters(0.0),
             bezier_degree: 5,
+            motion: MotionModel::Body,
+            max_jerk_mps3: 10.0,
         }
     }
 }
@@ -140,6 +162,7 @@ impl PlannerSettings {
             "must be >= 0",
         )?;
         check(self.bezier_degree >= 4 && self.bezier_degree <= 9, &f("bezier_degree"), "must be in 4..=9")?;
+        check(self.max_jerk_mps3.is_finite() && self.max_jerk_mps3 > 0.0, &f("max_jerk_mps3"), "must be > 0")?;
         Ok(())
     }
 }

@@ -707,7 +707,10 @@ impl Controller {
             if vp.status == VehicleStatus::Planned && !v.forced {
                 v.profile = match schedules.get(k).and_then(Option::as_ref) {
                     Some(ss) => Some(profile_of_schedule(ss, v.along, now)),
-                    None => profile_of(vp, v, now, step_s, self.sumo_step),
+                    None => match vp.motion.as_ref() {
+                        Some(m) => Some(profile_of_motion(m, vp, now)),
+                        None => profile_of(vp, v, now, step_s, self.sumo_step),
+                    },
                 };
                 if !v.controlled && !v.released && in_zone(v.centre, self.zone) && v.profile.is_some() {
                     v.controlled = true;
@@ -751,6 +754,26 @@ fn profile_of_schedule(ss: &SpeedSchedule, along: Meters, now: Seconds) -> Profi
         a.push(last + *v * ss.dt);
     }
     Profile { t0: now, dt: ss.dt, along: a }
+}
+
+/// The target profile of a planned motion (`motion = "body"`): its samples as they are — the
+/// motion the IM checked. A motion whose grid trajectory reaches the last cell of its grid path
+/// (leaving) goes on at its final speed after the horizon (the next plan or the hand-back after
+/// the box takes over well before).
+fn profile_of_motion(m: &crate::core::motion::AlongMotion, vp: &VehiclePlan, now: Seconds) -> Profile {
+    let mut along: Vec<Meters> = m.s.iter().map(|&s| Meters(s)).collect();
+    let leaving = match (vp.path.as_ref(), vp.path_indices.last()) {
+        (Some(p), Some(&ix)) => ix as usize + 1 >= p.len(),
+        _ => false,
+    };
+    if leaving {
+        let v_end = m.v.last().copied().unwrap_or(0.0);
+        let last = m.s.last().copied().unwrap_or(0.0);
+        for i in 1..=(10 * m.s.len()) {
+            along.push(Meters(last + v_end * m.h * i as f64));
+        }
+    }
+    Profile { t0: now, dt: Seconds(m.h), along }
 }
 
 /// Whether two predictions overlap at some common step. A bounding-circle test per step skips

@@ -1,0 +1,344 @@
+//! The executed motion of a grid trajectory along its route (beyond the paper; the planner's
+//! `motion = "body"`, the default).
+//!
+//! A vehicle in SUMO (and a lab car behind its tracker) moves along a fixed route, so what it
+//! executes is a 1-D motion `s(t)` (`s` = centre's distance along the route). This module turns a
+//! grid trajectory of the library into that motion *before* the intersection manager reasons about
+//! it, so that the cells the IM checks ([`crate::core::occupancy`]) are computed from the motion
+//! the vehicle will really drive — "plan = motion".
+//!
+//! # Reference (the paper's reading of stays)
+//! Grid time `k` is `k · step_s` from now. A grid point that differs from the one before is an
+//! *arrival*: the reference is at the middle of that path cell at that time. Repeated grid points
+//! are merged into the next move (the paper: "if the trajectory points are the same, they are
+//! skipped"): between two arrivals the reference moves linearly, i.e. a stay is a slow-down, not a
+//! stop. Trailing stays (no later arrival within the horizon) hold at the last arrival, so every
+//! motion ends at rest inside the cells it checked — the receding horizon can always keep the
+//! previous plan (the planner's fallback). A trajectory that reaches the last cell of its grid path
+//! is leaving the control zone: its reference goes on at `v_max` (no stop).
+//!
+//! # Tracking
+//! A deterministic jerk-limited tracker in sub-steps of `step_s / SUBSTEPS`: desired speed from the
+//! reference half a step ahead, capped by the speed from which the vehicle can still stop at the
+//! hold point, then a desired acceleration, reached with jerk `≤ max_jerk`; speed stays in
+//! `[0, v_max]`, acceleration in `[-max_decel, max_accel]`, the acceleration is continuous (piecewise
+//! linear) and the position never goes back. Exact constant-jerk integration in each sub-step. The
+//! result need not pass the reference exactly: the occupancy is computed from the motion, not from
+//! the grid points, so a lag is checked like everything else.
+
+use super::settings::VehicleLimits;
+
+/// Sub-steps of one grid step.
+pub const SUBSTEPS: usize = 12;
+
+/// The limits a motion respects.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionLimits {
+    /// Maximal speed, m/s.
+    pub v_max: f64,
+    /// Maximal acceleration, m/s².
+    pub a_max: f64,
+    /// Maximal deceleration (positive), m/s².
+    pub d_max: f64,
+    /// Maximal jerk (absolute), m/s³.
+    pub j_max: f64,
+}
+
+impl MotionLimits {
+    /// The limits of a vehicle with the planner's jerk limit.
+    pub fn of(l: &VehicleLimits, max_jerk: f64) -> MotionLimits {
+        MotionLimits { v_max: l.max_speed_mps.0, a_max: l.max_accel_mps2.0, d_max: l.max_decel_mps2.0, j_max: max_jerk }
+    }
+}
+
+/// Start state along the route.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlongStart {
+    /// Centre's distance along the route, m.
+    pub s: f64,
+    /// Speed, m/s (clamped to `[0, v_max]`).
+    pub v: f64,
+    /// Acceleration, m/s² (clamped to the limits).
+    pub a: f64,
+}
+
+/// What the reference does after its last anchor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Tail {
+    /// Hold at the last anchor (stop there).
+    Hold,
+    /// Go on at this speed (m/s): the vehicle is leaving.
+    Continue(f64),
+}
+
+/// A piecewise-linear reference through `(time, position)` anchors (times from now, s).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    /// Anchors, times increasing, positions non-decreasing; the first is `(0, s0)`.
+    pub anchors: Vec<(f64, f64)>,
+    /// After the last anchor.
+    pub tail: Tail,
+}
+
+impl Reference {
+    /// The reference of a grid trajectory (`path_indices`, one per grid point, the first is the
+    /// vehicle's current cell) over cell middles `mid(j)`, from `s0`; `last` is the last index of
+    /// the grid path (reaching it = leaving, tail at `v_leave`).
+    pub fn of_grid(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64) -> Reference {
+        let mut anchors = vec![(0.0, s0)];
+        let mut pos = s0;
+        for k in 1..path_indices.len() {
+            if path_indices[k] != path_indices[k - 1] {
+                pos = pos.max(mid(path_indices[k] as usize));
+                anchors.push((k as f64 * step, pos));
+            }
+        }
+        let end = path_indices.last().copied().unwrap_or(0) as usize;
+        let horizon = path_indices.len().saturating_sub(1) as f64 * step;
+        if anchors.len() == 1 && horizon > 0.0 {
+            // No move at all: creep to the middle of the current cell at most (the hold).
+            anchors.push((horizon, s0.max(mid(end))));
+        }
+        let tail = if end >= last { Tail::Continue(v_leave) } else { Tail::Hold };
+        Reference { anchors, tail }
+    }
+
+    /// A reference following another motion from `shift` seconds into it (the previous plan),
+    /// holding at its end unless `tail` says otherwise.
+    pub fn of_motion(m: &AlongMotion, shift: f64, tail: Tail) -> Reference {
+        let mut anchors = Vec::new();
+        let h = m.h;
+        let first = (shift / h).floor() as usize;
+        anchors.push((0.0, m.at(shift).0));
+        for i in first + 1..m.s.len() {
+            let t = i as f64 * h - shift;
+            if t > 1e-9 {
+                let p = m.s[i].max(anchors.last().map_or(f64::NEG_INFINITY, |a| a.1));
+                anchors.push((t, p));
+            }
+        }
+        Reference { anchors, tail }
+    }
+
+    /// The reference position at time `t` (from now).
+    pub fn at(&self, t: f64) -> f64 {
+        let a = &self.anchors;
+        let (t_last, p_last) = *a.last().expect("a reference has an anchor");
+        if t >= t_last {
+            return match self.tail {
+                Tail::Hold => p_last,
+                Tail::Continue(v) => p_last + v * (t - t_last),
+            };
+        }
+        let i = a.partition_point(|x| x.0 <= t).max(1);
+        let (t0, p0) = a[i - 1];
+        let (t1, p1) = a[i];
+        if t1 - t0 <= 1e-12 {
+            return p1;
+        }
+        p0 + (p1 - p0) * (t - t0) / (t1 - t0)
+    }
+
+    /// Where the reference stops for good (`None`: it does not).
+    pub fn hold_point(&self) -> Option<f64> {
+        match self.tail {
+            Tail::Hold => self.anchors.last().map(|a| a.1),
+            Tail::Continue(_) => None,
+        }
+    }
+}
+
+/// A motion sampled every `h` seconds from now: position, speed, acceleration.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct AlongMotion {
+    /// Sample period, s.
+    pub h: f64,
+    /// Samples per grid step.
+    pub per_step: usize,
+    /// Centre's distance along the route, m.
+    pub s: Vec<f64>,
+    /// Speed, m/s.
+    pub v: Vec<f64>,
+    /// Acceleration, m/s².
+    pub a: Vec<f64>,
+}
+
+impl AlongMotion {
+    /// Grid steps covered.
+    pub fn steps(&self) -> usize { (self.s.len().saturating_sub(1)) / self.per_step.max(1) }
+
+    /// Duration, s.
+    pub fn duration(&self) -> f64 { self.h * self.s.len().saturating_sub(1) as f64 }
+
+    /// The positions at the start and end of grid step `k` (`[t_k, t_{k+1}]`; the motion is
+    /// monotone, so this is its range over the step).
+    pub fn step_range(&self, k: usize) -> (f64, f64) {
+        let i0 = (k * self.per_step).min(self.s.len() - 1);
+        let i1 = ((k + 1) * self.per_step).min(self.s.len() - 1);
+        (self.s[i0], self.s[i1])
+    }
+
+    /// `(s, v, a)` at time `t` from now (held at the end), interpolated between samples.
+    pub fn at(&self, t: f64) -> (f64, f64, f64) {
+        let n = self.s.len();
+        let u = (t / self.h).max(0.0);
+        let i = u.floor() as usize;
+        if i + 1 >= n {
+            return (self.s[n - 1], self.v[n - 1], self.a[n - 1]);
+        }
+        let f = u - i as f64;
+        let lerp = |x: &[f64]| x[i] * (1.0 - f) + x[i + 1] * f;
+        (lerp(&self.s), lerp(&self.v), lerp(&self.a))
+    }
+
+    /// The largest |jerk| between samples, m/s³.
+    pub fn max_jerk(&self) -> f64 { self.a.windows(2).map(|w| (w[1] - w[0]).abs() / self.h).fold(0.0, f64::max) }
+}
+
+/// The jerk-limited motion tracking `r` for `steps` grid steps of `step` seconds (module doc).
+pub fn track(start: AlongStart, r: &Reference, step: f64, steps: usize, lim: &MotionLimits) -> AlongMotion {
+    let n = steps * SUBSTEPS;
+    let h = step / SUBSTEPS as f64;
+    let mut m = AlongMotion { h, per_step: SUBSTEPS, s: Vec::with_capacity(n + 1), v: Vec::with_capacity(n + 1), a: Vec::with_capacity(n + 1) };
+    let (vmax, amax, dmax, jmax) = (lim.v_max, lim.a_max, lim.d_max, lim.j_max.max(1e-6));
+    let (mut s, mut v, mut a) = (start.s, start.v.clamp(0.0, vmax), start.a.clamp(-dmax, amax));
+    if v <= 1e-9 && a < 0.0 {
+        a = 0.0;
+    }
+    let hold = r.hold_point();
+    // Look-ahead of the position law and time constant of the speed law.
+    let tau = (0.5 * step).max(2.0 * h);
+    let tau_v = (0.25 * step).max(2.0 * h);
+    // Braking deceleration the stop cap plans with (margin for the jerk ramps).
+    let d_plan = 0.5 * dmax;
+    m.s.push(s);
+    m.v.push(v);
+    m.a.push(a);
+    for i in 0..n {
+        let t = i as f64 * h;
+        let mut v_d = ((r.at(t + tau) - s) / tau).clamp(0.0, vmax);
+        if let Some(p) = hold {
+            let gap = (p - s).max(0.0);
+            // Distance covered while the deceleration ramps in: about v·a/j.
+            let ramp = v * (dmax / jmax);
+            v_d = v_d.min((2.0 * d_plan * (gap - ramp).max(0.0)).sqrt());
+        }
+        let a_d = ((v_d - v) / tau_v).clamp(-dmax, amax);
+        let mut j = ((a_d - a) / h).clamp(-jmax, jmax);
+        // Never reverse: with a < 0, keep v ≥ a²/(2j) so the deceleration can be released in time.
+        let a_next = a + j * h;
+        let v_next = v + a * h + 0.5 * j * h * h;
+        if a_next < 0.0 && v_next <= a_next * a_next / (2.0 * jmax) + 1e-12 {
+            j = jmax.min((0.0 - a) / h).max(j);
+        }
+        // Never exceed v_max: with a > 0, keep v + a²/(2j) ≤ v_max.
+        let a_next = a + j * h;
+        let v_next = v + a * h + 0.5 * j * h * h;
+        if a_next > 0.0 && v_next + a_next * a_next / (2.0 * jmax) >= vmax {
+            j = (-jmax).max((0.0 - a) / h).min(j);
+        }
+        let s1 = s + v * h + 0.5 * a * h * h + j * h * h * h / 6.0;
+        let v1 = v + a * h + 0.5 * j * h * h;
+        let a1 = (a + j * h).clamp(-dmax, amax);
+        if v1 < 0.0 {
+            // The release came a little late (discrete sub-steps): stop at rest, no reversing.
+            s = s.max(s + 0.5 * v * h).max(s);
+            v = 0.0;
+            a = 0.0;
+        } else {
+            s = s1.max(s);
+            v = v1.min(vmax);
+            a = a1;
+        }
+        m.s.push(s);
+        m.v.push(v);
+        m.a.push(a);
+    }
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lab() -> MotionLimits { MotionLimits { v_max: 1.0, a_max: 1.0, d_max: 2.0, j_max: 10.0 } }
+
+    fn check_limits(m: &AlongMotion, lim: &MotionLimits) {
+        for w in m.s.windows(2) {
+            assert!(w[1] >= w[0] - 1e-12, "reversed: {w:?}");
+        }
+        for &v in &m.v {
+            assert!((-1e-12..=lim.v_max + 1e-9).contains(&v), "speed {v}");
+        }
+        for &a in &m.a {
+            assert!(a >= -lim.d_max - 1e-9 && a <= lim.a_max + 1e-9, "accel {a}");
+        }
+        // The only jerk above the limit is the release at rest (a → 0 at v = 0).
+        let over = m.a.windows(2).zip(m.v.windows(2)).filter(|(a, v)| (a[1] - a[0]).abs() / m.h > lim.j_max + 1e-6 && v[1] > 0.0).count();
+        assert_eq!(over, 0, "jerk limit exceeded while moving");
+    }
+
+    #[test]
+    fn steady_moves_track_the_cell_middles() {
+        // One cell (0.3 m) per 0.6 s step, starting at a middle at the reference speed.
+        let mid = |j: usize| 0.15 + 0.3 * j as f64;
+        let r = Reference::of_grid(&[0, 1, 2, 3, 4, 5], mid, 0.15, 0.6, 20, 1.0);
+        let m = track(AlongStart { s: 0.15, v: 0.5, a: 0.0 }, &r, 0.6, 5, &lab());
+        check_limits(&m, &lab());
+        for k in 1..=5 {
+            let (s, _, _) = m.at(0.6 * k as f64);
+            assert!((s - mid(k)).abs() < 0.06, "step {k}: {s} vs {}", mid(k));
+        }
+    }
+
+    #[test]
+    fn trailing_stays_end_at_rest_before_the_hold_point() {
+        let mid = |j: usize| 0.15 + 0.3 * j as f64;
+        let r = Reference::of_grid(&[0, 1, 2, 2, 2, 2], mid, 0.15, 0.6, 20, 1.0);
+        let m = track(AlongStart { s: 0.15, v: 0.5, a: 0.0 }, &r, 0.6, 5, &lab());
+        check_limits(&m, &lab());
+        let end = *m.s.last().unwrap();
+        assert!(end <= mid(2) + 1e-9, "overshot the hold point: {end}");
+        assert!(*m.v.last().unwrap() < 1e-6, "not at rest: {}", m.v.last().unwrap());
+    }
+
+    #[test]
+    fn a_stay_in_the_middle_is_a_slow_down_not_a_stop() {
+        let mid = |j: usize| 0.15 + 0.3 * j as f64;
+        let r = Reference::of_grid(&[0, 1, 1, 2, 3, 4], mid, 0.15, 0.6, 20, 1.0);
+        let m = track(AlongStart { s: 0.15, v: 0.5, a: 0.0 }, &r, 0.6, 5, &lab());
+        check_limits(&m, &lab());
+        let slowest = m.v[..m.v.len() - 1].iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(slowest > 0.05, "stopped: {slowest}");
+    }
+
+    #[test]
+    fn a_hold_from_speed_brakes_without_reversing() {
+        let mid = |j: usize| 0.15 + 0.3 * j as f64;
+        let r = Reference::of_grid(&[0, 0, 0, 0, 0, 0], mid, 0.2, 0.6, 20, 1.0);
+        let m = track(AlongStart { s: 0.2, v: 1.0, a: 0.5 }, &r, 0.6, 5, &lab());
+        check_limits(&m, &lab());
+        assert!(*m.v.last().unwrap() < 1e-6);
+    }
+
+    #[test]
+    fn leaving_vehicles_do_not_stop() {
+        let mid = |j: usize| 0.15 + 0.3 * j as f64;
+        let r = Reference::of_grid(&[3, 4, 4, 4, 4, 4], mid, mid(3), 0.6, 4, 1.0);
+        let m = track(AlongStart { s: mid(3), v: 0.5, a: 0.0 }, &r, 0.6, 5, &lab());
+        check_limits(&m, &lab());
+        assert!(*m.v.last().unwrap() > 0.9);
+    }
+
+    #[test]
+    fn following_a_motion_shifted_reproduces_it() {
+        let mid = |j: usize| 0.15 + 0.3 * j as f64;
+        let r = Reference::of_grid(&[0, 1, 2, 3, 3, 3], mid, 0.15, 0.6, 20, 1.0);
+        let m = track(AlongStart { s: 0.15, v: 0.5, a: 0.0 }, &r, 0.6, 5, &lab());
+        let (s, v, a) = m.at(0.6);
+        let r2 = Reference::of_motion(&m, 0.6, Tail::Hold);
+        let m2 = track(AlongStart { s, v, a }, &r2, 0.6, 5, &lab());
+        check_limits(&m2, &lab());
+        assert!(*m2.s.last().unwrap() <= *m.s.last().unwrap() + 1e-6, "went past the previous hold point");
+    }
+}
