@@ -155,6 +155,9 @@ pub struct AlongMotion {
     pub h: f64,
     /// Samples per grid step.
     pub per_step: usize,
+    /// Grid steps of the planning horizon; samples after them (a motion that holds) run on until
+    /// it is at rest, and the last step's footprint includes them.
+    pub checked_steps: usize,
     /// Centre's distance along the route, m.
     pub s: Vec<f64>,
     /// Speed, m/s.
@@ -172,9 +175,10 @@ impl AlongMotion {
 
     /// The positions at the start and end of grid step `k` (`[t_k, t_{k+1}]`; the motion is
     /// monotone, so this is its range over the step).
+    /// The last checked step's range runs to the end of the samples (rest).
     pub fn step_range(&self, k: usize) -> (f64, f64) {
         let i0 = (k * self.per_step).min(self.s.len() - 1);
-        let i1 = ((k + 1) * self.per_step).min(self.s.len() - 1);
+        let i1 = if k + 1 >= self.checked_steps { self.s.len() - 1 } else { ((k + 1) * self.per_step).min(self.s.len() - 1) };
         (self.s[i0], self.s[i1])
     }
 
@@ -196,11 +200,16 @@ impl AlongMotion {
 }
 
 /// The jerk-limited motion tracking `r` for `steps` grid steps of `step` seconds (module doc).
+///
+/// A motion whose reference holds runs on after the horizon until it is at rest (at most the
+/// time to brake from `v_max` at half the deceleration plus the jerk ramps), so that the checked
+/// footprint of its last step includes where it comes to rest.
 pub fn track(start: AlongStart, r: &Reference, step: f64, steps: usize, lim: &MotionLimits) -> AlongMotion {
-    let n = steps * SUBSTEPS;
-    let h = step / SUBSTEPS as f64;
-    let mut m = AlongMotion { h, per_step: SUBSTEPS, s: Vec::with_capacity(n + 1), v: Vec::with_capacity(n + 1), a: Vec::with_capacity(n + 1) };
     let (vmax, amax, dmax, jmax) = (lim.v_max, lim.a_max, lim.d_max, lim.j_max.max(1e-6));
+    let run_out = if r.hold_point().is_some() { ((vmax / (0.5 * dmax) + 4.0 * dmax / jmax) / step).ceil() as usize } else { 0 };
+    let n = (steps + run_out) * SUBSTEPS;
+    let h = step / SUBSTEPS as f64;
+    let mut m = AlongMotion { h, per_step: SUBSTEPS, checked_steps: steps, s: Vec::with_capacity(n + 1), v: Vec::with_capacity(n + 1), a: Vec::with_capacity(n + 1) };
     let (mut s, mut v, mut a) = (start.s, start.v.clamp(0.0, vmax), start.a.clamp(-dmax, amax));
     if v <= 1e-9 && a < 0.0 {
         a = 0.0;
@@ -215,6 +224,9 @@ pub fn track(start: AlongStart, r: &Reference, step: f64, steps: usize, lim: &Mo
     m.v.push(v);
     m.a.push(a);
     for i in 0..n {
+        if i >= steps * SUBSTEPS && v <= 1e-9 && a.abs() <= 1e-9 {
+            break;
+        }
         let t = i as f64 * h;
         let mut v_d = ((r.at(t + tau) - s) / tau).clamp(0.0, vmax);
         if let Some(p) = hold {

@@ -212,7 +212,7 @@ mod tests {
     fn footprints_rows_and_overlap() {
         let (route, frame) = (east(), frame());
         let r = BodySweep::new(&route, 0.3, 0.15, &frame);
-        let m = AlongMotion { h: 0.3, per_step: 2, s: vec![0.45, 0.6, 0.75, 0.75, 0.75], v: vec![0.5; 5], a: vec![0.0; 5] };
+        let m = AlongMotion { h: 0.3, per_step: 2, checked_steps: 2, s: vec![0.45, 0.6, 0.75, 0.75, 0.75], v: vec![0.5; 5], a: vec![0.0; 5] };
         let mut f = Footprints::default();
         f.clear(3);
         f.push_motion(&m, &r);

@@ -340,6 +340,7 @@ pub fn sample_profile(vs: &[SampleVehicle<'_>], rng: &mut ChaCha8Rng, safety: bo
     }
     rep.final_conflicts = conflicts.len() as u32;
     if std::env::var_os("CEIM_DEBUG_SAMPLE").is_some() {
+        eprintln!("--- conflicts initial {} final {:?}", rep.initial_conflicts, conflicts);
         for (i, v) in vs.iter().enumerate() {
             if let Some(f) = v.foot {
                 let k = foot_option(v, choices[i], f);
