@@ -195,6 +195,31 @@ impl AlongMotion {
         (lerp(&self.s), lerp(&self.v), lerp(&self.a))
     }
 
+    /// This motion from `shift` seconds on, re-based so that it starts at `s0` (the vehicle's
+    /// position now; the offset is the tracking error of the execution, millimetres), checked over
+    /// `steps` grid steps: the previous cycle's plan followed on (the planner's fallback). A motion
+    /// that ended at rest stays there; one that ended moving (leaving) goes on at its last speed.
+    pub fn shifted(&self, shift: f64, s0: f64, steps: usize) -> AlongMotion {
+        let h = self.h;
+        let (s_at, _, _) = self.at(shift);
+        let offset = s0 - s_at;
+        if std::env::var_os("CEIM_DEBUG_SAMPLE").is_some() {
+            eprintln!("shifted: offset {offset:.4} last v {:.4} dur {:.3} shift {shift:.3}", self.v.last().unwrap_or(&0.0), self.duration());
+        }
+        let remaining = ((self.duration() - shift) / h).ceil().max(0.0) as usize;
+        let n = remaining.max(steps * self.per_step);
+        let (last_s, last_v) = (*self.s.last().unwrap_or(&s0), *self.v.last().unwrap_or(&0.0));
+        let mut m = AlongMotion { h, per_step: self.per_step, checked_steps: steps, s: Vec::with_capacity(n + 1), v: Vec::with_capacity(n + 1), a: Vec::with_capacity(n + 1) };
+        for i in 0..=n {
+            let t = shift + h * i as f64;
+            let (s, v, a) = if t <= self.duration() { self.at(t) } else { (last_s + last_v * (t - self.duration()), last_v, 0.0) };
+            m.s.push(s + offset);
+            m.v.push(v);
+            m.a.push(a);
+        }
+        m
+    }
+
     /// The largest |jerk| between samples, m/s³.
     pub fn max_jerk(&self) -> f64 { self.a.windows(2).map(|w| (w[1] - w[0]).abs() / self.h).fold(0.0, f64::max) }
 }

@@ -8,15 +8,16 @@
 //! the centre sweeps the motion's along-route range over `[t_{t-1}, t_t]`
 //! ([`crate::core::motion::AlongMotion::step_range`]); for `t = 0`, the cells it covers now.
 //!
-//! # Sweep
-//! [`BodySweep::cells_between`] cuts the centre's range into sub-segments of at most
-//! `ds = cell / 10` and unites, per sub-segment, the cells overlapped by the body rectangle
-//! centred on it, rotated with the route's heading there and stretched by the sub-segment's length
-//! (separating-axis test against each candidate cell; touching is not overlapping). On straight
-//! segments this is exactly the swept body; on the polyline's bends the heading changes little
-//! over `ds`. The body is shortened by `cell / 25` at each end — so that a car exactly one cell
-//! long standing at a cell middle covers that cell only, and a car standing still covers at every
-//! later step exactly what it covers now.
+//! # Raster
+//! [`BodyRaster`] cuts the route into pieces of `ds = cell / 40` of the centre's along-route
+//! distance, aligned on the route's start (the same pieces in every cycle), and stores per piece
+//! the cells overlapped by the body rectangle centred on it, rotated with the route's heading
+//! there and stretched by `ds` (separating-axis test against each candidate cell; touching is not
+//! overlapping): the body anywhere in the piece is inside. A sweep `[lo, hi]` is the union over the
+//! pieces it meets, so a sub-range never has a cell the whole range has not (the previous cycle's
+//! motion followed on stays inside the cells checked then). The body is shortened by `cell / 25`
+//! at each end (more than `ds`): a car exactly one cell long standing at a cell middle covers that
+//! cell only.
 //! Bodies of crossing vehicles have lateral clearance in their cells (cell − width), far above
 //! that tolerance.
 
@@ -26,47 +27,70 @@ use super::ids::Cell;
 use super::motion::AlongMotion;
 use super::units::Meters;
 
-/// Sub-segments of a sweep per cell of travel.
-pub const SWEEP_PER_CELL: f64 = 10.0;
+/// Raster pieces per cell of travel (their length must stay below the end tolerance).
+pub const PIECES_PER_CELL: f64 = 40.0;
 /// Shortening of the body at each end, in cells (module doc).
 pub const END_TOLERANCE_CELLS: f64 = 1.0 / 25.0;
 
-/// The body sweep of one vehicle: its route, body size and the grid (module doc).
-#[derive(Debug, Clone)]
-pub struct BodySweep<'a> {
-    route: &'a RoutePolyline,
-    half_len: f64,
-    half_w: f64,
+/// The cells a vehicle's body covers, per piece of its route: pieces `[i·ds, (i+1)·ds]` of the
+/// centre's along-route distance, aligned on the route's start so that they are the same in every
+/// cycle (module doc). Rebuilt per vehicle and cycle over the range its options can reach.
+#[derive(Debug, Clone, Default)]
+pub struct BodyRaster {
     ds: f64,
-    frame: &'a GridFrame,
+    first: i64,
+    start: Vec<u32>,
+    cells: Vec<Cell>,
 }
 
-impl<'a> BodySweep<'a> {
-    /// The sweep of a body `length × width` along `route` on `frame`'s cells.
-    pub fn new(route: &'a RoutePolyline, length: f64, width: f64, frame: &'a GridFrame) -> BodySweep<'a> {
+impl BodyRaster {
+    /// The raster of a body `length × width` along `route` for centres in `[s_from, s_to]`.
+    pub fn build(route: &RoutePolyline, s_from: f64, s_to: f64, length: f64, width: f64, frame: &GridFrame) -> BodyRaster {
+        let mut r = BodyRaster::default();
+        r.rebuild(route, s_from, s_to, length, width, frame);
+        r
+    }
+
+    /// [`BodyRaster::build`] in place, reusing the storage.
+    pub fn rebuild(&mut self, route: &RoutePolyline, s_from: f64, s_to: f64, length: f64, width: f64, frame: &GridFrame) {
         let cell = frame.cell_size().0;
-        BodySweep {
-            route,
-            half_len: 0.5 * (length - 2.0 * END_TOLERANCE_CELLS * cell).max(1e-6),
-            half_w: 0.5 * width,
-            ds: cell / SWEEP_PER_CELL,
-            frame,
+        self.ds = cell / PIECES_PER_CELL;
+        self.first = (s_from / self.ds).floor() as i64;
+        let last = ((s_to.max(s_from) / self.ds).ceil() as i64).max(self.first + 1).min(self.first + 2_000_000);
+        self.start.clear();
+        self.cells.clear();
+        self.start.push(0);
+        let half_len = 0.5 * ((length - 2.0 * END_TOLERANCE_CELLS * cell).max(1e-6) + self.ds);
+        let half_w = 0.5 * width;
+        for i in self.first..last {
+            let m = (i as f64 + 0.5) * self.ds;
+            let c = route.point_at(Meters(m));
+            let h = route.heading_at(Meters(m)).0;
+            rect_cells(c.x.0, c.y.0, h, half_len, half_w, frame, &mut self.cells);
+            self.start.push(self.cells.len() as u32);
         }
     }
 
-    /// Append to `out` the cells the body overlaps while its centre sweeps `[lo, hi]` along the
-    /// route (sorted, unique): the union of one rectangle per sub-segment of at most `ds`,
-    /// centred on the sub-segment and stretched by its length (exact on straight segments).
+    /// Number of pieces.
+    pub fn len(&self) -> usize { self.start.len().saturating_sub(1) }
+
+    /// Whether there is no piece.
+    pub fn is_empty(&self) -> bool { self.len() == 0 }
+
+    /// Append to `out` the cells the body overlaps while its centre sweeps `[lo, hi]` (sorted,
+    /// unique): the union over the pieces the range meets (a point: the piece containing it).
+    /// Monotone: a sub-range never gives a cell its range does not.
     pub fn cells_between(&self, lo: f64, hi: f64, out: &mut Vec<Cell>) {
+        if self.is_empty() {
+            return;
+        }
         let from = out.len();
-        let hi = hi.max(lo);
-        let n = (((hi - lo) / self.ds).ceil() as usize).clamp(1, 100_000);
-        let d = (hi - lo) / n as f64;
-        for i in 0..n {
-            let m = lo + d * (i as f64 + 0.5);
-            let c = self.route.point_at(Meters(m));
-            let h = self.route.heading_at(Meters(m)).0;
-            rect_cells(c.x.0, c.y.0, h, self.half_len + 0.5 * d, self.half_w, self.frame, out);
+        let n = self.len() as i64;
+        let i0 = ((lo / self.ds).floor() as i64 - self.first).clamp(0, n - 1);
+        let i1 = (((hi.max(lo) / self.ds).ceil() as i64 - 1 - self.first).clamp(0, n - 1)).max(i0);
+        for i in i0..=i1 {
+            let i = i as usize;
+            out.extend_from_slice(&self.cells[self.start[i] as usize..self.start[i + 1] as usize]);
         }
         out[from..].sort_unstable();
         let mut w = from;
@@ -129,7 +153,7 @@ impl Footprints {
     }
 
     /// Append the footprint rows of one option driving `m` (its steps are `horizon - 1`).
-    pub fn push_motion(&mut self, m: &AlongMotion, raster: &BodySweep<'_>) {
+    pub fn push_motion(&mut self, m: &AlongMotion, raster: &BodyRaster) {
         let s_now = m.s[0];
         raster.cells_between(s_now, s_now, &mut self.cells);
         self.start.push(self.cells.len() as u32);
@@ -178,7 +202,7 @@ mod tests {
     #[test]
     fn a_car_one_cell_long_at_a_middle_covers_one_cell() {
         let (route, frame) = (east(), frame());
-        let r = BodySweep::new(&route, 0.3, 0.15, &frame);
+        let r = BodyRaster::build(&route, 0.0, 3.0, 0.3, 0.15, &frame);
         let mut out = Vec::new();
         r.cells_between(0.45, 0.45, &mut out);
         assert_eq!(out, vec![Cell::new(1, 0)]);
@@ -187,7 +211,7 @@ mod tests {
     #[test]
     fn moving_between_two_middles_covers_both_cells_only() {
         let (route, frame) = (east(), frame());
-        let r = BodySweep::new(&route, 0.3, 0.15, &frame);
+        let r = BodyRaster::build(&route, 0.0, 3.0, 0.3, 0.15, &frame);
         let mut out = Vec::new();
         r.cells_between(0.45, 0.75, &mut out);
         assert_eq!(out, vec![Cell::new(1, 0), Cell::new(2, 0)]);
@@ -200,7 +224,7 @@ mod tests {
     fn a_diagonal_body_reaches_off_its_path() {
         let route = RoutePolyline::new(vec![Point2::new(0.0, 0.0), Point2::new(3.0, 3.0)]).unwrap();
         let frame = frame();
-        let r = BodySweep::new(&route, 0.3, 0.15, &frame);
+        let r = BodyRaster::build(&route, 0.0, 3.0, 0.3, 0.15, &frame);
         let mut out = Vec::new();
         // Centre at (0.45, 0.45), the middle of cell (1, 1), heading 45°.
         r.cells_between(0.45 * 2f64.sqrt(), 0.45 * 2f64.sqrt(), &mut out);
@@ -211,7 +235,7 @@ mod tests {
     #[test]
     fn footprints_rows_and_overlap() {
         let (route, frame) = (east(), frame());
-        let r = BodySweep::new(&route, 0.3, 0.15, &frame);
+        let r = BodyRaster::build(&route, 0.0, 3.0, 0.3, 0.15, &frame);
         let m = AlongMotion { h: 0.3, per_step: 2, checked_steps: 2, s: vec![0.45, 0.6, 0.75, 0.75, 0.75], v: vec![0.5; 5], a: vec![0.0; 5] };
         let mut f = Footprints::default();
         f.clear(3);

@@ -27,7 +27,7 @@ use super::corridor::{Corridor, GridFrame};
 use super::feasibility::{filter_library, AlongState, FilterOutcome, Kinematics};
 use super::refine::{RefineOptions, Refinement, Refiner, StartState};
 use super::motion::{track, AlongMotion, AlongStart, MotionLimits, Reference, Tail};
-use super::occupancy::{BodySweep, Footprints};
+use super::occupancy::{BodyRaster, Footprints};
 use super::risk::LibraryFootprints;
 use super::settings::MotionModel;
 use super::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
@@ -341,6 +341,7 @@ pub struct Planner {
     recommended: HashMap<VehicleId, Recommended>,
     /// `motion = "body"`: per planned vehicle, the motions of its options
     /// (library, then fallback) and their footprints.
+    rasters: Vec<BodyRaster>,
     motions: Vec<Vec<AlongMotion>>,
     foot: Vec<Footprints>,
     /// Each vehicle's executed motion of the last cycle (cycle time, motion, tail): its fallback.
@@ -430,6 +431,7 @@ impl Planner {
             previous: HashMap::new(),
             last_committed: Vec::new(),
             recommended: HashMap::new(),
+            rasters: Vec::new(),
             motions: Vec::new(),
             foot: Vec::new(),
             prev_motion: HashMap::new(),
@@ -809,6 +811,7 @@ impl Planner {
     /// footprints (`core::motion`, `core::occupancy`).
     fn body_options(&mut self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize]) {
         let k = planned.len();
+        self.rasters.resize_with(k.max(self.rasters.len()), BodyRaster::default);
         self.motions.resize_with(k.max(self.motions.len()), Vec::new);
         self.foot.resize_with(k.max(self.foot.len()), Footprints::default);
         let step = self.settings.step_s.0;
@@ -831,16 +834,20 @@ impl Planner {
                 let r = Reference::of_grid(tr, mid, start.s, step, last, lim.v_max);
                 motions.push(track(start, &r, step, steps, &lim));
             }
-            let fallback = match self.prev_motion.get(&v.id) {
-                Some((t0, m, tail)) if (snapshot.time.0 - t0.0) < m.duration() => Reference::of_motion(m, snapshot.time.0 - t0.0, *tail),
-                _ => Reference::of_grid(&vec![lib.start() as u32; n], mid, start.s, step, last, lim.v_max),
-            };
-            motions.push(track(start, &fallback, step, steps, &lim));
-            let sweep = BodySweep::new(&v.route, v.limits.length_m.0, v.limits.width_m.0, &self.frame);
+            match self.prev_motion.get(&v.id) {
+                Some((t0, m, _)) if (snapshot.time.0 - t0.0) < m.duration() => motions.push(m.shifted(snapshot.time.0 - t0.0, start.s, steps)),
+                _ => {
+                    let hold = Reference::of_grid(&vec![lib.start() as u32; n], mid, start.s, step, last, lim.v_max);
+                    motions.push(track(start, &hold, step, steps, &lim));
+                }
+            }
+            let s_to = motions.iter().filter_map(|m| m.s.last().copied()).fold(start.s, f64::max);
+            let raster = &mut self.rasters[j];
+            raster.rebuild(&v.route, start.s, s_to, v.limits.length_m.0, v.limits.width_m.0, &self.frame);
             let f = &mut self.foot[j];
             f.clear(n);
             for m in motions.iter() {
-                f.push_motion(m, &sweep);
+                f.push_motion(m, raster);
             }
         }
     }
