@@ -345,7 +345,8 @@ mod tests {
         let r = Reference::of_grid(&[0, 1, 1, 2, 3, 4], mid, 0.15, 0.6, 20, 1.0);
         let m = track(AlongStart { s: 0.15, v: 0.5, a: 0.0 }, &r, 0.6, 5, &lab());
         check_limits(&m, &lab());
-        let slowest = m.v[..m.v.len() - 1].iter().copied().fold(f64::INFINITY, f64::min);
+        // The stay is between grid points 1 and 3.
+        let slowest = m.v[SUBSTEPS..3 * SUBSTEPS].iter().copied().fold(f64::INFINITY, f64::min);
         assert!(slowest > 0.05, "stopped: {slowest}");
     }
 

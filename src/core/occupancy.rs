@@ -15,11 +15,13 @@
 //! there and stretched by `ds` (separating-axis test against each candidate cell; touching is not
 //! overlapping): the body anywhere in the piece is inside. A sweep `[lo, hi]` is the union over the
 //! pieces it meets, so a sub-range never has a cell the whole range has not (the previous cycle's
-//! motion followed on stays inside the cells checked then). The body is shortened by `cell / 25`
+//! motion followed on stays inside the cells checked then). The body is shortened by `cell / 16`
 //! at each end (more than `ds`): a car exactly one cell long standing at a cell middle covers that
 //! cell only.
-//! Bodies of crossing vehicles have lateral clearance in their cells (cell − width), far above
-//! that tolerance.
+//! A bumper within that tolerance of a neighbour cell (1.9 cm at lab scale, 31 cm at road scale)
+//! cannot touch a vehicle crossing that cell: a crossing body has a lateral clearance of
+//! (cell − width) / 2 in its cell (7.5 cm and 1.6 m), well above it. Vehicles on the same lane
+//! are kept apart by SUMO's car following as well.
 
 use super::corridor::GridFrame;
 use super::geometry::RoutePolyline;
@@ -30,7 +32,7 @@ use super::units::Meters;
 /// Raster pieces per cell of travel (their length must stay below the end tolerance).
 pub const PIECES_PER_CELL: f64 = 40.0;
 /// Shortening of the body at each end, in cells (module doc).
-pub const END_TOLERANCE_CELLS: f64 = 1.0 / 25.0;
+pub const END_TOLERANCE_CELLS: f64 = 1.0 / 16.0;
 
 /// The cells a vehicle's body covers, per piece of its route: pieces `[i·ds, (i+1)·ds]` of the
 /// centre's along-route distance, aligned on the route's start so that they are the same in every
