@@ -17,8 +17,13 @@
 //! - **Failed runs** (SUMO died, planner error, timeout, even a panic) become rows with status
 //!   `error` and the message; the batch goes on. Interrupted runs (Ctrl-C) write no row, so
 //!   `--resume` redoes them.
-//! - `batch.json` records the batch's parameters; `--resume` and [`merge`] refuse folders whose
-//!   parameters differ.
+//! - `batch.json` records the batch's parameters, the SHA-1 of the scenario file and of its SUMO
+//!   net, and ceim's version; `--resume` and [`merge`] refuse folders where any of them differ
+//!   (an edited scenario would mix rows of two settings), naming what differs.
+//! - `--runs` is at most [`MAX_RUNS`]; run ids are handed to the workers one by one (no list of
+//!   the batch's ids is built).
+//! - [`status`] reads shard folders while their batches run (rows done per shard), for
+//!   `ceim batch-status` on a cluster.
 
 use crate::config::{ConfigError, Scenario};
 use crate::core::settings::Preference;
@@ -31,7 +36,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::Instant;
 
@@ -42,6 +47,11 @@ pub const PAPER_SHARES: [f64; 3] = [0.3133, 0.64, 0.0467];
 pub const RUNS_CSV: &str = "runs.csv";
 /// Name of the batch parameter file.
 pub const BATCH_JSON: &str = "batch.json";
+
+/// Largest `--runs` of one batch: 10^7 runs (ids `0..10^7`). A two-vehicle lab run takes about
+/// 1 s of one core, so this is months of CPU time; a larger number is a typo, or several batches
+/// with different `--seed`s.
+pub const MAX_RUNS: u64 = 10_000_000;
 
 /// Why a batch or merge could not proceed.
 #[derive(Debug, thiserror::Error)]
@@ -212,6 +222,16 @@ pub struct BatchSpec {
     pub vehicles: Vec<String>,
     /// Vehicle body lengths in metres, for the near-miss count (d_min below the car length).
     pub lengths_m: Vec<f64>,
+    /// SHA-1 (hex) of the scenario file's bytes when the batch (or this shard) started; empty in
+    /// folders written before the field existed (they cannot be resumed or merged with new ones).
+    #[serde(default)]
+    pub scenario_sha1: String,
+    /// SHA-1 (hex) of the SUMO net file the scenario names (`[sumo] net`).
+    #[serde(default)]
+    pub net_sha1: String,
+    /// ceim's crate version that wrote the folder.
+    #[serde(default)]
+    pub ceim_version: String,
 }
 
 impl BatchSpec {
@@ -219,7 +239,20 @@ impl BatchSpec {
     pub fn read(dir: &Path) -> Result<BatchSpec, BatchError> {
         let f = dir.join(BATCH_JSON);
         let text = std::fs::read_to_string(&f).map_err(io(&f))?;
-        serde_json::from_str(&text).map_err(|e| BatchError::Format { file: f, message: e.to_string() })
+        let spec: BatchSpec = serde_json::from_str(&text).map_err(|e| BatchError::Format { file: f.clone(), message: e.to_string() })?;
+        let bad = |message: String| Err(BatchError::Format { file: f.clone(), message });
+        if spec.runs == 0 || spec.runs > MAX_RUNS {
+            return bad(format!("runs: {} is not in 1..={MAX_RUNS}", spec.runs));
+        }
+        if let Some(sh) = spec.shard {
+            if sh.count == 0 || sh.index == 0 || sh.index > sh.count {
+                return bad(format!("shard: {}/{} is not I/K with 1 <= I <= K", sh.index, sh.count));
+            }
+        }
+        if spec.lengths_m.len() != spec.vehicles.len() {
+            return bad(format!("lengths_m: {} lengths for {} vehicles", spec.lengths_m.len(), spec.vehicles.len()));
+        }
+        Ok(spec)
     }
 
     /// Write `DIR/batch.json`.
@@ -229,9 +262,33 @@ impl BatchSpec {
         std::fs::write(&f, text + "\n").map_err(io(&f))
     }
 
-    /// The run ids of this folder (its shard of `0..runs`).
-    pub fn ids(&self) -> impl Iterator<Item = u64> + '_ {
-        (0..self.runs).filter(move |i| self.shard.is_none_or(|s| s.contains(*i)))
+    /// The run ids of this folder (its shard of `0..runs`), in increasing order.
+    pub fn ids(&self) -> impl Iterator<Item = u64> + '_ { (0..self.len()).filter_map(move |k| self.nth_id(k)) }
+
+    /// Whether run `id` belongs to this folder.
+    pub fn contains(&self, id: u64) -> bool { id < self.runs && self.shard.is_none_or(|s| s.contains(id)) }
+
+    /// The number of run ids of this folder.
+    pub fn len(&self) -> u64 {
+        match self.shard {
+            None => self.runs,
+            Some(s) => {
+                let first = s.index - 1;
+                if first >= self.runs { 0 } else { (self.runs - first).div_ceil(s.count) }
+            }
+        }
+    }
+
+    /// Whether this folder has no run ids (a shard beyond `runs`).
+    pub fn is_empty(&self) -> bool { self.len() == 0 }
+
+    /// The `k`-th run id of this folder (0-based), if any.
+    pub fn nth_id(&self, k: u64) -> Option<u64> {
+        let id = match self.shard {
+            None => k,
+            Some(s) => k.checked_mul(s.count)?.checked_add(s.index - 1)?,
+        };
+        (id < self.runs).then_some(id)
     }
 
     /// The `runs.csv` header.
@@ -460,7 +517,7 @@ impl RunsFile {
             let old = BatchSpec::read(dir)?;
             if old != *spec {
                 return Err(BatchError::Usage(format!(
-                    "{}: written with other parameters ({}); resume with the same scenario, --runs, --seed, --sigma-*, --method, --shard and safety layer",
+                    "{}: written with other parameters ({}); resume with the same scenario file content, ceim version, --runs, --seed, --sigma-*, --method, --shard, safety layer and guard, or start a new batch with another --out",
                     dir.join(BATCH_JSON).display(),
                     diff(&old, spec)
                 )));
@@ -473,7 +530,7 @@ impl RunsFile {
                 if !seen.insert(r.run_id) {
                     return Err(BatchError::Format { file: path.clone(), message: format!("run id {} appears twice", r.run_id) });
                 }
-                if !spec.ids().any(|i| i == r.run_id) {
+                if !spec.contains(r.run_id) {
                     return Err(BatchError::Format { file: path.clone(), message: format!("run id {} is not part of this batch", r.run_id) });
                 }
             }
@@ -516,18 +573,38 @@ impl RunsFile {
     }
 }
 
+/// What differs between two specs, field by field (`a` is "there", the folder's; `b` "here").
 fn diff(a: &BatchSpec, b: &BatchSpec) -> String {
     let ja = serde_json::to_value(a).unwrap_or_default();
     let jb = serde_json::to_value(b).unwrap_or_default();
     let mut out = Vec::new();
+    let short = |v: &serde_json::Value| match v.as_str() {
+        Some("") => "not recorded".to_string(),
+        Some(h) => h.chars().take(12).collect(),
+        None => v.to_string(),
+    };
     if let (Some(ma), Some(mb)) = (ja.as_object(), jb.as_object()) {
         for (k, va) in ma {
-            if mb.get(k) != Some(va) {
-                out.push(format!("{k}: {va} there, {} here", mb.get(k).cloned().unwrap_or_default()));
+            let vb = mb.get(k).cloned().unwrap_or_default();
+            if vb == *va {
+                continue;
             }
+            out.push(match k.as_str() {
+                "scenario_sha1" => format!("scenario file {} changed: content SHA-1 {} there, {} here", b.scenario, short(va), short(&vb)),
+                "net_sha1" => format!("the scenario's SUMO net changed: content SHA-1 {} there, {} here", short(va), short(&vb)),
+                "ceim_version" => format!("ceim version {} there, {} here", short(va), short(&vb)),
+                _ => format!("{k}: {va} there, {vb} here"),
+            });
         }
     }
     out.join("; ")
+}
+
+/// SHA-1 (hex) of a file's bytes.
+pub fn file_sha1(file: &Path) -> Result<String, BatchError> {
+    use sha1::Digest;
+    let bytes = std::fs::read(file).map_err(io(file))?;
+    Ok(sha1::Sha1::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// What to run.
@@ -560,6 +637,26 @@ pub struct BatchOptions {
     pub keep_runs: bool,
     /// Set by a Ctrl-C handler: no new runs start and running ones stop without a row.
     pub interrupt: Option<Arc<AtomicBool>>,
+}
+
+impl BatchOptions {
+    /// Check the options that need no file: `--runs` in `1..=MAX_RUNS`, `--jobs >= 1`, a known
+    /// method.
+    pub fn validate(&self) -> Result<(), BatchError> {
+        if self.runs == 0 || self.runs > MAX_RUNS {
+            return Err(BatchError::Usage(format!(
+                "--runs {}: must be in 1..={MAX_RUNS} (ceim::batch::MAX_RUNS; for more, run several batches with different --seed)",
+                self.runs
+            )));
+        }
+        if self.jobs == 0 {
+            return Err(BatchError::Usage("--jobs must be >= 1".into()));
+        }
+        if !crate::sumo::run::METHODS.contains(&self.method.as_str()) {
+            return Err(BatchError::Usage(format!("unknown method {:?} (known: {})", self.method, crate::sumo::run::METHODS.join(", "))));
+        }
+        Ok(())
+    }
 }
 
 /// Progress after a row was written.
@@ -706,39 +803,41 @@ pub fn spec_for(opts: &BatchOptions, base: &Scenario) -> BatchSpec {
         shard: opts.shard,
         vehicles: base.vehicles.iter().map(|v| v.id.clone()).collect(),
         lengths_m: base.vehicles.iter().map(|v| base.limits(v).length_m.0).collect(),
+        scenario_sha1: String::new(),
+        net_sha1: String::new(),
+        ceim_version: env!("CARGO_PKG_VERSION").to_string(),
     }
 }
 
 /// Run a batch (see the module docs); `progress` is called on the calling thread after each row.
 pub fn run_batch(opts: &BatchOptions, mut progress: impl FnMut(&Progress)) -> Result<BatchOutcome, BatchError> {
     let t0 = Instant::now();
-    if opts.jobs == 0 {
-        return Err(BatchError::Usage("--jobs must be >= 1".into()));
-    }
-    if !crate::sumo::run::METHODS.contains(&opts.method.as_str()) {
-        return Err(BatchError::Usage(format!("unknown method {:?} (known: {})", opts.method, crate::sumo::run::METHODS.join(", "))));
-    }
+    opts.validate()?;
+    // Hash the file before loading it: an edit in between makes the hash (not the rows) stale,
+    // which the next --resume then refuses.
+    let scenario_sha1 = file_sha1(&opts.scenario)?;
     let mut base = Scenario::load(&opts.scenario)?;
     // The per-run scenario files live elsewhere: make the net path absolute.
     let net = std::fs::canonicalize(&base.sumo.net).map_err(|source| BatchError::Io { file: base.sumo.net.clone(), source })?;
+    let net_sha1 = file_sha1(&net)?;
     base.sumo.net = net;
-    let spec = spec_for(opts, &base);
+    let spec = BatchSpec { scenario_sha1, net_sha1, ..spec_for(opts, &base) };
     let (mut runs_file, done) = RunsFile::open(&opts.out, &spec, opts.resume)?;
     let done_ids: BTreeSet<u64> = done.iter().map(|r| r.run_id).collect();
-    let todo: Vec<u64> = spec.ids().filter(|i| !done_ids.contains(i)).collect();
-    let total = spec.ids().count() as u64;
+    let total = spec.len();
+    let todo_n = total - done.len() as u64;
     let resumed = done.len() as u64;
     let mut records = done;
     let work = if opts.keep_runs { opts.out.join("runs") } else { opts.out.join(".work") };
-    let next = AtomicUsize::new(0);
+    let next = AtomicU64::new(0);
     let (tx, rx) = mpsc::channel::<RunRecord>();
     let stop = opts.interrupt.clone().unwrap_or_else(|| Arc::new(AtomicBool::new(false)));
     let mut written = 0u64;
     let mut write_err: Option<BatchError> = None;
     std::thread::scope(|sc| {
-        for _ in 0..opts.jobs.min(todo.len().max(1)) {
+        for _ in 0..(opts.jobs as u64).min(todo_n.max(1)) {
             let tx = tx.clone();
-            let (todo, next, spec, base, work, stop) = (&todo, &next, &spec, &base, &work, stop.clone());
+            let (done_ids, next, spec, base, work, stop) = (&done_ids, &next, &spec, &base, &work, stop.clone());
             let keep = opts.keep_runs;
             let seed = opts.seed;
             let noise = opts.noise;
@@ -746,8 +845,12 @@ pub fn run_batch(opts: &BatchOptions, mut progress: impl FnMut(&Progress)) -> Re
                 if stop.load(Ordering::SeqCst) {
                     break;
                 }
+                // Ids are handed out one by one (no list of the batch's ids is built).
                 let k = next.fetch_add(1, Ordering::SeqCst);
-                let Some(&id) = todo.get(k) else { break };
+                let Some(id) = spec.nth_id(k) else { break };
+                if done_ids.contains(&id) {
+                    continue;
+                }
                 let d = draw(base, seed, id, noise);
                 let dir = work.join(id.to_string());
                 let rec = run_draw(spec, base, &d, &dir, Some(stop.clone()));
@@ -780,7 +883,7 @@ pub fn run_batch(opts: &BatchOptions, mut progress: impl FnMut(&Progress)) -> Re
                 done: resumed + written,
                 total,
                 done_now: written,
-                todo_now: todo.len() as u64,
+                todo_now: todo_n,
                 elapsed_s: t0.elapsed().as_secs_f64(),
                 record: &r,
             });
@@ -913,7 +1016,7 @@ pub fn summary_text(spec: &BatchSpec, records: &[RunRecord]) -> String {
         if spec.guard { "ON" } else { "OFF" },
         spec.shard.map_or(String::new(), |s| format!(", shard {s}")),
     ));
-    s.push_str(&format!("rows {} of {}: {} ok, {} error\n", st.rows, spec.ids().count(), st.ok, st.errors));
+    s.push_str(&format!("rows {} of {}: {} ok, {} error\n", st.rows, spec.len(), st.ok, st.errors));
     s.push_str(&format!("braking (total over vehicles, {} ok runs)   this batch   paper\n", h.runs()));
     let labels = ["  0 brakes", "  1-2 brakes", "  >= 3 brakes"];
     for k in 0..3 {
@@ -1017,6 +1120,93 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(BatchSpec, Vec<RunRecord>)
     std::fs::write(&f, text).map_err(io(&f))?;
     write_histogram(out, &spec, &all)?;
     Ok((spec, all))
+}
+
+/// The state of one batch folder, read while its batch may still be running.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FolderStatus {
+    /// The folder.
+    pub dir: PathBuf,
+    /// Its `batch.json`.
+    pub spec: BatchSpec,
+    /// Complete rows in its `runs.csv` (0 before the first run finished).
+    pub rows: u64,
+    /// Rows with status ok.
+    pub ok: u64,
+    /// Rows the folder has when its batch is complete ([`BatchSpec::len`]).
+    pub expected: u64,
+}
+
+/// What [`status`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatchStatus {
+    /// The batch folders found, by shard index.
+    pub folders: Vec<FolderStatus>,
+    /// Shard indices (1-based) of the batch's `K` shards that have no folder yet.
+    pub not_started: Vec<u64>,
+}
+
+impl BatchStatus {
+    /// Rows done over every folder.
+    pub fn rows(&self) -> u64 { self.folders.iter().map(|f| f.rows).sum() }
+    /// Rows of the whole batch (`runs`).
+    pub fn expected(&self) -> u64 { self.folders.first().map_or(0, |f| f.spec.runs) }
+    /// Whether every shard folder exists and holds all its rows.
+    pub fn complete(&self) -> bool { self.not_started.is_empty() && self.folders.iter().all(|f| f.rows == f.expected) }
+}
+
+/// Batch folders named by `dirs`: a folder holding a `batch.json`, else its subfolders that do.
+fn batch_folders(dirs: &[PathBuf]) -> Result<Vec<PathBuf>, BatchError> {
+    let mut out = Vec::new();
+    for d in dirs {
+        if d.join(BATCH_JSON).is_file() {
+            out.push(d.clone());
+            continue;
+        }
+        let mut sub: Vec<PathBuf> = std::fs::read_dir(d)
+            .map_err(io(d))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.join(BATCH_JSON).is_file())
+            .collect();
+        if sub.is_empty() {
+            return Err(BatchError::Usage(format!("{}: no batch folder (with a {BATCH_JSON}) there or in its subfolders", d.display())));
+        }
+        sub.sort();
+        out.extend(sub);
+    }
+    Ok(out)
+}
+
+/// Rows done per folder of one batch (`dirs`: batch folders, or folders holding shard folders),
+/// read from their `runs.csv` while the batches run (a partial last line is not counted). The
+/// folders must hold shards of the same batch; the batch's shards without a folder are listed.
+pub fn status(dirs: &[PathBuf]) -> Result<BatchStatus, BatchError> {
+    let mut folders = Vec::new();
+    for dir in batch_folders(dirs)? {
+        let spec = BatchSpec::read(&dir)?;
+        let f = dir.join(RUNS_CSV);
+        let rows = if f.exists() { read_runs(&f, &spec)?.0 } else { Vec::new() };
+        let expected = spec.len();
+        folders.push(FolderStatus { dir, rows: rows.len() as u64, ok: rows.iter().filter(|r| r.ok).count() as u64, expected, spec });
+    }
+    let first = &folders[0];
+    for f in &folders[1..] {
+        if !f.spec.same_batch(&first.spec) {
+            return Err(BatchError::Usage(format!(
+                "batch-status: {} holds another batch than {} ({})",
+                f.dir.display(),
+                first.dir.display(),
+                diff(&first.spec, &f.spec)
+            )));
+        }
+    }
+    let shard = first.spec.shard;
+    folders.sort_by_key(|f| f.spec.shard.map_or(0, |s| s.index));
+    let not_started = match shard {
+        Some(s) => (1..=s.count).filter(|i| !folders.iter().any(|f| f.spec.shard.is_some_and(|t| t.index == *i))).collect(),
+        None => Vec::new(),
+    };
+    Ok(BatchStatus { folders, not_started })
 }
 
 #[cfg(test)]

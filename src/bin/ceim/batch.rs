@@ -1,7 +1,8 @@
 //! `ceim batch SCENARIO.toml --runs N [--sigma-alpha A] [--sigma-beta B] [--method M] [--seed S]
 //! [--jobs J] [--out DIR] [--resume] [--shard I/K] [--no-safety-layer] [--no-guard] [--keep-runs]`:
 //! a Monte Carlo batch over preference noise (see `ceim::batch`). Writes `DIR/runs.csv`,
-//! `DIR/batch.json`, `DIR/histogram.csv` and `DIR/histogram.svg`; prints a summary.
+//! `DIR/batch.json`, `DIR/histogram.csv` and `DIR/histogram.svg`; prints a summary. Exit code 1
+//! when every run of the folder failed, 130 when interrupted.
 
 use ceim::batch::{run_batch, summary_text, write_histogram, BatchOptions, Noise, Progress, Shard};
 use std::io::{IsTerminal, Write};
@@ -15,7 +16,8 @@ use std::sync::Arc;
 pub struct Args {
     /// The scenario file (TOML); its vehicles' alpha/beta are the means of the noise.
     scenario: PathBuf,
-    /// Number of runs of the whole batch (ids 0..N, all shards together).
+    /// Number of runs of the whole batch (ids 0..N, all shards together), 1..=10000000
+    /// (`ceim::batch::MAX_RUNS`).
     #[arg(long)]
     runs: u64,
     /// Standard deviation of the Gaussian noise on each vehicle's alpha (dimensionless).
@@ -130,6 +132,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         keep_runs: a.keep_runs,
         interrupt: Some(interrupt),
     };
+    opts.validate()?;
     let tty = std::io::stderr().is_terminal();
     eprintln!(
         "ceim batch: {} runs{} with --jobs {jobs} into {}",
@@ -150,8 +153,13 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         out.display()
     );
     if o.interrupted {
-        eprintln!("ceim batch: interrupted with {} of {} rows; continue with --resume", o.records.len(), o.spec.ids().count());
+        eprintln!("ceim batch: interrupted with {} of {} rows; continue with --resume", o.records.len(), o.spec.len());
         return Ok(ExitCode::from(130));
+    }
+    if let Some(first) = o.records.first().filter(|_| o.records.iter().all(|r| !r.ok)) {
+        // Nothing to learn from such a batch (a broken scenario or SUMO): say so, fail.
+        eprintln!("ceim batch: all {} runs failed (run {}: {})", o.records.len(), first.run_id, first.message);
+        return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -1,6 +1,7 @@
 //! The `ceim` command-line interface. Each subcommand lives in its own file of this folder.
 
 mod batch;
+mod batch_status;
 mod bench;
 mod merge;
 mod compare;
@@ -36,6 +37,8 @@ enum Cmd {
     Plot(plot::Args),
     /// Monte Carlo batch over preference noise (runs.csv, braking histogram).
     Batch(batch::Args),
+    /// Rows done per shard of a batch that may still be running (e.g. a Slurm job array).
+    BatchStatus(batch_status::Args),
     /// Join the shard folders of one batch and check that no run id is missing or doubled.
     Merge(merge::Args),
     /// Every method on every scenario and seed: compare.csv, table.md, figures.
@@ -52,6 +55,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => run::run(a),
         Cmd::Plot(a) => plot::run(a),
         Cmd::Batch(a) => batch::run(a),
+        Cmd::BatchStatus(a) => batch_status::run(a),
         Cmd::Merge(a) => merge::run(a),
         Cmd::Compare(a) => compare::run(a),
     };
