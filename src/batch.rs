@@ -1179,7 +1179,8 @@ fn batch_folders(dirs: &[PathBuf]) -> Result<Vec<PathBuf>, BatchError> {
 
 /// Rows done per folder of one batch (`dirs`: batch folders, or folders holding shard folders),
 /// read from their `runs.csv` while the batches run (a partial last line is not counted). The
-/// folders must hold shards of the same batch; the batch's shards without a folder are listed.
+/// folders must hold shards of the same batch, each shard once (an unsharded folder next to
+/// shard folders, i.e. their merge, is left out); the batch's shards without a folder are listed.
 pub fn status(dirs: &[PathBuf]) -> Result<BatchStatus, BatchError> {
     let mut folders = Vec::new();
     for dir in batch_folders(dirs)? {
@@ -1188,6 +1189,10 @@ pub fn status(dirs: &[PathBuf]) -> Result<BatchStatus, BatchError> {
         let rows = if f.exists() { read_runs(&f, &spec)?.0 } else { Vec::new() };
         let expected = spec.len();
         folders.push(FolderStatus { dir, rows: rows.len() as u64, ok: rows.iter().filter(|r| r.ok).count() as u64, expected, spec });
+    }
+    // A merged folder next to the shards (OUT/merged of scripts/slurm) holds the same rows again.
+    if folders.iter().any(|f| f.spec.shard.is_some()) {
+        folders.retain(|f| f.spec.shard.is_some());
     }
     let first = &folders[0];
     for f in &folders[1..] {
@@ -1202,6 +1207,16 @@ pub fn status(dirs: &[PathBuf]) -> Result<BatchStatus, BatchError> {
     }
     let shard = first.spec.shard;
     folders.sort_by_key(|f| f.spec.shard.map_or(0, |s| s.index));
+    for w in folders.windows(2) {
+        if w[0].spec.shard.is_some() && w[0].spec.shard == w[1].spec.shard {
+            return Err(BatchError::Usage(format!(
+                "batch-status: {} and {} hold the same shard {}",
+                w[0].dir.display(),
+                w[1].dir.display(),
+                w[0].spec.shard.map_or(String::new(), |s| s.to_string())
+            )));
+        }
+    }
     let not_started = match shard {
         Some(s) => (1..=s.count).filter(|i| !folders.iter().any(|f| f.spec.shard.is_some_and(|t| t.index == *i))).collect(),
         None => Vec::new(),
