@@ -19,13 +19,22 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let s = &st.folders[0].spec;
     let shards = s.shard.map_or("no shards".to_string(), |k| format!("{} shards", k.count));
     println!("batch {} ({}), method {}, seed {}, {} runs, {shards}", s.scenario_name, s.scenario, s.method, s.seed, s.runs);
-    for f in &st.folders {
+    let line = |f: &ceim::batch::FolderStatus| {
         let name = f.spec.shard.map_or("batch".to_string(), |k| format!("shard {k}"));
         let state = if f.rows == f.expected { "complete" } else if f.rows == 0 { "no row yet" } else { "running or stopped" };
         println!("{name}: {}/{} rows ({} ok, {} error), {state}  {}", f.rows, f.expected, f.ok, f.rows - f.ok, f.dir.display());
-    }
-    for i in &st.not_started {
-        println!("shard {i}/{}: no folder found (not started, or not among the folders given)", s.shard.map_or(0, |k| k.count));
+    };
+    match s.shard {
+        // One line per shard, in shard order.
+        Some(k) => {
+            for i in 1..=k.count {
+                match st.folders.iter().find(|f| f.spec.shard.is_some_and(|t| t.index == i)) {
+                    Some(f) => line(f),
+                    None => println!("shard {i}/{}: no folder found (not started, or not among the folders given)", k.count),
+                }
+            }
+        }
+        None => st.folders.iter().for_each(line),
     }
     let ok: u64 = st.folders.iter().map(|f| f.ok).sum();
     println!(
