@@ -1283,6 +1283,74 @@ mod tests {
     }
 
     #[test]
+    fn shard_ids_are_computed_not_listed() {
+        let opts = |runs: u64, shard: Option<Shard>| BatchOptions {
+            scenario: PathBuf::from("x.toml"),
+            runs,
+            noise: Noise::new(0.5, 0.5).unwrap(),
+            method: "ce".into(),
+            seed: 1,
+            jobs: 1,
+            out: PathBuf::from("unused"),
+            resume: false,
+            shard,
+            no_safety_layer: false,
+            no_guard: false,
+            keep_runs: false,
+            interrupt: None,
+        };
+        let b = base();
+        for runs in [1u64, 2, 7, 8, 9] {
+            for k in 1..=5u64 {
+                for i in 1..=k {
+                    let spec = spec_for(&opts(runs, Some(Shard { index: i, count: k })), &b);
+                    let brute: Vec<u64> = (0..runs).filter(|id| id % k == i - 1).collect();
+                    assert_eq!(spec.ids().collect::<Vec<_>>(), brute, "{runs} runs, shard {i}/{k}");
+                    assert_eq!(spec.len(), brute.len() as u64);
+                    assert_eq!(spec.nth_id(spec.len()), None);
+                    assert!((0..runs + 3).all(|id| spec.contains(id) == brute.contains(&id)));
+                }
+            }
+        }
+        // The bound: MAX_RUNS passes the check, one more does not, and neither builds an id list.
+        assert!(opts(MAX_RUNS, None).validate().is_ok());
+        for bad in [0, MAX_RUNS + 1, u64::MAX] {
+            let e = opts(bad, None).validate().unwrap_err().to_string();
+            assert!(e.starts_with(&format!("--runs {bad}: must be in 1..={MAX_RUNS}")), "{e}");
+        }
+        let big = spec_for(&opts(MAX_RUNS, Some(Shard { index: 3, count: 4 })), &b);
+        assert_eq!((big.len(), big.nth_id(big.len() - 1)), (MAX_RUNS / 4, Some(MAX_RUNS - 2)));
+    }
+
+    #[test]
+    fn spec_diff_names_the_changed_scenario_content() {
+        let opts = BatchOptions {
+            scenario: PathBuf::from("s.toml"),
+            runs: 4,
+            noise: Noise::new(0.5, 0.5).unwrap(),
+            method: "ce".into(),
+            seed: 1,
+            jobs: 1,
+            out: PathBuf::from("unused"),
+            resume: false,
+            shard: None,
+            no_safety_layer: false,
+            no_guard: false,
+            keep_runs: false,
+            interrupt: None,
+        };
+        let a = BatchSpec { scenario_sha1: "a".repeat(40), net_sha1: "c".repeat(40), ..spec_for(&opts, &base()) };
+        let b = BatchSpec { scenario_sha1: "b".repeat(40), ..a.clone() };
+        assert!(!a.same_batch(&b));
+        assert_eq!(diff(&a, &b), "scenario file s.toml changed: content SHA-1 aaaaaaaaaaaa there, bbbbbbbbbbbb here");
+        let old = BatchSpec { scenario_sha1: String::new(), ..a.clone() };
+        assert!(diff(&old, &a).contains("not recorded there"));
+        let v = BatchSpec { ceim_version: "9.9.9".into(), ..a.clone() };
+        assert_eq!(diff(&v, &a), format!("ceim version 9.9.9 there, {} here", env!("CARGO_PKG_VERSION")));
+        assert!(a.same_batch(&BatchSpec { shard: Some(Shard { index: 1, count: 2 }), ..a.clone() }));
+    }
+
+    #[test]
     fn record_round_trips_through_csv() {
         let r = RunRecord {
             run_id: 4,
