@@ -4,7 +4,9 @@
 //!   so is a folder written by another ceim version; the unedited file resumes;
 //! - `ceim merge` refuses shards of the same ids and parameters whose scenario content differs;
 //! - `ceim batch-status` counts the rows per shard and lists the shards without a folder;
-//! - a batch whose runs all failed exits non-zero, one that has ok runs exits 0.
+//! - a batch whose runs all failed exits non-zero, one that has ok runs exits 0;
+//! - `--emit-sbatch K` prints a submit script with the batch's arguments and runs nothing (the
+//!   script is run on a real Slurm by `scripts/test-slurm`).
 
 use ceim::batch::{BatchSpec, MAX_RUNS};
 use std::path::{Path, PathBuf};
@@ -158,5 +160,36 @@ fn a_batch_whose_runs_all_failed_exits_non_zero() {
     let out2 = dir.join("ok");
     let r = ceim(&["batch", "scenarios/paper/two-vehicle.toml", "--runs", "1", "--jobs", "1", "--out", out2.to_str().unwrap()]);
     assert!(r.status.success(), "{}", text(&r));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn emit_sbatch_writes_a_submit_script_and_runs_nothing() {
+    let dir = tmp_dir("emit");
+    let out = dir.join("mc out");
+    let o = out.to_str().unwrap();
+    let r = ceim(&["batch", "scenarios/paper/two-vehicle.toml", "--runs", "10", "--seed", "7", "--no-guard", "--jobs", "2", "--out", o, "--emit-sbatch", "3"]);
+    let script = String::from_utf8_lossy(&r.stdout).into_owned();
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(!out.exists(), "--emit-sbatch ran the batch");
+    let (q, logs) = (format!("'{o}'"), format!("'{o}/logs'"));
+    for want in [
+        format!("jid=$(sbatch --parsable --array=1-3 --cpus-per-task=2 --output={logs}/%x-%A_%a.out \"$@\" \\"),
+        format!("    scripts/slurm/ceim-batch.sbatch 3 {q} scenarios/paper/two-vehicle.toml --runs 10 --seed 7 --sigma-alpha 0.5 --sigma-beta 0.5 --method ce --no-guard)"),
+        format!("mjid=$(sbatch --parsable --dependency=afterok:\"$jid\" --output={logs}/%x-%j.out \"$@\" \\"),
+        format!("    scripts/slurm/ceim-merge.sbatch 3 {q})"),
+        format!("cd {}", root().display()),
+    ] {
+        assert!(script.lines().any(|l| l == want), "missing line {want:?} in:\n{script}");
+    }
+    let f = dir.join("submit.sh");
+    std::fs::write(&f, &script).unwrap();
+    let syntax = Command::new("bash").arg("-n").arg(&f).output().unwrap();
+    assert!(syntax.status.success(), "{}", text(&syntax));
+    // More shards than runs, or --shard with it, is refused.
+    let r = ceim(&["batch", "scenarios/paper/two-vehicle.toml", "--runs", "2", "--out", o, "--emit-sbatch", "3"]);
+    assert!(!r.status.success() && text(&r).contains("--emit-sbatch 3: the number of shards must be in 1..=2"), "{}", text(&r));
+    let r = ceim(&["batch", "scenarios/paper/two-vehicle.toml", "--runs", "2", "--shard", "1/2", "--emit-sbatch", "2"]);
+    assert!(!r.status.success(), "{}", text(&r));
     let _ = std::fs::remove_dir_all(&dir);
 }

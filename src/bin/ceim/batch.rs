@@ -55,6 +55,88 @@ pub struct Args {
     /// Keep each run's result folder in DIR/runs/<id>/ (default: temporary, removed).
     #[arg(long)]
     keep_runs: bool,
+    /// Run nothing: print a bash script that submits this batch to Slurm as a job array of K
+    /// shards (scripts/slurm/ceim-batch.sbatch, --cpus-per-task = --jobs, default 1) and its merge
+    /// (afterok), job logs in DIR/logs/ (docs/cluster.md). Run from the ceim checkout.
+    #[arg(long, value_name = "K", conflicts_with_all = ["shard", "resume"])]
+    emit_sbatch: Option<u64>,
+}
+
+/// A word quoted for bash (single quotes).
+fn sh(word: &str) -> String {
+    if !word.is_empty() && word.bytes().all(|b| b.is_ascii_alphanumeric() || b"-_./=:,+".contains(&b)) {
+        return word.to_string();
+    }
+    format!("'{}'", word.replace('\'', "'\\''"))
+}
+
+/// The submit script of `--emit-sbatch K`.
+fn sbatch_script(jobs: Option<usize>, opts: &BatchOptions, k: u64) -> anyhow::Result<String> {
+    let repo = std::env::current_dir()?;
+    for f in ["scripts/slurm/ceim-batch.sbatch", "scripts/slurm/ceim-merge.sbatch"] {
+        if !repo.join(f).is_file() {
+            anyhow::bail!("--emit-sbatch: no {f} in {}: run it from the ceim checkout", repo.display());
+        }
+    }
+    if k == 0 || k > opts.runs {
+        anyhow::bail!("--emit-sbatch {k}: the number of shards must be in 1..={} (--runs)", opts.runs);
+    }
+    // Fail now, not on the cluster, when the scenario does not load.
+    ceim::config::Scenario::load(&opts.scenario)?;
+    let cpus = jobs.unwrap_or(1);
+    let mut batch_args: Vec<String> = vec![
+        opts.scenario.display().to_string(),
+        "--runs".into(),
+        opts.runs.to_string(),
+        "--seed".into(),
+        opts.seed.to_string(),
+        "--sigma-alpha".into(),
+        opts.noise.sigma_alpha.to_string(),
+        "--sigma-beta".into(),
+        opts.noise.sigma_beta.to_string(),
+        "--method".into(),
+        opts.method.clone(),
+    ];
+    for (on, flag) in [(opts.no_safety_layer, "--no-safety-layer"), (opts.no_guard, "--no-guard"), (opts.keep_runs, "--keep-runs")] {
+        if on {
+            batch_args.push(flag.into());
+        }
+    }
+    let out = opts.out.display().to_string();
+    let logs = format!("{out}/logs");
+    let args: Vec<String> = batch_args.iter().map(|w| sh(w)).collect();
+    let invoked: Vec<String> = std::env::args().map(|w| sh(&w)).collect();
+    Ok(format!(
+        r#"#!/usr/bin/env bash
+# Submits one ceim batch to Slurm: a job array of {k} shards and the merge of their folders, which
+# starts when every shard succeeded (docs/cluster.md). Written by ceim {version}:
+#   {invoked}
+# Run it on the login node: bash THIS_FILE [sbatch options for every job, e.g. --time=02:00:00
+# --partition=NAME]. Shard I writes {out}/shard-I-of-{k}/, the merge {out}/merged/, the jobs'
+# logs go to {logs}/. A failed shard I: submit it again alone with the same arguments,
+#   sbatch --array=I --cpus-per-task={cpus} {output_q} scripts/slurm/ceim-batch.sbatch {k} {out_q} {args}
+# (it resumes its folder), and then the merge as below.
+set -euo pipefail
+cd {repo}
+mkdir -p {logs_q}
+jid=$(sbatch --parsable --array=1-{k} --cpus-per-task={cpus} --output={logs_q}/%x-%A_%a.out "$@" \
+    scripts/slurm/ceim-batch.sbatch {k} {out_q} {args})
+jid=${{jid%%;*}}
+mjid=$(sbatch --parsable --dependency=afterok:"$jid" --output={logs_q}/%x-%j.out "$@" \
+    scripts/slurm/ceim-merge.sbatch {k} {out_q})
+mjid=${{mjid%%;*}}
+echo "array job $jid ({k} shards), merge job $mjid"
+echo "progress: {ceim} batch-status {out_q}; merged rows: {out_q}/merged/runs.csv"
+"#,
+        version = env!("CARGO_PKG_VERSION"),
+        invoked = invoked.join(" "),
+        repo = sh(&repo.display().to_string()),
+        out_q = sh(&out),
+        logs_q = sh(&logs),
+        output_q = sh(&format!("--output={logs}/%x-%A_%a.out")),
+        args = args.join(" "),
+        ceim = "target/release/ceim",
+    ))
 }
 
 fn hms(s: f64) -> String {
@@ -99,6 +181,7 @@ fn report(p: &Progress, tty: bool) {
 /// Run the subcommand.
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let shard: Option<Shard> = a.shard.as_deref().map(str::parse).transpose()?;
+    let jobs_arg = a.jobs;
     let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let out = a.out.clone().unwrap_or_else(|| {
         let stem = a.scenario.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "batch".into());
@@ -133,6 +216,10 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         interrupt: Some(interrupt),
     };
     opts.validate()?;
+    if let Some(k) = a.emit_sbatch {
+        print!("{}", sbatch_script(jobs_arg, &opts, k)?);
+        return Ok(ExitCode::SUCCESS);
+    }
     let tty = std::io::stderr().is_terminal();
     eprintln!(
         "ceim batch: {} runs{} with --jobs {jobs} into {}",
