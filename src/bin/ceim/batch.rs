@@ -1,5 +1,6 @@
 //! `ceim batch SCENARIO.toml --runs N [--sigma-alpha A] [--sigma-beta B] [--method M] [--seed S]
-//! [--jobs J] [--out DIR] [--resume] [--shard I/K] [--no-safety-layer] [--no-guard] [--keep-runs]`:
+//! [--jobs J] [--out DIR] [--resume] [--shard I/K] [--no-safety-layer] [--no-guard] [--keep-runs]
+//! [--emit-sbatch K]`:
 //! a Monte Carlo batch over preference noise (see `ceim::batch`). Writes `DIR/runs.csv`,
 //! `DIR/batch.json`, `DIR/histogram.csv` and `DIR/histogram.svg`; prints a summary. Exit code 1
 //! when every run of the folder failed, 130 when interrupted.
