@@ -139,6 +139,15 @@ impl Reference {
         p0 + (p1 - p0) * (t - t0) / (t1 - t0)
     }
 
+    /// The same reference holding at `p` instead (a later point: see [`track_to_a_middle`]).
+    pub fn holding_at(&self, p: f64) -> Reference {
+        let mut r = self.clone();
+        if let Some(last) = r.anchors.last_mut() {
+            last.1 = last.1.max(p);
+        }
+        r
+    }
+
     /// Where the reference stops for good (`None`: it does not).
     pub fn hold_point(&self) -> Option<f64> {
         match self.tail {
@@ -290,6 +299,29 @@ pub fn track(start: AlongStart, r: &Reference, step: f64, steps: usize, lim: &Mo
         m.s.push(s);
         m.v.push(v);
         m.a.push(a);
+    }
+    m
+}
+
+/// [`track`], but a motion that cannot come to rest at its hold point (it runs past it by more
+/// than `tol`) is tracked again to the first cell middle (`next_mid(s)`: the middle at or after
+/// `s`) at or after where it came to rest, so that vehicles do not end straddling two cells (a
+/// car stopped with its bumper in the next cell blocks the vehicles crossing that cell: four of
+/// them at the four box entries block each other for good). At most two retries.
+pub fn track_to_a_middle(start: AlongStart, r: &Reference, step: f64, steps: usize, lim: &MotionLimits, tol: f64, next_mid: impl Fn(f64) -> Option<f64>) -> AlongMotion {
+    let mut m = track(start, r, step, steps, lim);
+    let mut r = r.clone();
+    for _ in 0..2 {
+        let (Some(p), Some(&rest)) = (r.hold_point(), m.s.last()) else { break };
+        if rest <= p + tol {
+            break;
+        }
+        let Some(q) = next_mid(rest - tol) else { break };
+        if q <= p {
+            break;
+        }
+        r = r.holding_at(q);
+        m = track(start, &r, step, steps, lim);
     }
     m
 }

@@ -26,8 +26,8 @@ use super::ce::{CeInstance, CeOptions, CeSolution, CeSolver, CeStatus, CeVehicle
 use super::corridor::{Corridor, GridFrame};
 use super::feasibility::{filter_library, AlongState, FilterOutcome, Kinematics};
 use super::refine::{RefineOptions, Refinement, Refiner, StartState};
-use super::motion::{track, AlongMotion, AlongStart, MotionLimits, Reference, Tail};
-use super::occupancy::{BodyRaster, Footprints};
+use super::motion::{track_to_a_middle, AlongMotion, AlongStart, MotionLimits, Reference, Tail};
+use super::occupancy::{BodyRaster, Footprints, END_TOLERANCE_CELLS};
 use super::risk::LibraryFootprints;
 use super::settings::MotionModel;
 use super::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
@@ -822,23 +822,31 @@ impl Planner {
             let n = lib.horizon();
             let lim = MotionLimits::of(&v.limits, self.settings.max_jerk_mps3);
             let start = AlongStart { s: v.along.0, v: v.speed.0, a: v.accel.0 };
+            // Exact cell transitions (the sampled `along_range` is off by up to 1/16 cell, enough
+            // for a car held at a "middle" to reach into the next cell).
             let mid = |ix: usize| {
-                let (a, b) = path.along_range(ix);
+                let (a, b) = path.exact_range(ix);
                 0.5 * (a.0 + b.0)
             };
             let last = path.len().saturating_sub(1);
             let steps = n.saturating_sub(1);
             let motions = &mut self.motions[j];
             motions.clear();
+            let tol = 0.5 * END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
+            let next_mid = |x: f64| match path.project(Meters(x)) {
+                Projection::At(jx) if mid(jx) >= x => Some(mid(jx)),
+                Projection::At(jx) if jx < last => Some(mid(jx + 1)),
+                _ => None,
+            };
             for tr in lib.iter() {
                 let r = Reference::of_grid(tr, mid, start.s, step, last, lim.v_max);
-                motions.push(track(start, &r, step, steps, &lim));
+                motions.push(track_to_a_middle(start, &r, step, steps, &lim, tol, next_mid));
             }
             match self.prev_motion.get(&v.id) {
                 Some((t0, m, _)) if (snapshot.time.0 - t0.0) < m.duration() => motions.push(m.shifted(snapshot.time.0 - t0.0, start.s, steps)),
                 _ => {
                     let hold = Reference::of_grid(&vec![lib.start() as u32; n], mid, start.s, step, last, lim.v_max);
-                    motions.push(track(start, &hold, step, steps, &lim));
+                    motions.push(track_to_a_middle(start, &hold, step, steps, &lim, tol, next_mid));
                 }
             }
             let s_to = motions.iter().filter_map(|m| m.s.last().copied()).fold(start.s, f64::max);
