@@ -635,6 +635,7 @@ impl Planner {
                     l: out[i].l.unwrap_or(0),
                     indices: self.libs[j].flat(),
                     horizon: self.libs[j].horizon(),
+                    approach: snapshot.vehicles[i].approach,
                 })
                 .collect();
             self.risk.rebuild_footprints(&inputs);

@@ -16,7 +16,7 @@
 
 use super::ce::{CeInstance, CeMember, CeRiskPoint, CeVehicle};
 use super::ids::{Cell, StCell};
-use super::settings::RiskForm;
+use super::settings::{Approach, RiskForm};
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
@@ -83,12 +83,18 @@ pub struct LibraryFootprints<'a> {
     pub indices: &'a [u32],
     /// Points per trajectory.
     pub horizon: usize,
+    /// The arm it comes from.
+    pub approach: Approach,
 }
 
 /// The space-time occupancy of all libraries.
 #[derive(Debug, Clone, Default)]
 pub struct RiskMap {
     map: StMap<Vec<RiskMember>>,
+    /// Per vehicle, its approach, when built from footprints: a cell whose members all come from
+    /// one approach is then no risk point (vehicles on one lane follow each other by car
+    /// following; the safety layer still keeps their bodies apart).
+    approaches: Vec<Approach>,
     // Scratch: per (t, offset) trajectory lists of the vehicle being merged.
     scratch: Vec<Vec<u32>>,
 }
@@ -104,6 +110,7 @@ impl RiskMap {
     /// Rebuild in place, reusing allocations where possible.
     pub fn rebuild(&mut self, vehicles: &[LibraryCells<'_>]) {
         self.map.clear();
+        self.approaches.clear();
         let total: usize = vehicles.iter().map(|v| v.horizon * (v.horizon + 1) / 2).sum();
         self.map.reserve(total);
         for (vi, v) in vehicles.iter().enumerate() {
@@ -159,6 +166,8 @@ impl RiskMap {
     /// the cell). Only the first `library` options of each vehicle enter (its fallback does not).
     pub fn rebuild_footprints(&mut self, vehicles: &[LibraryFootprints<'_>]) {
         self.map.clear();
+        self.approaches.clear();
+        self.approaches.extend(vehicles.iter().map(|v| v.approach));
         for (vi, v) in vehicles.iter().enumerate() {
             let n = v.horizon;
             if n == 0 {
@@ -194,8 +203,11 @@ impl RiskMap {
 
     /// The risk points (cells with two or more vehicles), sorted by `(t, x, y)`.
     pub fn risk_points(&self) -> Vec<(StCell, &[RiskMember])> {
+        let mixed = |m: &[RiskMember]| {
+            self.approaches.is_empty() || m.iter().any(|x| self.approaches.get(x.vehicle as usize) != self.approaches.get(m[0].vehicle as usize))
+        };
         let mut v: Vec<(StCell, &[RiskMember])> =
-            self.map.iter().filter(|(_, m)| m.len() >= 2).map(|(k, m)| (*k, m.as_slice())).collect();
+            self.map.iter().filter(|(_, m)| m.len() >= 2 && mixed(m)).map(|(k, m)| (*k, m.as_slice())).collect();
         v.sort_unstable_by_key(|(k, _)| (k.t, k.x, k.y));
         v
     }
