@@ -196,8 +196,19 @@ pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>,
         let (ka, kb) = (foot_option(va, ca, fa), foot_option(vb, cb, fb));
         let n = fa.horizon().min(fb.horizon());
         let off = |v: &SampleVehicle<'_>, c: Choice, t: usize| c.trajectory.map_or(0, |k| v.offsets.get(k * v.horizon + t).copied().unwrap_or(0));
+        // Two vehicles of one approach (a queue) whose bodies share a cell now may keep sharing
+        // it: only a cell they do not share now is a conflict (the follower closing in on its
+        // leader is one). Across approaches every shared cell is.
+        let same = va.approach == vb.approach;
+        let (a0, b0) = (fa.get(ka, 0), fb.get(kb, 0));
         for t in 1..n {
-            if let Some(cell) = share_a_cell(fa.get(ka, t), fb.get(kb, t)) {
+            let (ra, rb) = (fa.get(ka, t), fb.get(kb, t));
+            let hit = if same {
+                ra.iter().copied().find(|c| rb.binary_search(c).is_ok() && !(a0.binary_search(c).is_ok() && b0.binary_search(c).is_ok()))
+            } else {
+                share_a_cell(ra, rb)
+            };
+            if let Some(cell) = hit {
                 return Some(Conflict { a: ia, b: ib, t, cell, kind: ConflictKind::Body, d: (off(va, ca, t), off(vb, cb, t)) });
             }
         }
