@@ -592,6 +592,10 @@ impl Planner {
         if !fixed.is_empty() {
             self.drop_meeting(snapshot, &out, &planned, &fixed);
         }
+        let body = self.settings.motion == MotionModel::Body;
+        if body {
+            self.body_options(snapshot, &out, &planned);
+        }
         for (j, &i) in planned.iter().enumerate() {
             let v = &snapshot.vehicles[i];
             let vp = &out[i];
@@ -622,10 +626,8 @@ impl Planner {
                 horizon: self.libs[j].horizon(),
             })
             .collect();
-        let body = self.settings.motion == MotionModel::Body;
         if body {
             drop(inputs);
-            self.body_options(snapshot, &out, &planned);
             let inputs: Vec<LibraryFootprints<'_>> = planned
                 .iter()
                 .enumerate()
@@ -831,6 +833,11 @@ impl Planner {
             };
             let last = path.len().saturating_sub(1);
             let steps = n.saturating_sub(1);
+            let in_box: Vec<usize> = (0..path.len()).filter(|&ix| self.in_box(path.cells()[ix])).collect();
+            let box_range = match (in_box.first(), in_box.last()) {
+                (Some(&b0), Some(&b1)) => Some((path.exact_range(b0).0 .0, path.exact_range(b1).1 .0)),
+                _ => None,
+            };
             let motions = &mut self.motions[j];
             motions.clear();
             let tol = 0.5 * END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
@@ -848,6 +855,34 @@ impl Planner {
                 _ => {
                     let hold = Reference::of_grid(&vec![lib.start() as u32; n], mid, start.s, step, last, lim.v_max);
                     motions.push(track_to_a_middle(start, &hold, step, steps, &lim, tol, next_mid));
+                }
+            }
+            // Never come to rest inside the junction box (unless every option does): a vehicle
+            // enters the box only on a motion that takes it through, so vehicles in the box never
+            // wait for each other in a circle (seen under continuous traffic: three turning
+            // vehicles in the box, each standing in the next one's way).
+            if let Some((box_in, box_out)) = box_range {
+                let half = 0.5 * v.limits.length_m.0 - END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
+                let rests_inside = |m: &AlongMotion| {
+                    let r = *m.s.last().unwrap_or(&start.s);
+                    let moving = m.v.last().is_some_and(|&x| x > 1e-6);
+                    !moving && r + half > box_in && r - half < box_out
+                };
+                let lib_len = self.libs[j].len();
+                let keep: Vec<bool> = motions[..lib_len].iter().map(|m| !rests_inside(m)).collect();
+                if keep.iter().any(|&k| k) && keep.iter().any(|&k| !k) {
+                    let mut it = keep.iter();
+                    self.libs[j].retain(|_| *it.next().unwrap_or(&true));
+                    let mut w = 0;
+                    for (k, &kp) in keep.iter().enumerate() {
+                        if kp {
+                            motions.swap(w, k);
+                            w += 1;
+                        }
+                    }
+                    let fallback = motions.pop();
+                    motions.truncate(w);
+                    motions.extend(fallback);
                 }
             }
             let s_to = motions.iter().filter_map(|m| m.s.last().copied()).fold(start.s, f64::max);
