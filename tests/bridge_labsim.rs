@@ -19,7 +19,7 @@ fn client(url: &str) -> WebSocket<tungstenite::stream::MaybeTlsStream<TcpStream>
     ws
 }
 
-/// Poses of `topic` received for `secs`: (simulator receipt time, pose).
+/// Poses of `topic` received for `secs`: (receipt time on the simulated mocap clock, pose).
 fn collect(ws: &mut WebSocket<tungstenite::stream::MaybeTlsStream<TcpStream>>, sim: &LabSim, topic: &str, secs: f64) -> Vec<(f64, PlanarPose)> {
     let mut out = Vec::new();
     let t0 = Instant::now();
@@ -27,7 +27,7 @@ fn collect(ws: &mut WebSocket<tungstenite::stream::MaybeTlsStream<TcpStream>>, s
         if let Ok(Message::Text(t)) = ws.read() {
             if let Ok(Op::Publish { topic: tp, msg, .. }) = Op::decode(t.as_str()) {
                 if tp == topic {
-                    out.push((sim.now(), PoseStamped::from_json(&msg).expect("pose").planar().expect("planar")));
+                    out.push((sim.stamp_now(), PoseStamped::from_json(&msg).expect("pose").planar().expect("planar")));
                 }
             }
         }
@@ -51,7 +51,7 @@ fn poses_have_the_configured_rate_noise_latency_and_dropouts() {
     // 100 Hz minus 20 % dropped, over ~1.5 s (allow for the subscription start).
     let n = poses.len() as f64;
     assert!((95.0..=135.0).contains(&n), "{n} poses in 1.5 s");
-    // Latency: received at least 50 ms after the stamp (the sampling time, simulator clock).
+    // Latency: received at least 50 ms after the stamp (the sampling time, mocap clock).
     let lat: Vec<f64> = poses.iter().map(|(t, p)| t - p.stamp).collect();
     assert!(lat.iter().all(|&l| l >= 0.049), "latency below 50 ms: {:?}", lat.iter().cloned().fold(f64::INFINITY, f64::min));
     let mean_lat = lat.iter().sum::<f64>() / n;

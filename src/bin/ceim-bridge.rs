@@ -1,11 +1,12 @@
 //! `ceim-bridge`: drive lab Ackermann cars through rosbridge with the shared planner.
 //! See `docs/bridge.md`.
 
-use anyhow::{Context, Result};
+use anyhow::{anyhow, Result};
 use ceim::bridge::config::LabConfig;
 use ceim::bridge::run::{run, RunOptions};
 use clap::Parser;
 use std::path::PathBuf;
+use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -19,7 +20,8 @@ struct Args {
     /// Override the config's rosbridge URL (ws://host:port).
     #[arg(long)]
     url: Option<String>,
-    /// Write poses.csv, commands.csv and events.csv into this directory.
+    /// Write poses.csv, commands.csv, events.csv and a rosbag2 folder (bag/, MCAP) into this
+    /// directory.
     #[arg(long)]
     record: Option<PathBuf>,
     /// Stop after this many seconds.
@@ -30,19 +32,31 @@ struct Args {
     until_done: bool,
 }
 
-fn main() -> Result<()> {
+/// Errors are printed as one line (`ceim-bridge: <file>: <field>: <why>`), exit code 2; a run
+/// that never connected exits with 1.
+fn main() -> ExitCode {
+    match real_main() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("ceim-bridge: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn real_main() -> Result<ExitCode> {
     let args = Args::parse();
     let mut cfg = LabConfig::load(&args.config)?;
     if let Some(u) = args.url {
         cfg.rosbridge_url = u;
-        cfg.validate().context("--url")?;
+        cfg.validate().map_err(|e| anyhow!("--url: {e}"))?;
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    let s2 = stop.clone();
-    ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
     if let Some(d) = args.duration {
         anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be > 0 seconds");
     }
+    let stop = Arc::new(AtomicBool::new(false));
+    let s2 = stop.clone();
+    ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst)).map_err(|e| anyhow!("installing the Ctrl-C handler: {e}"))?;
     eprintln!("ceim-bridge: {} cars, rosbridge {}", cfg.cars.len(), cfg.rosbridge_url);
     let opts = RunOptions {
         record_dir: args.record,
@@ -53,7 +67,7 @@ fn main() -> Result<()> {
     };
     let s = run(&cfg, opts)?;
     eprintln!(
-        "ceim-bridge: {:.1} s, {} plans ({} failed), plan+refine median {:.2} ms max {:.2} ms, {} refined + {} grid references, {} commands, {} connects, {} stops, max tracking error {:.3} m{}",
+        "ceim-bridge: {:.1} s, {} plans ({} failed), plan+refine median {:.2} ms max {:.2} ms, {} refined + {} grid references, {} commands, {} connects, {} stops, {} poses rejected ({} episodes), max tracking error {:.3} m{}",
         s.duration_s,
         s.plans,
         s.plan_failures,
@@ -64,8 +78,14 @@ fn main() -> Result<()> {
         s.commands_sent,
         s.connects,
         s.stops,
+        s.poses_rejected,
+        s.pose_reject_episodes,
         s.max_tracking_error_m,
         if s.all_done { ", every car arrived" } else { "" }
     );
-    Ok(())
+    if s.connects == 0 {
+        eprintln!("ceim-bridge: never connected to {}: {}", cfg.rosbridge_url, s.last_link_error.as_deref().unwrap_or("no attempt finished"));
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
 }

@@ -1,11 +1,12 @@
 //! `ceim-labsim`: the simulated lab (rosbridge-protocol server with kinematic-bicycle cars) for
 //! trying `ceim-bridge` without cars. See `docs/bridge.md`.
 
-use anyhow::{Context, Result};
+use anyhow::{anyhow, Result};
 use ceim::bridge::config::LabConfig;
 use ceim::bridge::labsim::LabSim;
 use clap::Parser;
 use std::path::PathBuf;
+use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -24,7 +25,18 @@ struct Args {
     duration: Option<f64>,
 }
 
-fn main() -> Result<()> {
+/// Errors are printed as one line (`ceim-labsim: <file>: <field>: <why>`), exit code 2.
+fn main() -> ExitCode {
+    match real_main() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ceim-labsim: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn real_main() -> Result<()> {
     let args = Args::parse();
     let mut cfg = LabConfig::load(&args.config)?;
     if let Some(p) = args.port {
@@ -32,7 +44,7 @@ fn main() -> Result<()> {
     }
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
-    ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
+    ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst)).map_err(|e| anyhow!("installing the Ctrl-C handler: {e}"))?;
     let mut sim = LabSim::start(&cfg)?;
     eprintln!("ceim-labsim: {} cars, serving {}", cfg.cars.len(), sim.url());
     let mut reported = 0;

@@ -212,10 +212,36 @@ pub struct LinkConfig {
     pub backoff_max_s: f64,
     /// Timeout of one TCP connect + WebSocket handshake, in seconds.
     pub connect_timeout_s: f64,
+    /// A connection that stays up this long counts as stable: only then does the backoff start
+    /// again from `backoff_initial_s` (a server that accepts and closes at once keeps backing
+    /// off), in seconds.
+    pub stable_after_s: f64,
 }
 
 impl Default for LinkConfig {
-    fn default() -> Self { Self { backoff_initial_s: 0.1, backoff_factor: 2.0, backoff_max_s: 2.0, connect_timeout_s: 1.0 } }
+    fn default() -> Self { Self { backoff_initial_s: 0.1, backoff_factor: 2.0, backoff_max_s: 2.0, connect_timeout_s: 1.0, stable_after_s: 2.0 } }
+}
+
+/// The plausibility gate every incoming pose passes before the bridge uses it. A rejected pose
+/// counts as no pose: the car's newest accepted pose ages, and the watchdog stops the car at
+/// `pose_timeout_s`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PoseGateConfig {
+    /// Margin around the lab crossroad (the square of half-size `half_box + arm_length_m` about
+    /// the junction centre, crossroad frame) within which a pose is plausible, in metres.
+    pub margin_m: f64,
+    /// A pose farther from the car's previous accepted pose than `max_speed_factor ·
+    /// max_speed_mps · dt + jump_tolerance_m` (dt = time between their receipts) is a jump the
+    /// car cannot make; dimensionless (≥ 1).
+    pub max_speed_factor: f64,
+    /// Distance a pose may jump regardless of the time since the previous one (mocap noise,
+    /// poses arriving in a burst), in metres.
+    pub jump_tolerance_m: f64,
+}
+
+impl Default for PoseGateConfig {
+    fn default() -> Self { Self { margin_m: 0.5, max_speed_factor: 1.5, jump_tolerance_m: 0.05 } }
 }
 
 /// The simulated lab (`ceim-labsim` and the tests); ignored by `ceim-bridge`.
@@ -245,6 +271,9 @@ pub struct SimConfig {
     pub command_timeout_s: f64,
     /// Seed of the noise and dropouts.
     pub seed: u64,
+    /// Offset of the simulated mocap clock from the epoch wall clock: poses are stamped with
+    /// wall time + this, in seconds (0: a mocap node on ROS time = wall time).
+    pub stamp_offset_s: f64,
     /// Default start: distance of the car's centre before the edge of the junction box, along
     /// its route, in metres.
     pub start_offset_m: f64,
@@ -266,6 +295,7 @@ impl Default for SimConfig {
             steer_lag_s: 0.08,
             command_timeout_s: 0.5,
             seed: 1,
+            stamp_offset_s: 0.0,
             start_offset_m: 0.9,
             start_offsets_m: BTreeMap::new(),
         }
@@ -300,6 +330,8 @@ pub struct LabConfig {
     pub control: ControlConfig,
     /// Reconnection.
     pub link: LinkConfig,
+    /// Plausibility gate on incoming poses.
+    pub pose_gate: PoseGateConfig,
     /// Simulated lab.
     pub sim: SimConfig,
     /// The cars.
@@ -321,6 +353,7 @@ impl Default for LabConfig {
             planner: PlannerSettings::default(),
             control: ControlConfig::default(),
             link: LinkConfig::default(),
+            pose_gate: PoseGateConfig::default(),
             sim: SimConfig::default(),
             cars: Vec::new(),
         }
@@ -394,6 +427,11 @@ impl LabConfig {
         check(l.backoff_factor.is_finite() && l.backoff_factor >= 1.0, "link.backoff_factor", "must be >= 1")?;
         check(pos(l.backoff_max_s) && l.backoff_max_s >= l.backoff_initial_s, "link.backoff_max_s", "must be >= backoff_initial_s")?;
         check(pos(l.connect_timeout_s), "link.connect_timeout_s", "must be > 0")?;
+        check(l.stable_after_s.is_finite() && l.stable_after_s >= 0.0, "link.stable_after_s", "must be >= 0")?;
+        let g = &self.pose_gate;
+        check(g.margin_m.is_finite() && g.margin_m >= 0.0, "pose_gate.margin_m", "must be >= 0")?;
+        check(g.max_speed_factor.is_finite() && g.max_speed_factor >= 1.0, "pose_gate.max_speed_factor", "must be >= 1")?;
+        check(g.jump_tolerance_m.is_finite() && g.jump_tolerance_m >= 0.0, "pose_gate.jump_tolerance_m", "must be >= 0")?;
         let s = &self.sim;
         check(pos(s.pose_rate_hz) && s.pose_rate_hz <= 1000.0, "sim.pose_rate_hz", "must be in (0, 1000]")?;
         check(pos(s.physics_rate_hz) && s.physics_rate_hz <= 5000.0, "sim.physics_rate_hz", "must be in (0, 5000]")?;
@@ -404,6 +442,7 @@ impl LabConfig {
         check(pos(s.speed_lag_s), "sim.speed_lag_s", "must be > 0")?;
         check(pos(s.steer_lag_s), "sim.steer_lag_s", "must be > 0")?;
         check(pos(s.command_timeout_s), "sim.command_timeout_s", "must be > 0")?;
+        check(s.stamp_offset_s.is_finite() && s.stamp_offset_s.abs() <= 1e9, "sim.stamp_offset_s", "must be finite, |offset| <= 1e9")?;
         check(s.start_offset_m.is_finite() && s.start_offset_m >= 0.0, "sim.start_offset_m", "must be >= 0")?;
         for (k, v) in &s.start_offsets_m {
             check(v.is_finite() && *v >= 0.0, format!("sim.start_offsets_m.{k}"), "must be >= 0")?;

@@ -9,8 +9,10 @@
 //! * **Judge**: at every physics step the cars' footprints (oriented length × width rectangles
 //!   about their centres) are tested for overlap (separating axes); overlaps are recorded.
 //! * **Poses**: published at `sim.pose_rate_hz` as `geometry_msgs/PoseStamped` in the mocap frame
-//!   (`frame`), with seeded Gaussian noise, a latency and random dropouts; tests can also cut a
-//!   car's poses ([`LabSim::set_dropout`]).
+//!   (`frame`), stamped with the epoch wall clock + `sim.stamp_offset_s` at sampling (a mocap
+//!   node on ROS time), with seeded Gaussian noise, a latency and random dropouts; tests can
+//!   also cut a car's poses or corrupt them ([`LabSim::set_pose_fault`]: absurd values, another
+//!   frame id, a jump).
 //! * **Broker**: like rosbridge, any `publish` is forwarded to every connection subscribed to the
 //!   topic ([`LabSim::publish`] injects one, e.g. the e-stop).
 //! * **Kill / restart**: [`LabSim::stop_server`] drops the listener and every connection without
@@ -82,6 +84,10 @@ pub struct CommandRecord {
     pub speed: f64,
     /// Commanded steering angle, rad.
     pub steer: f64,
+    /// The header's stamp, seconds.
+    pub stamp: f64,
+    /// The header's `seq` (ROS 1; 0 for ROS 2).
+    pub seq: u32,
 }
 
 /// An overlap of two footprints.
@@ -93,6 +99,35 @@ pub struct Collision {
     pub a: usize,
     /// Second car (index).
     pub b: usize,
+}
+
+/// A `nav_msgs/Path` as received.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PathRecord {
+    /// Simulator time of receipt, seconds.
+    pub t: f64,
+    /// Car index.
+    pub car: usize,
+    /// The first pose's position (mocap frame), if the path has any.
+    pub first: Option<(f64, f64)>,
+    /// The header's stamp, seconds.
+    pub stamp: f64,
+}
+
+/// What happens to the poses a car's mocap publishes ([`LabSim::set_pose_fault`]).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum PoseFault {
+    /// Published as measured.
+    #[default]
+    None,
+    /// Not published (marker set covered).
+    Drop,
+    /// Published with position `(v, -v)` (e.g. `1e300`).
+    Absurd(f64),
+    /// Published with this `frame_id`.
+    Frame(String),
+    /// Published shifted by `(dx, dy)` metres (mocap frame): a jump the car cannot make.
+    Shift(f64, f64),
 }
 
 /// A row of the true-state trace (one per car per pose period).
@@ -123,7 +158,7 @@ struct SimCar {
     v: f64,
     steer: f64,
     cmd: Option<(f64, f64, f64)>, // speed, steer, receipt time
-    dropout: bool,
+    fault: PoseFault,
     last_pose_published: Option<f64>,
     paths_received: u64,
 }
@@ -181,6 +216,7 @@ pub fn footprint(c: Point2, yaw: f64, length: f64, width: f64) -> [(f64, f64); 4
 struct World {
     cars: Vec<SimCar>,
     commands: Vec<CommandRecord>,
+    paths: Vec<PathRecord>,
     collisions: Vec<Collision>,
     colliding: HashSet<(usize, usize)>,
     trace: Vec<TraceRow>,
@@ -197,6 +233,8 @@ struct Conn {
 
 struct Shared {
     start: Instant,
+    /// Epoch wall time at `start` + `sim.stamp_offset_s`.
+    stamp_zero: f64,
     cfg: LabConfig,
     world: Mutex<World>,
     conns: Mutex<Vec<Conn>>,
@@ -211,6 +249,8 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> { m.lock().unwrap_or_else(|e| e.in
 
 impl Shared {
     fn now(&self) -> f64 { self.start.elapsed().as_secs_f64() }
+
+    fn stamp_at(&self, t: f64) -> f64 { self.stamp_zero + t }
 
     fn broadcast(&self, topic: &str, text: &str) {
         let conns = lock(&self.conns);
@@ -265,7 +305,7 @@ impl LabSim {
                 v: 0.0,
                 steer: 0.0,
                 cmd: None,
-                dropout: false,
+                fault: PoseFault::None,
                 last_pose_published: None,
                 paths_received: 0,
             });
@@ -274,10 +314,12 @@ impl LabSim {
         let port = listener.local_addr().map_err(|source| LabSimError::Bind { port: cfg.sim.port, source })?.port();
         let shared = Arc::new(Shared {
             start: Instant::now(),
+            stamp_zero: super::clock::RosClock::wall_now() + cfg.sim.stamp_offset_s,
             cfg: cfg.clone(),
             world: Mutex::new(World {
                 cars,
                 commands: Vec::new(),
+                paths: Vec::new(),
                 collisions: Vec::new(),
                 colliding: HashSet::new(),
                 trace: Vec::new(),
@@ -336,16 +378,23 @@ impl LabSim {
     }
 
     /// Cut (or restore) the pose stream of a car. Returns false for an unknown car.
-    pub fn set_dropout(&self, car: &str, on: bool) -> bool {
+    pub fn set_dropout(&self, car: &str, on: bool) -> bool { self.set_pose_fault(car, if on { PoseFault::Drop } else { PoseFault::None }) }
+
+    /// Corrupt (or, with [`PoseFault::None`], restore) the poses of a car. Returns false for an
+    /// unknown car.
+    pub fn set_pose_fault(&self, car: &str, fault: PoseFault) -> bool {
         let mut w = lock(&self.shared.world);
         match w.cars.iter_mut().find(|c| c.id == car) {
             Some(c) => {
-                c.dropout = on;
+                c.fault = fault;
                 true
             }
             None => false,
         }
     }
+
+    /// The stamp (seconds, the simulated mocap clock) of a pose sampled now.
+    pub fn stamp_now(&self) -> f64 { self.shared.stamp_at(self.shared.now()) }
 
     /// Publish a message on a topic to every subscriber (as if another ROS node had).
     pub fn publish(&self, topic: &str, msg: &serde_json::Value) {
@@ -370,6 +419,9 @@ impl LabSim {
 
     /// Simulator time at which the newest pose of a car was published.
     pub fn last_pose_published(&self, car: usize) -> Option<f64> { lock(&self.shared.world).cars.get(car).and_then(|c| c.last_pose_published) }
+
+    /// Every `nav_msgs/Path` received so far.
+    pub fn paths(&self) -> Vec<PathRecord> { lock(&self.shared.world).paths.clone() }
 
     /// Number of `nav_msgs/Path` messages received for a car.
     pub fn paths_received(&self, car: usize) -> u64 { lock(&self.shared.world).cars.get(car).map_or(0, |c| c.paths_received) }
@@ -448,7 +500,8 @@ fn physics_loop(sh: &Shared) {
                 for i in 0..n {
                     let truth = w.cars[i].truth();
                     w.trace.push(TraceRow { t, car: i, state: truth });
-                    if w.cars[i].dropout {
+                    let fault = w.cars[i].fault.clone();
+                    if fault == PoseFault::Drop {
                         continue;
                     }
                     let drop = cfg.drop_probability > 0.0 && w.rng.random::<f64>() < cfg.drop_probability;
@@ -459,9 +512,16 @@ fn physics_loop(sh: &Shared) {
                         continue;
                     }
                     let noisy = Point2::new(truth.pos.x.0 + nx, truth.pos.y.0 + ny);
-                    let (x, y, yaw) = frame.to_world(noisy, crate::core::units::Radians(truth.heading + nyaw));
+                    let (mut x, mut y, yaw) = frame.to_world(noisy, crate::core::units::Radians(truth.heading + nyaw));
+                    let mut frame_id = frame.frame_id.clone();
+                    match fault {
+                        PoseFault::Absurd(v) => (x, y) = (v, -v),
+                        PoseFault::Frame(f) => frame_id = f,
+                        PoseFault::Shift(dx, dy) => (x, y) = (x + dx, y + dy),
+                        PoseFault::None | PoseFault::Drop => {}
+                    }
                     w.seq = w.seq.wrapping_add(1);
-                    let header = Header { seq: w.seq, stamp: Stamp::from_secs_f64(t), frame_id: frame.frame_id.clone(), version: ros };
+                    let header = Header { seq: w.seq, stamp: Stamp::from_secs_f64(sh.stamp_at(t)), frame_id, version: ros };
                     let msg = PoseStamped::planar_msg(header, x, y, yaw);
                     let topic = w.cars[i].pose_topic.clone();
                     let text = Op::publish(&topic, &msg).encode();
@@ -601,13 +661,17 @@ fn handle_frame(sh: &Shared, conn: u64, text: &str, ws: &mut WebSocket<TcpStream
                         Ok(m) => {
                             let (v, s) = (m.drive.speed as f64, m.drive.steering_angle as f64);
                             w.cars[i].cmd = Some((v, s, t));
-                            w.commands.push(CommandRecord { t, car: i, speed: v, steer: s });
+                            w.commands.push(CommandRecord { t, car: i, speed: v, steer: s, stamp: m.header.stamp.as_secs_f64(), seq: m.header.seq });
                         }
                         Err(e) => err = Some(format!("{topic}: {e}")),
                     }
-                } else if let Some(c) = w.cars.iter_mut().find(|c| c.path_topic == topic) {
+                } else if let Some(i) = w.cars.iter().position(|c| c.path_topic == topic) {
                     match PathMsg::from_json(&msg) {
-                        Ok(_) => c.paths_received += 1,
+                        Ok(p) => {
+                            w.cars[i].paths_received += 1;
+                            let first = p.poses.first().map(|q| (q.pose.position.x, q.pose.position.y));
+                            w.paths.push(PathRecord { t, car: i, first, stamp: p.header.stamp.as_secs_f64() });
+                        }
                         Err(e) => err = Some(format!("{topic}: {e}")),
                     }
                 }

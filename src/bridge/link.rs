@@ -1,6 +1,9 @@
 //! The rosbridge link: a WebSocket client (tungstenite, plain `ws://`) that advertises and
-//! subscribes the bridge's topics, reconnects with exponential backoff, and on every (re)connect
-//! sends a stop command to every car *before* anything else.
+//! subscribes the bridge's topics and reconnects with exponential backoff; the backoff starts
+//! again from its initial delay only after a connection has stayed up for `stable_after` (a
+//! server that accepts and then closes at once keeps backing off). The setup's `on_connect`
+//! frames go out right after subscribing; the bridge sends its stop commands itself on the
+//! `Connected` event, before anything else (their stamps and sequence numbers are its own).
 //!
 //! There is no send queue: [`Link::send`] on a link that is down fails and the frame is dropped,
 //! so a command computed before an outage is never delivered after it (no stale replay).
@@ -117,13 +120,20 @@ pub struct Link {
     ws: Option<Ws>,
     next_attempt: Instant,
     connects: u32,
+    stable_after: Duration,
+    /// When the current connection came up, until it has counted as stable.
+    up_since: Option<Instant>,
 }
 
 impl Link {
-    /// A link to `url` (not connected yet: the first [`poll`](Self::poll) connects).
-    pub fn new(url: &str, setup: LinkSetup, backoff: Backoff, connect_timeout: Duration) -> Link {
-        Link { url: url.to_string(), setup, backoff, connect_timeout, ws: None, next_attempt: Instant::now(), connects: 0 }
+    /// A link to `url` (not connected yet: the first [`poll`](Self::poll) connects); a
+    /// connection that stays up for `stable_after` resets the backoff.
+    pub fn new(url: &str, setup: LinkSetup, backoff: Backoff, connect_timeout: Duration, stable_after: Duration) -> Link {
+        Link { url: url.to_string(), setup, backoff, connect_timeout, ws: None, next_attempt: Instant::now(), connects: 0, stable_after, up_since: None }
     }
+
+    /// The backoff's consecutive failures (connections that did not stay up count too).
+    pub fn backoff_failures(&self) -> u32 { self.backoff.failures() }
 
     /// Whether the link is up.
     pub fn is_connected(&self) -> bool { self.ws.is_some() }
@@ -183,6 +193,7 @@ impl Link {
             let _ = ws.close(None);
             let _ = ws.flush();
         }
+        self.up_since = None;
         self.next_attempt = Instant::now() + self.backoff.next_delay();
         out.push(LinkEvent::Disconnected { reason, was_up: true });
     }
@@ -207,7 +218,7 @@ impl Link {
                     match res {
                         Ok(()) => {
                             self.ws = Some(ws);
-                            self.backoff.reset();
+                            self.up_since = Some(now);
                             self.connects += 1;
                             out.push(LinkEvent::Connected { attempt: self.connects });
                         }
@@ -224,6 +235,10 @@ impl Link {
                     return;
                 }
             }
+        }
+        if self.up_since.is_some_and(|u| now.duration_since(u) >= self.stable_after) {
+            self.up_since = None;
+            self.backoff.reset();
         }
         // Push out anything a full send buffer held back, then read until nothing is pending
         // (bounded, so a flood cannot starve the control loop).
@@ -277,6 +292,7 @@ impl Link {
     /// closed too (at most `connect_timeout`), so that frames sent just before (the final stop
     /// commands) are not lost to a TCP reset over unread incoming data.
     pub fn close(&mut self) {
+        self.up_since = None;
         if let Some(mut ws) = self.ws.take() {
             let _ = ws.close(None);
             let deadline = Instant::now() + self.connect_timeout;

@@ -16,14 +16,26 @@
 //! 5. publish the commands (`AckermannDriveStamped`) and, after each plan, the planned paths
 //!    (`nav_msgs/Path`, mocap frame).
 //!
+//! Every incoming pose passes the plausibility gate ([`PoseGate`]) first; a rejected one counts
+//! as no pose. After any link loss (and at start) a car has no pose and no plan: only stops go
+//! out until every car has a pose received on the new connection and a plan computed from
+//! those poses. While no new pose of a car has arrived since its previous command, its
+//! commanded speed does not rise.
+//!
+//! Stamps are ROS time ([`RosClock`]: the poses' clock, or the epoch wall clock while no
+//! stamped pose has arrived), monotone per topic, with per-topic ROS 1 `seq` ([`Stamper`]).
+//!
 //! On exit (stop flag, e.g. Ctrl-C, or the time limit, or every car at its route's end) a stop
 //! command is sent to every car before the link is closed.
 
+use super::bag::{BagMsg, BagWriter};
+use super::clock::{RosClock, Stamper};
 use super::config::{CarConfig, LabConfig};
 use super::control::{
     cruise, decide, drive_is_free, footprint_guard, track, CarModel, CarSafety, Command, GuardCar, Observed, Reference, SafetyInputs, StopCause,
     Transition,
 };
+use super::gate::{PoseGate, PoseReject};
 use super::link::{Backoff, Link, LinkEvent, LinkSetup};
 use super::rosbridge::{AckermannDrive, AckermannDriveStamped, BoolMsg, Header, MsgType, Op, PathMsg, PoseStamped, RosVersion, Stamp};
 use crate::core::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
@@ -126,6 +138,25 @@ pub enum Event {
         /// The car.
         car: String,
     },
+    /// A car's pose failed the plausibility gate: it counts as no pose until one passes again
+    /// (logged once per car and episode).
+    PoseRejected {
+        /// Bridge time, seconds.
+        t: f64,
+        /// The car.
+        car: String,
+        /// Why (the first rejection of the episode).
+        reason: PoseReject,
+    },
+    /// A car's poses pass the gate again after an episode of rejections.
+    PosesAccepted {
+        /// Bridge time, seconds.
+        t: f64,
+        /// The car.
+        car: String,
+        /// Poses rejected in the episode.
+        rejected: u64,
+    },
     /// A frame could not be used, or the server reported an error.
     BadFrame {
         /// Bridge time, seconds.
@@ -146,6 +177,8 @@ impl std::fmt::Display for Event {
             Event::EStop { t, on } => write!(f, "[{t:8.3}] e-stop {}", if *on { "ENGAGED" } else { "released" }),
             Event::PlanFailed { t, error } => write!(f, "[{t:8.3}] planner failed: {error}"),
             Event::DeadlockBreak { t, car } => write!(f, "[{t:8.3}] deadlock breaker: {car} drives on (every planned car stood still)"),
+            Event::PoseRejected { t, car, reason } => write!(f, "[{t:8.3}] POSE REJECTED {car}: {reason} (treated as no pose until one passes)"),
+            Event::PosesAccepted { t, car, rejected } => write!(f, "[{t:8.3}] poses of {car} pass again ({rejected} rejected)"),
             Event::BadFrame { t, detail } => write!(f, "[{t:8.3}] bad frame: {detail}"),
         }
     }
@@ -153,7 +186,7 @@ impl std::fmt::Display for Event {
 
 /// Options of one run.
 pub struct RunOptions {
-    /// Write `poses.csv`, `commands.csv` and `events.csv` here.
+    /// Write `poses.csv`, `commands.csv`, `events.csv` and the rosbag2 folder `bag/` here.
     pub record_dir: Option<PathBuf>,
     /// Stop after this long.
     pub max_duration: Option<Duration>,
@@ -201,6 +234,12 @@ pub struct RunSummary {
     /// Largest distance between a tracking car's observed centre and its reference position at
     /// the same instant, metres.
     pub max_tracking_error_m: f64,
+    /// Poses rejected by the plausibility gate.
+    pub poses_rejected: u64,
+    /// Episodes of rejected poses (a car's run of rejections until one passes), over all cars.
+    pub pose_reject_episodes: u64,
+    /// Why the last connect attempt failed or the link was lost, if it ever did.
+    pub last_link_error: Option<String>,
 }
 
 struct WallClock(Instant);
@@ -225,6 +264,16 @@ struct CarRt {
     obs: Option<Observed>,
     last_pose: Option<f64>,
     anchor: Option<(f64, Point2)>,
+    /// Receipt time and position of the newest accepted pose (the gate's jump reference; kept
+    /// across link losses).
+    accepted: Option<(f64, Point2)>,
+    /// Rejections in the current episode (`None`: the newest pose passed).
+    rejecting: Option<u64>,
+    /// Poses accepted so far, and their count when the previous command was sent.
+    pose_count: u64,
+    cmd_pose_count: u64,
+    /// Speed of the previous command sent.
+    last_cmd_speed: f64,
     guidance: Guidance,
     guidance_t: f64,
     safety: CarSafety,
@@ -243,12 +292,40 @@ struct Recorder {
     poses: csv::Writer<std::fs::File>,
     commands: csv::Writer<std::fs::File>,
     events: csv::Writer<std::fs::File>,
+    bag: BagWriter,
+}
+
+/// The rosbag2 folder inside the record directory.
+pub const BAG_DIR: &str = "bag";
+
+/// Every topic the bridge reads and writes, with its type (the bag's channels).
+pub fn bag_topics(cfg: &LabConfig) -> Vec<(String, MsgType)> {
+    let mut v = Vec::new();
+    for c in &cfg.cars {
+        v.push((c.pose_topic.clone(), MsgType::PoseStamped));
+        v.push((c.command_topic.clone(), MsgType::AckermannDriveStamped));
+        v.push((c.path_topic.clone(), MsgType::Path));
+    }
+    v.push((cfg.estop_topic.clone(), MsgType::Bool));
+    v
 }
 
 impl Recorder {
-    fn open(dir: &std::path::Path) -> Result<Recorder, BridgeError> {
+    fn open(dir: &std::path::Path, cfg: &LabConfig) -> Result<Recorder, BridgeError> {
         let err = |p: &std::path::Path, e: &dyn std::fmt::Display| BridgeError::Record { path: p.display().to_string(), reason: e.to_string() };
         std::fs::create_dir_all(dir).map_err(|e| err(dir, &e))?;
+        // A bag of an earlier run in the same directory is replaced, as the CSVs are.
+        let bag_dir = dir.join(BAG_DIR);
+        if bag_dir.exists() {
+            for f in [super::bag::MCAP_FILE, "metadata.yaml"] {
+                let p = bag_dir.join(f);
+                if p.exists() {
+                    std::fs::remove_file(&p).map_err(|e| err(&p, &e))?;
+                }
+            }
+            std::fs::remove_dir(&bag_dir).map_err(|e| err(&bag_dir, &format!("{e} (not a bag of ceim-bridge?)")))?;
+        }
+        let bag = BagWriter::create(&bag_dir, &bag_topics(cfg)).map_err(|e| err(&bag_dir, &e))?;
         let open = |name: &str, header: &[&str]| -> Result<csv::Writer<std::fs::File>, BridgeError> {
             let p = dir.join(name);
             let mut w = csv::Writer::from_path(&p).map_err(|e| err(&p, &e))?;
@@ -259,12 +336,14 @@ impl Recorder {
             poses: open("poses.csv", &["t_s", "car", "x_m", "y_m", "heading_rad", "speed_mps", "along_m"])?,
             commands: open("commands.csv", &["t_s", "car", "speed_mps", "steer_rad", "mode", "cause"])?,
             events: open("events.csv", &["t_s", "event"])?,
+            bag,
         })
     }
-    fn flush(&mut self) -> std::io::Result<()> {
-        self.poses.flush()?;
-        self.commands.flush()?;
-        self.events.flush()
+    fn flush(&mut self) -> Result<(), String> {
+        self.poses.flush().map_err(|e| e.to_string())?;
+        self.commands.flush().map_err(|e| e.to_string())?;
+        self.events.flush().map_err(|e| e.to_string())?;
+        self.bag.flush().map_err(|e| e.to_string())
     }
 }
 
@@ -307,25 +386,79 @@ struct Bridge<'a> {
     summary: RunSummary,
     plan_times: Vec<f64>,
     link_events: Vec<LinkEvent>,
-    seq: u32,
     /// Earliest time of the deadlock breaker's next attempt.
     next_break: f64,
+    gate: PoseGate,
+    clock: RosClock,
+    stamper: Stamper,
 }
 
-fn header(version: RosVersion, seq: u32, t: f64, frame_id: &str) -> Header {
-    Header { seq, stamp: Stamp::from_secs_f64(t), frame_id: frame_id.to_string(), version }
-}
+fn header(version: RosVersion, seq: u32, stamp: Stamp, frame_id: &str) -> Header { Header { seq, stamp, frame_id: frame_id.to_string(), version } }
 
-fn command_op(cfg: &LabConfig, car: &CarConfig, seq: u32, t: f64, c: Command) -> Op {
-    let msg = AckermannDriveStamped {
-        header: header(cfg.ros_version, seq, t, "base_link"),
+fn command_msg(cfg: &LabConfig, seq: u32, stamp: Stamp, c: Command) -> AckermannDriveStamped {
+    AckermannDriveStamped {
+        header: header(cfg.ros_version, seq, stamp, "base_link"),
         drive: AckermannDrive { steering_angle: c.steer.0 as f32, steering_angle_velocity: 0.0, speed: c.speed.0 as f32, acceleration: 0.0, jerk: 0.0 },
-    };
-    Op::publish(&car.command_topic, &msg)
+    }
 }
+
+fn stamp_ns(s: Stamp) -> u64 { (s.secs.max(0) as u64).saturating_mul(1_000_000_000).saturating_add(s.nsecs as u64) }
 
 impl<'a> Bridge<'a> {
     fn now(&self) -> f64 { self.start.elapsed().as_secs_f64() }
+
+    /// Send a command to car `i` now (stamped, counted, recorded); `mode`/`cause` go to the CSV.
+    fn send_command(&mut self, i: usize, t: f64, cmd: Command, mode: &str, cause: &str) {
+        if !self.link.is_connected() {
+            return;
+        }
+        let topic = self.cars[i].cfg.command_topic.clone();
+        let (seq, stamp) = self.stamper.next(&topic, self.clock.ros(t));
+        let msg = command_msg(self.cfg, seq, stamp, cmd);
+        let op = Op::publish(&topic, &msg);
+        let mut evs = std::mem::take(&mut self.link_events);
+        if self.link.send(&op, &mut evs).is_ok() {
+            self.summary.commands_sent += 1;
+            let c = &mut self.cars[i];
+            c.last_cmd_speed = cmd.speed.0;
+            c.cmd_pose_count = c.pose_count;
+            if let Some(r) = self.rec.as_mut() {
+                let _ = r.commands.write_record([
+                    format!("{t:.4}"),
+                    c.cfg.id.clone(),
+                    format!("{:.4}", cmd.speed.0),
+                    format!("{:.4}", cmd.steer.0),
+                    mode.to_string(),
+                    cause.to_string(),
+                ]);
+                let _ = r.bag.write(&topic, stamp_ns(stamp), &BagMsg::Drive(&msg));
+            }
+        }
+        self.link_events = evs;
+    }
+
+    /// A stop to every car (on every connect, before anything else, and at exit).
+    fn stop_all(&mut self, cause: &str) {
+        let t = self.now();
+        for i in 0..self.cars.len() {
+            let steer = self.cars[i].last_steer;
+            self.send_command(i, t, Command::stop(steer), "stop", cause);
+        }
+    }
+
+    /// Forget every car's pose and plan (at a link change): a car drives again only on poses
+    /// received on the new connection and a plan computed from them.
+    fn forget_poses_and_plans(&mut self) {
+        self.epoch += 1;
+        for c in &mut self.cars {
+            c.guidance = Guidance::None;
+            c.forced = false;
+            c.obs = None;
+            c.last_pose = None;
+            c.anchor = None;
+            c.still_along = Meters(f64::NAN);
+        }
+    }
 
     fn emit(&mut self, e: Event) {
         if let Some(r) = self.rec.as_mut() {
@@ -337,6 +470,8 @@ impl<'a> Bridge<'a> {
                 | Event::EStop { t, .. }
                 | Event::PlanFailed { t, .. }
                 | Event::DeadlockBreak { t, .. }
+                | Event::PoseRejected { t, .. }
+                | Event::PosesAccepted { t, .. }
                 | Event::BadFrame { t, .. } => *t,
             };
             // Recording is best effort once running: a full disk must not stop the cars' control.
@@ -365,22 +500,19 @@ impl<'a> Bridge<'a> {
             let t = self.now();
             match ev {
                 LinkEvent::Connected { attempt } => {
-                    // The link has already sent a stop to every car; no old plan is resumed.
-                    self.epoch += 1;
-                    for c in &mut self.cars {
-                        c.guidance = Guidance::None;
-                        c.forced = false;
-                    }
+                    // A stop to every car before anything else; no pose or plan from before is
+                    // used.
+                    self.forget_poses_and_plans();
+                    self.stop_all("connect");
                     self.summary.connects = attempt;
                     self.emit(Event::Connected { t, attempt });
                 }
                 LinkEvent::Disconnected { reason, was_up } => {
+                    self.summary.last_link_error = Some(reason.clone());
                     self.emit(Event::Disconnected { t, reason, was_up });
                     if was_up {
-                        self.epoch += 1;
+                        self.forget_poses_and_plans();
                         for i in 0..self.cars.len() {
-                            self.cars[i].guidance = Guidance::None;
-                            self.cars[i].forced = false;
                             let tr = self.cars[i].safety.force(StopCause::LinkLost);
                             self.transition(i, tr);
                         }
@@ -401,6 +533,9 @@ impl<'a> Bridge<'a> {
         if topic == self.cfg.estop_topic {
             match BoolMsg::from_json(msg) {
                 Ok(b) => {
+                    if let Some(r) = self.rec.as_mut() {
+                        let _ = r.bag.write(topic, stamp_ns(Stamp::from_secs_f64(self.clock.ros(t))), &BagMsg::Bool(&b));
+                    }
                     if b.data != self.estop {
                         self.estop = b.data;
                         self.emit(Event::EStop { t, on: b.data });
@@ -411,12 +546,41 @@ impl<'a> Bridge<'a> {
             return;
         }
         let Some(i) = self.cars.iter().position(|c| c.cfg.pose_topic == topic) else { return };
-        let pose = match PoseStamped::from_json(msg).and_then(|p| p.planar()) {
-            Ok(p) => p,
-            Err(e) => return self.emit(Event::BadFrame { t, detail: format!("{topic}: {e}") }),
+        let msg = PoseStamped::from_json(msg);
+        if let (Some(r), Ok(m)) = (self.rec.as_mut(), &msg) {
+            // The bag keeps every pose as received, rejected ones too.
+            let _ = r.bag.write(topic, stamp_ns(Stamp::from_secs_f64(self.clock.ros(t))), &BagMsg::Pose(m));
+        }
+        let checked = msg.and_then(|m| m.planar().map(|p| (m.header.frame_id, p))).map_err(|e| PoseReject::Invalid(e.to_string())).and_then(|(frame_id, p)| {
+            let (pos, heading) = self.cfg.frame.to_crossroad(p.x, p.y, p.yaw);
+            let car = &self.cars[i];
+            self.gate.check(&frame_id, pos, t, car.accepted, car.cfg.max_speed_mps).map(|()| (p, pos, heading))
+        });
+        let (pose, pos, heading) = match checked {
+            Ok(x) => x,
+            Err(reason) => {
+                self.summary.poses_rejected += 1;
+                let car = &mut self.cars[i];
+                match car.rejecting.as_mut() {
+                    Some(n) => *n += 1,
+                    None => {
+                        car.rejecting = Some(1);
+                        self.summary.pose_reject_episodes += 1;
+                        let car = car.cfg.id.clone();
+                        self.emit(Event::PoseRejected { t, car, reason });
+                    }
+                }
+                return;
+            }
         };
-        let (pos, heading) = self.cfg.frame.to_crossroad(pose.x, pose.y, pose.yaw);
+        if let Some(rejected) = self.cars[i].rejecting.take() {
+            let car = self.cars[i].cfg.id.clone();
+            self.emit(Event::PosesAccepted { t, car, rejected });
+        }
+        self.clock.observe(pose.stamp, t);
         let car = &mut self.cars[i];
+        car.accepted = Some((t, pos));
+        car.pose_count += 1;
         let along = car.route.project(pos);
         let mut speed = car.obs.map_or(MetersPerSecond::ZERO, |o| o.speed);
         match car.anchor {
@@ -544,20 +708,25 @@ impl<'a> Bridge<'a> {
                 Guidance::Track(r) => r.points_from(Seconds(0.0)),
                 _ => continue,
             };
-            self.seq = self.seq.wrapping_add(1);
+            let topic = self.cars[i].cfg.path_topic.clone();
+            let (seq, stamp) = self.stamper.next(&topic, self.clock.ros(t));
             let fid = &self.cfg.frame.frame_id;
             let poses = pts
                 .iter()
                 .map(|&(p, h)| {
                     let (x, y, yaw) = self.cfg.frame.to_world(p, h);
-                    PoseStamped::planar_msg(header(self.cfg.ros_version, 0, t, fid), x, y, yaw)
+                    PoseStamped::planar_msg(header(self.cfg.ros_version, 0, stamp, fid), x, y, yaw)
                 })
                 .collect();
-            let msg = PathMsg { header: header(self.cfg.ros_version, self.seq, t, fid), poses };
-            let op = Op::publish(&self.cars[i].cfg.path_topic, &msg);
+            let msg = PathMsg { header: header(self.cfg.ros_version, seq, stamp, fid), poses };
+            let op = Op::publish(&topic, &msg);
             let mut evs = std::mem::take(&mut self.link_events);
             // A failure here is reported through the link's Disconnected event.
-            let _ = self.link.send(&op, &mut evs);
+            if self.link.send(&op, &mut evs).is_ok() {
+                if let Some(r) = self.rec.as_mut() {
+                    let _ = r.bag.write(&topic, stamp_ns(stamp), &BagMsg::Path(&msg));
+                }
+            }
             self.link_events = evs;
         }
     }
@@ -726,10 +895,15 @@ impl<'a> Bridge<'a> {
                 self.summary.max_tracking_error_m = self.summary.max_tracking_error_m.max(e);
             }
             let c = &self.cars[i];
-            let cmd = match c.safety.stop_cause() {
+            let mut cmd = match c.safety.stop_cause() {
                 None => self.nominal(i, t).unwrap_or(Command::stop(c.last_steer)),
                 Some(_) => Command::stop(c.last_steer),
             };
+            if c.pose_count == c.cmd_pose_count && cmd.speed.0 > c.last_cmd_speed {
+                // No pose since the previous command: what the controller sees has not changed
+                // (the reference has moved on), so the speed must not rise.
+                cmd.speed = MetersPerSecond(c.last_cmd_speed.max(0.0));
+            }
             let mode = match (c.safety.stop_cause(), &c.guidance) {
                 (Some(_), _) => "stop",
                 (None, Guidance::Track(_)) => "track",
@@ -738,26 +912,7 @@ impl<'a> Bridge<'a> {
             };
             let cause = c.safety.stop_cause().map_or("", StopCause::kind);
             self.cars[i].last_steer = cmd.steer;
-            if !self.link.is_connected() {
-                continue;
-            }
-            self.seq = self.seq.wrapping_add(1);
-            let op = command_op(self.cfg, &self.cars[i].cfg, self.seq, t, cmd);
-            let mut evs = std::mem::take(&mut self.link_events);
-            if self.link.send(&op, &mut evs).is_ok() {
-                self.summary.commands_sent += 1;
-                if let Some(r) = self.rec.as_mut() {
-                    let _ = r.commands.write_record([
-                        format!("{t:.4}"),
-                        self.cars[i].cfg.id.clone(),
-                        format!("{:.4}", cmd.speed.0),
-                        format!("{:.4}", cmd.steer.0),
-                        mode.to_string(),
-                        cause.to_string(),
-                    ]);
-                }
-            }
-            self.link_events = evs;
+            self.send_command(i, t, cmd, mode, cause);
         }
     }
 }
@@ -832,13 +987,8 @@ impl PlanWorker {
     }
 }
 
-/// The stop commands of every car (sent by the link on every connect, and at exit).
-pub fn stop_ops(cfg: &LabConfig) -> Vec<Op> {
-    cfg.cars.iter().map(|c| command_op(cfg, c, 0, 0.0, Command::stop(Radians(0.0)))).collect()
-}
-
 /// The link setup of a lab: advertise command and path topics, subscribe to pose topics and
-/// the e-stop, then stop every car.
+/// the e-stop (the bridge then stops every car on the `Connected` event, before anything else).
 pub fn link_setup(cfg: &LabConfig) -> LinkSetup {
     let v = cfg.ros_version;
     let mut advertise = Vec::new();
@@ -849,7 +999,7 @@ pub fn link_setup(cfg: &LabConfig) -> LinkSetup {
         subscribe.push(Op::subscribe(&c.pose_topic, MsgType::PoseStamped, v));
     }
     subscribe.push(Op::subscribe(&cfg.estop_topic, MsgType::Bool, v));
-    LinkSetup { advertise, subscribe, on_connect: stop_ops(cfg) }
+    LinkSetup { advertise, subscribe, on_connect: Vec::new() }
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -895,6 +1045,11 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
             obs: None,
             last_pose: None,
             anchor: None,
+            accepted: None,
+            rejecting: None,
+            pose_count: 0,
+            cmd_pose_count: 0,
+            last_cmd_speed: 0.0,
             guidance: Guidance::None,
             guidance_t: 0.0,
             safety: CarSafety::default(),
@@ -906,7 +1061,7 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
         });
     }
     let rec = match &opts.record_dir {
-        Some(d) => Some(Recorder::open(d)?),
+        Some(d) => Some(Recorder::open(d, cfg)?),
         None => None,
     };
     let l = &cfg.link;
@@ -915,7 +1070,10 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
         link_setup(cfg),
         Backoff::new(Duration::from_secs_f64(l.backoff_initial_s), l.backoff_factor, Duration::from_secs_f64(l.backoff_max_s)),
         Duration::from_secs_f64(l.connect_timeout_s),
+        Duration::from_secs_f64(l.stable_after_s),
     );
+    let start = Instant::now();
+    let wall_at_start = RosClock::wall_now();
     let mut b = Bridge {
         cfg,
         cars,
@@ -925,14 +1083,16 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
         epoch: 0,
         link,
         estop: false,
-        start: Instant::now(),
+        start,
         rec,
         on_event: opts.on_event,
         summary: RunSummary::default(),
         plan_times: Vec::new(),
         link_events: Vec::new(),
-        seq: 0,
         next_break: 0.0,
+        gate: PoseGate::of(cfg),
+        clock: RosClock::new(wall_at_start),
+        stamper: Stamper::default(),
     };
     let control_dt = Duration::from_secs_f64(cfg.control_period().0);
     let plan_dt = cfg.planning_period().0;
@@ -985,10 +1145,7 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
     }
     // Shutdown: stop every car (logged), then close.
     b.control(true);
-    let mut evs = Vec::new();
-    for op in stop_ops(cfg) {
-        let _ = b.link.send(&op, &mut evs);
-    }
+    b.stop_all("shutdown");
     b.link.close();
     b.summary.duration_s = b.now();
 
@@ -1000,7 +1157,9 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
     drop(b); // closes the request channel: the worker returns
     let _ = worker_handle.join();
     if let Some(mut r) = rec {
-        r.flush().map_err(|e| BridgeError::Record { path: "record dir".into(), reason: e.to_string() })?;
+        let dir = opts.record_dir.as_ref().map_or(String::new(), |d| d.display().to_string());
+        r.flush().map_err(|reason| BridgeError::Record { path: dir.clone(), reason })?;
+        r.bag.finish().map_err(|e| BridgeError::Record { path: dir, reason: e.to_string() })?;
     }
     Ok(summary)
 }
