@@ -1128,6 +1128,10 @@ pub fn run(cfg: &LabConfig, opts: RunOptions) -> Result<RunSummary, BridgeError>
             b.summary.all_done = done;
             break;
         }
+        if t < next_plan && b.cars.iter().all(|c| matches!(c.guidance, Guidance::None)) {
+            // No car has a plan (start, or a link change): plan as soon as every car has a pose.
+            b.request_plan();
+        }
         if t >= next_plan {
             b.request_plan();
             next_plan += plan_dt;
