@@ -396,6 +396,9 @@ impl LabSim {
     /// The stamp (seconds, the simulated mocap clock) of a pose sampled now.
     pub fn stamp_now(&self) -> f64 { self.shared.stamp_at(self.shared.now()) }
 
+    /// The simulated mocap clock (seconds) at simulator time `t`.
+    pub fn stamp_at(&self, t: f64) -> f64 { self.shared.stamp_at(t) }
+
     /// Publish a message on a topic to every subscriber (as if another ROS node had).
     pub fn publish(&self, topic: &str, msg: &serde_json::Value) {
         let text = Op::Publish { topic: topic.to_string(), msg: msg.clone(), id: None }.encode();
