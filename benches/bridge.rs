@@ -3,11 +3,13 @@
 //! refined trajectory into a reference, the footprint guard of four cars converging on the box
 //! (one control tick), and encoding one command frame. Prints medians.
 
-use ceim::bridge::config::{ControlConfig, LabFrame};
+use ceim::bridge::bag::{cdr, BagMsg, BagWriter};
+use ceim::bridge::config::{ControlConfig, LabConfig, LabFrame};
+use ceim::bridge::gate::PoseGate;
 use ceim::bridge::control::{footprint_guard, track, CarModel, GuardCar, Observed, Reference};
 use ceim::core::geometry::RoutePolyline;
 use ceim::core::ids::VehicleId;
-use ceim::bridge::rosbridge::{AckermannDrive, AckermannDriveStamped, Header, Op, PoseStamped, RosVersion, Stamp};
+use ceim::bridge::rosbridge::{AckermannDrive, AckermannDriveStamped, Header, MsgType, Op, PoseStamped, RosVersion, Stamp};
 use ceim::core::corridor::{Corridor, GridFrame};
 use ceim::core::geometry::crossroad_route;
 use ceim::core::ids::Cell;
@@ -16,6 +18,7 @@ use ceim::core::settings::{Approach, CrossroadGeometry, PlannerSettings, Turn, V
 use ceim::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 use criterion::{criterion_group, Criterion};
 use std::hint::black_box;
+use std::path::PathBuf;
 use std::time::Instant;
 
 fn median_us(mut f: impl FnMut(), iters: usize) -> f64 {
@@ -113,6 +116,27 @@ fn encode_command() -> String {
     Op::publish("/car1/ackermann_cmd", &m).encode()
 }
 
+/// The CDR bytes of a command as the bag stores it.
+fn cdr_command() -> usize {
+    let m = AckermannDriveStamped {
+        header: Header { seq: 7, stamp: Stamp::from_secs_f64(1.7e9), frame_id: "base_link".into(), version: RosVersion::Ros1 },
+        drive: AckermannDrive { steering_angle: 0.12, steering_angle_velocity: 0.0, speed: 0.45, acceleration: 0.0, jerk: 0.0 },
+    };
+    cdr(&BagMsg::Drive(&m)).map_or(0, |b| b.len())
+}
+
+/// A bag with one command topic, and the message to write into it.
+fn bag_fixture() -> (BagWriter, PathBuf, AckermannDriveStamped) {
+    let dir = std::env::temp_dir().join(format!("ceim-bench-bag-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let w = BagWriter::create(&dir, &[("/car1/ackermann_cmd".to_string(), MsgType::AckermannDriveStamped)]).expect("bag");
+    let m = AckermannDriveStamped {
+        header: Header { seq: 7, stamp: Stamp::from_secs_f64(1.7e9), frame_id: "base_link".into(), version: RosVersion::Ros1 },
+        drive: AckermannDrive { steering_angle: 0.12, steering_angle_velocity: 0.0, speed: 0.45, acceleration: 0.0, jerk: 0.0 },
+    };
+    (w, dir, m)
+}
+
 fn print_medians() {
     let f = fixture();
     println!("bridge medians (µs):");
@@ -123,6 +147,15 @@ fn print_medians() {
     assert!(guard_tick(&ids, &routes) > 0, "the guard fixture has no conflict");
     println!("  footprint guard (4 cars)     {:>8.2}", median_us(|| { black_box(guard_tick(&ids, &routes)); }, 2000));
     println!("  encode command frame         {:>8.2}", median_us(|| { black_box(encode_command()); }, 2000));
+    let gate = PoseGate::of(&LabConfig::default());
+    let prev = Some((1.0, Point2::new(0.15, -0.6)));
+    println!("  pose gate                    {:>8.2}", median_us(|| { let _ = black_box(gate.check("world", Point2::new(0.152, -0.6), 1.01, prev, 1.0)); }, 2000));
+    println!("  CDR of a command             {:>8.2}", median_us(|| { black_box(cdr_command()); }, 2000));
+    let (mut w, dir, m) = bag_fixture();
+    let mut ns = 1_700_000_000_000_000_000u64;
+    println!("  bag: write a command         {:>8.2}", median_us(|| { ns += 20_000_000; w.write("/car1/ackermann_cmd", ns, &BagMsg::Drive(&m)).expect("write"); }, 2000));
+    w.finish().expect("finish");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 fn bench(cr: &mut Criterion) {
@@ -135,7 +168,18 @@ fn bench(cr: &mut Criterion) {
     let (ids, routes) = guard_fixture();
     g.bench_function("footprint_guard_4", |b| b.iter(|| black_box(guard_tick(&ids, &routes))));
     g.bench_function("encode_command", |b| b.iter(|| black_box(encode_command())));
+    g.bench_function("cdr_command", |b| b.iter(|| black_box(cdr_command())));
+    let (mut w, dir, m) = bag_fixture();
+    let mut ns = 1_700_000_000_000_000_000u64;
+    g.bench_function("bag_write_command", |b| {
+        b.iter(|| {
+            ns += 20_000_000;
+            w.write("/car1/ackermann_cmd", ns, &BagMsg::Drive(&m)).expect("write")
+        })
+    });
     g.finish();
+    w.finish().expect("finish");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 criterion_group!(benches, bench);
