@@ -81,6 +81,13 @@ fn killed_server_stops_every_car_and_the_bridge_recovers_on_fresh_poses_and_plan
     let t_kill = r.sim.now();
     let lost = |r: &Running, car: &str| r.events().iter().any(|e| matches!(e, Event::Stop { car: c, cause: StopCause::LinkLost, .. } if c == car));
     assert!(r.wait_for(Duration::from_secs(2), |r| lost(r, "east_0") && lost(r, "north_0")), "no link-lost stops: {:?}", r.events());
+    // One car's mocap goes dark from now until 0.4 s after the reconnect: until it is back, no
+    // car may move and no plan may be made (a plan from its pose before the outage would be
+    // stale). The slower car now is the one more likely to be waiting anyway, so the other is
+    // the one a stale plan could move.
+    let dark = if r.states()[0].speed.abs() <= r.states()[1].speed.abs() { 0 } else { 1 };
+    let dark_id = r.cfg.cars[dark].id.clone();
+    r.sim.set_pose_fault(&dark_id, PoseFault::Drop);
     // A 1.5 s outage: the cars' own watchdogs brake them, so they stand somewhere else than
     // their last poses before the outage said. Meanwhile the bridge retries with backoff.
     std::thread::sleep(Duration::from_millis(1500));
@@ -92,11 +99,6 @@ fn killed_server_stops_every_car_and_the_bridge_recovers_on_fresh_poses_and_plan
     let connects_before = r.sim.connections_total();
     let standing = r.states();
     assert!(standing.iter().all(|s| s.speed.abs() < 0.01), "cars still moving after the outage: {standing:?}");
-    // One car's mocap stays dark for 0.4 s after the reconnect: until it is back, no car may
-    // move and no plan may be made (a plan from its pose before the outage would be stale).
-    let dark = if standing[0].speed.abs() <= standing[1].speed.abs() { 0 } else { 1 };
-    let dark_id = r.cfg.cars[dark].id.clone();
-    r.sim.set_pose_fault(&dark_id, PoseFault::Drop);
     r.sim.start_server().expect("restart on the same port");
     let t_restart = r.sim.now();
     assert!(
@@ -117,7 +119,12 @@ fn killed_server_stops_every_car_and_the_bridge_recovers_on_fresh_poses_and_plan
     let early: Vec<_> = after.iter().filter(|c| c.t < t_back && c.speed != 0.0).collect();
     assert!(early.is_empty(), "motion commanded while {dark_id} had no pose since the reconnect: {early:?}");
     let early_plans: Vec<_> = paths.iter().filter(|p| p.t < t_back).collect();
-    assert!(early_plans.is_empty(), "plans published while {dark_id} had no pose since the reconnect: {early_plans:?}");
+    if !early_plans.is_empty() {
+        for e in r.events() {
+            eprintln!("  {e}");
+        }
+    }
+    assert!(early_plans.is_empty(), "plans published while {dark_id} had no pose since the reconnect (restart {t_restart:.3} s, back {t_back:.3} s): {early_plans:?}");
     for car in 0..2 {
         let first = after.iter().find(|c| c.car == car).expect("commands after the restart");
         assert!(first.t >= t_restart);

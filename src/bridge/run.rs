@@ -526,6 +526,9 @@ impl<'a> Bridge<'a> {
                 LinkEvent::BadFrame(e) => self.emit(Event::BadFrame { t, detail: e.to_string() }),
             }
         }
+        // Events of sends made while handling these (e.g. a loss while sending the connect
+        // stops) wait in `link_events` for the next poll.
+        evs.append(&mut self.link_events);
         self.link_events = evs;
     }
 
