@@ -85,7 +85,8 @@ impl PoseGate {
     /// in the crossroad frame, `prev` = (receipt time, position) of its previous accepted pose,
     /// `t` = receipt time of this one.
     pub fn check(&self, frame_id: &str, pos: Point2, t: f64, prev: Option<(f64, Point2)>, max_speed: f64) -> Result<(), PoseReject> {
-        if frame_id != self.frame_id {
+        // tf2 ignores a leading slash ("/world" is "world", as ROS 1 tools still write it).
+        if frame_id.trim_start_matches('/') != self.frame_id.trim_start_matches('/') {
             return Err(PoseReject::Frame { got: frame_id.to_string(), expected: self.frame_id.clone() });
         }
         let (x, y) = (pos.x.0, pos.y.0);
@@ -120,6 +121,8 @@ mod tests {
         let p = Point2::new(1.0, -0.25);
         assert_eq!(g.check("world", p, 1.0, None, 1.0), Ok(()));
         assert_eq!(g.check("map", p, 1.0, None, 1.0).unwrap_err().kind(), "frame_id");
+        assert_eq!(g.check("/world", p, 1.0, None, 1.0), Ok(()));
+        assert_eq!(g.check("", p, 1.0, None, 1.0).unwrap_err().kind(), "frame_id");
         assert_eq!(g.check("world", Point2::new(1e300, -1e300), 1.0, None, 1.0).unwrap_err().kind(), "outside_lab");
         assert_eq!(g.check("world", Point2::new(f64::INFINITY, 0.0), 1.0, None, 1.0).unwrap_err().kind(), "invalid");
         assert_eq!(g.check("world", Point2::new(0.0, 4.01), 1.0, None, 1.0).unwrap_err().kind(), "outside_lab");
