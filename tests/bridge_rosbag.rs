@@ -79,7 +79,7 @@ fn record_writes_a_rosbag2_that_rosbags_reads_back() {
         assert_eq!(topics[&c.path_topic]["type"], "nav_msgs/msg/Path");
         // Decoded: the last command is the shutdown stop as the lab received it.
         let last = &topics[&c.command_topic]["last"];
-        let got = sim.commands().into_iter().filter(|x| x.car == i).last().expect("commands");
+        let got = sim.commands().into_iter().rfind(|x| x.car == i).expect("commands");
         assert_eq!(last["drive"]["speed"].as_f64(), Some(0.0), "{last}");
         assert_eq!(last["header"]["frame_id"], "base_link");
         let stamp = last["header"]["stamp"]["sec"].as_f64().unwrap() + last["header"]["stamp"]["nanosec"].as_f64().unwrap() * 1e-9;
