@@ -838,14 +838,29 @@ impl Planner {
                 (Some(&b0), Some(&b1)) => Some((path.exact_range(b0).0 .0, path.exact_range(b1).1 .0)),
                 _ => None,
             };
+            // The first cell middle at or after `x` outside the junction box: a vehicle that cannot
+            // stop where its option holds goes on to a middle, but never to one in the box.
+            let box_ix = match (in_box.first(), in_box.last()) {
+                (Some(&b0), Some(&b1)) => Some((b0, b1)),
+                _ => None,
+            };
+            let next_mid = |x: f64| {
+                let mut jx = match path.project(Meters(x)) {
+                    Projection::At(jx) if mid(jx) >= x => jx,
+                    Projection::At(jx) => jx + 1,
+                    _ => return None,
+                };
+                if let Some((b0, b1)) = box_ix {
+                    if (b0..=b1).contains(&jx) {
+                        jx = b1 + 1;
+                    }
+                }
+                (jx <= last).then(|| mid(jx))
+            };
             let motions = &mut self.motions[j];
             motions.clear();
             let tol = 0.5 * END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
-            let next_mid = |x: f64| match path.project(Meters(x)) {
-                Projection::At(jx) if mid(jx) >= x => Some(mid(jx)),
-                Projection::At(jx) if jx < last => Some(mid(jx + 1)),
-                _ => None,
-            };
+
             for tr in lib.iter() {
                 let r = Reference::of_grid(tr, mid, start.s, step, last, lim.v_max);
                 motions.push(track_to_a_middle(start, &r, step, steps, &lim, tol, next_mid));
@@ -865,7 +880,7 @@ impl Planner {
                 let half = 0.5 * v.limits.length_m.0 - END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
                 let rests_inside = |m: &AlongMotion| {
                     let r = *m.s.last().unwrap_or(&start.s);
-                    let moving = m.v.last().is_some_and(|&x| x > 1e-6);
+                    let moving = m.v.last().is_some_and(|&x| x > 0.05 * lim.v_max);
                     !moving && r + half > box_in && r - half < box_out
                 };
                 let lib_len = self.libs[j].len();
