@@ -212,9 +212,6 @@ impl AlongMotion {
         let h = self.h;
         let (s_at, _, _) = self.at(shift);
         let offset = s0 - s_at;
-        if std::env::var_os("CEIM_DEBUG_SAMPLE").is_some() {
-            eprintln!("shifted: offset {offset:.4} last v {:.4} dur {:.3} shift {shift:.3}", self.v.last().unwrap_or(&0.0), self.duration());
-        }
         let remaining = ((self.duration() - shift) / h).ceil().max(0.0) as usize;
         let n = remaining.max(steps * self.per_step);
         let (last_s, last_v) = (*self.s.last().unwrap_or(&s0), *self.v.last().unwrap_or(&0.0));

@@ -576,7 +576,10 @@ impl Planner {
         let fixed = if self.settings.commit_box { self.select_committed(snapshot, &out, &planned) } else { Vec::new() };
         self.last_committed.clear();
         self.last_committed.extend(fixed.iter().map(|f| out[planned[f.0]].id.clone()));
-        if self.settings.kinematic_filter {
+        // The kinematic filter belongs to the paper reading's refinement; in the body model every
+        // option's motion is computed from the vehicle's state (the filter's Bézier model dropped
+        // the options that stop before the box, leaving only ones that stop in it).
+        if self.settings.kinematic_filter && self.settings.motion == MotionModel::Paper {
             for (j, &i) in planned.iter().enumerate() {
                 if fixed.iter().any(|f| f.0 == j) {
                     continue;

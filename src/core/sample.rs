@@ -350,21 +350,6 @@ pub fn sample_profile(vs: &[SampleVehicle<'_>], rng: &mut ChaCha8Rng, safety: bo
         }
     }
     rep.final_conflicts = conflicts.len() as u32;
-    if std::env::var_os("CEIM_DEBUG_SAMPLE").is_some() {
-        eprintln!("--- conflicts initial {} final {:?}", rep.initial_conflicts, conflicts);
-        for (i, v) in vs.iter().enumerate() {
-            if let Some(f) = v.foot {
-                let k = foot_option(v, choices[i], f);
-                let rows: Vec<String> = (0..f.horizon()).map(|t| format!("{:?}", f.get(k, t).iter().map(|c| (c.x, c.y)).collect::<Vec<_>>())).collect();
-                eprintln!("veh {i} rank {} choice {:?} first {:?} foot {}", v.rank, choices[i], first[i], rows.join(" "));
-                let alts: Vec<String> = (0..f.options()).map(|k| {
-                    let blockers: Vec<usize> = (0..vs.len()).filter(|&j| j != i && pair_conflict(v, Choice { trajectory: if k + 1 == f.options() { None } else { Some(k) }, kind: SampleKind::Override }, &vs[j], choices[j], (i, j)).is_some()).collect();
-                    format!("{k}:{blockers:?}")
-                }).collect();
-                eprintln!("   alts {}", alts.join(" "));
-            }
-        }
-    }
     SampleOutcome { choices, safety: rep }
 }
 
