@@ -50,6 +50,23 @@ pub struct SumoSettings {
     pub step_length_s: Seconds,
     /// Give up when the simulation has not finished after this much simulated time, in seconds.
     pub max_sim_time_s: Seconds,
+    /// The major road of SUMO's own junction control (`sumo-*` methods; no unit): `"east-west"`
+    /// (the default) or `"north-south"`. It picks the net variant: under `sumo-priority` the
+    /// minor road yields, and the signal programs of `sumo-tls-*` serve the major road's
+    /// approaches first (`sumo-nets/README.md`). Planner methods ignore it.
+    pub major_road: MajorRoad,
+}
+
+/// Which road of the crossroad is the major one for SUMO's own junction control.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum MajorRoad {
+    /// East and west have priority (`sumo-nets/<scale>/crossroad.net.xml`).
+    #[default]
+    #[serde(rename = "east-west")]
+    EastWest,
+    /// North and south have priority (`crossroad-major_ns*.net.xml`).
+    #[serde(rename = "north-south")]
+    NorthSouth,
 }
 
 impl Default for SumoSettings {
@@ -58,6 +75,7 @@ impl Default for SumoSettings {
             net: PathBuf::from("../../sumo-nets/lab/crossroad.net.xml"),
             step_length_s: Seconds(0.05),
             max_sim_time_s: Seconds(120.0),
+            major_road: MajorRoad::EastWest,
         }
     }
 }

@@ -2,6 +2,9 @@
 //! lengths and shapes, and the connections (with the internal `via` lanes) through junctions.
 //! Parsed with `quick-xml`.
 //!
+//! Also the right of way SUMO uses (`<request>` foes/response of each junction, traffic-light
+//! programs), which `tests/net_conflicts.rs` checks against the lane geometry.
+//!
 //! Used to place vehicles at insertion (`departPos` from a distance to the junction box) and to
 //! build each vehicle's world polyline: incoming lane, the internal junction lanes SUMO really
 //! drives, outgoing lane.
@@ -61,6 +64,70 @@ pub struct Connection {
     pub to_lane: u32,
     /// The internal lane driven on the way, if any.
     pub via: Option<String>,
+    /// The traffic light controlling it (`tl`), if any.
+    pub tl: Option<String>,
+    /// Its index in that traffic light's phase states (`linkIndex`), if controlled.
+    pub link_index: Option<usize>,
+}
+
+/// One `<request>` row of a junction's right-of-way logic: link `index` and, per other link,
+/// whether it is a foe and whether this link must yield to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Request {
+    /// The link index (SUMO's request index).
+    pub index: usize,
+    /// SUMO's `response` bit string (the last character is link 0).
+    pub response: String,
+    /// SUMO's `foes` bit string (the last character is link 0).
+    pub foes: String,
+    /// Whether the link continues to an internal junction (`cont`).
+    pub cont: bool,
+}
+
+fn bit(bits: &str, link: usize) -> bool {
+    bits.len().checked_sub(link + 1).and_then(|i| bits.as_bytes().get(i)) == Some(&b'1')
+}
+
+impl Request {
+    /// Whether link `other` is a foe of this one.
+    pub fn foe(&self, other: usize) -> bool { bit(&self.foes, other) }
+    /// Whether this link must yield to link `other`.
+    pub fn yields_to(&self, other: usize) -> bool { bit(&self.response, other) }
+}
+
+/// A junction (`<junction>`, normal or internal).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Junction {
+    /// Junction id, e.g. `C` or `:C_12_0`.
+    pub id: String,
+    /// SUMO's junction type (`priority`, `traffic_light`, `internal`, ...).
+    pub kind: String,
+    /// Incoming lanes (`incLanes`).
+    pub inc_lanes: Vec<String>,
+    /// Internal lanes by link index (`intLanes`).
+    pub int_lanes: Vec<String>,
+    /// The right-of-way logic, by link index.
+    pub requests: Vec<Request>,
+}
+
+/// One phase of a traffic-light program.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Phase {
+    /// Duration, in seconds.
+    pub duration: f64,
+    /// One state character per link index (`G` protected green, `g` permissive green, `y`, `r`, ...).
+    pub state: String,
+}
+
+/// A traffic-light program (`<tlLogic>`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TlLogic {
+    /// The traffic light id (the junction it controls).
+    pub id: String,
+    /// `static`, `actuated`, ...
+    pub kind: String,
+    /// The phases in cycle order.
+    pub phases: Vec<Phase>,
 }
 
 /// A parsed network: lanes by id and all connections.
@@ -70,6 +137,10 @@ pub struct Network {
     pub lanes: HashMap<String, Lane>,
     /// All connections in file order.
     pub connections: Vec<Connection>,
+    /// Junctions by id.
+    pub junctions: HashMap<String, Junction>,
+    /// Traffic-light programs in file order.
+    pub tl_logics: Vec<TlLogic>,
 }
 
 /// A vehicle's path through the network: the lanes in driving order and the concatenated
@@ -116,9 +187,13 @@ impl Network {
     pub fn parse(text: &str) -> Result<Network, String> {
         let mut reader = quick_xml::Reader::from_str(text);
         let mut net = Network::default();
+        // the <junction> whose <request> rows are being read
+        let mut junction: Option<String> = None;
         loop {
             let ev = reader.read_event().map_err(|e| format!("XML error at byte {}: {e}", reader.buffer_position()))?;
+            let is_start = matches!(ev, Event::Start(_));
             match ev {
+                Event::End(e) if e.name().as_ref() == "junction" => junction = None,
                 Event::Start(e) | Event::Empty(e) => match e.name().as_ref() {
                     "lane" => {
                         let id = attr(&e, "id").ok_or("<lane> without id")?;
@@ -142,13 +217,51 @@ impl Network {
                         let idx = |n: &str| -> Result<u32, String> {
                             get(n)?.parse::<u32>().map_err(|_| format!("<connection> {n} is not an index"))
                         };
+                        let link_index = match attr(&e, "linkIndex") {
+                            Some(v) => Some(v.parse::<usize>().map_err(|_| "<connection> linkIndex is not an index".to_string())?),
+                            None => None,
+                        };
                         net.connections.push(Connection {
                             from: get("from")?,
                             to: get("to")?,
                             from_lane: idx("fromLane")?,
                             to_lane: idx("toLane")?,
                             via: attr(&e, "via"),
+                            tl: attr(&e, "tl"),
+                            link_index,
                         });
+                    }
+                    "junction" => {
+                        let id = attr(&e, "id").ok_or("<junction> without id")?;
+                        let list = |n: &str| attr(&e, n).map(|v| v.split_whitespace().map(str::to_string).collect()).unwrap_or_default();
+                        let j = Junction { kind: attr(&e, "type").unwrap_or_default(), inc_lanes: list("incLanes"), int_lanes: list("intLanes"), requests: Vec::new(), id: id.clone() };
+                        net.junctions.insert(id.clone(), j);
+                        if is_start {
+                            junction = Some(id);
+                        }
+                    }
+                    "request" => {
+                        let jid = junction.as_ref().ok_or("<request> outside a <junction>")?;
+                        let get = |n: &str| attr(&e, n).ok_or_else(|| format!("junction {jid}: <request> without {n}"));
+                        let index = get("index")?.parse::<usize>().map_err(|_| format!("junction {jid}: <request> index is not an index"))?;
+                        let (response, foes) = (get("response")?, get("foes")?);
+                        if response.len() != foes.len() || !(response.chars().chain(foes.chars())).all(|c| c == '0' || c == '1') {
+                            return Err(format!("junction {jid}: request {index}: response/foes are not bit strings of one length"));
+                        }
+                        let cont = attr(&e, "cont").as_deref() == Some("1");
+                        net.junctions.get_mut(jid).expect("inserted").requests.push(Request { index, response, foes, cont });
+                    }
+                    "tlLogic" => {
+                        let id = attr(&e, "id").ok_or("<tlLogic> without id")?;
+                        net.tl_logics.push(TlLogic { id, kind: attr(&e, "type").unwrap_or_default(), phases: Vec::new() });
+                    }
+                    "phase" => {
+                        let tl = net.tl_logics.last_mut().ok_or("<phase> outside a <tlLogic>")?;
+                        let state = attr(&e, "state").ok_or_else(|| format!("tlLogic {}: <phase> without state", tl.id))?;
+                        let duration = attr(&e, "duration")
+                            .and_then(|d| d.parse::<f64>().ok())
+                            .ok_or_else(|| format!("tlLogic {}: <phase> duration missing or not a number", tl.id))?;
+                        tl.phases.push(Phase { duration, state });
                     }
                     _ => {}
                 },

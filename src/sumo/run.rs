@@ -5,7 +5,7 @@
 //! and writes a summary whose `status` says why; [`run`] returns that summary and the caller
 //! turns a non-ok status into a non-zero exit code.
 
-use crate::config::Scenario;
+use crate::config::{MajorRoad, Scenario};
 use crate::flows::FlowMetrics;
 use crate::core::planner::StageClock;
 use crate::core::units::Seconds;
@@ -80,20 +80,27 @@ pub const METHODS: &[&str] = &[
     "sumo-tls-actuated",
 ];
 
-/// The net of a `sumo-*` method: the scenario's net (`<stem>.net.xml`, a priority junction) or
-/// its variant `<stem>-<variant>.net.xml` next to it. `None` for planner methods.
-pub fn variant_net(net: &Path, method: &str) -> Option<PathBuf> {
-    let variant = match method {
-        "sumo-priority" => return Some(net.to_path_buf()),
-        "sumo-right-before-left" => "right_before_left",
-        "sumo-allway-stop" => "allway_stop",
-        "sumo-tls-static" => "tls_static",
-        "sumo-tls-actuated" => "tls_actuated",
+/// The net of a `sumo-*` method: the scenario's net (`<stem>.net.xml`, a priority junction with
+/// the east-west road major) or its variant next to it, `<stem>-<variant>.net.xml`; with the
+/// north-south road major (`[sumo] major_road`) `<stem>-major_ns.net.xml` for `sumo-priority` and
+/// `<stem>-major_ns-<variant>.net.xml` for the signal programs (right-before-left and all-way stop
+/// have no major road). `None` for planner methods. Built by `scripts/build-net-variants`.
+pub fn variant_net(net: &Path, method: &str, major: MajorRoad) -> Option<PathBuf> {
+    let (variant, has_major) = match method {
+        "sumo-priority" => ("", true),
+        "sumo-right-before-left" => ("-right_before_left", false),
+        "sumo-allway-stop" => ("-allway_stop", false),
+        "sumo-tls-static" => ("-tls_static", true),
+        "sumo-tls-actuated" => ("-tls_actuated", true),
         _ => return None,
     };
+    let major = if has_major && major == MajorRoad::NorthSouth { "-major_ns" } else { "" };
+    if variant.is_empty() && major.is_empty() {
+        return Some(net.to_path_buf());
+    }
     let name = net.file_name()?.to_string_lossy();
     let stem = name.strip_suffix(".net.xml").unwrap_or(&name);
-    Some(net.with_file_name(format!("{stem}-{variant}.net.xml")))
+    Some(net.with_file_name(format!("{stem}{major}{variant}.net.xml")))
 }
 
 /// Method counters of a run, written to `method.json` next to `summary.json`.
@@ -186,7 +193,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         return Err(fail(RunStatus::SetupError, format!("unknown method {:?} (known: {})", opts.method, METHODS.join(", "))));
     }
     let mut scenario = Scenario::load(&opts.scenario).map_err(|e| fail(RunStatus::SetupError, e))?;
-    if let Some(net) = variant_net(&scenario.sumo.net, &opts.method) {
+    if let Some(net) = variant_net(&scenario.sumo.net, &opts.method, scenario.sumo.major_road) {
         if !net.exists() {
             return Err(fail(RunStatus::SetupError, format!("method {}: net {} does not exist (run scripts/build-net-variants)", opts.method, net.display())));
         }

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 
-<!-- generated on 2026-12-13T01:59:25.594043+00:00 by Eclipse SUMO netconvert 1.28.0
+<!-- generated on 2026-12-18T12:03:33.067938+00:00 by Eclipse SUMO netconvert 1.28.0
 <netconvertConfiguration xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/netconvertConfiguration.xsd">
 
     <input>
@@ -31,6 +31,7 @@
         <tls.yellow.time value="1"/>
         <tls.allred.time value="1"/>
         <tls.default-type value="static"/>
+        <tls.layout value="incoming"/>
     </tls_building>
 
     <junctions>
@@ -59,10 +60,7 @@
         <lane id=":C_1_0" index="0" speed="1.000" length="0.600" width="0.300" shape="-0.150,0.300 -0.150,-0.300"/>
     </edge>
     <edge id=":C_2" function="internal">
-        <lane id=":C_2_0" index="0" speed="1.000" length="0.165" width="0.300" shape="-0.150,0.300 -0.110,0.140"/>
-    </edge>
-    <edge id=":C_12" function="internal">
-        <lane id=":C_12_0" index="0" speed="1.000" length="0.523" width="0.300" shape="-0.110,0.140 -0.005,-0.005 0.140,-0.110 0.300,-0.150"/>
+        <lane id=":C_2_0" index="0" speed="1.000" length="0.688" width="0.300" shape="-0.150,0.300 -0.110,0.140 -0.005,-0.005 0.140,-0.110 0.300,-0.150"/>
     </edge>
     <edge id=":C_3" function="internal">
         <lane id=":C_3_0" index="0" speed="1.000" length="0.242" width="0.300" shape="0.300,0.150 0.234,0.159 0.188,0.188 0.159,0.234 0.150,0.300"/>
@@ -71,10 +69,7 @@
         <lane id=":C_4_0" index="0" speed="1.000" length="0.600" width="0.300" shape="0.300,0.150 -0.300,0.150"/>
     </edge>
     <edge id=":C_5" function="internal">
-        <lane id=":C_5_0" index="0" speed="1.000" length="0.165" width="0.300" shape="0.300,0.150 0.140,0.110"/>
-    </edge>
-    <edge id=":C_13" function="internal">
-        <lane id=":C_13_0" index="0" speed="1.000" length="0.523" width="0.300" shape="0.140,0.110 -0.005,0.005 -0.110,-0.140 -0.150,-0.300"/>
+        <lane id=":C_5_0" index="0" speed="1.000" length="0.688" width="0.300" shape="0.300,0.150 0.140,0.110 -0.005,0.005 -0.110,-0.140 -0.150,-0.300"/>
     </edge>
     <edge id=":C_6" function="internal">
         <lane id=":C_6_0" index="0" speed="1.000" length="0.242" width="0.300" shape="0.150,-0.300 0.159,-0.234 0.188,-0.188 0.234,-0.159 0.300,-0.150"/>
@@ -83,10 +78,7 @@
         <lane id=":C_7_0" index="0" speed="1.000" length="0.600" width="0.300" shape="0.150,-0.300 0.150,0.300"/>
     </edge>
     <edge id=":C_8" function="internal">
-        <lane id=":C_8_0" index="0" speed="1.000" length="0.165" width="0.300" shape="0.150,-0.300 0.110,-0.140"/>
-    </edge>
-    <edge id=":C_14" function="internal">
-        <lane id=":C_14_0" index="0" speed="1.000" length="0.523" width="0.300" shape="0.110,-0.140 0.005,0.005 -0.140,0.110 -0.300,0.150"/>
+        <lane id=":C_8_0" index="0" speed="1.000" length="0.688" width="0.300" shape="0.150,-0.300 0.110,-0.140 0.005,0.005 -0.140,0.110 -0.300,0.150"/>
     </edge>
     <edge id=":C_9" function="internal">
         <lane id=":C_9_0" index="0" speed="1.000" length="0.242" width="0.300" shape="-0.300,-0.150 -0.234,-0.159 -0.188,-0.188 -0.159,-0.234 -0.150,-0.300"/>
@@ -95,10 +87,7 @@
         <lane id=":C_10_0" index="0" speed="1.000" length="0.600" width="0.300" shape="-0.300,-0.150 0.300,-0.150"/>
     </edge>
     <edge id=":C_11" function="internal">
-        <lane id=":C_11_0" index="0" speed="1.000" length="0.165" width="0.300" shape="-0.300,-0.150 -0.140,-0.110"/>
-    </edge>
-    <edge id=":C_15" function="internal">
-        <lane id=":C_15_0" index="0" speed="1.000" length="0.523" width="0.300" shape="-0.140,-0.110 0.005,-0.005 0.110,0.140 0.150,0.300"/>
+        <lane id=":C_11_0" index="0" speed="1.000" length="0.688" width="0.300" shape="-0.300,-0.150 -0.140,-0.110 0.005,-0.005 0.110,0.140 0.150,0.300"/>
     </edge>
 
     <edge id="east_in" from="e" to="C" priority="2">
@@ -127,66 +116,65 @@
     </edge>
 
     <tlLogic id="C" type="static" programID="0" offset="0">
-        <phase duration="4"  state="rrrGGgrrrGGg"/>
-        <phase duration="1"  state="rrryyyrrryyy"/>
+        <phase duration="4"  state="rrrGGGrrrrrr"/>
+        <phase duration="1"  state="rrryyyrrrrrr"/>
         <phase duration="1"  state="rrrrrrrrrrrr"/>
-        <phase duration="4"  state="GGgrrrGGgrrr"/>
-        <phase duration="1"  state="yyyrrryyyrrr"/>
+        <phase duration="4"  state="rrrrrrrrrGGG"/>
+        <phase duration="1"  state="rrrrrrrrryyy"/>
+        <phase duration="1"  state="rrrrrrrrrrrr"/>
+        <phase duration="4"  state="GGGrrrrrrrrr"/>
+        <phase duration="1"  state="yyyrrrrrrrrr"/>
+        <phase duration="1"  state="rrrrrrrrrrrr"/>
+        <phase duration="4"  state="rrrrrrGGGrrr"/>
+        <phase duration="1"  state="rrrrrryyyrrr"/>
         <phase duration="1"  state="rrrrrrrrrrrr"/>
     </tlLogic>
 
-    <junction id="C" type="traffic_light" x="0.000" y="0.000" incLanes="north_in_0 east_in_0 south_in_0 west_in_0" intLanes=":C_0_0 :C_1_0 :C_12_0 :C_3_0 :C_4_0 :C_13_0 :C_6_0 :C_7_0 :C_14_0 :C_9_0 :C_10_0 :C_15_0" shape="-0.300,0.300 0.300,0.300 0.300,-0.300 -0.300,-0.300" radius="0.000">
+    <junction id="C" type="traffic_light" x="0.000" y="0.000" incLanes="north_in_0 east_in_0 south_in_0 west_in_0" intLanes=":C_0_0 :C_1_0 :C_2_0 :C_3_0 :C_4_0 :C_5_0 :C_6_0 :C_7_0 :C_8_0 :C_9_0 :C_10_0 :C_11_0" shape="-0.300,0.300 0.300,0.300 0.300,-0.300 -0.300,-0.300" radius="0.000">
         <request index="0"  response="000000010000" foes="000100010000" cont="0"/>
         <request index="1"  response="111000110000" foes="111100110000" cont="0"/>
-        <request index="2"  response="110011110000" foes="110011110000" cont="1"/>
+        <request index="2"  response="110111110000" foes="110111110000" cont="0"/>
         <request index="3"  response="000000000000" foes="100010000000" cont="0"/>
-        <request index="4"  response="000100000100" foes="100110000111" cont="0"/>
-        <request index="5"  response="011100000100" foes="011110000110" cont="1"/>
+        <request index="4"  response="000000000000" foes="100110000111" cont="0"/>
+        <request index="5"  response="111000000000" foes="111110000110" cont="0"/>
         <request index="6"  response="010000000000" foes="010000000100" cont="0"/>
         <request index="7"  response="110000111000" foes="110000111100" cont="0"/>
-        <request index="8"  response="110000110011" foes="110000110011" cont="1"/>
+        <request index="8"  response="110000110011" foes="110000110111" cont="0"/>
         <request index="9"  response="000000000000" foes="000000100010" cont="0"/>
-        <request index="10" response="000100000100" foes="000111100110" cont="0"/>
-        <request index="11" response="000100011100" foes="000110011110" cont="1"/>
+        <request index="10" response="000000000000" foes="000111100110" cont="0"/>
+        <request index="11" response="000000011000" foes="000110111110" cont="0"/>
     </junction>
     <junction id="e" type="dead_end" x="3.300" y="0.000" incLanes="east_out_0" intLanes="" shape="3.300,0.000 3.300,-0.300 3.300,0.000"/>
     <junction id="n" type="dead_end" x="0.000" y="3.300" incLanes="north_out_0" intLanes="" shape="0.000,3.300 0.300,3.300 0.000,3.300"/>
     <junction id="s" type="dead_end" x="0.000" y="-3.300" incLanes="south_out_0" intLanes="" shape="0.000,-3.300 -0.300,-3.300 0.000,-3.300"/>
     <junction id="w" type="dead_end" x="-3.300" y="0.000" incLanes="west_out_0" intLanes="" shape="-3.300,0.000 -3.300,0.300 -3.300,0.000"/>
 
-    <junction id=":C_12_0" type="internal" x="-0.110" y="0.140" incLanes=":C_2_0 south_in_0" intLanes=":C_4_0 :C_5_0 :C_6_0 :C_7_0 :C_10_0 :C_11_0"/>
-    <junction id=":C_13_0" type="internal" x="0.140" y="0.110" incLanes=":C_5_0 west_in_0" intLanes=":C_1_0 :C_2_0 :C_7_0 :C_8_0 :C_9_0 :C_10_0"/>
-    <junction id=":C_14_0" type="internal" x="0.110" y="-0.140" incLanes=":C_8_0 north_in_0" intLanes=":C_0_0 :C_1_0 :C_4_0 :C_5_0 :C_10_0 :C_11_0"/>
-    <junction id=":C_15_0" type="internal" x="-0.140" y="-0.110" incLanes=":C_11_0 east_in_0" intLanes=":C_1_0 :C_2_0 :C_3_0 :C_4_0 :C_7_0 :C_8_0"/>
-
     <connection from="east_in" to="north_out" fromLane="0" toLane="0" via=":C_3_0" tl="C" linkIndex="3" dir="r" state="O"/>
     <connection from="east_in" to="west_out" fromLane="0" toLane="0" via=":C_4_0" tl="C" linkIndex="4" dir="s" state="O"/>
-    <connection from="east_in" to="south_out" fromLane="0" toLane="0" shape="0.300,0.150 0.140,0.110 -0.005,0.005 -0.110,-0.140 -0.150,-0.300" via=":C_5_0" tl="C" linkIndex="5" dir="l" state="o"/>
+    <connection from="east_in" to="south_out" fromLane="0" toLane="0" contPos="0.000" shape="0.300,0.150 0.140,0.110 -0.005,0.005 -0.110,-0.140 -0.150,-0.300" via=":C_5_0" tl="C" linkIndex="5" dir="l" state="o"/>
     <connection from="north_in" to="west_out" fromLane="0" toLane="0" via=":C_0_0" tl="C" linkIndex="0" dir="r" state="o"/>
     <connection from="north_in" to="south_out" fromLane="0" toLane="0" via=":C_1_0" tl="C" linkIndex="1" dir="s" state="o"/>
-    <connection from="north_in" to="east_out" fromLane="0" toLane="0" shape="-0.150,0.300 -0.110,0.140 -0.005,-0.005 0.140,-0.110 0.300,-0.150" via=":C_2_0" tl="C" linkIndex="2" dir="l" state="o"/>
+    <connection from="north_in" to="east_out" fromLane="0" toLane="0" contPos="0.000" shape="-0.150,0.300 -0.110,0.140 -0.005,-0.005 0.140,-0.110 0.300,-0.150" via=":C_2_0" tl="C" linkIndex="2" dir="l" state="o"/>
     <connection from="south_in" to="east_out" fromLane="0" toLane="0" via=":C_6_0" tl="C" linkIndex="6" dir="r" state="o"/>
     <connection from="south_in" to="north_out" fromLane="0" toLane="0" via=":C_7_0" tl="C" linkIndex="7" dir="s" state="o"/>
-    <connection from="south_in" to="west_out" fromLane="0" toLane="0" shape="0.150,-0.300 0.110,-0.140 0.005,0.005 -0.140,0.110 -0.300,0.150" via=":C_8_0" tl="C" linkIndex="8" dir="l" state="o"/>
+    <connection from="south_in" to="west_out" fromLane="0" toLane="0" contPos="0.000" shape="0.150,-0.300 0.110,-0.140 0.005,0.005 -0.140,0.110 -0.300,0.150" via=":C_8_0" tl="C" linkIndex="8" dir="l" state="o"/>
     <connection from="west_in" to="south_out" fromLane="0" toLane="0" via=":C_9_0" tl="C" linkIndex="9" dir="r" state="O"/>
     <connection from="west_in" to="east_out" fromLane="0" toLane="0" via=":C_10_0" tl="C" linkIndex="10" dir="s" state="O"/>
-    <connection from="west_in" to="north_out" fromLane="0" toLane="0" shape="-0.300,-0.150 -0.140,-0.110 0.005,-0.005 0.110,0.140 0.150,0.300" via=":C_11_0" tl="C" linkIndex="11" dir="l" state="o"/>
+    <connection from="west_in" to="north_out" fromLane="0" toLane="0" contPos="0.000" shape="-0.300,-0.150 -0.140,-0.110 0.005,-0.005 0.110,0.140 0.150,0.300" via=":C_11_0" tl="C" linkIndex="11" dir="l" state="o"/>
 
     <connection from=":C_0" to="west_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_1" to="south_out" fromLane="0" toLane="0" dir="s" state="M"/>
-    <connection from=":C_2" to="east_out" fromLane="0" toLane="0" via=":C_12_0" dir="l" state="m"/>
-    <connection from=":C_12" to="east_out" fromLane="0" toLane="0" dir="l" state="M"/>
+    <connection from=":C_2" to="east_out" fromLane="0" toLane="0" dir="l" state="M"/>
     <connection from=":C_3" to="north_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_4" to="west_out" fromLane="0" toLane="0" dir="s" state="M"/>
-    <connection from=":C_5" to="south_out" fromLane="0" toLane="0" via=":C_13_0" dir="l" state="m"/>
-    <connection from=":C_13" to="south_out" fromLane="0" toLane="0" dir="l" state="M"/>
+    <connection from=":C_5" to="south_out" fromLane="0" toLane="0" dir="l" state="M"/>
     <connection from=":C_6" to="east_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_7" to="north_out" fromLane="0" toLane="0" dir="s" state="M"/>
-    <connection from=":C_8" to="west_out" fromLane="0" toLane="0" via=":C_14_0" dir="l" state="m"/>
-    <connection from=":C_14" to="west_out" fromLane="0" toLane="0" dir="l" state="M"/>
+    <connection from=":C_8" to="west_out" fromLane="0" toLane="0" dir="l" state="M"/>
     <connection from=":C_9" to="south_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_10" to="east_out" fromLane="0" toLane="0" dir="s" state="M"/>
-    <connection from=":C_11" to="north_out" fromLane="0" toLane="0" via=":C_15_0" dir="l" state="m"/>
-    <connection from=":C_15" to="north_out" fromLane="0" toLane="0" dir="l" state="M"/>
+    <connection from=":C_11" to="north_out" fromLane="0" toLane="0" dir="l" state="M"/>
 
+    <prohibition prohibitor="west_in->north_out" prohibited="east_in->south_out"/>
+    <prohibition prohibitor="south_in->west_out" prohibited="north_in->east_out"/>
 </net>
