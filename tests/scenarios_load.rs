@@ -105,6 +105,7 @@ fn malformed_scenario_names_file_and_field() {
             "[[vehicles]]\nid = 'a'\napproach = 'north'\nturn = 'left'\nstart_offset_m = 1.0\nvtype = 'bus'\n",
             "vehicles[0].vtype",
         ),
+        ("major.toml", "name = 'x'\n[sumo]\nmajor_road = 'diagonal'\n", "sumo.major_road"),
     ];
     for (name, text, field) in cases {
         let f = dir.join(name);
@@ -114,4 +115,12 @@ fn malformed_scenario_names_file_and_field() {
         assert!(e.contains(name) && e.contains(field), "{e}");
     }
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn major_road_defaults_to_east_west() {
+    use ceim::config::MajorRoad;
+    assert_eq!(Scenario::parse("name = 'x'\n").unwrap().sumo.major_road, MajorRoad::EastWest);
+    let s = Scenario::parse("name = 'x'\n[sumo]\nmajor_road = 'north-south'\n").unwrap();
+    assert_eq!(s.sumo.major_road, MajorRoad::NorthSouth);
 }
