@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 
-<!-- generated on 2026-12-18T12:03:35.351268+00:00 by Eclipse SUMO netconvert 1.28.0
+<!-- generated on 2026-12-18T12:43:54.514116+00:00 by Eclipse SUMO netconvert 1.28.0
 <netconvertConfiguration xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/netconvertConfiguration.xsd">
 
     <input>
@@ -31,7 +31,7 @@
         <tls.yellow.time value="1"/>
         <tls.allred.time value="1"/>
         <tls.default-type value="actuated"/>
-        <tls.layout value="incoming"/>
+        <tls.layout value="opposites"/>
         <tls.min-dur value="1"/>
         <tls.max-dur value="8"/>
     </tls_building>
@@ -118,17 +118,11 @@
     </edge>
 
     <tlLogic id="C" type="actuated" programID="0" offset="0">
-        <phase duration="4"  state="GGGrrrrrrrrr" minDur="1" maxDur="8"/>
-        <phase duration="1"  state="yyyrrrrrrrrr"/>
+        <phase duration="4"  state="GGgrrrGGgrrr" minDur="1" maxDur="8"/>
+        <phase duration="1"  state="yyyrrryyyrrr"/>
         <phase duration="1"  state="rrrrrrrrrrrr"/>
-        <phase duration="4"  state="rrrrrrGGGrrr" minDur="1" maxDur="8"/>
-        <phase duration="1"  state="rrrrrryyyrrr"/>
-        <phase duration="1"  state="rrrrrrrrrrrr"/>
-        <phase duration="4"  state="rrrGGGrrrrrr" minDur="1" maxDur="8"/>
-        <phase duration="1"  state="rrryyyrrrrrr"/>
-        <phase duration="1"  state="rrrrrrrrrrrr"/>
-        <phase duration="4"  state="rrrrrrrrrGGG" minDur="1" maxDur="8"/>
-        <phase duration="1"  state="rrrrrrrrryyy"/>
+        <phase duration="4"  state="rrrGGgrrrGGg" minDur="1" maxDur="8"/>
+        <phase duration="1"  state="rrryyyrrryyy"/>
         <phase duration="1"  state="rrrrrrrrrrrr"/>
     </tlLogic>
 

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 
-<!-- generated on 2026-12-18T12:03:33.067938+00:00 by Eclipse SUMO netconvert 1.28.0
+<!-- generated on 2026-12-18T12:43:52.106595+00:00 by Eclipse SUMO netconvert 1.28.0
 <netconvertConfiguration xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/netconvertConfiguration.xsd">
 
     <input>
@@ -31,7 +31,7 @@
         <tls.yellow.time value="1"/>
         <tls.allred.time value="1"/>
         <tls.default-type value="static"/>
-        <tls.layout value="incoming"/>
+        <tls.layout value="opposites"/>
     </tls_building>
 
     <junctions>
@@ -116,17 +116,11 @@
     </edge>
 
     <tlLogic id="C" type="static" programID="0" offset="0">
-        <phase duration="4"  state="rrrGGGrrrrrr"/>
-        <phase duration="1"  state="rrryyyrrrrrr"/>
+        <phase duration="4"  state="rrrGGgrrrGGg"/>
+        <phase duration="1"  state="rrryyyrrryyy"/>
         <phase duration="1"  state="rrrrrrrrrrrr"/>
-        <phase duration="4"  state="rrrrrrrrrGGG"/>
-        <phase duration="1"  state="rrrrrrrrryyy"/>
-        <phase duration="1"  state="rrrrrrrrrrrr"/>
-        <phase duration="4"  state="GGGrrrrrrrrr"/>
-        <phase duration="1"  state="yyyrrrrrrrrr"/>
-        <phase duration="1"  state="rrrrrrrrrrrr"/>
-        <phase duration="4"  state="rrrrrrGGGrrr"/>
-        <phase duration="1"  state="rrrrrryyyrrr"/>
+        <phase duration="4"  state="GGgrrrGGgrrr"/>
+        <phase duration="1"  state="yyyrrryyyrrr"/>
         <phase duration="1"  state="rrrrrrrrrrrr"/>
     </tlLogic>
 

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 
-<!-- generated on 2026-12-18T12:03:38.783481+00:00 by Eclipse SUMO netconvert 1.28.0
+<!-- generated on 2026-12-18T12:43:57.949716+00:00 by Eclipse SUMO netconvert 1.28.0
 <netconvertConfiguration xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/netconvertConfiguration.xsd">
 
     <input>
@@ -31,7 +31,7 @@
         <tls.yellow.time value="3"/>
         <tls.allred.time value="1"/>
         <tls.default-type value="static"/>
-        <tls.layout value="incoming"/>
+        <tls.layout value="opposites"/>
     </tls_building>
 
     <junctions>
@@ -59,10 +59,7 @@
         <lane id=":C_1_0" index="0" speed="13.890" length="10.000" width="5.000" shape="-2.500,5.000 -2.500,-5.000"/>
     </edge>
     <edge id=":C_2" function="internal">
-        <lane id=":C_2_0" index="0" speed="7.417" length="0.124" width="5.000" shape="-2.500,5.000 -2.470,4.880"/>
-    </edge>
-    <edge id=":C_12" function="internal">
-        <lane id=":C_12_0" index="0" speed="7.417" length="11.331" width="5.000" shape="-2.470,4.880 -1.825,2.337 -0.076,-0.076 2.337,-1.825 5.000,-2.500"/>
+        <lane id=":C_2_0" index="0" speed="7.417" length="11.455" width="5.000" shape="-2.500,5.000 -1.825,2.337 -0.076,-0.076 2.337,-1.825 5.000,-2.500"/>
     </edge>
     <edge id=":C_3" function="internal">
         <lane id=":C_3_0" index="0" speed="4.880" length="4.032" width="5.000" shape="5.000,2.500 3.906,2.656 3.125,3.125 2.656,3.906 2.500,5.000"/>
@@ -80,10 +77,7 @@
         <lane id=":C_7_0" index="0" speed="13.890" length="10.000" width="5.000" shape="2.500,-5.000 2.500,5.000"/>
     </edge>
     <edge id=":C_8" function="internal">
-        <lane id=":C_8_0" index="0" speed="7.417" length="0.124" width="5.000" shape="2.500,-5.000 2.470,-4.880"/>
-    </edge>
-    <edge id=":C_13" function="internal">
-        <lane id=":C_13_0" index="0" speed="7.417" length="11.331" width="5.000" shape="2.470,-4.880 1.825,-2.337 0.076,0.076 -2.337,1.825 -5.000,2.500"/>
+        <lane id=":C_8_0" index="0" speed="7.417" length="11.455" width="5.000" shape="2.500,-5.000 1.825,-2.337 0.076,0.076 -2.337,1.825 -5.000,2.500"/>
     </edge>
     <edge id=":C_9" function="internal">
         <lane id=":C_9_0" index="0" speed="4.880" length="4.032" width="5.000" shape="-5.000,-2.500 -3.906,-2.656 -3.125,-3.125 -2.656,-3.906 -2.500,-5.000"/>
@@ -121,30 +115,24 @@
     </edge>
 
     <tlLogic id="C" type="static" programID="0" offset="0">
-        <phase duration="15" state="GGGrrrrrrrrr"/>
-        <phase duration="3"  state="yyyrrrrrrrrr"/>
+        <phase duration="15" state="GGgrrrGGgrrr"/>
+        <phase duration="3"  state="yyyrrryyyrrr"/>
         <phase duration="1"  state="rrrrrrrrrrrr"/>
-        <phase duration="15" state="rrrrrrGGGrrr"/>
-        <phase duration="3"  state="rrrrrryyyrrr"/>
-        <phase duration="1"  state="rrrrrrrrrrrr"/>
-        <phase duration="15" state="rrrGGGrrrrrr"/>
-        <phase duration="3"  state="rrryyyrrrrrr"/>
-        <phase duration="1"  state="rrrrrrrrrrrr"/>
-        <phase duration="15" state="rrrrrrrrrGGG"/>
-        <phase duration="3"  state="rrrrrrrrryyy"/>
+        <phase duration="15" state="rrrGGgrrrGGg"/>
+        <phase duration="3"  state="rrryyyrrryyy"/>
         <phase duration="1"  state="rrrrrrrrrrrr"/>
     </tlLogic>
 
-    <junction id="C" type="traffic_light" x="0.000" y="0.000" incLanes="north_in_0 east_in_0 south_in_0 west_in_0" intLanes=":C_0_0 :C_1_0 :C_12_0 :C_3_0 :C_4_0 :C_5_0 :C_6_0 :C_7_0 :C_13_0 :C_9_0 :C_10_0 :C_11_0" shape="-5.000,5.000 5.000,5.000 5.000,-5.000 -5.000,-5.000" radius="0.000">
-        <request index="0"  response="000100000000" foes="000100010000" cont="0"/>
-        <request index="1"  response="000100000000" foes="111100110000" cont="0"/>
-        <request index="2"  response="000111000000" foes="110111110000" cont="1"/>
+    <junction id="C" type="traffic_light" x="0.000" y="0.000" incLanes="north_in_0 east_in_0 south_in_0 west_in_0" intLanes=":C_0_0 :C_1_0 :C_2_0 :C_3_0 :C_4_0 :C_5_0 :C_6_0 :C_7_0 :C_8_0 :C_9_0 :C_10_0 :C_11_0" shape="-5.000,5.000 5.000,5.000 5.000,-5.000 -5.000,-5.000" radius="0.000">
+        <request index="0"  response="000000000000" foes="000100010000" cont="0"/>
+        <request index="1"  response="000000000000" foes="111100110000" cont="0"/>
+        <request index="2"  response="000111000000" foes="110111110000" cont="0"/>
         <request index="3"  response="000010000000" foes="100010000000" cont="0"/>
         <request index="4"  response="000110000111" foes="100110000111" cont="0"/>
         <request index="5"  response="111110000110" foes="111110000110" cont="0"/>
-        <request index="6"  response="000000000100" foes="010000000100" cont="0"/>
-        <request index="7"  response="000000000100" foes="110000111100" cont="0"/>
-        <request index="8"  response="000000000011" foes="110000110111" cont="1"/>
+        <request index="6"  response="000000000000" foes="010000000100" cont="0"/>
+        <request index="7"  response="000000000000" foes="110000111100" cont="0"/>
+        <request index="8"  response="000000000011" foes="110000110111" cont="0"/>
         <request index="9"  response="000000000010" foes="000000100010" cont="0"/>
         <request index="10" response="000111000110" foes="000111100110" cont="0"/>
         <request index="11" response="000110011110" foes="000110111110" cont="0"/>
@@ -154,33 +142,28 @@
     <junction id="s" type="dead_end" x="0.000" y="-105.000" incLanes="south_out_0" intLanes="" shape="0.000,-105.000 -5.000,-105.000 0.000,-105.000"/>
     <junction id="w" type="dead_end" x="-105.000" y="0.000" incLanes="west_out_0" intLanes="" shape="-105.000,0.000 -105.000,5.000 -105.000,0.000"/>
 
-    <junction id=":C_12_0" type="internal" x="-2.470" y="4.880" incLanes=":C_2_0 :C_8_0" intLanes=":C_13_0 :C_4_0 :C_5_0 :C_6_0 :C_7_0 :C_8_0 :C_10_0 :C_11_0"/>
-    <junction id=":C_13_0" type="internal" x="2.470" y="-4.880" incLanes=":C_8_0" intLanes=":C_0_0 :C_1_0 :C_2_0 :C_4_0 :C_5_0 :C_10_0 :C_11_0"/>
-
     <connection from="east_in" to="north_out" fromLane="0" toLane="0" via=":C_3_0" tl="C" linkIndex="3" dir="r" state="o"/>
     <connection from="east_in" to="west_out" fromLane="0" toLane="0" via=":C_4_0" tl="C" linkIndex="4" dir="s" state="o"/>
-    <connection from="east_in" to="south_out" fromLane="0" toLane="0" via=":C_5_0" tl="C" linkIndex="5" dir="l" state="o"/>
+    <connection from="east_in" to="south_out" fromLane="0" toLane="0" contPos="0.000" via=":C_5_0" tl="C" linkIndex="5" dir="l" state="o"/>
     <connection from="north_in" to="west_out" fromLane="0" toLane="0" via=":C_0_0" tl="C" linkIndex="0" dir="r" state="O"/>
     <connection from="north_in" to="south_out" fromLane="0" toLane="0" via=":C_1_0" tl="C" linkIndex="1" dir="s" state="O"/>
-    <connection from="north_in" to="east_out" fromLane="0" toLane="0" via=":C_2_0" tl="C" linkIndex="2" dir="l" state="o"/>
+    <connection from="north_in" to="east_out" fromLane="0" toLane="0" contPos="0.000" via=":C_2_0" tl="C" linkIndex="2" dir="l" state="o"/>
     <connection from="south_in" to="east_out" fromLane="0" toLane="0" via=":C_6_0" tl="C" linkIndex="6" dir="r" state="O"/>
     <connection from="south_in" to="north_out" fromLane="0" toLane="0" via=":C_7_0" tl="C" linkIndex="7" dir="s" state="O"/>
-    <connection from="south_in" to="west_out" fromLane="0" toLane="0" via=":C_8_0" tl="C" linkIndex="8" dir="l" state="o"/>
+    <connection from="south_in" to="west_out" fromLane="0" toLane="0" contPos="0.000" via=":C_8_0" tl="C" linkIndex="8" dir="l" state="o"/>
     <connection from="west_in" to="south_out" fromLane="0" toLane="0" via=":C_9_0" tl="C" linkIndex="9" dir="r" state="o"/>
     <connection from="west_in" to="east_out" fromLane="0" toLane="0" via=":C_10_0" tl="C" linkIndex="10" dir="s" state="o"/>
-    <connection from="west_in" to="north_out" fromLane="0" toLane="0" via=":C_11_0" tl="C" linkIndex="11" dir="l" state="o"/>
+    <connection from="west_in" to="north_out" fromLane="0" toLane="0" contPos="0.000" via=":C_11_0" tl="C" linkIndex="11" dir="l" state="o"/>
 
     <connection from=":C_0" to="west_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_1" to="south_out" fromLane="0" toLane="0" dir="s" state="M"/>
-    <connection from=":C_2" to="east_out" fromLane="0" toLane="0" via=":C_12_0" dir="l" state="m"/>
-    <connection from=":C_12" to="east_out" fromLane="0" toLane="0" dir="l" state="M"/>
+    <connection from=":C_2" to="east_out" fromLane="0" toLane="0" dir="l" state="M"/>
     <connection from=":C_3" to="north_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_4" to="west_out" fromLane="0" toLane="0" dir="s" state="M"/>
     <connection from=":C_5" to="south_out" fromLane="0" toLane="0" dir="l" state="M"/>
     <connection from=":C_6" to="east_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_7" to="north_out" fromLane="0" toLane="0" dir="s" state="M"/>
-    <connection from=":C_8" to="west_out" fromLane="0" toLane="0" via=":C_13_0" dir="l" state="m"/>
-    <connection from=":C_13" to="west_out" fromLane="0" toLane="0" dir="l" state="M"/>
+    <connection from=":C_8" to="west_out" fromLane="0" toLane="0" dir="l" state="M"/>
     <connection from=":C_9" to="south_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_10" to="east_out" fromLane="0" toLane="0" dir="s" state="M"/>
     <connection from=":C_11" to="north_out" fromLane="0" toLane="0" dir="l" state="M"/>

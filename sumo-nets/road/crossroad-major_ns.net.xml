@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 
-<!-- generated on 2026-12-18T12:03:38.349093+00:00 by Eclipse SUMO netconvert 1.28.0
+<!-- generated on 2026-12-18T12:43:57.520345+00:00 by Eclipse SUMO netconvert 1.28.0
 <netconvertConfiguration xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/netconvertConfiguration.xsd">
 
     <input>
@@ -54,10 +54,7 @@
         <lane id=":C_1_0" index="0" speed="13.890" length="10.000" width="5.000" shape="-2.500,5.000 -2.500,-5.000"/>
     </edge>
     <edge id=":C_2" function="internal">
-        <lane id=":C_2_0" index="0" speed="7.417" length="0.124" width="5.000" shape="-2.500,5.000 -2.470,4.880"/>
-    </edge>
-    <edge id=":C_12" function="internal">
-        <lane id=":C_12_0" index="0" speed="7.417" length="11.331" width="5.000" shape="-2.470,4.880 -1.825,2.337 -0.076,-0.076 2.337,-1.825 5.000,-2.500"/>
+        <lane id=":C_2_0" index="0" speed="7.417" length="11.455" width="5.000" shape="-2.500,5.000 -1.825,2.337 -0.076,-0.076 2.337,-1.825 5.000,-2.500"/>
     </edge>
     <edge id=":C_3" function="internal">
         <lane id=":C_3_0" index="0" speed="4.880" length="4.032" width="5.000" shape="5.000,2.500 3.906,2.656 3.125,3.125 2.656,3.906 2.500,5.000"/>
@@ -75,10 +72,7 @@
         <lane id=":C_7_0" index="0" speed="13.890" length="10.000" width="5.000" shape="2.500,-5.000 2.500,5.000"/>
     </edge>
     <edge id=":C_8" function="internal">
-        <lane id=":C_8_0" index="0" speed="7.417" length="0.124" width="5.000" shape="2.500,-5.000 2.470,-4.880"/>
-    </edge>
-    <edge id=":C_13" function="internal">
-        <lane id=":C_13_0" index="0" speed="7.417" length="11.331" width="5.000" shape="2.470,-4.880 1.825,-2.337 0.076,0.076 -2.337,1.825 -5.000,2.500"/>
+        <lane id=":C_8_0" index="0" speed="7.417" length="11.455" width="5.000" shape="2.500,-5.000 1.825,-2.337 0.076,0.076 -2.337,1.825 -5.000,2.500"/>
     </edge>
     <edge id=":C_9" function="internal">
         <lane id=":C_9_0" index="0" speed="4.880" length="4.032" width="5.000" shape="-5.000,-2.500 -3.906,-2.656 -3.125,-3.125 -2.656,-3.906 -2.500,-5.000"/>
@@ -115,16 +109,16 @@
         <lane id="west_out_0" index="0" speed="13.890" length="100.000" width="5.000" shape="-5.000,2.500 -105.000,2.500"/>
     </edge>
 
-    <junction id="C" type="priority" x="0.000" y="0.000" incLanes="north_in_0 east_in_0 south_in_0 west_in_0" intLanes=":C_0_0 :C_1_0 :C_12_0 :C_3_0 :C_4_0 :C_5_0 :C_6_0 :C_7_0 :C_13_0 :C_9_0 :C_10_0 :C_11_0" shape="-5.000,5.000 5.000,5.000 5.000,-5.000 -5.000,-5.000" radius="0.000">
+    <junction id="C" type="priority" x="0.000" y="0.000" incLanes="north_in_0 east_in_0 south_in_0 west_in_0" intLanes=":C_0_0 :C_1_0 :C_2_0 :C_3_0 :C_4_0 :C_5_0 :C_6_0 :C_7_0 :C_8_0 :C_9_0 :C_10_0 :C_11_0" shape="-5.000,5.000 5.000,5.000 5.000,-5.000 -5.000,-5.000" radius="0.000">
         <request index="0"  response="000000000000" foes="000100010000" cont="0"/>
         <request index="1"  response="000000000000" foes="111100110000" cont="0"/>
-        <request index="2"  response="000111000000" foes="110111110000" cont="1"/>
+        <request index="2"  response="000111000000" foes="110111110000" cont="0"/>
         <request index="3"  response="000010000000" foes="100010000000" cont="0"/>
         <request index="4"  response="000110000111" foes="100110000111" cont="0"/>
         <request index="5"  response="111110000110" foes="111110000110" cont="0"/>
         <request index="6"  response="000000000000" foes="010000000100" cont="0"/>
         <request index="7"  response="000000000000" foes="110000111100" cont="0"/>
-        <request index="8"  response="000000000011" foes="110000110111" cont="1"/>
+        <request index="8"  response="000000000011" foes="110000110111" cont="0"/>
         <request index="9"  response="000000000010" foes="000000100010" cont="0"/>
         <request index="10" response="000111000110" foes="000111100110" cont="0"/>
         <request index="11" response="000110011110" foes="000110111110" cont="0"/>
@@ -134,33 +128,28 @@
     <junction id="s" type="dead_end" x="0.000" y="-105.000" incLanes="south_out_0" intLanes="" shape="0.000,-105.000 -5.000,-105.000 0.000,-105.000"/>
     <junction id="w" type="dead_end" x="-105.000" y="0.000" incLanes="west_out_0" intLanes="" shape="-105.000,0.000 -105.000,5.000 -105.000,0.000"/>
 
-    <junction id=":C_12_0" type="internal" x="-2.470" y="4.880" incLanes=":C_2_0 :C_8_0 south_in_0" intLanes=":C_13_0 :C_4_0 :C_5_0 :C_6_0 :C_7_0 :C_8_0 :C_10_0 :C_11_0"/>
-    <junction id=":C_13_0" type="internal" x="2.470" y="-4.880" incLanes=":C_8_0 north_in_0" intLanes=":C_0_0 :C_1_0 :C_2_0 :C_4_0 :C_5_0 :C_10_0 :C_11_0"/>
-
     <connection from="east_in" to="north_out" fromLane="0" toLane="0" via=":C_3_0" dir="r" state="m"/>
     <connection from="east_in" to="west_out" fromLane="0" toLane="0" via=":C_4_0" dir="s" state="m"/>
-    <connection from="east_in" to="south_out" fromLane="0" toLane="0" via=":C_5_0" dir="l" state="m"/>
+    <connection from="east_in" to="south_out" fromLane="0" toLane="0" contPos="0.000" via=":C_5_0" dir="l" state="m"/>
     <connection from="north_in" to="west_out" fromLane="0" toLane="0" via=":C_0_0" dir="r" state="M"/>
     <connection from="north_in" to="south_out" fromLane="0" toLane="0" via=":C_1_0" dir="s" state="M"/>
-    <connection from="north_in" to="east_out" fromLane="0" toLane="0" via=":C_2_0" dir="l" state="m"/>
+    <connection from="north_in" to="east_out" fromLane="0" toLane="0" contPos="0.000" via=":C_2_0" dir="l" state="m"/>
     <connection from="south_in" to="east_out" fromLane="0" toLane="0" via=":C_6_0" dir="r" state="M"/>
     <connection from="south_in" to="north_out" fromLane="0" toLane="0" via=":C_7_0" dir="s" state="M"/>
-    <connection from="south_in" to="west_out" fromLane="0" toLane="0" via=":C_8_0" dir="l" state="m"/>
+    <connection from="south_in" to="west_out" fromLane="0" toLane="0" contPos="0.000" via=":C_8_0" dir="l" state="m"/>
     <connection from="west_in" to="south_out" fromLane="0" toLane="0" via=":C_9_0" dir="r" state="m"/>
     <connection from="west_in" to="east_out" fromLane="0" toLane="0" via=":C_10_0" dir="s" state="m"/>
-    <connection from="west_in" to="north_out" fromLane="0" toLane="0" via=":C_11_0" dir="l" state="m"/>
+    <connection from="west_in" to="north_out" fromLane="0" toLane="0" contPos="0.000" via=":C_11_0" dir="l" state="m"/>
 
     <connection from=":C_0" to="west_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_1" to="south_out" fromLane="0" toLane="0" dir="s" state="M"/>
-    <connection from=":C_2" to="east_out" fromLane="0" toLane="0" via=":C_12_0" dir="l" state="m"/>
-    <connection from=":C_12" to="east_out" fromLane="0" toLane="0" dir="l" state="M"/>
+    <connection from=":C_2" to="east_out" fromLane="0" toLane="0" dir="l" state="M"/>
     <connection from=":C_3" to="north_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_4" to="west_out" fromLane="0" toLane="0" dir="s" state="M"/>
     <connection from=":C_5" to="south_out" fromLane="0" toLane="0" dir="l" state="M"/>
     <connection from=":C_6" to="east_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_7" to="north_out" fromLane="0" toLane="0" dir="s" state="M"/>
-    <connection from=":C_8" to="west_out" fromLane="0" toLane="0" via=":C_13_0" dir="l" state="m"/>
-    <connection from=":C_13" to="west_out" fromLane="0" toLane="0" dir="l" state="M"/>
+    <connection from=":C_8" to="west_out" fromLane="0" toLane="0" dir="l" state="M"/>
     <connection from=":C_9" to="south_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_10" to="east_out" fromLane="0" toLane="0" dir="s" state="M"/>
     <connection from=":C_11" to="north_out" fromLane="0" toLane="0" dir="l" state="M"/>

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 
-<!-- generated on 2026-12-18T12:03:35.863068+00:00 by Eclipse SUMO netconvert 1.28.0
+<!-- generated on 2026-12-18T12:43:55.449723+00:00 by Eclipse SUMO netconvert 1.28.0
 <netconvertConfiguration xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/netconvertConfiguration.xsd">
 
     <input>
@@ -130,16 +130,16 @@
 
     <connection from="east_in" to="north_out" fromLane="0" toLane="0" via=":C_3_0" dir="r" state="M"/>
     <connection from="east_in" to="west_out" fromLane="0" toLane="0" via=":C_4_0" dir="s" state="="/>
-    <connection from="east_in" to="south_out" fromLane="0" toLane="0" via=":C_5_0" dir="l" state="="/>
+    <connection from="east_in" to="south_out" fromLane="0" toLane="0" contPos="0.000" via=":C_5_0" dir="l" state="="/>
     <connection from="north_in" to="west_out" fromLane="0" toLane="0" via=":C_0_0" dir="r" state="M"/>
     <connection from="north_in" to="south_out" fromLane="0" toLane="0" via=":C_1_0" dir="s" state="="/>
-    <connection from="north_in" to="east_out" fromLane="0" toLane="0" via=":C_2_0" dir="l" state="="/>
+    <connection from="north_in" to="east_out" fromLane="0" toLane="0" contPos="0.000" via=":C_2_0" dir="l" state="="/>
     <connection from="south_in" to="east_out" fromLane="0" toLane="0" via=":C_6_0" dir="r" state="M"/>
     <connection from="south_in" to="north_out" fromLane="0" toLane="0" via=":C_7_0" dir="s" state="="/>
-    <connection from="south_in" to="west_out" fromLane="0" toLane="0" via=":C_8_0" dir="l" state="="/>
+    <connection from="south_in" to="west_out" fromLane="0" toLane="0" contPos="0.000" via=":C_8_0" dir="l" state="="/>
     <connection from="west_in" to="south_out" fromLane="0" toLane="0" via=":C_9_0" dir="r" state="M"/>
     <connection from="west_in" to="east_out" fromLane="0" toLane="0" via=":C_10_0" dir="s" state="="/>
-    <connection from="west_in" to="north_out" fromLane="0" toLane="0" via=":C_11_0" dir="l" state="="/>
+    <connection from="west_in" to="north_out" fromLane="0" toLane="0" contPos="0.000" via=":C_11_0" dir="l" state="="/>
 
     <connection from=":C_0" to="west_out" fromLane="0" toLane="0" dir="r" state="M"/>
     <connection from=":C_1" to="south_out" fromLane="0" toLane="0" dir="s" state="M"/>
