@@ -208,7 +208,8 @@ fn without_speed_mode_32_sumo_yields_and_nothing_collides() {
 fn a_vehicle_that_left_gives_the_recoverable_error() {
     let dir = scratch("left");
     let mut vehs = four_straight();
-    vehs.push(Veh { id: "late", edges: "east_in west_out", depart: 8.0 });
+    // still on the net when n0 arrives (n0 leaves the box at about 4.5 s, arrives at about 8 s)
+    vehs.push(Veh { id: "late", edges: "east_in west_out", depart: 6.0 });
     let routes = lab_routes(&dir, &vehs);
     let mut sumo = launch_lab(&dir, &routes, &[]);
     let n0 = VehicleId::new("n0");
