@@ -423,6 +423,31 @@ mod tests {
     }
 
     #[test]
+    fn requests_and_programs_are_read() {
+        let text = NET.replace(
+            "</net>",
+            r#"<tlLogic id="C" type="static" programID="0" offset="0"><phase duration="4" state="Gg"/><phase duration="1" state="yy"/></tlLogic>
+            <junction id="C" type="traffic_light" incLanes="north_in_0" intLanes=":C_2_0 :C_12_0">
+                <request index="0" response="10" foes="10" cont="1"/>
+                <request index="1" response="00" foes="01" cont="0"/>
+            </junction>
+            <junction id=":C_12_0" type="internal" incLanes=":C_2_0" intLanes=""/>
+            </net>"#,
+        );
+        let net = Network::parse(&text).unwrap();
+        let c = &net.junctions["C"];
+        assert_eq!((c.kind.as_str(), c.int_lanes.len(), c.requests.len()), ("traffic_light", 2, 2));
+        // the last character is link 0
+        assert!(c.requests[0].foe(1) && c.requests[0].yields_to(1) && !c.requests[0].foe(0) && c.requests[0].cont);
+        assert!(c.requests[1].foe(0) && !c.requests[1].yields_to(0) && !c.requests[1].foe(7));
+        assert!(net.junctions[":C_12_0"].requests.is_empty());
+        assert_eq!(net.tl_logics[0].phases.iter().map(|p| p.state.as_str()).collect::<Vec<_>>(), ["Gg", "yy"]);
+        let bad = text.replace(r#"response="00""#, r#"response="0x""#);
+        let e = Network::parse(&bad).unwrap_err();
+        assert!(e.contains("junction C") && e.contains("request 1"), "{e}");
+    }
+
+    #[test]
     fn bad_lane_is_named() {
         let e = Network::parse(r#"<net><lane id="a" length="x" shape="0,0 1,1"/></net>"#).unwrap_err();
         assert!(e.contains("lane a") && e.contains("length"), "{e}");
