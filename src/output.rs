@@ -199,6 +199,24 @@ pub struct Summary {
     /// already handed back behind the box, whose refinement is computed but not used.
     #[serde(default)]
     pub qp_fallbacks_controlled: u64,
+    /// Vehicle-cycles of planned vehicles the controller drove: `qp_fallbacks_controlled` of
+    /// them fell back (`refine_fallback_share`).
+    #[serde(default)]
+    pub controlled_plan_cycles: u64,
+    /// `qp_fallbacks_controlled / controlled_plan_cycles` (0 without cycles), dimensionless.
+    #[serde(default)]
+    pub refine_fallback_share: f64,
+    /// Largest |jerk| of a vehicle's executed motion while the controller drove it (SUMO's
+    /// accelerations differenced over one SUMO step), m/s³.
+    #[serde(default)]
+    pub max_jerk_mps3: f64,
+    /// `motion = "body"`: controlled vehicle × SUMO steps whose executed body was checked against
+    /// the cells the IM checked for that moment (`sumo::cosim`, "plan = motion").
+    #[serde(default)]
+    pub occupancy_checks: u64,
+    /// Of those, the ones whose body covered a cell outside them (0: the plan is the motion).
+    #[serde(default)]
+    pub occupancy_violations: u64,
     /// Failed refinement QPs written to `qp-dumps/` (see `crate::qp_dumps`).
     #[serde(default)]
     pub qp_dumps_written: u64,

@@ -191,7 +191,7 @@ impl AlongMotion {
         (self.s[i0], self.s[i1])
     }
 
-    /// `(s, v, a)` at time `t` from now (held at the end), interpolated between samples.
+    /// `(s, v, a)` at time `t` from now (held at the end), between samples with their constant jerk.
     pub fn at(&self, t: f64) -> (f64, f64, f64) {
         let n = self.s.len();
         let u = (t / self.h).max(0.0);
@@ -199,9 +199,12 @@ impl AlongMotion {
         if i + 1 >= n {
             return (self.s[n - 1], self.v[n - 1], self.a[n - 1]);
         }
-        let f = u - i as f64;
-        let lerp = |x: &[f64]| x[i] * (1.0 - f) + x[i + 1] * f;
-        (lerp(&self.s), lerp(&self.v), lerp(&self.a))
+        // Constant jerk between samples (how `track` integrates): exact between its samples.
+        let tau = (u - i as f64) * self.h;
+        let j = (self.a[i + 1] - self.a[i]) / self.h;
+        let (s0, v0, a0) = (self.s[i], self.v[i], self.a[i]);
+        let s = (s0 + v0 * tau + 0.5 * a0 * tau * tau + j * tau * tau * tau / 6.0).clamp(s0.min(self.s[i + 1]), s0.max(self.s[i + 1]));
+        (s, (v0 + a0 * tau + 0.5 * j * tau * tau).max(0.0), a0 + j * tau)
     }
 
     /// This motion from `shift` seconds on, re-based so that it starts at `s0` (the vehicle's

@@ -22,7 +22,8 @@
 
 use crate::config::{Scenario, VehicleSpec};
 use crate::core::geometry::RoutePolyline;
-use crate::core::ids::VehicleId;
+use crate::core::ids::{Cell, VehicleId};
+use crate::core::occupancy::BodyRaster;
 use crate::core::refine::RefineStatus;
 use crate::core::baselines::{self, Method, SpeedSchedule};
 use crate::core::planner::{Plan, PlannerError, Snapshot, StageClock, VehiclePlan, VehicleState, VehicleStatus};
@@ -181,6 +182,11 @@ struct Tracked {
     speed: MetersPerSecond,
     accel: MetersPerSecond2,
     along: Meters,
+    /// `motion = "body"`: the body footprint the IM checked for the vehicle's current plan
+    /// (plan time, rows per grid step `t = 0..`), for the occupancy check.
+    checked: Option<(Seconds, Vec<Vec<Cell>>)>,
+    /// Acceleration at the previous SUMO step while controlled (for the executed jerk).
+    prev_accel: Option<f64>,
 }
 
 /// Per-vehicle results at the end of a run.
@@ -238,6 +244,21 @@ pub struct Controller {
     /// Vehicle-cycles whose refinement fell back while the controller drove the vehicle (taken
     /// over, not handed back): the fallbacks that reach SUMO as commands.
     pub qp_fallbacks_controlled: u64,
+    /// Vehicle-cycles of planned vehicles the controller drove (the denominator of the
+    /// refinement fallback share).
+    pub controlled_plan_cycles: u64,
+    /// `motion = "body"`: SUMO steps × controlled vehicles whose executed body was checked
+    /// against the footprint the IM checked for that moment, and how many of them covered a cell
+    /// outside it.
+    pub occupancy_checks: u64,
+    /// See `occupancy_checks`.
+    pub occupancy_violations: u64,
+    /// First few occupancy violations: (time, vehicle, cell outside the checked footprint).
+    pub occupancy_examples: Vec<(f64, String, (i32, i32))>,
+    /// Largest |jerk| of a controlled vehicle's executed motion (SUMO's accelerations, finite
+    /// differences over one SUMO step), m/s³.
+    pub max_jerk_mps3: f64,
+    frame: Option<crate::core::corridor::GridFrame>,
     /// Whether the safety guard and the deadlock breaker act (`[controller] guard`).
     guard_on: bool,
     /// Stop commands of the last-line safety guard (vehicles × steps), see `Controller::guard`.
@@ -287,7 +308,14 @@ impl Controller {
             index.insert(t.id.clone(), vehicles.len());
             vehicles.push(t);
         }
+        let frame = crate::core::grid::Grid::new(&scenario.geometry, &scenario.planner).ok().map(|g| crate::core::corridor::GridFrame::of_grid(&g));
         Ok(Controller {
+            controlled_plan_cycles: 0,
+            occupancy_checks: 0,
+            occupancy_violations: 0,
+            occupancy_examples: Vec::new(),
+            max_jerk_mps3: 0.0,
+            frame,
             method,
             settings: scenario.planner.clone(),
             executed_conflicts: 0,
@@ -347,6 +375,8 @@ impl Controller {
             speed: MetersPerSecond::ZERO,
             accel: MetersPerSecond2::ZERO,
             along: Meters::ZERO,
+            checked: None,
+            prev_accel: None,
         })
     }
 
@@ -439,6 +469,7 @@ impl Controller {
             })
             .collect();
         self.overlaps.step(now, &bodies);
+        self.check_occupancy(now);
 
         // 2. Plan when due.
         if now.0 + 1e-9 >= self.next_plan.0 {
@@ -708,7 +739,7 @@ impl Controller {
                 v.profile = match schedules.get(k).and_then(Option::as_ref) {
                     Some(ss) => Some(profile_of_schedule(ss, v.along, now)),
                     None => match vp.motion.as_ref() {
-                        Some(m) => Some(profile_of_motion(m, vp, now)),
+                        Some(m) => Some(profile_of_motion(m, vp, now, self.sumo_step)),
                         None => profile_of(vp, v, now, step_s, self.sumo_step),
                     },
                 };
@@ -719,11 +750,53 @@ impl Controller {
                 if v.controlled && matches!(vp.refinement.as_ref().map(|r| &r.status), Some(RefineStatus::Fallback { .. })) {
                     self.qp_fallbacks_controlled += 1;
                 }
+                if v.controlled {
+                    self.controlled_plan_cycles += 1;
+                }
+                v.checked = (vp.motion.is_some() && !vp.footprint.is_empty()).then(|| (now, vp.footprint.clone()));
             }
             out.plan_rows.push(plan_row(self.seed, &plan, vp, v.along));
         }
         out.plan = Some(plan);
         Ok(())
+    }
+
+    /// Plan = motion, checked: each controlled vehicle with a body plan covers, now, only cells of
+    /// the footprint the IM checked for the grid step containing this moment (`t = 0` at the plan
+    /// time; at a grid time both adjacent steps count). Also the executed jerk.
+    fn check_occupancy(&mut self, now: Seconds) {
+        let step_s = self.settings.step_s.0;
+        let dt = self.sumo_step.0;
+        let mut cells = Vec::new();
+        for v in self.vehicles.iter_mut() {
+            if !(v.present && v.controlled && !v.forced) {
+                v.prev_accel = None;
+                continue;
+            }
+            if let Some(a0) = v.prev_accel {
+                self.max_jerk_mps3 = self.max_jerk_mps3.max((v.accel.0 - a0).abs() / dt);
+            }
+            v.prev_accel = Some(v.accel.0);
+            let (Some(frame), Some((t0, rows))) = (self.frame.as_ref(), v.checked.as_ref()) else { continue };
+            let u = (now.0 - t0.0) / step_s;
+            if u < -1e-9 || rows.is_empty() {
+                continue;
+            }
+            // Rows: t = 0 the plan time, t ≥ 1 the step [t-1, t]; past the horizon the last row.
+            let k_hi = ((u - 1e-9).ceil().max(0.0) as usize).min(rows.len() - 1);
+            let k_lo = ((u + 1e-9).floor().max(0.0) as usize + 1).min(rows.len() - 1);
+            let allowed = |c: &Cell| rows[k_hi].binary_search(c).is_ok() || rows[k_lo].binary_search(c).is_ok() || (u < 1e-9 && rows[0].binary_search(c).is_ok());
+            cells.clear();
+            let raster = BodyRaster::build(&v.route, v.along.0, v.along.0, v.limits.length_m.0, v.limits.width_m.0, frame);
+            raster.cells_between(v.along.0, v.along.0, &mut cells);
+            self.occupancy_checks += 1;
+            if let Some(c) = cells.iter().find(|c| !allowed(c)) {
+                self.occupancy_violations += 1;
+                if self.occupancy_examples.len() < 5 {
+                    self.occupancy_examples.push((now.0, v.id.to_string(), (c.x, c.y)));
+                }
+            }
+        }
     }
 
     /// Per-vehicle outcomes (for the summary).
@@ -760,8 +833,11 @@ fn profile_of_schedule(ss: &SpeedSchedule, along: Meters, now: Seconds) -> Profi
 /// motion the IM checked. A motion whose grid trajectory reaches the last cell of its grid path
 /// (leaving) goes on at its final speed after the horizon (the next plan or the hand-back after
 /// the box takes over well before).
-fn profile_of_motion(m: &crate::core::motion::AlongMotion, vp: &VehiclePlan, now: Seconds) -> Profile {
-    let mut along: Vec<Meters> = m.s.iter().map(|&s| Meters(s)).collect();
+fn profile_of_motion(m: &crate::core::motion::AlongMotion, vp: &VehiclePlan, now: Seconds, dt: Seconds) -> Profile {
+    // Sampled at the SUMO step (exact between the motion's samples), so that the speed commands
+    // are the motion's own.
+    let n = ((m.duration() / dt.0).ceil() as usize).min(1_000_000);
+    let mut along: Vec<Meters> = (0..=n).map(|k| Meters(m.at(dt.0 * k as f64).0)).collect();
     let leaving = match (vp.path.as_ref(), vp.path_indices.last()) {
         (Some(p), Some(&ix)) => ix as usize + 1 >= p.len(),
         _ => false,
@@ -769,11 +845,11 @@ fn profile_of_motion(m: &crate::core::motion::AlongMotion, vp: &VehiclePlan, now
     if leaving {
         let v_end = m.v.last().copied().unwrap_or(0.0);
         let last = m.s.last().copied().unwrap_or(0.0);
-        for i in 1..=(10 * m.s.len()) {
-            along.push(Meters(last + v_end * m.h * i as f64));
+        for i in 1..=(10 * n.max(1)) {
+            along.push(Meters(last + v_end * dt.0 * i as f64));
         }
     }
-    Profile { t0: now, dt: Seconds(m.h), along }
+    Profile { t0: now, dt, along }
 }
 
 /// Whether two predictions overlap at some common step. A bounding-circle test per step skips

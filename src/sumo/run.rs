@@ -161,6 +161,11 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         deadlock_breaks: 0,
         qp_fallbacks: 0,
         qp_fallbacks_controlled: 0,
+        controlled_plan_cycles: 0,
+        refine_fallback_share: 0.0,
+        max_jerk_mps3: 0.0,
+        occupancy_checks: 0,
+        occupancy_violations: 0,
         qp_dumps_written: 0,
         qp_dumps_skipped: 0,
         stages: StageStats::default(),
@@ -330,6 +335,11 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     summary.deadlock_breaks = ctl.deadlock_breaks;
     summary.qp_fallbacks = dumps.fallbacks;
     summary.qp_fallbacks_controlled = ctl.qp_fallbacks_controlled;
+    summary.controlled_plan_cycles = ctl.controlled_plan_cycles;
+    summary.refine_fallback_share = if ctl.controlled_plan_cycles > 0 { ctl.qp_fallbacks_controlled as f64 / ctl.controlled_plan_cycles as f64 } else { 0.0 };
+    summary.max_jerk_mps3 = ctl.max_jerk_mps3;
+    summary.occupancy_checks = ctl.occupancy_checks;
+    summary.occupancy_violations = ctl.occupancy_violations;
     summary.qp_dumps_written = dumps.written;
     summary.qp_dumps_skipped = dumps.skipped;
     summary.cycles_over_budget = ctl.cycles_over_budget;
