@@ -109,6 +109,29 @@ impl Reference {
         Ok(Reference { t0, samples })
     }
 
+    /// The along-route reference of a planner motion (`motion = "body"`, `core::motion`), sampled
+    /// every `dt`; heading from the route.
+    pub fn from_motion(m: &crate::core::motion::AlongMotion, t0: Seconds, dt: Seconds, route: &RoutePolyline) -> Reference {
+        let dur = m.duration();
+        let n = if dt.0 > 0.0 { ((dur / dt.0).ceil() as usize).min(100_000) } else { 0 };
+        let samples = (0..=n)
+            .map(|j| {
+                let t = (j as f64 * dt.0).min(dur);
+                let (s, v, a) = m.at(t);
+                RefSample {
+                    t: Seconds(t),
+                    pos: route.point_at(Meters(s)),
+                    heading: route.heading_at(Meters(s)),
+                    speed: MetersPerSecond(v),
+                    accel: MetersPerSecond2(a),
+                    curvature: 0.0,
+                    along: Meters(s),
+                }
+            })
+            .collect();
+        Reference { t0, samples }
+    }
+
     /// The along-route reference of a sampled grid trajectory, used when the refinement QP is
     /// infeasible (its braking fallback would stall a car that stands near the back of its
     /// cell, since every replan asks the same): knots at `t = k·step` at the middle of the

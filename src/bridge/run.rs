@@ -960,6 +960,11 @@ impl PlanWorker {
                     let leaving = matches!((&vp.path, vp.l), (Some(p), Some(l)) if l + EXIT_CELLS >= p.len());
                     let g = match &vp.status {
                         VehicleStatus::Planned if leaving => Guidance::Cruise,
+                        // The planner's motion along the route (`motion = "body"`: what the IM checked).
+                        VehicleStatus::Planned if vp.motion.is_some() => {
+                            refined += 1;
+                            Guidance::Track(Reference::from_motion(vp.motion.as_ref().expect("checked"), Seconds(t), self.dt, &vs.route))
+                        }
                         // The planner's own refinement (from the snapshot's start state).
                         VehicleStatus::Planned => match (&vp.refinement, &vp.refine_error) {
                             (Some(r), _) if !r.status.is_fallback() => match Reference::from_refined(&r.trajectory, Seconds(t), self.dt, &vs.route, vs.heading) {

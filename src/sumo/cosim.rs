@@ -564,6 +564,14 @@ impl Controller {
                     if a.approach == b.approach && (a.turn == b.turn || !(guard_key(a).in_box() || guard_key(b).in_box())) {
                         continue;
                     }
+                    // Two vehicles driving body plans of the same cycle (`motion = "body"`): the IM
+                    // checked their bodies against each other and they execute exactly that
+                    // (`occupancy_violations`); the guard is for plans that were not checked or
+                    // are not followed (a vehicle it stopped, one the breaker released).
+                    let on_plan = |v: &Tracked, k: usize| v.controlled && !v.forced && !stop[k] && v.checked.is_some();
+                    if on_plan(a, i) && on_plan(b, j) && a.checked.as_ref().map(|c| c.0) == b.checked.as_ref().map(|c| c.0) {
+                        continue;
+                    }
                     let (Some(pa), Some(pb)) = (&bodies[i], &bodies[j]) else { continue };
                     if !any_overlap(pa, pb) {
                         continue;
