@@ -54,9 +54,11 @@ fn flow_600_ten_minutes_no_collision_no_deadlock() {
     let (mean, p95) = (m.delay_mean_s.unwrap(), m.delay_p95_s.unwrap());
     assert!(mean >= 0.0 && p95 >= mean, "{m:?}");
     assert!(m.max_in_zone >= 4, "{m:?}");
-    // Refinement fallbacks of driven vehicles are a part of all fallbacks; most of the rest are
-    // vehicles already handed back behind the box (refined, not used).
-    assert!(s.qp_fallbacks_controlled > 0 && s.qp_fallbacks_controlled < s.qp_fallbacks, "{} of {}", s.qp_fallbacks_controlled, s.qp_fallbacks);
+    // Plan = motion (`motion = "body"`): no refinement fallback, every driven vehicle's body inside
+    // the cells the IM checked, no guard stop needed.
+    assert_eq!(s.qp_fallbacks_controlled, 0);
+    assert!(s.occupancy_checks > 1000 && s.occupancy_violations == 0, "{} of {}", s.occupancy_violations, s.occupancy_checks);
+    assert_eq!(s.guard_interventions, 0);
     // Over-budget cycles (wall time > planning period) are counted, never fatal.
     assert!(s.cycles_over_budget <= s.planning_cycles);
 }

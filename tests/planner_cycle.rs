@@ -6,7 +6,7 @@ use ceim::core::ids::{Cell, VehicleId};
 use ceim::core::library::TrajectoryLibrary;
 use ceim::core::planner::{Plan, Planner, PlannerError, Snapshot, StageClock, VehicleState, VehicleStatus};
 use ceim::core::sample::{cycle_rng, find_conflicts, sample_profile, SampleKind, SampleVehicle};
-use ceim::core::settings::{Approach, CrossroadGeometry, PlannerSettings, Preference, Turn, VehicleLimits};
+use ceim::core::settings::{Approach, CrossroadGeometry, MotionModel, PlannerSettings, Preference, Turn, VehicleLimits};
 use ceim::core::units::{Meters, MetersPerSecond, Point2, Seconds};
 use rand::RngExt;
 use std::cell::Cell as StdCell;
@@ -205,7 +205,7 @@ fn safety_layer_removes_all_conflicts_on_random_fleets() {
 
 #[test]
 fn safety_off_reproduces_independent_sampling() {
-    let settings = PlannerSettings { safety_layer: false, ..Default::default() };
+    let settings = PlannerSettings { safety_layer: false, motion: MotionModel::Paper, ..Default::default() };
     let geom = CrossroadGeometry::default();
     let snap = Snapshot::synthetic(&geom, &settings, 4).unwrap();
     let mut planner = Planner::new(settings, geom).unwrap().with_seed(77);
@@ -233,8 +233,10 @@ fn safety_off_reproduces_independent_sampling() {
 
 #[test]
 fn safety_on_leaves_no_conflicts_in_planner_cycles() {
+    // The paper reading's cell conflicts (`count_conflicts`); the body model's are checked by
+    // `body_plans_leave_no_footprint_conflicts`.
     let geom = CrossroadGeometry::default();
-    let settings = PlannerSettings::default();
+    let settings = PlannerSettings { motion: MotionModel::Paper, ..Default::default() };
     let snap = Snapshot::synthetic(&geom, &settings, 4).unwrap();
     let mut planner = Planner::new(settings, geom).unwrap().with_seed(5);
     let clock = FakeClock::new();
@@ -292,7 +294,7 @@ fn vehicles_outside_the_grid_are_reported_not_planned() {
     let mut gone = state("gone", Approach::East, Turn::Left, 0.0);
     gone.along = gone.route.length();
     let snap = Snapshot { time: Seconds(1.0), vehicles: vec![far, state("in", Approach::West, Turn::Right, 0.45), gone] };
-    let mut p = Planner::new(PlannerSettings::default(), geom).unwrap();
+    let mut p = Planner::new(PlannerSettings { motion: MotionModel::Paper, ..Default::default() }, geom).unwrap();
     let plan = p.step(&snap, &FakeClock::new()).unwrap();
     assert_eq!(plan.vehicles[0].status, VehicleStatus::NotYetInGrid);
     assert_eq!(plan.vehicles[1].status, VehicleStatus::Planned);
@@ -327,7 +329,7 @@ fn run_plan(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn ceim_plan_two_vehicle_matches_the_paper_qualitatively() {
-    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper/two-vehicle.toml");
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/scenarios/two-vehicle-paper-motion.toml");
     let out = run_plan(&[file, "--json", "--seed", "3"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -370,4 +372,32 @@ fn ceim_plan_two_vehicle_matches_the_paper_qualitatively() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("/nonexistent/x.toml") && err.lines().count() == 1, "{err}");
+}
+
+#[test]
+fn body_plans_leave_no_footprint_conflicts() {
+    // The default model: every planned vehicle gets a motion and its footprint, and no two
+    // vehicles' chosen footprints share a cell at any step t >= 1 (vehicles of one approach may keep
+    // sharing a cell they share now).
+    let geom = CrossroadGeometry::default();
+    let settings = PlannerSettings::default();
+    let snap = Snapshot::synthetic(&geom, &settings, 4).unwrap();
+    let mut planner = Planner::new(settings, geom).unwrap().with_seed(5);
+    let clock = FakeClock::new();
+    for _ in 0..3 {
+        let plan = planner.step(&snap, &clock).unwrap();
+        assert_eq!(plan.safety.final_conflicts, 0);
+        let planned: Vec<_> = plan.vehicles.iter().filter(|v| v.status == VehicleStatus::Planned).collect();
+        for v in &planned {
+            assert!(v.motion.is_some() && !v.footprint.is_empty(), "{}", v.id);
+        }
+        for (a, va) in planned.iter().enumerate() {
+            for vb in &planned[a + 1..] {
+                for t in 1..va.footprint.len().min(vb.footprint.len()) {
+                    let shared: Vec<_> = va.footprint[t].iter().filter(|c| vb.footprint[t].contains(c)).collect();
+                    assert!(shared.is_empty(), "{} and {} share {shared:?} at step {t}", va.id, vb.id);
+                }
+            }
+        }
+    }
 }

@@ -155,6 +155,7 @@ mod planner_level {
     fn cycle(filter: bool) -> ceim::core::planner::Plan {
         let mut sc = Scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/road/flow-600.toml")).unwrap();
         sc.planner.kinematic_filter = filter;
+        sc.planner.motion = ceim::core::settings::MotionModel::Paper;
         let limits = sc.vtypes["car"];
         let mk = |id: &str, approach, offset: f64, speed: f64| {
             VehicleState::on_crossroad_route(VehicleId::new(id), &sc.geometry, approach, Turn::Straight, 0, Meters(offset), MetersPerSecond(speed), Preference::default(), limits).unwrap()

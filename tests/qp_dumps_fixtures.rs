@@ -36,7 +36,7 @@ fn plan_dump_dir_writes_the_fallback_that_the_json_holds() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let dir = std::env::temp_dir().join(format!("ceim-plan-dumps-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let scenario = root.join("scenarios/paper/two-vehicle.toml");
+    let scenario = root.join("tests/fixtures/scenarios/two-vehicle-paper-motion.toml");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_ceim"))
         .arg("plan")
         .arg(&scenario)

@@ -18,10 +18,10 @@ fn dump_files(out: &Path) -> Vec<PathBuf> {
 
 /// The paper two-vehicle scenario with `[output] max_qp_dumps = cap`, in `dir`.
 fn capped_scenario(dir: &Path, cap: usize) -> String {
-    let src = root().join("scenarios/paper/two-vehicle.toml");
+    let src = root().join("tests/fixtures/scenarios/two-vehicle-paper-motion.toml");
     let mut doc: toml::Table = std::fs::read_to_string(&src).unwrap().parse().unwrap();
     let sumo = doc.get_mut("sumo").and_then(|s| s.as_table_mut()).unwrap();
-    let net = root().join("scenarios/paper").join(sumo["net"].as_str().unwrap());
+    let net = root().join("tests/fixtures/scenarios").join(sumo["net"].as_str().unwrap());
     sumo.insert("net".into(), toml::Value::String(net.display().to_string()));
     let mut output = toml::Table::new();
     output.insert("max_qp_dumps".into(), toml::Value::Integer(cap as i64));
@@ -34,7 +34,7 @@ fn capped_scenario(dir: &Path, cap: usize) -> String {
 #[test]
 fn run_writes_reloadable_dumps_counted_in_the_summary() {
     let out = tmp_dir("qp-dumps-default");
-    let s = run_scenario("scenarios/paper/two-vehicle.toml", &out, Some(7));
+    let s = run_scenario("tests/fixtures/scenarios/two-vehicle-paper-motion.toml", &out, Some(7));
     assert_eq!(s.status, ceim::output::RunStatus::Ok, "{:?}", s.message);
     let files = dump_files(&out);
     assert!(s.qp_fallbacks > 0, "the scenario is chosen for its fallbacks");
@@ -56,7 +56,7 @@ fn run_writes_reloadable_dumps_counted_in_the_summary() {
         assert!(agrees(&meta, status), "{name}: recorded {}, Clarabel says {status:?}", meta.reason);
     }
     // a rerun into the same folder replaces the dumps, with the same names (deterministic)
-    let again = run_scenario("scenarios/paper/two-vehicle.toml", &out, Some(7));
+    let again = run_scenario("tests/fixtures/scenarios/two-vehicle-paper-motion.toml", &out, Some(7));
     assert_eq!(dump_files(&out), files);
     assert_eq!(again.qp_fallbacks, s.qp_fallbacks);
 }
