@@ -841,22 +841,22 @@ impl Planner {
                 (Some(&b0), Some(&b1)) => Some((path.exact_range(b0).0 .0, path.exact_range(b1).1 .0)),
                 _ => None,
             };
-            // The first cell middle at or after `x` outside the junction box: a vehicle that cannot
-            // stop where its option holds goes on to a middle, but never to one in the box.
+            // The first cell middle at or after `x`, unless it is in the junction box: a vehicle
+            // that cannot stop where its option holds goes on to the next middle, never into the box.
             let box_ix = match (in_box.first(), in_box.last()) {
                 (Some(&b0), Some(&b1)) => Some((b0, b1)),
                 _ => None,
             };
             let next_mid = |x: f64| {
-                let mut jx = match path.project(Meters(x)) {
+                let jx = match path.project(Meters(x)) {
                     Projection::At(jx) if mid(jx) >= x => jx,
                     Projection::At(jx) => jx + 1,
                     _ => return None,
                 };
-                if let Some((b0, b1)) = box_ix {
-                    if (b0..=b1).contains(&jx) {
-                        jx = b1 + 1;
-                    }
+                // Not into (or through) the box: there it would stand in the crossing vehicles' way
+                // or drive through unasked; it stays where it can stop (straddling the box edge).
+                if box_ix.is_some_and(|(b0, b1)| (b0..=b1).contains(&jx)) {
+                    return None;
                 }
                 (jx <= last).then(|| mid(jx))
             };

@@ -187,6 +187,8 @@ struct Tracked {
     checked: Option<(Seconds, Vec<Vec<Cell>>)>,
     /// Acceleration at the previous SUMO step while controlled (for the executed jerk).
     prev_accel: Option<f64>,
+    /// Its body covers a cell outside its checked footprint now (it does not follow its plan).
+    off_plan: bool,
 }
 
 /// Per-vehicle results at the end of a run.
@@ -377,6 +379,7 @@ impl Controller {
             along: Meters::ZERO,
             checked: None,
             prev_accel: None,
+            off_plan: false,
         })
     }
 
@@ -568,7 +571,9 @@ impl Controller {
                     // checked their bodies against each other and they execute exactly that
                     // (`occupancy_violations`); the guard is for plans that were not checked or
                     // are not followed (a vehicle it stopped, one the breaker released).
-                    let on_plan = |v: &Tracked, k: usize| v.controlled && !v.forced && !stop[k] && v.checked.is_some();
+                    let tol = 0.5 * crate::core::occupancy::END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
+                    let at_target = |v: &Tracked| v.profile.as_ref().and_then(|p| p.target(now)).is_some_and(|x| (x.0 - v.along.0).abs() <= tol);
+                    let on_plan = |v: &Tracked, k: usize| v.controlled && !v.forced && !stop[k] && !v.off_plan && v.checked.is_some() && at_target(v);
                     if on_plan(a, i) && on_plan(b, j) && a.checked.as_ref().map(|c| c.0) == b.checked.as_ref().map(|c| c.0) {
                         continue;
                     }
@@ -798,6 +803,7 @@ impl Controller {
             let raster = BodyRaster::build(&v.route, v.along.0, v.along.0, v.limits.length_m.0, v.limits.width_m.0, frame);
             raster.cells_between(v.along.0, v.along.0, &mut cells);
             self.occupancy_checks += 1;
+            v.off_plan = cells.iter().any(|c| !allowed(c));
             if let Some(c) = cells.iter().find(|c| !allowed(c)) {
                 self.occupancy_violations += 1;
                 if self.occupancy_examples.len() < 5 {
