@@ -189,6 +189,9 @@ struct Tracked {
     prev_accel: Option<f64>,
     /// Its body covers a cell outside its checked footprint now (it does not follow its plan).
     off_plan: bool,
+    /// Its current plan's joint sample was conflict-free (the safety layer left no conflict):
+    /// only then may the guard trust it against the other vehicles of that cycle.
+    plan_clean: bool,
 }
 
 /// Per-vehicle results at the end of a run.
@@ -380,6 +383,7 @@ impl Controller {
             checked: None,
             prev_accel: None,
             off_plan: false,
+            plan_clean: false,
         })
     }
 
@@ -573,7 +577,7 @@ impl Controller {
                     // are not followed (a vehicle it stopped, one the breaker released).
                     let tol = 0.5 * crate::core::occupancy::END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
                     let at_target = |v: &Tracked| v.profile.as_ref().and_then(|p| p.target(now)).is_some_and(|x| (x.0 - v.along.0).abs() <= tol);
-                    let on_plan = |v: &Tracked, k: usize| v.controlled && !v.forced && !stop[k] && !v.off_plan && v.checked.is_some() && at_target(v);
+                    let on_plan = |v: &Tracked, k: usize| v.controlled && !v.forced && !stop[k] && !v.off_plan && v.plan_clean && v.checked.is_some() && at_target(v);
                     if on_plan(a, i) && on_plan(b, j) && a.checked.as_ref().map(|c| c.0) == b.checked.as_ref().map(|c| c.0) {
                         continue;
                     }
@@ -767,6 +771,7 @@ impl Controller {
                     self.controlled_plan_cycles += 1;
                 }
                 v.checked = (vp.motion.is_some() && !vp.footprint.is_empty()).then(|| (now, vp.footprint.clone()));
+                v.plan_clean = plan.safety.final_conflicts == 0;
             }
             out.plan_rows.push(plan_row(self.seed, &plan, vp, v.along));
         }
