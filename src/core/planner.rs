@@ -227,6 +227,9 @@ pub struct VehiclePlan {
     /// The cells its body covers at each grid step of `motion` (`t = 0` now), as the IM checked
     /// them (`motion = "body"`; empty otherwise).
     pub footprint: Vec<Vec<Cell>>,
+    /// Whether its choice is in a conflict the safety layer could not resolve (or that it did not
+    /// look for, with the safety layer off).
+    pub conflicted: bool,
 }
 
 impl VehiclePlan {
@@ -250,6 +253,7 @@ impl VehiclePlan {
             kinematic: None,
             motion: None,
             footprint: Vec::new(),
+            conflicted: false,
         }
     }
 }
@@ -724,6 +728,7 @@ impl Planner {
             vp.p = p[j].clone();
             vp.chosen = choice.trajectory;
             vp.sample_kind = Some(choice.kind);
+            vp.conflicted = outcome.conflicted.get(j).copied().unwrap_or(false);
             let nn = lib.horizon();
             match choice.trajectory {
                 Some(c) => {

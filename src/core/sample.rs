@@ -161,6 +161,8 @@ pub struct SampleOutcome {
     pub choices: Vec<Choice>,
     /// The safety layer's report.
     pub safety: SafetyReport,
+    /// Per vehicle: whether it is in a conflict the resolution left (`final_conflicts`).
+    pub conflicted: Vec<bool>,
 }
 
 /// Draw an index from `p` with a uniform `u ∈ [0, 1)`.
@@ -350,7 +352,12 @@ pub fn sample_profile(vs: &[SampleVehicle<'_>], rng: &mut ChaCha8Rng, safety: bo
         }
     }
     rep.final_conflicts = conflicts.len() as u32;
-    SampleOutcome { choices, safety: rep }
+    let mut conflicted = vec![false; vs.len()];
+    for c in &conflicts {
+        conflicted[c.a] = true;
+        conflicted[c.b] = true;
+    }
+    SampleOutcome { choices, safety: rep, conflicted }
 }
 
 #[cfg(test)]

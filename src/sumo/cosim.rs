@@ -189,8 +189,8 @@ struct Tracked {
     prev_accel: Option<f64>,
     /// Its body covers a cell outside its checked footprint now (it does not follow its plan).
     off_plan: bool,
-    /// Its current plan's joint sample was conflict-free (the safety layer left no conflict):
-    /// only then may the guard trust it against the other vehicles of that cycle.
+    /// Its current plan's choice is in no conflict the safety layer left: only then may the guard
+    /// trust it against the other vehicles of that cycle.
     plan_clean: bool,
 }
 
@@ -771,7 +771,7 @@ impl Controller {
                     self.controlled_plan_cycles += 1;
                 }
                 v.checked = (vp.motion.is_some() && !vp.footprint.is_empty()).then(|| (now, vp.footprint.clone()));
-                v.plan_clean = plan.safety.final_conflicts == 0;
+                v.plan_clean = !vp.conflicted;
             }
             out.plan_rows.push(plan_row(self.seed, &plan, vp, v.along));
         }
