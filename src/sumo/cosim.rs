@@ -719,7 +719,9 @@ impl Controller {
                     approach: v.approach,
                     position: v.centre,
                     heading: v.heading,
-                    speed: v.speed,
+                    // SUMO integrates positions with the speed of the step (Euler), so its speed is
+                    // the mean over the last step: the speed now is half a step of acceleration on.
+                    speed: MetersPerSecond((v.speed.0 + 0.5 * v.accel.0 * self.sumo_step.0).clamp(0.0, v.limits.max_speed_mps.0)),
                     accel: v.accel,
                     along: v.along,
                     route: v.route.clone(),
