@@ -103,23 +103,6 @@ impl Reference {
         Reference { anchors, tail }
     }
 
-    /// A reference following another motion from `shift` seconds into it (the previous plan),
-    /// holding at its end unless `tail` says otherwise.
-    pub fn of_motion(m: &AlongMotion, shift: f64, tail: Tail) -> Reference {
-        let mut anchors = Vec::new();
-        let h = m.h;
-        let first = (shift / h).floor() as usize;
-        anchors.push((0.0, m.at(shift).0));
-        for i in first + 1..m.s.len() {
-            let t = i as f64 * h - shift;
-            if t > 1e-9 {
-                let p = m.s[i].max(anchors.last().map_or(f64::NEG_INFINITY, |a| a.1));
-                anchors.push((t, p));
-            }
-        }
-        Reference { anchors, tail }
-    }
-
     /// The reference position at time `t` (from now).
     pub fn at(&self, t: f64) -> f64 {
         let a = &self.anchors;
@@ -405,9 +388,8 @@ mod tests {
         let mid = |j: usize| 0.15 + 0.3 * j as f64;
         let r = Reference::of_grid(&[0, 1, 2, 3, 3, 3], mid, 0.15, 0.6, 20, 1.0);
         let m = track(AlongStart { s: 0.15, v: 0.5, a: 0.0 }, &r, 0.6, 5, &lab());
-        let (s, v, a) = m.at(0.6);
-        let r2 = Reference::of_motion(&m, 0.6, Tail::Hold);
-        let m2 = track(AlongStart { s, v, a }, &r2, 0.6, 5, &lab());
+        let (s, _, _) = m.at(0.6);
+        let m2 = m.shifted(0.6, s, 5);
         check_limits(&m2, &lab());
         assert!(*m2.s.last().unwrap() <= *m.s.last().unwrap() + 1e-6, "went past the previous hold point");
     }

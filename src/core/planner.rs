@@ -26,7 +26,7 @@ use super::ce::{CeInstance, CeOptions, CeSolution, CeSolver, CeStatus, CeVehicle
 use super::corridor::{Corridor, GridFrame};
 use super::feasibility::{filter_library, AlongState, FilterOutcome, Kinematics};
 use super::refine::{RefineOptions, Refinement, Refiner, StartState};
-use super::motion::{track_to_a_middle, AlongMotion, AlongStart, MotionLimits, Reference, Tail};
+use super::motion::{track_to_a_middle, AlongMotion, AlongStart, MotionLimits, Reference};
 use super::occupancy::{BodyRaster, Footprints, END_TOLERANCE_CELLS};
 use super::risk::LibraryFootprints;
 use super::settings::MotionModel;
@@ -348,8 +348,8 @@ pub struct Planner {
     rasters: Vec<BodyRaster>,
     motions: Vec<Vec<AlongMotion>>,
     foot: Vec<Footprints>,
-    /// Each vehicle's executed motion of the last cycle (cycle time, motion, tail): its fallback.
-    prev_motion: HashMap<VehicleId, (Seconds, AlongMotion, Tail)>,
+    /// Each vehicle's executed motion of the last cycle (cycle time, motion): its fallback.
+    prev_motion: HashMap<VehicleId, (Seconds, AlongMotion)>,
 }
 
 /// A vehicle's recommendation of the last cycle (`ce_warm_start`).
@@ -755,11 +755,8 @@ impl Planner {
             self.prev_motion.clear();
             for &i in &planned {
                 let vp = &out[i];
-                if let (Some(m), Some(path)) = (vp.motion.as_ref(), vp.path.as_ref()) {
-                    let leaving = vp.path_indices.last().is_some_and(|&ix| ix as usize + 1 >= path.len());
-                    let v_max = snapshot.vehicles[i].limits.max_speed_mps.0;
-                    let tail = if leaving { Tail::Continue(v_max) } else { Tail::Hold };
-                    self.prev_motion.insert(vp.id.clone(), (snapshot.time, m.clone(), tail));
+                if let Some(m) = vp.motion.as_ref() {
+                    self.prev_motion.insert(vp.id.clone(), (snapshot.time, m.clone()));
                 }
             }
         }
@@ -874,7 +871,7 @@ impl Planner {
                 motions.push(track_to_a_middle(start, &r, step, steps, &lim, tol, next_mid));
             }
             match self.prev_motion.get(&v.id) {
-                Some((t0, m, _)) if (snapshot.time.0 - t0.0) < m.duration() => motions.push(m.shifted(snapshot.time.0 - t0.0, start.s, steps)),
+                Some((t0, m)) if (snapshot.time.0 - t0.0) < m.duration() => motions.push(m.shifted(snapshot.time.0 - t0.0, start.s, steps)),
                 _ => {
                     let hold = Reference::of_grid(&vec![lib.start() as u32; n], mid, start.s, step, last, lim.v_max);
                     motions.push(track_to_a_middle(start, &hold, step, steps, &lim, tol, next_mid));

@@ -190,12 +190,12 @@ fn occupancy<'a>(v: &SampleVehicle<'a>, c: Choice) -> (&'a [Cell], Option<&'a [u
 fn cell_at(cells: &[Cell], hold: bool, t: usize) -> Cell { if hold { cells[0] } else { cells[t] } }
 
 /// The footprint option of a choice (the fallback row after the library).
-fn foot_option(_v: &SampleVehicle<'_>, c: Choice, f: &Footprints) -> usize { c.trajectory.unwrap_or(f.options().saturating_sub(1)) }
+fn foot_option(c: Choice, f: &Footprints) -> usize { c.trajectory.unwrap_or(f.options().saturating_sub(1)) }
 
 /// The first conflict between two vehicles' choices, if any (see the module doc).
 pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: Choice, (ia, ib): (usize, usize)) -> Option<Conflict> {
     if let (Some(fa), Some(fb)) = (va.foot, vb.foot) {
-        let (ka, kb) = (foot_option(va, ca, fa), foot_option(vb, cb, fb));
+        let (ka, kb) = (foot_option(ca, fa), foot_option(cb, fb));
         let n = fa.horizon().min(fb.horizon());
         let off = |v: &SampleVehicle<'_>, c: Choice, t: usize| c.trajectory.map_or(0, |k| v.offsets.get(k * v.horizon + t).copied().unwrap_or(0));
         // Two vehicles of one approach (a queue) whose bodies share a cell now may keep sharing

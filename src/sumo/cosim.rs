@@ -562,6 +562,8 @@ impl Controller {
             let bodies: Vec<Option<Vec<Body>>> =
                 (0..n).map(|i| self.vehicles[i].present.then(|| self.predict(i, now, dt, steps, stop[i]))).collect();
             let mut changed = false;
+            // How far from its plan's target a vehicle may be and still count as on its plan.
+            let tol = 0.5 * crate::core::occupancy::END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
             for i in 0..n {
                 for j in i + 1..n {
                     let (a, b) = (&self.vehicles[i], &self.vehicles[j]);
@@ -575,7 +577,6 @@ impl Controller {
                     // checked their bodies against each other and they execute exactly that
                     // (`occupancy_violations`); the guard is for plans that were not checked or
                     // are not followed (a vehicle it stopped, one the breaker released).
-                    let tol = 0.5 * crate::core::occupancy::END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
                     let at_target = |v: &Tracked| v.profile.as_ref().and_then(|p| p.target(now)).is_some_and(|x| (x.0 - v.along.0).abs() <= tol);
                     let on_plan = |v: &Tracked, k: usize| v.controlled && !v.forced && !stop[k] && !v.off_plan && v.plan_clean && v.checked.is_some() && at_target(v);
                     if on_plan(a, i) && on_plan(b, j) && a.checked.as_ref().map(|c| c.0) == b.checked.as_ref().map(|c| c.0) {
