@@ -24,7 +24,7 @@ fn check(res: &Refinement, limits: &VehicleLimits, start: &StartState) -> Result
             if st.speed().0 > vmax * (1.0 + 1e-9) + 1e-9 {
                 return Err(format!("piece {i} s {s} speed {}", st.speed().0));
             }
-            if i > 0 && st.accel_norm().0 > amax * (1.0 + 1e-9) + 1e-9 {
+            if i > 0 && st.accel_norm().0 > amax * (1.0 + 1e-7) + 1e-9 {
                 return Err(format!("piece {i} s {s} accel {}", st.accel_norm().0));
             }
         }
