@@ -29,7 +29,8 @@ use super::refine::{RefineOptions, Refinement, Refiner, StartState};
 use super::motion::{track_to_a_middle, AlongMotion, AlongStart, MotionLimits, Reference};
 use super::occupancy::{BodyRaster, Footprints, END_TOLERANCE_CELLS};
 use super::risk::LibraryFootprints;
-use super::settings::MotionModel;
+use super::settings::{MotionModel, Recommendation};
+use super::ce::efficient::Preferred;
 use super::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
 use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
@@ -271,6 +272,9 @@ pub struct CeReport {
     pub iterations: u64,
     /// The solver's error, if it failed.
     pub error: Option<String>,
+    /// `recommendation = "preferred"`: vehicles moved to a more preferred trajectory after the
+    /// solve (risk not raised, CE constraints kept; `core::ce::efficient`).
+    pub preference_moves: usize,
 }
 
 /// Wall time of each stage of a cycle, from the injected clock.
@@ -350,6 +354,8 @@ pub struct Planner {
     foot: Vec<Footprints>,
     /// Each vehicle's executed motion of the last cycle (cycle time, motion): its fallback.
     prev_motion: HashMap<VehicleId, (Seconds, AlongMotion)>,
+    /// The preferred-recommendation stage's storage (`recommendation = "preferred"`).
+    preferred: Preferred,
 }
 
 /// A vehicle's recommendation of the last cycle (`ce_warm_start`).
@@ -439,6 +445,7 @@ impl Planner {
             motions: Vec::new(),
             foot: Vec::new(),
             prev_motion: HashMap::new(),
+            preferred: Preferred::default(),
         })
     }
 
@@ -683,6 +690,7 @@ impl Planner {
                     objective: sol.objective,
                     iterations: sol.iterations,
                     error: None,
+                    preference_moves: 0,
                 };
                 (sol.p, rep)
             }
@@ -693,14 +701,24 @@ impl Planner {
                 };
                 let p: Vec<Vec<f64>> = instance.vehicles.iter().map(|v| v.p0.clone()).collect();
                 let objective_at_p0 = objective_at(&instance, &p);
-                let rep = CeReport { status: CeStatus::FallbackP0, objective_at_p0, objective: objective_at_p0, iterations: 0, error: Some(error) };
+                let rep = CeReport { status: CeStatus::FallbackP0, objective_at_p0, objective: objective_at_p0, iterations: 0, error: Some(error), preference_moves: 0 };
                 (p, rep)
             }
         };
+        // Least risk first, then each vehicle's most preferred (beyond the paper), in right-of-way order.
+        let ranks = self.ranks(snapshot, &out, &planned);
+        let (mut p, mut ce) = (p, ce);
+        if self.settings.recommendation == Recommendation::Preferred && !planned.is_empty() {
+            let mut order: Vec<usize> = (0..planned.len()).collect();
+            order.sort_by_key(|&j| ranks[j]);
+            if let Ok(r) = self.preferred.more_preferred(&instance, &mut p, &order) {
+                ce.preference_moves = r.moves;
+                ce.objective = r.objective_after;
+            }
+        }
         let t_ce = clock.now();
 
         // 5. Sampling and safety layer (resolving in the guards' right-of-way order).
-        let ranks = self.ranks(snapshot, &out, &planned);
         let sv: Vec<SampleVehicle<'_>> = planned
             .iter()
             .enumerate()

@@ -66,6 +66,21 @@ pub enum MotionModel {
     Paper,
 }
 
+/// Which recommendation the IM hands out among the CE-feasible ones (`planner.recommendation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Recommendation {
+    /// Beyond the paper (default): least risk first, then each vehicle's most preferred — the
+    /// solver's recommendation, then vehicles in right-of-way order moved to the trajectory they
+    /// prefer most (largest `p0`; the fastest at the paper's preferences) where the risk does not
+    /// rise and every CE constraint still holds (`core::ce::efficient`).
+    #[default]
+    Preferred,
+    /// The paper's eqs. (6)–(12) as stated: the least-risk recommendation the solver reaches,
+    /// whatever its efficiency (vehicles without a risk point keep `p0`).
+    LeastRisk,
+}
+
 /// Planner parameters (paper Sects. III–V).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -116,6 +131,10 @@ pub struct PlannerSettings {
     pub motion: MotionModel,
     /// Jerk limit of the executed motion (`motion = "body"`), in metres per second cubed (> 0).
     pub max_jerk_mps3: f64,
+    /// Which CE-feasible recommendation the IM hands out: `preferred` (default: least risk,
+    /// then each vehicle's most preferred trajectory) or `least-risk` (the paper's)
+    /// ([`Recommendation`]).
+    pub recommendation: Recommendation,
 }
 
 impl Default for PlannerSettings {
@@ -138,6 +157,7 @@ impl Default for PlannerSettings {
             bezier_degree: 5,
             motion: MotionModel::Body,
             max_jerk_mps3: 10.0,
+            recommendation: Recommendation::Preferred,
         }
     }
 }

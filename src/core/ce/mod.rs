@@ -62,6 +62,7 @@
 //! objectives on instances with many vehicles (Ipopt stops at the first local optimum). The
 //! problem statement itself is the format document's, unchanged.
 
+pub mod efficient;
 pub mod gen;
 pub mod ipm;
 pub mod problem;

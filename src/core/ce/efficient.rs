@@ -1,0 +1,198 @@
+//! The preferred recommendation among the least-risk ones (beyond the paper).
+//!
+//! The paper's problem (eqs. 6–12) minimises the collision risk `sum_m p^m` under the CE
+//! constraints and nothing else: where no risk point links a vehicle to another, its row stays at
+//! `p0`, and among recommendations of (nearly) the same risk the solver returns whichever vertex
+//! it reached first, e.g. the farther vehicle first. A vehicle then draws a slow trajectory with
+//! the probability `p0` gives it (about one in five "wait first" at the paper's preferences) with
+//! nobody around.
+//!
+//! [`more_preferred`] is a second, lexicographic stage: starting from the solver's
+//! recommendation it moves vehicles, one at a time in the given order (the right-of-way order:
+//! the vehicle nearest to the box first), to the floored vertex `1 - (k-1) eps` of the trajectory
+//! it prefers most (largest `p0`, i.e. largest MNL utility `V_n` of eq. 5: with the paper's
+//! `alpha = 0, beta = 1` the fastest; among equal `p0` the larger `s`) that keeps
+//! - the objective no larger than the solver's (the risk is never worse), and
+//! - every vehicle's CE slack no lower than `min(0, its slack before)` (so a CE-feasible input
+//!   stays a correlated equilibrium of the paper's problem: eq. 10 holds for every vehicle),
+//!
+//! and only if the move raises the vehicle's expected utility `sum_n p_n ln p0_n` (`V_n` up to
+//! a constant). Passes repeat until nothing moves (at most [`MAX_PASSES`]). The cost is one
+//! incremental evaluation per candidate (the moved vehicle's risk points and its neighbours'
+//! slacks).
+
+use super::problem::{Problem, Work};
+use super::{CeError, CeInstance};
+
+/// Largest number of passes over the vehicles.
+pub const MAX_PASSES: usize = 3;
+
+/// Relative tolerance on "the objective is no larger" (rounding of the incremental evaluation).
+const OBJ_TOL: f64 = 1e-12;
+
+/// What [`more_preferred`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PreferenceReport {
+    /// Vehicles moved to a more preferred vertex (counted once per move).
+    pub moves: usize,
+    /// Expected utility `sum_i sum_n p_n ln p0_n` before.
+    pub utility_before: f64,
+    /// Expected utility after.
+    pub utility_after: f64,
+    /// Objective before (the solver's).
+    pub objective_before: f64,
+    /// Objective after (never larger).
+    pub objective_after: f64,
+}
+
+/// Reusable storage.
+#[derive(Debug, Clone, Default)]
+pub struct Preferred {
+    pb: Problem,
+    work: Work,
+    x: Vec<f64>,
+    row: Vec<f64>,
+    cand: Vec<usize>,
+}
+
+impl Preferred {
+    /// Improve `p` (the solver's recommendation for `inst`, one row per vehicle) in place; see
+    /// the module doc. `order` lists vehicle indices, first served first; vehicles missing from
+    /// it are not moved. Fails only if `inst` is malformed or `p` does not fit it.
+    pub fn more_preferred(&mut self, inst: &CeInstance, p: &mut [Vec<f64>], order: &[usize]) -> Result<PreferenceReport, CeError> {
+        self.pb.compile_from(inst)?;
+        let pb = &self.pb;
+        if p.len() != pb.nv || (0..pb.nv).any(|i| p[i].len() != pb.off[i + 1] - pb.off[i]) {
+            return Err(CeError::Invalid { field: "p".into(), reason: "does not match the instance's vehicles and libraries".into() });
+        }
+        self.x.clear();
+        for row in p.iter() {
+            self.x.extend_from_slice(row);
+        }
+        let x = &mut self.x;
+        let w = &mut self.work;
+        pb.prepare(x, w);
+        let eff = |x: &[f64], i: usize| (pb.off[i]..pb.off[i + 1]).map(|g| x[g] * pb.p0[g].ln()).sum::<f64>();
+        let total_eff = |x: &[f64]| (0..pb.nv).map(|i| eff(x, i)).sum::<f64>();
+        let f0 = pb.objective_prepared(w);
+        let cap = f0 + OBJ_TOL * f0.abs().max(1e-300);
+        let mut rep = PreferenceReport { utility_before: total_eff(x), objective_before: f0, ..Default::default() };
+        // A vehicle's slack may be slightly negative on input (the solver accepts -SLACK_TOL):
+        // a move must then not lower it further.
+        let floor: Vec<f64> = (0..pb.nv).map(|i| pb.slack_prepared(i, x, w).min(0.0)).collect();
+        let slack_ok = |i: usize, x: &[f64], w: &Work| pb.slack_prepared(i, x, w) >= floor[i];
+        for _ in 0..MAX_PASSES {
+            let mut moved = false;
+            for &i in order.iter().filter(|&&i| i < pb.nv) {
+                let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+                let k = hi - lo;
+                if k < 2 {
+                    continue;
+                }
+                let here = eff(x, i);
+                self.cand.clear();
+                self.cand.extend(0..k);
+                self.cand.sort_by(|&a, &b| pb.p0[lo + b].total_cmp(&pb.p0[lo + a]).then(pb.s[lo + b].total_cmp(&pb.s[lo + a])).then(a.cmp(&b)));
+                self.row.clear();
+                self.row.extend_from_slice(&x[lo..hi]);
+                for &n in &self.cand {
+                    let u = |g: usize| pb.p0[g].ln();
+                    let vertex_u = pb.row_tot[i] * u(lo + n) - pb.eps * (0..k).map(|m| u(lo + n) - u(lo + m)).sum::<f64>();
+                    if vertex_u <= here + 1e-12 * here.abs().max(1.0) {
+                        break; // sorted by p0: no later candidate is more preferred
+                    }
+                    pb.set_pure(x, i, n);
+                    pb.update_vehicle(i, x, w);
+                    let ok = pb.objective_prepared(w) <= cap && slack_ok(i, x, w) && neighbours(pb, i).all(|j| slack_ok(j, x, w));
+                    if ok {
+                        rep.moves += 1;
+                        moved = true;
+                        break;
+                    }
+                    x[lo..hi].copy_from_slice(&self.row);
+                    pb.update_vehicle(i, x, w);
+                }
+            }
+            if !moved {
+                break;
+            }
+        }
+        // Final check on a fresh evaluation (no drift of the incremental one).
+        pb.prepare(x, w);
+        let f1 = pb.objective_prepared(w);
+        if f1 > cap || (0..pb.nv).any(|i| !slack_ok(i, x, w)) {
+            // Never hand back something worse than the input: keep the solver's point.
+            return Ok(PreferenceReport { moves: 0, utility_after: rep.utility_before, objective_after: f0, ..rep });
+        }
+        rep.utility_after = total_eff(x);
+        rep.objective_after = f1;
+        for (i, row) in p.iter_mut().enumerate() {
+            row.copy_from_slice(&x[pb.off[i]..pb.off[i + 1]]);
+        }
+        Ok(rep)
+    }
+}
+
+/// The other vehicles that share a risk point with `i` (with repeats).
+fn neighbours(pb: &Problem, i: usize) -> impl Iterator<Item = usize> + '_ {
+    pb.vmem(i).iter().flat_map(move |&e| pb.rp_members(pb.mem_rp[e]).map(|b| pb.mem_vehicle[b])).filter(move |&j| j != i)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{CeMember, CeRiskPoint, CeVehicle};
+    use super::*;
+
+    fn veh(id: &str, p0: &[f64], s: &[f64]) -> CeVehicle { CeVehicle { id: id.into(), p0: p0.to_vec(), s: s.to_vec() } }
+
+    fn inst(vehicles: Vec<CeVehicle>, risk_points: Vec<CeRiskPoint>) -> CeInstance {
+        CeInstance { format: "ce-instance/1".into(), epsilon: 1e-4, d_tor: 2, vehicles, risk_points }
+    }
+
+    fn objective(inst: &CeInstance, p: &[Vec<f64>]) -> (f64, Vec<f64>) {
+        let mut pb = Problem::default();
+        pb.compile_from(inst).unwrap();
+        let x: Vec<f64> = p.iter().flatten().copied().collect();
+        let mut w = Work::default();
+        let mut sl = Vec::new();
+        let f = pb.eval(&x, &mut w, &mut sl);
+        (f, sl)
+    }
+
+    #[test]
+    fn a_vehicle_alone_goes_to_its_preferred_trajectory() {
+        let i = inst(vec![veh("a", &[0.5, 0.3, 0.2], &[5.0, 4.0, 3.0])], vec![]);
+        let mut p = vec![i.vehicles[0].p0.clone()];
+        let r = Preferred::default().more_preferred(&i, &mut p, &[0]).unwrap();
+        assert_eq!(r.moves, 1);
+        assert!((p[0][0] - (1.0 - 2e-4)).abs() < 1e-12 && p[0][1] == 1e-4);
+        assert!(r.utility_after > r.utility_before);
+    }
+
+    #[test]
+    fn risk_never_rises_and_the_first_in_order_goes_first() {
+        // Two vehicles whose fast trajectories (0) share a cell; both start at p0.
+        let rp = CeRiskPoint {
+            cell: [0, 0, 1],
+            members: vec![CeMember { vehicle: 0, trajectories: vec![0], d: 1 }, CeMember { vehicle: 1, trajectories: vec![0], d: 1 }],
+        };
+        let i = inst(vec![veh("a", &[0.6, 0.4], &[5.0, 3.0]), veh("b", &[0.6, 0.4], &[5.0, 3.0])], vec![rp]);
+        // A least-risk recommendation: b goes first, a yields.
+        let mut p = vec![vec![1e-4, 1.0 - 1e-4], vec![1.0 - 1e-4, 1e-4]];
+        let (f0, sl0) = objective(&i, &p);
+        let r = Preferred::default().more_preferred(&i, &mut p, &[0, 1]).unwrap();
+        let (f1, sl) = objective(&i, &p);
+        assert!(f1 <= f0 * (1.0 + 1e-12), "{f1} > {f0}");
+        assert!(sl.iter().zip(&sl0).all(|(&g, &g0)| g >= g0.min(0.0)), "{sl:?} vs {sl0:?}");
+        // a cannot take the fast trajectory without raising the risk: nothing moves.
+        assert_eq!(r.moves, 0);
+        assert_eq!(p[0][1], 1.0 - 1e-4);
+    }
+
+    #[test]
+    fn a_mismatched_recommendation_is_refused() {
+        let i = inst(vec![veh("a", &[0.5, 0.5], &[1.0, 0.0])], vec![]);
+        let mut p = vec![vec![1.0]];
+        assert!(Preferred::default().more_preferred(&i, &mut p, &[0]).is_err());
+    }
+}
