@@ -704,6 +704,7 @@ fn run_scenario(base: &Scenario, d: &Draw, safety_layer: bool, guard: bool) -> S
         v.alpha = p.alpha;
         v.beta = p.beta;
     }
+    s.apply_profile();
     s
 }
 

@@ -153,12 +153,32 @@ impl VehicleSpec {
     pub fn preference(&self) -> Preference { Preference { alpha: self.alpha, beta: self.beta } }
 }
 
+/// Which set of choices a scenario runs with (`profile`, top level of the file).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Profile {
+    /// ceim's defaults and the file's settings as written (README "Where ceim differs from the
+    /// paper").
+    #[default]
+    Ceim,
+    /// The paper exactly: every beyond-the-paper switch is set to the paper's reading whatever the
+    /// file says — `planner.motion = "paper"` (one cell per step, Bézier refinement),
+    /// `planner.safety_layer = false` (independent sampling), `planner.recommendation =
+    /// "least-risk"`, `planner.commit_box`, `planner.kinematic_filter`, `planner.ce_warm_start`
+    /// off, and `controller.guard = false` (no last-line guard, no deadlock breaker). The grid,
+    /// horizon, preferences and the scenario itself stay as written.
+    Paper,
+}
+
 /// A whole scenario file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Scenario {
     /// Short name, used in output rows.
     pub name: String,
+    /// `ceim` (default) or `paper`: the paper's reading of every beyond-the-paper switch
+    /// ([`Profile`]).
+    pub profile: Profile,
     /// What the scenario is and how its initial states were chosen.
     pub description: String,
     /// Seed for SUMO (`--seed`) and for the planner's RNG.
@@ -356,6 +376,7 @@ impl Default for Scenario {
         vtypes.insert("car".to_string(), VehicleLimits::default());
         Self {
             name: "unnamed".to_string(),
+            profile: Profile::Ceim,
             description: String::new(),
             seed: 1,
             geometry: CrossroadGeometry::default(),
@@ -386,8 +407,30 @@ impl Scenario {
         Ok(s)
     }
 
-    /// Parse TOML text (no validation). The error is one line naming the field.
+    /// Parse TOML text (no validation; the profile applied). The error is one line naming the
+    /// field.
     pub fn parse(text: &str) -> Result<Scenario, String> {
+        let mut s = Self::parse_raw(text)?;
+        s.apply_profile();
+        Ok(s)
+    }
+
+    /// Set every beyond-the-paper switch to the paper's reading if `profile = "paper"`
+    /// ([`Profile::Paper`]); idempotent.
+    pub fn apply_profile(&mut self) {
+        if self.profile == Profile::Paper {
+            let p = &mut self.planner;
+            p.motion = crate::core::settings::MotionModel::Paper;
+            p.safety_layer = false;
+            p.recommendation = crate::core::settings::Recommendation::LeastRisk;
+            p.commit_box = false;
+            p.kinematic_filter = false;
+            p.ce_warm_start = false;
+            self.controller.guard = false;
+        }
+    }
+
+    fn parse_raw(text: &str) -> Result<Scenario, String> {
         toml::from_str(text).map_err(|e| {
             let msg = e.message().trim().to_string();
             match e.span() {
