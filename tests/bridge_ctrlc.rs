@@ -21,9 +21,13 @@ fn ctrl_c_stops_every_car_and_record_writes_csv() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn ceim-bridge");
-    // Wait until the cars are driving.
+    // Wait until the cars are driving, and for a second of recording.
     let t0 = Instant::now();
     while t0.elapsed() < Duration::from_secs(10) && !sim.states().iter().any(|s| s.speed > 0.2) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let t_drive = Instant::now();
+    while t_drive.elapsed() < Duration::from_secs(1) && sim.states().iter().any(|s| s.speed > 0.2) {
         std::thread::sleep(Duration::from_millis(20));
     }
     assert!(sim.states().iter().any(|s| s.speed > 0.2), "cars never drove");
