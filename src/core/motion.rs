@@ -85,11 +85,26 @@ impl Reference {
     /// vehicle's current cell) over cell middles `mid(j)`, from `s0`; `last` is the last index of
     /// the grid path (reaching it = leaving, tail at `v_leave`).
     pub fn of_grid(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64) -> Reference {
+        Self::of_grid_with_lead(path_indices, mid, s0, step, last, v_leave, false)
+    }
+
+    /// [`Reference::of_grid`]; with `keep_lead`, a vehicle ahead of its current cell's middle
+    /// keeps that lead at every move but the last (its anchors are `mid + lead`, still inside each
+    /// cell: the lead is under half a cell), so the fastest trajectory is one cell per step from
+    /// where the vehicle *is* instead of pulling it back to the middles (which cost up to half a
+    /// cell per cycle). The last anchor, where a hold would begin, stays at the middle.
+    pub fn of_grid_with_lead(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64, keep_lead: bool) -> Reference {
         let mut anchors = vec![(0.0, s0)];
         let mut pos = s0;
+        let lead = match path_indices.first() {
+            Some(&l) if keep_lead => (s0 - mid(l as usize)).max(0.0),
+            _ => 0.0,
+        };
+        let last_move = (1..path_indices.len()).rev().find(|&k| path_indices[k] != path_indices[k - 1]);
         for k in 1..path_indices.len() {
             if path_indices[k] != path_indices[k - 1] {
-                pos = pos.max(mid(path_indices[k] as usize));
+                let extra = if Some(k) == last_move { 0.0 } else { lead };
+                pos = pos.max(mid(path_indices[k] as usize) + extra);
                 anchors.push((k as f64 * step, pos));
             }
         }

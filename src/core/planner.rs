@@ -885,7 +885,7 @@ impl Planner {
             let tol = 0.5 * END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
 
             for tr in lib.iter() {
-                let r = Reference::of_grid(tr, mid, start.s, step, last, lim.v_max);
+                let r = Reference::of_grid_with_lead(tr, mid, start.s, step, last, lim.v_max, true);
                 motions.push(track_to_a_middle(start, &r, step, steps, &lim, tol, next_mid));
             }
             match self.prev_motion.get(&v.id) {
