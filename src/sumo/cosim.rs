@@ -301,10 +301,11 @@ impl Controller {
     /// A controller running `method`: a planner method of [`baselines::PLANNER_METHODS`], or a
     /// `sumo-*` method (no planner: the vehicles stay under SUMO's default speed mode).
     pub fn with_method(scenario: &Scenario, net: &Network, seed: u64, method: &str) -> Result<Controller, CosimError> {
+        let settings = scenario.method_settings(method);
         let method = if method.starts_with("sumo-") {
             None
         } else {
-            Some(baselines::build(method, scenario.planner.clone(), scenario.geometry.clone(), seed)?)
+            Some(baselines::build(method, settings.clone(), scenario.geometry.clone(), seed)?)
         };
         let mut vehicles = Vec::new();
         let mut index = HashMap::new();
@@ -313,7 +314,7 @@ impl Controller {
             index.insert(t.id.clone(), vehicles.len());
             vehicles.push(t);
         }
-        let frame = crate::core::grid::Grid::new(&scenario.geometry, &scenario.planner).ok().map(|g| crate::core::corridor::GridFrame::of_grid(&g));
+        let frame = crate::core::grid::Grid::new(&scenario.geometry, &settings).ok().map(|g| crate::core::corridor::GridFrame::of_grid(&g));
         Ok(Controller {
             controlled_plan_cycles: 0,
             occupancy_checks: 0,
@@ -322,14 +323,14 @@ impl Controller {
             max_jerk_mps3: 0.0,
             frame,
             method,
-            settings: scenario.planner.clone(),
             executed_conflicts: 0,
             holds: 0,
             method_fallbacks: 0,
             vehicles,
             index,
             zone: scenario.geometry.control_zone_m,
-            period: scenario.planner.planning_period_s,
+            period: settings.planning_period_s,
+            settings,
             sumo_step: scenario.sumo.step_length_s,
             next_plan: Seconds::ZERO,
             seed,
