@@ -23,7 +23,7 @@ fn summary(dir: &Path) -> serde_json::Value {
 fn malformed_scenario_is_one_line_naming_file_and_field() {
     let dir = tmp_dir("malformed");
     let text = std::fs::read_to_string(root().join("scenarios/paper/two-vehicle.toml")).unwrap();
-    let text = text.replace("step_s = 0.6", "step_s = \"fast\"").replace("../../sumo-nets", &root().join("sumo-nets").display().to_string());
+    let text = text.replace("step_s = 0.3", "step_s = \"fast\"").replace("../../sumo-nets", &root().join("sumo-nets").display().to_string());
     assert!(text.contains("\"fast\""));
     let f = dir.join("broken.toml");
     std::fs::write(&f, text).unwrap();

@@ -156,6 +156,8 @@ mod planner_level {
         let mut sc = Scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/road/flow-600.toml")).unwrap();
         sc.planner.kinematic_filter = filter;
         sc.planner.motion = ceim::core::settings::MotionModel::Paper;
+        // The case below is built for 1 s grid steps (the road files' step before it became cell / v_max).
+        sc.planner.step_s = Seconds(1.0);
         let limits = sc.vtypes["car"];
         let mk = |id: &str, approach, offset: f64, speed: f64| {
             VehicleState::on_crossroad_route(VehicleId::new(id), &sc.geometry, approach, Turn::Straight, 0, Meters(offset), MetersPerSecond(speed), Preference::default(), limits).unwrap()
