@@ -187,6 +187,7 @@ struct Tracked {
     checked: Option<(Seconds, Vec<Vec<Cell>>)>,
     /// Acceleration at the previous SUMO step while controlled (for the executed jerk).
     prev_accel: Option<f64>,
+    max_jerk: f64,
     /// Its body covers a cell outside its checked footprint now (it does not follow its plan).
     off_plan: bool,
     /// Its current plan's choice is in no conflict the safety layer left: only then may the guard
@@ -209,6 +210,8 @@ pub struct VehicleOutcome {
     pub arrived: bool,
     /// Stops after moving.
     pub brakes: u32,
+    /// Largest |jerk| of its executed motion while controlled, m/s³.
+    pub max_jerk_mps3: f64,
     /// Zone entry time.
     pub zone_entry: Option<Seconds>,
     /// Zone exit time.
@@ -382,6 +385,7 @@ impl Controller {
             along: Meters::ZERO,
             checked: None,
             prev_accel: None,
+            max_jerk: 0.0,
             off_plan: false,
             plan_clean: false,
         })
@@ -795,7 +799,8 @@ impl Controller {
                 continue;
             }
             if let Some(a0) = v.prev_accel {
-                self.max_jerk_mps3 = self.max_jerk_mps3.max((v.accel.0 - a0).abs() / dt);
+                v.max_jerk = v.max_jerk.max((v.accel.0 - a0).abs() / dt);
+                self.max_jerk_mps3 = self.max_jerk_mps3.max(v.max_jerk);
             }
             v.prev_accel = Some(v.accel.0);
             let (Some(frame), Some((t0, rows))) = (self.frame.as_ref(), v.checked.as_ref()) else { continue };
@@ -832,6 +837,7 @@ impl Controller {
                 length: v.limits.length_m,
                 arrived: v.arrived,
                 brakes: v.brakes.count,
+                max_jerk_mps3: v.max_jerk,
                 zone_entry: v.zone_entry,
                 zone_exit: v.zone_exit,
                 box_in_out: (v.path.junction_entry(), v.path.junction_exit()),
