@@ -13,7 +13,7 @@
 //!   drops on `--resume`. Messages are folded onto one line so every record is one line. When the
 //!   batch ends (also on Ctrl-C) the file is rewritten sorted by run id
 //!   ([`RunsFile::finish_sorted`]): the completion order depends on `--jobs` and scheduling, the
-//!   finished file only on the batch (apart from the wall-clock columns `planning_hz`, `wall_s`).
+//!   finished file only on the batch (apart from the wall-clock columns `planner_capacity_hz`, `wall_s`).
 //! - **Failed runs** (SUMO died, planner error, timeout, even a panic) become rows with status
 //!   `error` and the message; the batch goes on. Interrupted runs (Ctrl-C) write no row, so
 //!   `--resume` redoes them.
@@ -314,7 +314,7 @@ impl BatchSpec {
     }
 }
 
-const FIXED: [&str; 14] = [
+const FIXED: [&str; 15] = [
     "run_id",
     "seed",
     "method",
@@ -324,11 +324,12 @@ const FIXED: [&str; 14] = [
     "brakes_total",
     "collisions",
     "overlaps",
-    "planning_hz",
+    "planner_capacity_hz",
     "wall_s",
     "guard",
     "guard_interventions",
     "deadlock_breaks",
+    "max_jerk_mps3",
 ];
 
 /// One vehicle's part of a row.
@@ -364,7 +365,7 @@ pub struct RunRecord {
     /// Geometric body overlaps (the second collision judge).
     pub overlaps: u64,
     /// Planning cycles per second of planner time (timing column).
-    pub planning_hz: f64,
+    pub planner_capacity_hz: f64,
     /// Wall time of the run, in seconds (timing column).
     pub wall_s: f64,
     /// Whether the controller's safety guard was on (`BatchSpec::guard`).
@@ -373,6 +374,9 @@ pub struct RunRecord {
     pub guard_interventions: u64,
     /// Vehicles released by the deadlock breaker.
     pub deadlock_breaks: u64,
+    /// Largest |jerk| of an executed motion over the vehicles, m/s³ (`summary.json`
+    /// `max_jerk_mps3`; the stops are the brakes columns).
+    pub max_jerk_mps3: f64,
     /// Per vehicle, in `BatchSpec::vehicles` order.
     pub vehicles: Vec<VehicleRecord>,
     /// Empty when ok; else `<status>: <message>` on one line.
@@ -394,11 +398,12 @@ impl RunRecord {
             opt(&self.brakes_total),
             self.collisions.to_string(),
             self.overlaps.to_string(),
-            self.planning_hz.to_string(),
+            self.planner_capacity_hz.to_string(),
             self.wall_s.to_string(),
             self.guard.to_string(),
             self.guard_interventions.to_string(),
             self.deadlock_breaks.to_string(),
+            self.max_jerk_mps3.to_string(),
         ];
         for v in &self.vehicles {
             f.push(v.alpha.to_string());
@@ -409,7 +414,7 @@ impl RunRecord {
         f
     }
 
-    /// The fields without the timing columns (`planning_hz`, `wall_s`): equal for equal inputs.
+    /// The fields without the timing columns (`planner_capacity_hz`, `wall_s`): equal for equal inputs.
     pub fn deterministic_fields(&self) -> Vec<String> {
         let mut f = self.fields();
         f[9].clear();
@@ -454,11 +459,12 @@ impl RunRecord {
             brakes_total: onum(g(6), "brakes_total")?,
             collisions: num(g(7), "collisions")?,
             overlaps: num(g(8), "overlaps")?,
-            planning_hz: num(g(9), "planning_hz")?,
+            planner_capacity_hz: num(g(9), "planner_capacity_hz")?,
             wall_s: num(g(10), "wall_s")?,
             guard: num(g(11), "guard")?,
             guard_interventions: num(g(12), "guard_interventions")?,
             deadlock_breaks: num(g(13), "deadlock_breaks")?,
+            max_jerk_mps3: num(g(14), "max_jerk_mps3")?,
             vehicles,
             message: g(want - 1).to_string(),
         })
@@ -726,11 +732,12 @@ pub fn run_draw(
         brakes_total: None,
         collisions: 0,
         overlaps: 0,
-        planning_hz: 0.0,
+        planner_capacity_hz: 0.0,
         wall_s: 0.0,
         guard: spec.guard,
         guard_interventions: 0,
         deadlock_breaks: 0,
+        max_jerk_mps3: 0.0,
         vehicles: d.prefs.iter().map(|p| VehicleRecord { alpha: p.alpha, beta: p.beta, brakes: None }).collect(),
         message: String::new(),
     };
@@ -768,16 +775,17 @@ pub fn run_draw(
             }
             rec.ok = s.status.is_ok();
             if !rec.ok {
-                let st = serde_json::to_value(s.status).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
+                let st = s.status.name();
                 rec.message = format!("{st}: {}", s.message.as_deref().unwrap_or(""));
             }
             rec.t_total_s = s.t_total_s;
             rec.d_min_m = s.d_min_m;
             rec.collisions = s.collisions as u64;
             rec.overlaps = s.overlaps as u64;
-            rec.planning_hz = s.planning_hz;
+            rec.planner_capacity_hz = s.planner_capacity_hz;
             rec.guard_interventions = s.guard_interventions;
             rec.deadlock_breaks = s.deadlock_breaks;
+            rec.max_jerk_mps3 = s.max_jerk_mps3;
             for (vr, id) in rec.vehicles.iter_mut().zip(&spec.vehicles) {
                 vr.brakes = s.vehicles.iter().find(|v| &v.id == id).map(|v| v.brakes);
             }
@@ -1362,11 +1370,12 @@ mod tests {
             brakes_total: Some(3),
             collisions: 1,
             overlaps: 0,
-            planning_hz: 12.5,
+            planner_capacity_hz: 12.5,
             wall_s: 0.1 + 0.2,
             guard: false,
             guard_interventions: 7,
             deadlock_breaks: 1,
+            max_jerk_mps3: 0.0,
             vehicles: vec![VehicleRecord { alpha: -0.1, beta: 1.0000000000000002, brakes: Some(1) }, VehicleRecord { alpha: 0.0, beta: 0.5, brakes: None }],
             message: "sumo_died: x, \"y\"\nlast line".into(),
         };
@@ -1411,11 +1420,12 @@ mod tests {
             brakes_total: Some(0),
             collisions: 0,
             overlaps: 0,
-            planning_hz: 1.0,
+            planner_capacity_hz: 1.0,
             wall_s: 1.0,
             guard: true,
             guard_interventions: 0,
             deadlock_breaks: 0,
+            max_jerk_mps3: 0.0,
             vehicles: vec![VehicleRecord { alpha: 0.0, beta: 1.0, brakes: Some(0) }; 2],
             message: String::new(),
         };
@@ -1446,11 +1456,12 @@ mod tests {
             brakes_total: Some(b),
             collisions: 0,
             overlaps: 0,
-            planning_hz: 0.0,
+            planner_capacity_hz: 0.0,
             wall_s: 0.0,
             guard: true,
             guard_interventions: 0,
             deadlock_breaks: 0,
+            max_jerk_mps3: 0.0,
             vehicles: vec![],
             message: String::new(),
         };

@@ -227,11 +227,11 @@ pub fn heading_from_nav(angle_deg: f64) -> f64 {
 pub struct ClosestPair {
     /// Centre-to-centre distance, in metres.
     pub d_m: f64,
-    /// Simulation time, in seconds.
+    /// Simulation time at which the minimum happened, in seconds.
     pub time_s: f64,
-    /// The two vehicles.
+    /// The first vehicle of the closest pair (id; the smaller of the two ids).
     pub a: String,
-    /// The two vehicles.
+    /// The second vehicle of the closest pair (id; the larger of the two, of another approach).
     pub b: String,
 }
 

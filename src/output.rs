@@ -63,6 +63,24 @@ pub enum RunStatus {
 impl RunStatus {
     /// Whether this status means success (exit code 0).
     pub fn is_ok(self) -> bool { self == RunStatus::Ok }
+    /// The name as in `summary.json` (`ok`, `setup_error`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            RunStatus::Ok => "ok",
+            RunStatus::Running => "running",
+            RunStatus::SetupError => "setup_error",
+            RunStatus::LaunchFailed => "launch_failed",
+            RunStatus::SumoDied => "sumo_died",
+            RunStatus::PlannerError => "planner_error",
+            RunStatus::Timeout => "timeout",
+            RunStatus::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// The `summary.json` spelling, so printed lines and files agree.
+impl std::fmt::Display for RunStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result { f.write_str(self.name()) }
 }
 
 /// Versions of the programs involved.
@@ -120,8 +138,12 @@ pub struct VehicleSummary {
     pub length_m: f64,
     /// Whether it reached the end of its route.
     pub arrived: bool,
-    /// Stops after moving (see `crate::metrics`).
+    /// Stops after moving (see `crate::metrics`): the vehicle's stops.
     pub brakes: u32,
+    /// Largest |jerk| of its executed motion while the controller drove it (SUMO's accelerations
+    /// differenced over one SUMO step), m/s³; 0 when it was never driven (`sumo-*` methods).
+    #[serde(default)]
+    pub max_jerk_mps3: f64,
     /// When its centre entered the control zone, in seconds (simulation time).
     pub zone_entry_s: Option<f64>,
     /// When its centre left the control zone, in seconds.
@@ -140,7 +162,7 @@ fn guard_default() -> bool { true }
 /// cycles longer than a wall-time budget) and so differ from run to run; every other field
 /// depends only on (scenario, method, seed, guard) — see `docs/reproducibility.md`.
 pub const WALL_CLOCK_FIELDS: &[&str] =
-    &["stages", "planning_hz", "controller_step", "sumo_step", "wall_time_s", "sumo_launch_s", "planning_wall_s", "real_time_factor", "cycles_over_budget"];
+    &["stages", "planner_capacity_hz", "controller_step", "sumo_step", "wall_time_s", "sumo_launch_s", "planning_wall_s", "real_time_factor", "cycles_over_budget"];
 
 /// `summary.json`. Wall-clock fields: [`WALL_CLOCK_FIELDS`] (marked "wall clock" below).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -163,7 +185,8 @@ pub struct Summary {
     pub t_total_s: Option<f64>,
     /// Minimum centre-to-centre distance between vehicles of different approaches, in metres.
     pub d_min_m: Option<f64>,
-    /// Where and between whom `d_min_m` happened.
+    /// When and between whom `d_min_m` happened: `d_m` (= `d_min_m`), simulation time `time_s`
+    /// and the two vehicles' ids `a` and `b` (`a` the smaller id; different approaches).
     pub d_min_at: Option<ClosestPair>,
     /// Number of SUMO-reported collisions.
     pub collisions: usize,
@@ -175,9 +198,14 @@ pub struct Summary {
     pub overlap_events: Vec<OverlapEvent>,
     /// Planning cycles run.
     pub planning_cycles: u64,
-    /// Planning frequency: cycles per wall second spent planning (1 / mean cycle time), in
-    /// hertz (wall clock).
-    pub planning_hz: f64,
+    /// Planner capacity: cycles per wall second spent planning (1 / mean cycle compute time), in
+    /// hertz (wall clock) — how often the planner *could* replan, not how often it did (that is
+    /// `planning_period_s`). Summaries before this name called it `planning_hz` (still read).
+    #[serde(alias = "planning_hz")]
+    pub planner_capacity_hz: f64,
+    /// The replanning period the run used (`planner.planning_period_s`), in seconds.
+    #[serde(default)]
+    pub planning_period_s: f64,
     /// Cycles in which the CE solver fell back to `p0` or failed.
     pub ce_fallbacks: u64,
     /// Whether the controller's safety guard and deadlock breaker were on (`[controller] guard`;
@@ -254,11 +282,12 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// Write `summary.json` (pretty, trailing newline) atomically (temp file + rename).
+    /// Write `summary.json` (pretty, trailing newline, numbers to [`SIGNIFICANT_DIGITS`])
+    /// atomically (temp file + rename).
     pub fn write(&self, dir: &Path) -> Result<(), OutputError> {
         let file = dir.join("summary.json");
         let tmp = dir.join("summary.json.tmp");
-        let mut text = serde_json::to_string_pretty(self).map_err(|source| OutputError::Json { file: file.clone(), source })?;
+        let mut text = to_json_rounded(self).map_err(|source| OutputError::Json { file: file.clone(), source })?;
         text.push('\n');
         std::fs::write(&tmp, text).map_err(|source| OutputError::Io { file: tmp.clone(), source })?;
         std::fs::rename(&tmp, &file).map_err(|source| OutputError::Io { file, source })
@@ -271,26 +300,71 @@ impl Summary {
     }
 }
 
+/// Significant digits of the floating-point numbers in `summary.json` (`11.649999999999999` →
+/// `11.65`, a 40.7215 µs stage median `4.07215e-5`): beyond the resolution of any quantity in it.
+pub const SIGNIFICANT_DIGITS: usize = 6;
+
+/// `x` rounded to `digits` significant digits.
+pub fn round_significant(x: f64, digits: usize) -> f64 {
+    if !x.is_finite() || x == 0.0 {
+        return x;
+    }
+    format!("{:.*e}", digits.saturating_sub(1), x).parse().unwrap_or(x)
+}
+
+/// Pretty JSON whose floats are rounded to [`SIGNIFICANT_DIGITS`] (field order kept).
+pub fn to_json_rounded<T: Serialize>(v: &T) -> Result<String, serde_json::Error> {
+    let mut buf = Vec::new();
+    let mut ser = serde_json::Serializer::with_formatter(&mut buf, Rounding(serde_json::ser::PrettyFormatter::new()));
+    v.serialize(&mut ser)?;
+    Ok(String::from_utf8(buf).expect("serde_json writes UTF-8"))
+}
+
+/// serde_json's pretty formatter, with floats rounded.
+struct Rounding<'a>(serde_json::ser::PrettyFormatter<'a>);
+
+impl serde_json::ser::Formatter for Rounding<'_> {
+    fn write_f64<W: ?Sized + std::io::Write>(&mut self, w: &mut W, value: f64) -> std::io::Result<()> {
+        write!(w, "{:?}", round_significant(value, SIGNIFICANT_DIGITS))
+    }
+    fn begin_array<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> { self.0.begin_array(w) }
+    fn end_array<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> { self.0.end_array(w) }
+    fn begin_array_value<W: ?Sized + std::io::Write>(&mut self, w: &mut W, first: bool) -> std::io::Result<()> { self.0.begin_array_value(w, first) }
+    fn end_array_value<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> { self.0.end_array_value(w) }
+    fn begin_object<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> { self.0.begin_object(w) }
+    fn end_object<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> { self.0.end_object(w) }
+    fn begin_object_key<W: ?Sized + std::io::Write>(&mut self, w: &mut W, first: bool) -> std::io::Result<()> { self.0.begin_object_key(w, first) }
+    fn begin_object_value<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> { self.0.begin_object_value(w) }
+    fn end_object_value<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> { self.0.end_object_value(w) }
+}
+
 /// One row of `vehicles.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VehicleRow {
     /// Run seed.
     pub seed: u64,
-    /// Simulation time, in seconds.
+    /// Simulation time, in seconds (column `t_s`).
+    #[serde(rename = "t_s", alias = "t")]
     pub t: f64,
     /// Vehicle id.
     pub id: String,
-    /// Centre x, in metres.
+    /// Centre x, in metres (column `x_m`).
+    #[serde(rename = "x_m", alias = "x")]
     pub x: f64,
-    /// Centre y, in metres.
+    /// Centre y, in metres (column `y_m`).
+    #[serde(rename = "y_m", alias = "y")]
     pub y: f64,
     /// Distance along its route polyline, in metres.
     pub along_m: f64,
-    /// Speed, in metres per second.
+    /// Speed, in metres per second (column `speed_mps`).
+    #[serde(rename = "speed_mps", alias = "speed")]
     pub speed: f64,
-    /// Acceleration, in metres per second squared.
+    /// Acceleration, in metres per second squared (column `accel_mps2`).
+    #[serde(rename = "accel_mps2", alias = "accel")]
     pub accel: f64,
-    /// Speed commanded by the IM for the coming step (empty when not controlled), in m/s.
+    /// Speed commanded by the IM for the coming step (empty when not controlled), in m/s
+    /// (column `cmd_speed_mps`).
+    #[serde(rename = "cmd_speed_mps", alias = "cmd_speed")]
     pub cmd_speed: Option<f64>,
     /// Whether the centre is in the control zone (IM-controlled).
     pub in_zone: bool,
@@ -303,7 +377,8 @@ pub struct PlanRow {
     pub seed: u64,
     /// Planning cycle.
     pub cycle: u64,
-    /// Simulation time of the snapshot, in seconds.
+    /// Simulation time of the snapshot, in seconds (column `t_s`).
+    #[serde(rename = "t_s", alias = "t")]
     pub t: f64,
     /// Vehicle id.
     pub id: String,

@@ -53,8 +53,8 @@ fn same_rows_for_any_jobs_and_sharding() {
     assert_eq!(ra.iter().map(|r| r[0].clone()).collect::<Vec<_>>(), ["0", "1", "2", "3"]);
     assert!(ra.iter().all(|r| r[3] == "ok"), "{ra:?}");
     // The noise differs between runs (4 distinct alpha draws of the first vehicle).
-    // (column 14: after the 14 fixed columns run_id … deadlock_breaks)
-    let alphas: std::collections::BTreeSet<&String> = ra.iter().map(|r| &r[14]).collect();
+    // (column 15: after the 15 fixed columns run_id … max_jerk_mps3)
+    let alphas: std::collections::BTreeSet<&String> = ra.iter().map(|r| &r[15]).collect();
     assert_eq!(alphas.len(), 4);
     assert_eq!(ra, rows(&b), "--jobs 1 vs --jobs 2");
     // Two workers finish in any order; the finished file is sorted all the same.

@@ -48,8 +48,10 @@ pub struct CompareRow {
     pub brakes_total: u32,
     /// SUMO collision events.
     pub collisions: u32,
-    /// Planning cycles per second of planning wall time, in Hz (0 for the `sumo-*` methods;
-    /// wall clock).
+    /// Planner capacity: planning cycles per second of planning wall time (1 / compute time,
+    /// not the replanning rate), in Hz (0 for the `sumo-*` methods; wall clock). Column
+    /// `planner_capacity_hz` (`planning_hz` in files written before; still read).
+    #[serde(rename = "planner_capacity_hz", alias = "planning_hz")]
     pub planning_hz: f64,
     /// Mean `timeLoss` of SUMO's tripinfo over the vehicles, in seconds.
     pub mean_delay_s: Option<f64>,
@@ -61,11 +63,15 @@ pub struct CompareRow {
     pub guard_interventions: u64,
     /// Vehicles released by the deadlock breaker.
     pub deadlock_breaks: u64,
+    /// Largest |jerk| of an executed motion over the vehicles, m/s³ (`summary.json`
+    /// `max_jerk_mps3`; 0 for the `sumo-*` methods, whose vehicles the controller never drives).
+    #[serde(default)]
+    pub max_jerk_mps3: f64,
 }
 
 impl CompareRow {
     /// The columns that are wall-clock measurements (they differ from run to run).
-    pub const WALL_CLOCK_COLUMNS: &'static [&'static str] = &["planning_hz"];
+    pub const WALL_CLOCK_COLUMNS: &'static [&'static str] = &["planner_capacity_hz"];
 }
 
 /// Mean and sample standard deviation.
@@ -366,6 +372,7 @@ mod tests {
             guard: true,
             guard_interventions: 0,
             deadlock_breaks: 0,
+            max_jerk_mps3: 0.0,
         }
     }
 

@@ -98,7 +98,7 @@ pub fn mean_time_loss(tripinfo: &Path) -> Option<f64> {
 
 /// The `compare.csv` row of a finished run.
 pub fn row_of(summary: &Summary, scenario: &str, method: &str, seed: u64, dir: &Path) -> CompareRow {
-    let status = serde_json::to_value(summary.status).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_else(|| format!("{:?}", summary.status));
+    let status = summary.status.name().to_string();
     CompareRow {
         scenario: scenario.to_string(),
         method: method.to_string(),
@@ -108,12 +108,13 @@ pub fn row_of(summary: &Summary, scenario: &str, method: &str, seed: u64, dir: &
         d_min_m: summary.d_min_m,
         brakes_total: summary.vehicles.iter().map(|v| v.brakes).sum(),
         collisions: summary.collisions as u32,
-        planning_hz: summary.planning_hz,
+        planning_hz: summary.planner_capacity_hz,
         mean_delay_s: mean_time_loss(&dir.join("sumo").join("tripinfo.xml")),
         overlaps: summary.overlaps as u32,
         guard: summary.guard,
         guard_interventions: summary.guard_interventions,
         deadlock_breaks: summary.deadlock_breaks,
+        max_jerk_mps3: summary.max_jerk_mps3,
     }
 }
 

@@ -707,6 +707,40 @@ fn venv_binary_real(venv: &Path, name: &std::ffi::OsStr) -> Option<PathBuf> {
     None
 }
 
+/// What `ceim sumo-info` prints: the binaries the launcher would use, their version and venv.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SumoInfo {
+    /// The `sumo` binary ([`find_sumo`]).
+    pub binary: PathBuf,
+    /// The first line of `sumo --version` (e.g. `Eclipse SUMO sumo Version 1.28.0`).
+    pub version: String,
+    /// `SUMO_HOME` as the launcher sets it (the environment's, else the wheel's folder).
+    pub sumo_home: Option<PathBuf>,
+    /// The venv the binary comes from (`<venv>/lib/python3.*/site-packages/sumo/bin/sumo`), if any.
+    pub venv: Option<PathBuf>,
+    /// The `sumo-gui` binary, or why there is none.
+    pub gui: Result<PathBuf, String>,
+}
+
+/// Find `sumo` and `sumo-gui` as [`Sumo::launch`] would, and ask `sumo --version`.
+pub fn sumo_info() -> Result<SumoInfo, LaunchError> {
+    let binary = find_sumo(false)?;
+    let sumo_home = std::env::var_os("SUMO_HOME").map(PathBuf::from).or_else(|| sumo_home_of(&binary));
+    let mut cmd = Command::new(&binary);
+    cmd.arg("--version").stdin(Stdio::null());
+    if std::env::var_os("SUMO_HOME").is_none() {
+        if let Some(h) = &sumo_home {
+            cmd.env("SUMO_HOME", h);
+        }
+    }
+    let out = cmd.output().map_err(|source| LaunchError::Spawn { binary: binary.clone(), source })?;
+    let version = String::from_utf8_lossy(&out.stdout).lines().find(|l| !l.trim().is_empty()).unwrap_or("").trim().to_string();
+    // <venv>/lib/python3.x/site-packages/sumo/bin/sumo: five folders up.
+    let venv = binary.ancestors().nth(6).filter(|v| v.join("pyvenv.cfg").is_file()).map(Path::to_path_buf);
+    let gui = find_sumo(true).map_err(|e| e.to_string());
+    Ok(SumoInfo { binary, version, sumo_home, venv, gui })
+}
+
 /// `SUMO_HOME` for a binary inside the wheel (`…/sumo/bin/sumo` → `…/sumo`).
 fn sumo_home_of(binary: &Path) -> Option<PathBuf> {
     let home = binary.parent()?.parent()?;

@@ -154,7 +154,8 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         overlaps: 0,
         overlap_events: Vec::new(),
         planning_cycles: 0,
-        planning_hz: 0.0,
+        planner_capacity_hz: 0.0,
+        planning_period_s: 0.0,
         ce_fallbacks: 0,
         guard: opts.guard.unwrap_or(true),
         guard_interventions: 0,
@@ -208,6 +209,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         scenario.controller.guard = g;
     }
     summary.guard = scenario.controller.guard;
+    summary.planning_period_s = scenario.planner.planning_period_s.0;
     let seed = opts.seed.unwrap_or(scenario.seed);
     scenario.expand_flows(seed).map_err(|e| fail(RunStatus::SetupError, format!("{}: {e}", opts.scenario.display())))?;
     summary.scenario = scenario.name.clone();
@@ -242,6 +244,9 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     let mut step_times: Vec<f64> = Vec::new();
     let mut loop_result: Result<(), Failure> = Ok(());
     let mut last_time = 0.0;
+    // Plan rows of vehicles the method planned, and the first reason one could not be.
+    let mut planned_rows = 0u64;
+    let mut unplanned: Option<String> = None;
     loop {
         if opts.interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst)) {
             loop_result = Err(fail(RunStatus::Interrupted, "interrupted by the user"));
@@ -277,6 +282,11 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
             vlog.flush()?;
             if !out.plan_rows.is_empty() {
                 for r in &out.plan_rows {
+                    if r.status == "planned" {
+                        planned_rows += 1;
+                    } else if r.status.starts_with("no_path") && unplanned.is_none() {
+                        unplanned = Some(format!("{} at t = {:.2} s: {}", r.id, r.t, r.status));
+                    }
                     plog.row(r)?;
                 }
                 plog.flush()?;
@@ -354,7 +364,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     };
     let total_plan: f64 = s[5].iter().sum();
     summary.planning_wall_s = total_plan;
-    summary.planning_hz = if total_plan > 0.0 { s[5].len() as f64 / total_plan } else { 0.0 };
+    summary.planner_capacity_hz = if total_plan > 0.0 { s[5].len() as f64 / total_plan } else { 0.0 };
     summary.controller_step = Stat::of(&ctrl_times);
     summary.sumo_step = Stat::of(&step_times);
     summary.overlaps = ctl.overlaps.events.len();
@@ -374,6 +384,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
             length_m: o.length.0,
             arrived: o.arrived,
             brakes: o.brakes,
+            max_jerk_mps3: o.max_jerk_mps3,
             zone_entry_s: o.zone_entry.map(|t| t.0),
             zone_exit_s: o.zone_exit.map(|t| t.0),
             box_in_m: o.box_in_out.0 .0,
@@ -403,6 +414,13 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         }
     }
     loop_result?;
+    if ctl.cycles > 0 && planned_rows == 0 {
+        // Every vehicle went through on SUMO's own driving: nothing of the method was tested.
+        return Err(fail(
+            RunStatus::PlannerError,
+            format!("no vehicle could be planned in {} planning cycles (first: {})", ctl.cycles, unplanned.as_deref().unwrap_or("no plan rows")),
+        ));
+    }
     if let Some(v) = summary.vehicles.iter().find(|v| !v.arrived) {
         return Err(fail(RunStatus::Timeout, format!("vehicle {} never arrived", v.id)));
     }

@@ -29,8 +29,8 @@ pub struct Args {
     #[arg(long, default_value_t = 0.5)]
     sigma_beta: f64,
     /// Planning method.
-    #[arg(long, default_value = "ce")]
-    method: String,
+    #[arg(long, value_enum, default_value_t = crate::Method::Ce)]
+    method: crate::Method,
     /// Batch seed S: run i's noise and SUMO/planner seed derive from (S, i) only.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -205,7 +205,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         scenario: a.scenario,
         runs: a.runs,
         noise: Noise::new(a.sigma_alpha, a.sigma_beta)?,
-        method: a.method,
+        method: a.method.name(),
         seed: a.seed,
         jobs,
         out: out.clone(),

@@ -9,7 +9,7 @@ mod plan;
 mod plot;
 mod run;
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 use std::process::ExitCode;
 
 mod solve_ce;
@@ -23,7 +23,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Print the SUMO binary that would be used and its version.
+    /// Print the SUMO binary that would be used, its version, SUMO_HOME and venv.
     SumoInfo,
     /// One planning cycle from a scenario's initial states (no SUMO).
     Plan(plan::Args),
@@ -48,7 +48,7 @@ enum Cmd {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<ExitCode> = match cli.cmd {
-        Cmd::SumoInfo => Err(anyhow::anyhow!("sumo-info: not built yet")),
+        Cmd::SumoInfo => sumo_info(),
         Cmd::Plan(a) => plan::run(a),
         Cmd::Bench(a) => bench::run(a),
         Cmd::SolveCe(a) => solve_ce::run(&a),
@@ -62,8 +62,103 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("ceim: {e:#}");
+            eprintln!("ceim: {}", error_line(&e));
             ExitCode::from(1)
         }
+    }
+}
+
+/// An error and its causes on one line, each text once: the `thiserror` enums below the binaries
+/// put their source into their own message (`{file}: {source}`), so printing the chain as is
+/// (`{e:#}`) would repeat it (`planner.epsilon: must be …: planner.epsilon: must be …`).
+fn error_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line.replace('\n', " ")
+}
+
+/// `ceim sumo-info`.
+fn sumo_info() -> anyhow::Result<ExitCode> {
+    let i = ceim::sumo::launch::sumo_info()?;
+    let opt = |p: &Option<std::path::PathBuf>| p.as_ref().map_or("-".to_string(), |p| p.display().to_string());
+    println!("sumo:      {}", i.binary.display());
+    println!("version:   {}", if i.version.is_empty() { "(sumo --version printed nothing)" } else { &i.version });
+    println!("SUMO_HOME: {}", opt(&i.sumo_home));
+    println!("venv:      {}", opt(&i.venv));
+    match &i.gui {
+        Ok(p) => println!("sumo-gui:  {}", p.display()),
+        Err(e) => println!("sumo-gui:  not found ({e})"),
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The methods of `ceim run` / `ceim batch` `--method` (clap lists them in `--help` and rejects
+/// others before anything runs); [`Method::name`] is the name the library takes
+/// (`ceim::sumo::run::METHODS`, checked equal by a test).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Method {
+    /// Correlated equilibrium (ours).
+    Ce,
+    /// First come, first served reservation (AIM-style).
+    Fcfs,
+    /// Nash equilibrium by iterated best response (the Algames stand-in).
+    Ne,
+    /// Constant-velocity prediction + speed QP.
+    Mpc,
+    /// SUMO's own priority junction.
+    SumoPriority,
+    /// SUMO's right-before-left junction.
+    SumoRightBeforeLeft,
+    /// SUMO's all-way stop.
+    SumoAllwayStop,
+    /// SUMO's static signal program.
+    SumoTlsStatic,
+    /// SUMO's actuated signal program.
+    SumoTlsActuated,
+}
+
+impl Method {
+    /// The method's name, as in `summary.json` (`ce`, `sumo-priority`, ...).
+    pub fn name(self) -> String {
+        self.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default()
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result { f.write_str(&self.name()) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cli_methods_are_the_library_methods() {
+        let names: Vec<String> = Method::value_variants().iter().map(|m| m.name()).collect();
+        assert_eq!(names, ceim::sumo::run::METHODS.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn error_chain_printed_once() {
+        let inner = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file (os error 2)");
+        let e = anyhow::Error::from(OuterError { source: inner });
+        assert_eq!(error_line(&e), "x.toml: No such file (os error 2)");
+        let e = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(error_line(&e), "outer: inner");
+    }
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("x.toml: {source}")]
+    struct OuterError {
+        source: std::io::Error,
     }
 }

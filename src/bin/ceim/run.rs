@@ -15,8 +15,8 @@ pub struct Args {
     /// The scenario file (TOML).
     scenario: PathBuf,
     /// Planning method.
-    #[arg(long, default_value = "ce")]
-    method: String,
+    #[arg(long, value_enum, default_value_t = crate::Method::Ce)]
+    method: crate::Method,
     /// Seed (default: the scenario's `seed`).
     #[arg(long)]
     seed: Option<u64>,
@@ -37,11 +37,14 @@ pub struct Args {
 
 /// Run the subcommand.
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    // A scenario that does not load is one error line and no result folder.
+    let scenario = ceim::config::Scenario::load(&a.scenario)?;
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.scenario));
     let interrupt = Arc::new(AtomicBool::new(false));
     {
         let flag = interrupt.clone();
-        // First Ctrl-C: stop after the current step and write the summary; second: kill SUMO now.
+        // First Ctrl-C (or SIGTERM, SIGHUP: the `ctrlc` crate's `termination` feature): stop after
+        // the current step and write the summary; second: kill SUMO now.
         let _ = ctrlc::set_handler(move || {
             if flag.swap(true, Ordering::SeqCst) {
                 ceim::sumo::launch::kill_all();
@@ -49,7 +52,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             }
         });
     }
-    let opts = RunOptions { scenario: a.scenario, method: a.method, seed: a.seed, out: out.clone(), gui: a.gui, interrupt: Some(interrupt), guard: a.no_guard.then_some(false) };
+    let opts = RunOptions { scenario: a.scenario, method: a.method.name(), seed: a.seed, out: out.clone(), gui: a.gui, interrupt: Some(interrupt), guard: a.no_guard.then_some(false) };
     let s = run_once(&opts).with_context(|| format!("writing results into {}", out.display()))?;
     if !a.no_plots && out.join("vehicles.csv").exists() && !s.vehicles.is_empty() {
         if let Err(e) = ceim::plot::plot_dir(&out) {
@@ -58,7 +61,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     }
     let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     println!(
-        "{}: status {:?}, guard {}, t_total {} s, d_min {} m, collisions {} (SUMO) / {} (body overlaps), {} cycles at {:.1} Hz, real-time factor {:.0}x -> {}",
+        "{}: status {}, guard {}, t_total {} s, d_min {} m, collisions {} (SUMO) / {} (body overlaps), {} cycles every {} s (planner capacity {:.1} Hz), real-time factor {:.0}x -> {}",
         s.scenario,
         s.status,
         if s.guard { format!("on ({} stops, {} deadlock breaks)", s.guard_interventions, s.deadlock_breaks) } else { "off".to_string() },
@@ -67,14 +70,15 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         s.collisions,
         s.overlaps,
         s.planning_cycles,
-        s.planning_hz,
+        scenario.planner.planning_period_s.0,
+        s.planner_capacity_hz,
         s.real_time_factor,
         out.display()
     );
     if s.status.is_ok() {
         Ok(ExitCode::SUCCESS)
     } else {
-        eprintln!("ceim: run {:?}: {}", s.status, s.message.as_deref().unwrap_or(""));
+        eprintln!("ceim: run {}: {}", s.status, s.message.as_deref().unwrap_or(""));
         Ok(ExitCode::from(2))
     }
 }
