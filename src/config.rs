@@ -263,6 +263,9 @@ impl FlowSpec {
         if !(self.start_offset_m.0 >= 0.0 && self.start_offset_m.0 < geometry.arm_length_m.0) {
             return Err(InvalidSetting::new(f("start_offset_m"), "must be in [0, geometry.arm_length_m)"));
         }
+        if self.start_offset_m.0 < 0.5 * vt.length_m.0 {
+            return Err(InvalidSetting::new(f("start_offset_m"), "puts the front bumper inside the junction box: must be >= half the vehicle length"));
+        }
         if !(self.depart_speed_mps.0 >= 0.0 && self.depart_speed_mps.0 <= vt.max_speed_mps.0) {
             return Err(InvalidSetting::new(f("depart_speed_mps"), "must be in [0, vtype max_speed_mps]"));
         }
@@ -377,6 +380,9 @@ impl Scenario {
     pub fn load(path: &Path) -> Result<Scenario, ConfigError> {
         let text = std::fs::read_to_string(path)
             .map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        if text.parse::<toml::Table>().is_ok_and(|t| t.is_empty()) {
+            return Err(ConfigError::Parse { file: path.to_path_buf(), message: "the file is empty (no settings, no vehicles)".into() });
+        }
         let mut s = Scenario::parse(&text).map_err(|message| ConfigError::Parse { file: path.to_path_buf(), message })?;
         if s.sumo.net.is_relative() {
             let dir = path.parent().unwrap_or(Path::new("."));
@@ -386,8 +392,14 @@ impl Scenario {
         Ok(s)
     }
 
-    /// Parse TOML text (no validation). The error is one line naming the field.
+    /// Parse TOML text (no validation; but every number must be finite). The error is one line
+    /// naming the field.
     pub fn parse(text: &str) -> Result<Scenario, String> {
+        if let Ok(table) = text.parse::<toml::Table>() {
+            if let Some((field, x)) = non_finite(&toml::Value::Table(table), "") {
+                return Err(format!("{field}: must be a finite number, not {x}"));
+            }
+        }
         toml::from_str(text).map_err(|e| {
             let msg = e.message().trim().to_string();
             match e.span() {
@@ -404,6 +416,16 @@ impl Scenario {
         })
     }
 
+}
+
+/// The first number of a TOML value that is not finite (`inf`, `nan`), with its dotted path.
+fn non_finite(v: &toml::Value, path: &str) -> Option<(String, f64)> {
+    match v {
+        toml::Value::Float(x) if !x.is_finite() => Some((path.to_string(), *x)),
+        toml::Value::Table(t) => t.iter().find_map(|(k, v)| non_finite(v, &if path.is_empty() { k.clone() } else { format!("{path}.{k}") })),
+        toml::Value::Array(a) => a.iter().enumerate().find_map(|(i, v)| non_finite(v, &format!("{path}[{i}]"))),
+        _ => None,
+    }
 }
 
 /// The dotted field (`table.key`) whose value starts where `before` ends, for type errors whose
@@ -454,8 +476,16 @@ impl Scenario {
         if !(self.sumo.step_length_s.0 > 0.0 && self.sumo.step_length_s.0 <= 1.0) {
             return Err(InvalidSetting::new("sumo.step_length_s", "must be in (0, 1]"));
         }
-        if !(self.sumo.max_sim_time_s.0 > 0.0) {
-            return Err(InvalidSetting::new("sumo.max_sim_time_s", "must be > 0"));
+        if !(self.sumo.max_sim_time_s.0 > 0.0 && self.sumo.max_sim_time_s.0.is_finite()) {
+            return Err(InvalidSetting::new("sumo.max_sim_time_s", "must be a finite number > 0"));
+        }
+        // The grid needs at least one cell across the junction box (else every plan is `no_path`).
+        let box_m = 2.0 * self.geometry.half_box().0;
+        if self.planner.cell_size_m.0 > box_m {
+            return Err(InvalidSetting::new(
+                "planner.cell_size_m",
+                format!("{} m is larger than the junction box ({box_m} m = 2 × geometry.lanes_per_direction × geometry.lane_width_m)", self.planner.cell_size_m.0),
+            ));
         }
         for (name, vt) in &self.vtypes {
             vt.validate(&format!("vtypes.{name}"))?;
@@ -480,6 +510,13 @@ impl Scenario {
             }
             if !(v.start_offset_m.0 >= 0.0 && v.start_offset_m.0 < self.geometry.arm_length_m.0) {
                 return Err(InvalidSetting::new(f("start_offset_m"), "must be in [0, geometry.arm_length_m)"));
+            }
+            let half = 0.5 * self.vtypes[&v.vtype].length_m.0;
+            if v.start_offset_m.0 < half {
+                return Err(InvalidSetting::new(
+                    f("start_offset_m"),
+                    format!("{} m puts the front bumper inside the junction box: must be >= half the vehicle length ({half} m)", v.start_offset_m.0),
+                ));
             }
             if !(v.depart_s.0 >= 0.0 && v.depart_s.0.is_finite()) {
                 return Err(InvalidSetting::new(f("depart_s"), "must be >= 0"));

@@ -460,6 +460,46 @@ mod tests {
     use super::*;
 
     #[test]
+    fn summary_numbers_are_rounded_in_field_order() {
+        assert_eq!(round_significant(11.649999999999999, 6), 11.65);
+        assert_eq!(round_significant(0.000040721499999993305, 6), 4.07215e-5);
+        #[derive(Serialize)]
+        struct T {
+            z: f64,
+            a: f64,
+            n: u64,
+            none: Option<f64>,
+        }
+        let text = to_json_rounded(&T { z: 0.1 + 0.2, a: 11.649999999999999, n: 18446744073709551615, none: None }).unwrap();
+        assert_eq!(text, "{\n  \"z\": 0.3,\n  \"a\": 11.65,\n  \"n\": 18446744073709551615,\n  \"none\": null\n}");
+        // Old summaries (planning_hz) still read.
+        let v = serde_json::json!({"planning_hz": 3.5});
+        #[derive(Deserialize)]
+        struct Old {
+            #[serde(alias = "planning_hz")]
+            planner_capacity_hz: f64,
+        }
+        assert_eq!(serde_json::from_value::<Old>(v).unwrap().planner_capacity_hz, 3.5);
+    }
+
+    #[test]
+    fn csv_headers_carry_units() {
+        let dir = std::env::temp_dir().join(format!("ceim-output-units-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("v.csv");
+        let mut log = CsvLog::create(&f).unwrap();
+        log.row(&VehicleRow { seed: 7, t: 0.05, id: "a".into(), x: 1.0, y: -0.15, along_m: 0.5, speed: 0.5, accel: 0.0, cmd_speed: None, in_zone: false }).unwrap();
+        log.flush().unwrap();
+        let text = std::fs::read_to_string(&f).unwrap();
+        assert!(text.starts_with("seed,t_s,id,x_m,y_m,along_m,speed_mps,accel_mps2,cmd_speed_mps,in_zone\n"), "{text}");
+        // Files written before the units still read.
+        std::fs::write(&f, "seed,t,id,x,y,along_m,speed,accel,cmd_speed,in_zone\n7,0.05,a,1,-0.15,0.5,0.5,0,,false\n").unwrap();
+        let back: Vec<VehicleRow> = read_csv(&f).unwrap();
+        assert_eq!(back[0].speed, 0.5);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
     fn csv_round_trip_and_flush() {
         let dir = std::env::temp_dir().join(format!("ceim-output-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

@@ -1,5 +1,5 @@
 //! Failures of `ceim run`: a malformed scenario gives a one-line error naming the file and the
-//! field and a summary with `status = setup_error`; SUMO killed mid-run gives a clear error, a
+//! field and no result folder; SUMO killed mid-run gives a clear error, a
 //! non-zero exit and a summary with `status = sumo_died` that keeps the rows logged so far.
 
 mod closed_loop_support;
@@ -33,7 +33,8 @@ fn malformed_scenario_is_one_line_naming_file_and_field() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
     assert!(err.contains("broken.toml") && err.contains("planner.step_s"), "{err}");
-    assert_eq!(summary(&out)["status"], "setup_error");
+    // Refused before the run: no result folder with a bogus summary.
+    assert!(!out.exists(), "a scenario that does not load must not create {}", out.display());
 }
 
 /// Pids of the direct children of `pid` (from /proc).

@@ -199,6 +199,23 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         return Err(fail(RunStatus::SetupError, format!("unknown method {:?} (known: {})", opts.method, METHODS.join(", "))));
     }
     let mut scenario = Scenario::load(&opts.scenario).map_err(|e| fail(RunStatus::SetupError, e))?;
+    if !scenario.sumo.net.exists() {
+        // Name the field; without it the default path alone would read as ceim's own fault.
+        let named = std::fs::read_to_string(&opts.scenario)
+            .ok()
+            .and_then(|t| t.parse::<toml::Table>().ok())
+            .is_some_and(|t| t.get("sumo").and_then(|s| s.get("net")).is_some());
+        let file = opts.scenario.display();
+        let net = scenario.sumo.net.display();
+        return Err(fail(
+            RunStatus::SetupError,
+            if named {
+                format!("{file}: sumo.net: {net} does not exist")
+            } else {
+                format!("{file}: sumo.net is not set and the default ({net}, relative to the scenario file) does not exist: set [sumo] net = \"<path to the .net.xml>\"")
+            },
+        ));
+    }
     if let Some(net) = variant_net(&scenario.sumo.net, &opts.method, scenario.sumo.major_road) {
         if !net.exists() {
             return Err(fail(RunStatus::SetupError, format!("method {}: net {} does not exist (run scripts/build-net-variants)", opts.method, net.display())));
@@ -414,15 +431,21 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         }
     }
     loop_result?;
-    if ctl.cycles > 0 && planned_rows == 0 {
-        // Every vehicle went through on SUMO's own driving: nothing of the method was tested.
-        return Err(fail(
-            RunStatus::PlannerError,
-            format!("no vehicle could be planned in {} planning cycles (first: {})", ctl.cycles, unplanned.as_deref().unwrap_or("no plan rows")),
-        ));
-    }
+    nothing_planned(ctl.cycles, planned_rows, unplanned.as_deref())?;
     if let Some(v) = summary.vehicles.iter().find(|v| !v.arrived) {
         return Err(fail(RunStatus::Timeout, format!("vehicle {} never arrived", v.id)));
+    }
+    Ok(())
+}
+
+/// A run whose planning cycles planned no vehicle at all is not `ok`: every vehicle went
+/// through on SUMO's own driving and nothing of the method was tested.
+fn nothing_planned(cycles: u64, planned_rows: u64, first_unplanned: Option<&str>) -> Result<(), Failure> {
+    if cycles > 0 && planned_rows == 0 {
+        return Err(fail(
+            RunStatus::PlannerError,
+            format!("no vehicle could be planned in {cycles} planning cycles (first: {})", first_unplanned.unwrap_or("no plan rows")),
+        ));
     }
     Ok(())
 }
@@ -431,4 +454,19 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
 pub fn default_out(scenario: &Path) -> PathBuf {
     let stem = scenario.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
     PathBuf::from("results").join(stem)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_with_no_planned_vehicle_is_a_planner_error() {
+        let f = nothing_planned(12, 0, Some("a at t = 0.00 s: no_path: route does not pass through the grid's drivable cells")).unwrap_err();
+        assert_eq!(f.status, RunStatus::PlannerError);
+        assert!(f.message.contains("no vehicle could be planned in 12 planning cycles") && f.message.contains("no_path"), "{}", f.message);
+        assert!(nothing_planned(12, 1, None).is_ok());
+        // `sumo-*` methods plan nothing and have no cycles.
+        assert!(nothing_planned(0, 0, None).is_ok());
+    }
 }

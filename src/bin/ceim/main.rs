@@ -46,6 +46,11 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
+    // `ceim plan S | head`: end quietly on a closed pipe instead of panicking in println!.
+    // SAFETY: setting a signal disposition to the default before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result: anyhow::Result<ExitCode> = match cli.cmd {
         Cmd::SumoInfo => sumo_info(),

@@ -9,12 +9,18 @@ use std::time::Instant;
 /// Arguments of `solve-ce`.
 #[derive(clap::Args)]
 pub struct SolveCeArgs {
-    /// Path of the `ce-instance/1` JSON file, or `-` for stdin.
+    /// Path of the `ce-instance/1` JSON file, or `-` for stdin; at most 200000 trajectories over
+    /// all vehicles (`MAX_TRAJECTORIES`).
     pub instance: String,
     /// Print the solution as compact one-line JSON (default: pretty-printed JSON).
     #[arg(long)]
     pub json: bool,
 }
+
+/// Largest instance `solve-ce` accepts: trajectories summed over the vehicles. The solver's time
+/// grows about quadratically with it (10^5 trajectories: 0.84 s, 10^6: 74 s and 137 MB on the
+/// 2-core development machine); the planner's own instances have at most a few thousand.
+pub const MAX_TRAJECTORIES: usize = 200_000;
 
 /// Bad input: one line on stderr, exit code 2.
 fn bad_input(what: &str, msg: impl std::fmt::Display) -> ExitCode {
@@ -38,6 +44,10 @@ pub fn run(args: &SolveCeArgs) -> Result<ExitCode> {
         Ok(i) => i,
         Err(e) => return Ok(bad_input(&args.instance, e)),
     };
+    let total: usize = inst.vehicles.iter().map(|v| v.p0.len()).sum();
+    if total > MAX_TRAJECTORIES {
+        return Ok(bad_input(&args.instance, format!("{total} trajectories: more than solve-ce's limit of {MAX_TRAJECTORIES} (the solve time grows about quadratically)")));
+    }
     let mut solver = CeSolver::new(CeOptions::default())?;
     let start = Instant::now();
     let sol = solver.solve(&inst, None);
