@@ -758,6 +758,7 @@ pub fn run_draw(
         seed: Some(d.seed),
         out: dir.to_path_buf(),
         gui: false,
+        gui_delay_ms: None,
         interrupt: interrupt.clone(),
         guard: Some(spec.guard),
     };

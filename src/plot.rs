@@ -11,7 +11,25 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-const COLORS: [&str; 8] = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf"];
+/// The vehicle palette of the figures (and of sumo-gui, `crate::sumo::inputs`).
+pub const COLORS: [&str; 8] = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf"];
+
+/// A vehicle's colour, the same in every figure of a run and of every run of the scenario
+/// (`ceim compare`): by its position in the scenario (`summary.json` `vehicles`), ids not in the
+/// summary after them in id order.
+pub fn vehicle_color(summary: &Summary, id: &str) -> &'static str {
+    let k = summary.vehicles.iter().position(|v| v.id == id).unwrap_or_else(|| summary.vehicles.len() + id.bytes().map(usize::from).sum::<usize>());
+    COLORS[k % COLORS.len()]
+}
+
+/// A vehicle's label, one scheme in every figure: `id (from <approach>, <turn>)` — the approach is
+/// the arm it comes from.
+pub fn vehicle_label(summary: &Summary, id: &str) -> String {
+    match summary.vehicles.iter().find(|v| v.id == id) {
+        Some(v) => format!("{id} (from {}, {})", v.approach, v.turn),
+        None => id.to_string(),
+    }
+}
 
 /// Linear axis mapping with "nice" ticks.
 #[derive(Debug, Clone, Copy)]
@@ -58,10 +76,10 @@ struct Figure {
     y: Axis,
 }
 
-const W: f64 = 780.0;
+const W: f64 = 840.0;
 const H: f64 = 440.0;
 const L: f64 = 70.0;
-const R: f64 = 200.0;
+const R: f64 = 260.0;
 const T: f64 = 40.0;
 const B: f64 = 55.0;
 
@@ -168,12 +186,11 @@ pub fn space_time_svg(summary: &Summary, rows: &[VehicleRow]) -> String {
     f.band_y(0.0, box_len, "#f4c7c3", "conflict zone (junction box)");
     f.frame();
     let mut legend = Vec::new();
-    for (i, (id, rs)) in by_vehicle(rows).into_iter().enumerate() {
-        let c = COLORS[i % COLORS.len()];
+    for (id, rs) in by_vehicle(rows) {
+        let c = vehicle_color(summary, id);
         let pts: Vec<(f64, f64)> = rs.iter().map(|r| (r.t, rel(r))).collect();
         f.line(&pts, c, false);
-        let turn = summary.vehicles.iter().find(|v| v.id == id).map(|v| format!(" ({} {})", v.approach, v.turn)).unwrap_or_default();
-        legend.push((format!("{id}{turn}"), c.to_string(), false));
+        legend.push((vehicle_label(summary, id), c.to_string(), false));
     }
     f.legend(&legend);
     f.finish()
@@ -188,8 +205,8 @@ pub fn speed_svg(summary: &Summary, rows: &[VehicleRow]) -> String {
     let mut f = Figure::new(&format!("{}: speed profiles", summary.scenario), "time [s]", "speed [m/s]", (t0, t1), (0.0, v1));
     f.frame();
     let mut legend = Vec::new();
-    for (i, (id, rs)) in by_vehicle(rows).into_iter().enumerate() {
-        let c = COLORS[i % COLORS.len()];
+    for (id, rs) in by_vehicle(rows) {
+        let c = vehicle_color(summary, id);
         f.line(&rs.iter().map(|r| (r.t, r.speed)).collect::<Vec<_>>(), c, false);
         // Commanded speed: contiguous runs where the vehicle is controlled.
         let mut run: Vec<(f64, f64)> = Vec::new();
@@ -203,9 +220,10 @@ pub fn speed_svg(summary: &Summary, rows: &[VehicleRow]) -> String {
             }
         }
         f.line(&run, c, true);
-        legend.push((id.to_string(), c.to_string(), false));
+        legend.push((vehicle_label(summary, id), c.to_string(), false));
     }
-    legend.push(("commanded".to_string(), "#444".to_string(), true));
+    legend.push(("executed (SUMO)".to_string(), "#444".to_string(), false));
+    legend.push(("commanded (IM)".to_string(), "#444".to_string(), true));
     f.legend(&legend);
     f.finish()
 }
@@ -230,48 +248,60 @@ pub fn pick_cycle(plans: &[PlanRow]) -> Option<u64> {
 }
 
 /// Bar chart of `p0` (coloured) and recommended `p` (grey) per trajectory, one panel per vehicle,
-/// for one planning cycle.
+/// for one planning cycle (the one [`pick_cycle`] chooses; the subtitle says why).
 pub fn probabilities_svg(summary: &Summary, plans: &[PlanRow], cycle: u64) -> String {
     let rows: Vec<&PlanRow> = plans.iter().filter(|p| p.cycle == cycle && !split_f64(&p.p0).is_empty()).collect();
     let n = rows.len().max(1);
     let pw = 340.0;
     let ph = 260.0;
-    let width = pw * n as f64 + 40.0;
-    let height = ph + 90.0;
+    let (top, left) = (70.0, 30.0);
+    let width = pw * n as f64 + 2.0 * left;
+    let height = top + ph + 126.0;
     let mut s = String::new();
     let _ = writeln!(
         s,
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}" font-family="sans-serif" font-size="12">"#
     );
     let _ = writeln!(s, r#"<rect width="{width}" height="{height}" fill="white"/>"#);
-    let t = rows.first().map_or(0.0, |r| r.t);
+    let (t, obj0, obj) = rows.first().map_or((0.0, 0.0, 0.0), |r| (r.t, r.ce_objective_p0, r.ce_objective));
     let _ = writeln!(
         s,
         r#"<text x="{}" y="22" text-anchor="middle" font-size="15">{}: preference p0 vs recommended p (cycle {cycle}, t = {t:.2} s)</text>"#,
         width / 2.0,
         esc(&summary.scenario)
     );
-    let pmax = rows
-        .iter()
-        .flat_map(|r| split_f64(&r.p0).into_iter().chain(split_f64(&r.p)))
-        .fold(0.0, f64::max)
-        .max(0.05);
+    let _ = writeln!(
+        s,
+        r##"<text x="{}" y="42" text-anchor="middle" fill="#444">shown: the cycle where CE lowered the risk objective most ({} at p0 → {} at p)</text>"##,
+        width / 2.0,
+        fmt_obj(obj0),
+        fmt_obj(obj)
+    );
+    let pmax = rows.iter().flat_map(|r| split_f64(&r.p0).into_iter().chain(split_f64(&r.p))).fold(0.0, f64::max).max(0.05);
+    // Headroom above the tallest bar, so a bar at 1.0 stays inside the frame under a 1.0 tick.
+    let ymax = if pmax > 0.9 { 1.1 } else { pmax * 1.1 };
     for (k, r) in rows.iter().enumerate() {
         let p0 = split_f64(&r.p0);
         let p = split_f64(&r.p);
-        let x0 = 40.0 + pw * k as f64 + 30.0;
+        let x0 = left + pw * k as f64 + 40.0;
         let x1 = x0 + pw - 60.0;
-        let y0 = 40.0 + ph;
-        let y1 = 50.0;
-        let ya = Axis::new(0.0, pmax, y0, y1);
+        let y0 = top + ph;
+        let y1 = top + 10.0;
+        let ya = Axis::new(0.0, ymax, y0, y1);
         for tk in ya.ticks() {
             let py = ya.map(tk);
             let _ = writeln!(s, r##"<line x1="{x0}" y1="{py:.1}" x2="{x1}" y2="{py:.1}" stroke="#e5e5e5"/>"##);
             let _ = writeln!(s, r#"<text x="{}" y="{:.1}" text-anchor="end">{}</text>"#, x0 - 4.0, py + 4.0, fmt_tick(tk));
         }
+        let _ = writeln!(
+            s,
+            r#"<text x="{0}" y="{1}" text-anchor="middle" transform="rotate(-90 {0} {1})">probability</text>"#,
+            x0 - 36.0,
+            (y0 + y1) / 2.0
+        );
         let m = p0.len().max(1);
         let slot = (x1 - x0) / m as f64;
-        let c = COLORS[k % COLORS.len()];
+        let c = vehicle_color(summary, &r.id);
         for j in 0..m {
             let bx = x0 + slot * j as f64;
             let bw = slot * 0.4;
@@ -283,27 +313,31 @@ pub fn probabilities_svg(summary: &Summary, plans: &[PlanRow], cycle: u64) -> St
                 let top = ya.map(*v);
                 let _ = writeln!(s, r##"<rect x="{:.1}" y="{top:.1}" width="{bw:.1}" height="{:.1}" fill="#999"/>"##, bx + slot * 0.5, y0 - top);
             }
-            if m <= 20 || j % 2 == 0 {
+            if m <= 20 || j % 5 == 0 {
                 let _ = writeln!(s, r#"<text x="{:.1}" y="{}" text-anchor="middle" font-size="10">{}</text>"#, bx + slot * 0.5, y0 + 13.0, j + 1);
             }
             if r.chosen == Some(j) {
-                let _ = writeln!(s, r#"<text x="{:.1}" y="{}" text-anchor="middle" font-size="11">▼</text>"#, bx + slot * 0.5, y1 - 4.0);
+                let _ = writeln!(s, r#"<text x="{:.1}" y="{}" text-anchor="middle" font-size="11">▼</text>"#, bx + slot * 0.5, y1 + 12.0);
             }
         }
         let _ = writeln!(s, r#"<rect x="{x0}" y="{y1}" width="{}" height="{}" fill="none" stroke="black"/>"#, x1 - x0, y0 - y1);
-        let _ = writeln!(
-            s,
-            r#"<text x="{}" y="{}" text-anchor="middle">vehicle {} — trajectory index (▼ sampled)</text>"#,
-            (x0 + x1) / 2.0,
-            y0 + 30.0,
-            esc(&r.id)
-        );
-        let _ = writeln!(s, r#"<rect x="{}" y="{}" width="10" height="10" fill="{c}"/><text x="{}" y="{}">p0 (preference)</text>"#, x0, y0 + 40.0, x0 + 14.0, y0 + 49.0);
-        let _ = writeln!(s, r##"<rect x="{}" y="{}" width="10" height="10" fill="#999"/><text x="{}" y="{}">p (recommended)</text>"##, x0 + 130.0, y0 + 40.0, x0 + 144.0, y0 + 49.0);
+        let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, (x0 + x1) / 2.0, y0 + 30.0, esc(&vehicle_label(summary, &r.id)));
+        let sampled = if r.chosen.is_some() { "trajectory (▼ sampled)".to_string() } else { format!("trajectory (none sampled: {})", if r.sample_kind.is_empty() { "hold" } else { &r.sample_kind }) };
+        let _ = writeln!(s, r##"<text x="{}" y="{}" text-anchor="middle" fill="#444">{}</text>"##, (x0 + x1) / 2.0, y0 + 46.0, esc(&sampled));
+    }
+    let ly = top + ph + 68.0;
+    let lx = width / 2.0 - 150.0;
+    let first = rows.first().map_or(COLORS[0], |r| vehicle_color(summary, &r.id));
+    let _ = writeln!(s, r#"<rect x="{lx}" y="{}" width="10" height="10" fill="{first}"/><text x="{}" y="{ly}">p0: preference (the vehicle's colour)</text>"#, ly - 9.0, lx + 14.0);
+    let _ = writeln!(s, r##"<rect x="{}" y="{}" width="10" height="10" fill="#999"/><text x="{}" y="{ly}">p: CE recommendation</text>"##, lx + 250.0, ly - 9.0, lx + 264.0);
+    for (i, line) in ["trajectory k = the k-th of the vehicle's library (paper Alg. 1 order):", "1 advances one cell per step (the fastest); later ones stay longer; the last is the slowest"].iter().enumerate() {
+        let _ = writeln!(s, r##"<text x="{}" y="{}" text-anchor="middle" fill="#444">{}</text>"##, width / 2.0, ly + 22.0 + 16.0 * i as f64, esc(line));
     }
     s.push_str("</svg>\n");
     s
 }
+
+fn fmt_obj(x: f64) -> String { format!("{x:.4}") }
 
 /// Redraw every figure of a result folder; returns the files written.
 pub fn plot_dir(dir: &Path) -> Result<Vec<PathBuf>, OutputError> {

@@ -41,6 +41,7 @@ fn run_major(major: &str) -> (Summary, String, HashMap<String, f64>) {
         seed: None,
         out: dir.join("out"),
         gui: false,
+        gui_delay_ms: None,
         interrupt: None,
         guard: None,
     };
@@ -50,7 +51,7 @@ fn run_major(major: &str) -> (Summary, String, HashMap<String, f64>) {
     let mut lines = csv.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |n: &str| head.iter().position(|h| *h == n).unwrap_or_else(|| panic!("vehicles.csv: no {n}"));
-    let (id, along, speed) = (col("id"), col("along_m"), col("speed"));
+    let (id, along, speed) = (col("id"), col("along_m"), col("speed_mps"));
     let mut min_speed: HashMap<String, f64> = HashMap::new();
     for l in lines {
         let f: Vec<&str> = l.split(',').collect();

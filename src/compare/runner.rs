@@ -6,7 +6,7 @@
 //! threads take runs from a shared queue; each run launches its own SUMO on its own free TCP
 //! port (`crate::sumo::launch`), so runs never share a simulator. Rows are written in the fixed
 //! order (scenario, method, seed) whatever the completion order, so `--jobs 2` gives the same
-//! file as `--jobs 1` apart from the timing column `planning_hz`.
+//! file as `--jobs 1` apart from the timing column `planner_capacity_hz`.
 
 use super::{figures, flows, summarize, table_md, CompareRow};
 use crate::config::Scenario;
@@ -154,6 +154,7 @@ pub fn compare(opts: &CompareOptions) -> Result<Vec<CompareRow>, CompareError> {
                     seed: Some(job.seed),
                     out: job.dir.clone(),
                     gui: false,
+                    gui_delay_ms: None,
                     interrupt: opts.interrupt.clone(),
                     guard: opts.guard,
                 };

@@ -141,15 +141,18 @@ pub fn route_xml(net: &Network, scenario: &Scenario) -> Result<String, InputsErr
     }
     let generated: std::collections::HashSet<&str> =
         scenario.vehicles.iter().enumerate().filter(|(i, _)| scenario.is_generated(*i)).map(|(_, v)| v.id.as_str()).collect();
+    let index: std::collections::HashMap<&str, usize> = scenario.vehicles.iter().enumerate().map(|(i, v)| (v.id.as_str(), i)).collect();
     for v in &order {
         let pos = depart_pos(net, scenario, v)?;
+        // The colour of the vehicle in ceim's figures (`crate::plot::vehicle_color`), for sumo-gui.
+        let color = rgb(crate::plot::COLORS[index.get(v.id.as_str()).copied().unwrap_or(0) % crate::plot::COLORS.len()]);
         // Placed vehicles are inserted exactly where the scenario puts them; generated (flow)
         // vehicles keep SUMO's insertion checks, so a queue reaching their insertion point delays
         // them (tripinfo departDelay) instead of inserting them into it.
         let checks = if generated.contains(v.id.as_str()) { "" } else { " insertionChecks=\"none\"" };
         let _ = writeln!(
             s,
-            "    <vehicle id=\"{id}\" type=\"{vt}\" route=\"r_{id}\" depart=\"{d:.3}\" departLane=\"{l}\" departPos=\"{p:.4}\" departSpeed=\"{sp}\"{checks}/>",
+            "    <vehicle id=\"{id}\" type=\"{vt}\" route=\"r_{id}\" depart=\"{d:.3}\" departLane=\"{l}\" departPos=\"{p:.4}\" departSpeed=\"{sp}\" color=\"{color}\"{checks}/>",
             id = xml_escape(&v.id),
             vt = xml_escape(&v.vtype),
             d = v.depart_s.0,
@@ -160,6 +163,41 @@ pub fn route_xml(net: &Network, scenario: &Scenario) -> Result<String, InputsErr
     }
     s.push_str("</routes>\n");
     Ok(s)
+}
+
+/// `#rrggbb` as SUMO's `r,g,b`.
+fn rgb(hex: &str) -> String {
+    let c = |i: usize| u8::from_str_radix(hex.get(i..i + 2).unwrap_or("00"), 16).unwrap_or(0);
+    format!("{},{},{}", c(1), c(3), c(5))
+}
+
+/// `sumo-gui` view settings for watching a run (`ceim run --gui`): white background, vehicles in
+/// their own colours (the figures'), the view centred on the junction and zoomed to the control
+/// zone of this net's scale (SUMO's zoom is a percentage of the whole net in view).
+pub fn gui_settings_xml(scenario: &Scenario) -> String {
+    let g = &scenario.geometry;
+    let net_half = g.half_box().0 + g.arm_length_m.0;
+    let view_half = g.control_zone_m.0 + g.lane_width_m.0;
+    let zoom = 100.0 * net_half / view_half;
+    format!(
+        "<viewsettings>\n    <scheme name=\"ceim\">\n        <background backgroundColor=\"white\" showGrid=\"0\"/>\n        <vehicles vehicleMode=\"0\" vehicleQuality=\"2\" showBlinker=\"1\"/>\n    </scheme>\n    <viewport zoom=\"{zoom:.1}\" x=\"0\" y=\"0\"/>\n</viewsettings>\n"
+    )
+}
+
+/// The extra `sumo-gui` options of `ceim run --gui`: start playing, `delay_ms` per simulation
+/// step (`None`: the step length, i.e. real time), the view settings file, close at the end.
+pub fn gui_args(scenario: &Scenario, settings: &Path, delay_ms: Option<f64>) -> Vec<String> {
+    let delay = delay_ms.unwrap_or(1000.0 * scenario.sumo.step_length_s.0);
+    vec![
+        "--start".into(),
+        "--quit-on-end".into(),
+        "--delay".into(),
+        format!("{delay}"),
+        "--gui-settings-file".into(),
+        settings.to_string_lossy().into_owned(),
+        "--window-size".into(),
+        "1000,800".into(),
+    ]
 }
 
 /// SUMO command-line options for a run (everything but the binary and the TraCI port).

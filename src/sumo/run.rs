@@ -33,8 +33,10 @@ pub struct RunOptions {
     pub seed: Option<u64>,
     /// Result folder (created; existing files are overwritten).
     pub out: PathBuf,
-    /// Run `sumo-gui`.
+    /// Run `sumo-gui` (playing from the start, closing at the end, zoomed to the junction).
     pub gui: bool,
+    /// With `gui`: milliseconds sumo-gui waits per simulation step (`None`: real time).
+    pub gui_delay_ms: Option<f64>,
     /// Set by a Ctrl-C handler: the run stops, SUMO is closed, the summary says `interrupted`.
     pub interrupt: Option<Arc<AtomicBool>>,
     /// Override of the scenario's `[controller] guard` (`None`: the scenario's; `--no-guard`
@@ -247,6 +249,12 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     // A summary exists from the start: a run killed hard still leaves one saying `running`.
     summary.write(&opts.out).map_err(out_err)?;
 
+    let mut args = args;
+    if opts.gui {
+        let view = files.dir.join("view.xml");
+        std::fs::write(&view, crate::sumo::inputs::gui_settings_xml(&scenario)).map_err(|e| fail(RunStatus::SetupError, format!("{}: {e}", view.display())))?;
+        args.extend(crate::sumo::inputs::gui_args(&scenario, &view, opts.gui_delay_ms));
+    }
     let mut launch = LaunchOptions::new(args, files.log.clone());
     launch.gui = opts.gui;
     let t_launch = Instant::now();

@@ -28,6 +28,7 @@ pub fn run_scenario_with(scenario: &str, out: &Path, seed: Option<u64>, method: 
         seed,
         out: out.to_path_buf(),
         gui: false,
+        gui_delay_ms: None,
         interrupt: None,
         guard: None,
     };

@@ -23,9 +23,14 @@ pub struct Args {
     /// Result folder (default: results/<scenario file name>).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Run sumo-gui so the run can be watched.
+    /// Watch the run in sumo-gui: it starts playing, in real time, zoomed to the junction, the
+    /// vehicles in the figures' colours, and closes at the end (README, "Watching a run").
     #[arg(long)]
     gui: bool,
+    /// With --gui: milliseconds sumo-gui waits per simulation step (default: the step length,
+    /// i.e. real time; 0: as fast as possible; 10 x the step length: ten times slower).
+    #[arg(long, value_name = "MS", requires = "gui", value_parser = delay_ms)]
+    delay: Option<f64>,
     /// Switch the controller's safety guard and deadlock breaker off (every method executes its
     /// own plan as is, so its own safety is measured; default: the scenario's `[controller] guard`).
     #[arg(long)]
@@ -33,6 +38,13 @@ pub struct Args {
     /// Do not draw the SVG figures.
     #[arg(long)]
     no_plots: bool,
+}
+
+fn delay_ms(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 => Ok(x),
+        _ => Err(format!("{s:?} is not a number of milliseconds >= 0")),
+    }
 }
 
 /// Run the subcommand.
@@ -52,7 +64,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             }
         });
     }
-    let opts = RunOptions { scenario: a.scenario, method: a.method.name(), seed: a.seed, out: out.clone(), gui: a.gui, interrupt: Some(interrupt), guard: a.no_guard.then_some(false) };
+    let opts = RunOptions { scenario: a.scenario, method: a.method.name(), seed: a.seed, out: out.clone(), gui: a.gui, gui_delay_ms: a.delay, interrupt: Some(interrupt), guard: a.no_guard.then_some(false) };
     let s = run_once(&opts).with_context(|| format!("writing results into {}", out.display()))?;
     if !a.no_plots && out.join("vehicles.csv").exists() && !s.vehicles.is_empty() {
         if let Err(e) = ceim::plot::plot_dir(&out) {
