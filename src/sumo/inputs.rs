@@ -173,21 +173,29 @@ fn rgb(hex: &str) -> String {
 
 /// `sumo-gui` view settings for watching a run (`ceim run --gui`): white background, vehicles in
 /// their own colours (the figures'), the view centred on the junction and zoomed to the control
-/// zone of this net's scale (SUMO's zoom is a percentage of the whole net in view).
-pub fn gui_settings_xml(scenario: &Scenario) -> String {
+/// zone of this net's scale.
+pub fn gui_settings_xml(scenario: &Scenario, delay_ms: Option<f64>) -> String {
+    let delay = gui_delay_ms(scenario, delay_ms);
     let g = &scenario.geometry;
     let net_half = g.half_box().0 + g.arm_length_m.0;
     let view_half = g.control_zone_m.0 + g.lane_width_m.0;
-    let zoom = 100.0 * net_half / view_half;
+    // At zoom 100 sumo-gui's 1000×800 window shows the whole net in about half its height
+    // (measured on both scales): twice the ratio fills it with the control zone.
+    let zoom = 2.0 * 100.0 * net_half / view_half;
     format!(
-        "<viewsettings>\n    <scheme name=\"ceim\">\n        <background backgroundColor=\"white\" showGrid=\"0\"/>\n        <vehicles vehicleMode=\"0\" vehicleQuality=\"2\" showBlinker=\"1\"/>\n    </scheme>\n    <viewport zoom=\"{zoom:.1}\" x=\"0\" y=\"0\"/>\n</viewsettings>\n"
+        "<viewsettings>\n    <scheme name=\"ceim\">\n        <background backgroundColor=\"white\" showGrid=\"0\"/>\n        <vehicles vehicleMode=\"0\" vehicleQuality=\"2\" showBlinker=\"1\"/>\n    </scheme>\n    <viewport zoom=\"{zoom:.1}\" x=\"0\" y=\"0\"/>\n    <delay value=\"{delay}\"/>\n</viewsettings>\n"
     )
 }
 
-/// The extra `sumo-gui` options of `ceim run --gui`: start playing, `delay_ms` per simulation
-/// step (`None`: the step length, i.e. real time), the view settings file, close at the end.
+/// sumo-gui's delay: `delay_ms`, else 1000 (real time). SUMO 1.28 waits `delay × step length`
+/// per step, i.e. `delay` milliseconds of wall time per simulated second (its `--help` still says
+/// "between steps"; measured: `--delay 1000` plays 8 s of a 0.05 s-step run in 8 s, 50 in 0.3 s).
+fn gui_delay_ms(_scenario: &Scenario, delay_ms: Option<f64>) -> f64 { delay_ms.unwrap_or(1000.0) }
+
+/// The extra `sumo-gui` options of `ceim run --gui`: start playing, `delay_ms` of wall time per
+/// simulated second (`None`: 1000, real time), the view settings file, close at the end.
 pub fn gui_args(scenario: &Scenario, settings: &Path, delay_ms: Option<f64>) -> Vec<String> {
-    let delay = delay_ms.unwrap_or(1000.0 * scenario.sumo.step_length_s.0);
+    let delay = gui_delay_ms(scenario, delay_ms);
     vec![
         "--start".into(),
         "--quit-on-end".into(),

@@ -35,7 +35,8 @@ pub struct RunOptions {
     pub out: PathBuf,
     /// Run `sumo-gui` (playing from the start, closing at the end, zoomed to the junction).
     pub gui: bool,
-    /// With `gui`: milliseconds sumo-gui waits per simulation step (`None`: real time).
+    /// With `gui`: milliseconds of wall time per simulated second (sumo-gui's delay; `None`:
+    /// 1000, real time; 0: as fast as possible).
     pub gui_delay_ms: Option<f64>,
     /// Set by a Ctrl-C handler: the run stops, SUMO is closed, the summary says `interrupted`.
     pub interrupt: Option<Arc<AtomicBool>>,
@@ -252,7 +253,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     let mut args = args;
     if opts.gui {
         let view = files.dir.join("view.xml");
-        std::fs::write(&view, crate::sumo::inputs::gui_settings_xml(&scenario)).map_err(|e| fail(RunStatus::SetupError, format!("{}: {e}", view.display())))?;
+        std::fs::write(&view, crate::sumo::inputs::gui_settings_xml(&scenario, opts.gui_delay_ms)).map_err(|e| fail(RunStatus::SetupError, format!("{}: {e}", view.display())))?;
         args.extend(crate::sumo::inputs::gui_args(&scenario, &view, opts.gui_delay_ms));
     }
     let mut launch = LaunchOptions::new(args, files.log.clone());

@@ -27,8 +27,8 @@ pub struct Args {
     /// vehicles in the figures' colours, and closes at the end (README, "Watching a run").
     #[arg(long)]
     gui: bool,
-    /// With --gui: milliseconds sumo-gui waits per simulation step (default: the step length,
-    /// i.e. real time; 0: as fast as possible; 10 x the step length: ten times slower).
+    /// With --gui: milliseconds of wall time per simulated second (sumo-gui's delay; default
+    /// 1000 = real time; 0: as fast as possible; 5000: five times slower).
     #[arg(long, value_name = "MS", requires = "gui", value_parser = delay_ms)]
     delay: Option<f64>,
     /// Switch the controller's safety guard and deadlock breaker off (every method executes its
