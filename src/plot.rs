@@ -446,7 +446,10 @@ mod tests {
             flow: None,
         };
         let svg = probabilities_svg(&summary, &plans, 1);
-        assert_eq!(svg.matches("fill=\"#999\"").count(), 2 * 2 + 2);
+        // Two panels × two p bars, and one legend entry for the figure.
+        assert_eq!(svg.matches("fill=\"#999\"").count(), 2 * 2 + 1);
+        assert_eq!(svg.matches(">probability</text>").count(), 2, "a y label per panel");
+        assert!(svg.contains("the k-th of the vehicle's library"));
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     }
 }

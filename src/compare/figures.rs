@@ -22,7 +22,8 @@ fn nice_max(v: f64) -> f64 {
 /// One bar panel at `(x0, y0)` of size `w × h`: one bar (or group of bars) per label.
 #[allow(clippy::too_many_arguments)]
 fn panel(svg: &mut String, x0: f64, y0: f64, w: f64, h: f64, title: &str, labels: &[String], groups: &[(&str, Vec<Option<MeanStd>>)], ymax: Option<f64>) {
-    let (l, r, t, b) = (46.0, 8.0, 22.0, 42.0);
+    // Bottom: room for the rotated method names (`sumo-tls-actuated`), clear of the next row.
+    let (l, r, t, b) = (46.0, 8.0, 22.0, 72.0);
     let (px0, px1, py0, py1) = (x0 + l, x0 + w - r, y0 + t, y0 + h - b);
     let top = groups.iter().flat_map(|(_, v)| v.iter().flatten().map(|m| m.mean + m.std)).fold(0.0, f64::max);
     let ymax = ymax.unwrap_or_else(|| nice_max(top * 1.05));
@@ -77,7 +78,7 @@ fn header(w: f64, h: f64) -> String {
 
 /// The weights bar chart (paper Fig. 8): per scenario, `w_s` and `w_e` per method.
 pub fn weights_svg(summaries: &[(String, Vec<MethodSummary>)]) -> String {
-    let (pw, ph) = (460.0, 250.0);
+    let (pw, ph) = (460.0, 280.0);
     let h = ph * summaries.len().max(1) as f64 + 30.0;
     let mut s = header(pw, h);
     let _ = writeln!(s, r#"<rect x="{}" y="8" width="10" height="10" fill="{SAFETY}"/><text x="{}" y="17" font-size="11">w_s (safety)</text><rect x="{}" y="8" width="10" height="10" fill="{EFFICIENCY}"/><text x="{}" y="17" font-size="11">w_e (efficiency)</text>"#, pw - 230.0, pw - 216.0, pw - 120.0, pw - 106.0);
@@ -93,7 +94,7 @@ pub fn weights_svg(summaries: &[(String, Vec<MethodSummary>)]) -> String {
 
 /// The metrics per method: `t_total`, `d_min`, `f` and brakes (mean ± std), one row per scenario.
 pub fn metrics_svg(summaries: &[(String, Vec<MethodSummary>)]) -> String {
-    let (pw, ph) = (300.0, 240.0);
+    let (pw, ph) = (300.0, 270.0);
     let h = ph * summaries.len().max(1) as f64;
     let mut s = header(pw * 4.0, h);
     for (k, (scen, ms)) in summaries.iter().enumerate() {
@@ -102,7 +103,7 @@ pub fn metrics_svg(summaries: &[(String, Vec<MethodSummary>)]) -> String {
         let col = |f: fn(&MethodSummary) -> Option<MeanStd>| vec![("", ms.iter().map(f).collect::<Vec<_>>())];
         panel(&mut s, 0.0, y, pw, ph, &format!("{scen}: t_total (s)"), &labels, &col(|m| m.t_total_s), None);
         panel(&mut s, pw, y, pw, ph, &format!("{scen}: d_min (m)"), &labels, &col(|m| m.d_min_m), None);
-        panel(&mut s, 2.0 * pw, y, pw, ph, &format!("{scen}: f (Hz)"), &labels, &col(|m| m.f_hz), None);
+        panel(&mut s, 2.0 * pw, y, pw, ph, &format!("{scen}: planner capacity (Hz)"), &labels, &col(|m| m.f_hz), None);
         panel(&mut s, 3.0 * pw, y, pw, ph, &format!("{scen}: brakes"), &labels, &col(|m| m.brakes), None);
     }
     s.push_str("</svg>\n");

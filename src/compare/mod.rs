@@ -273,7 +273,7 @@ pub fn table_md(summaries: &[(String, Vec<MethodSummary>)], command: &str) -> St
         };
         let lines = [
             row("ok/runs", &|m| format!("{}/{}", m.ok, m.runs)),
-            row("f (Hz)", &|m| ms(m.f_hz, 2)),
+            row("f: planner capacity (Hz)", &|m| ms(m.f_hz, 2)),
             row("t_total (s)", &|m| ms(m.t_total_s, 2)),
             row("d_min (m)", &|m| ms(m.d_min_m, 3)),
             row("brakes", &|m| ms(m.brakes, 1)),

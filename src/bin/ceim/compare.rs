@@ -5,8 +5,6 @@
 
 use anyhow::Context;
 use ceim::compare::runner::{compare, CompareOptions};
-use ceim::compare::parse_methods;
-use ceim::sumo::run::METHODS;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -19,8 +17,8 @@ pub struct Args {
     #[arg(required = true)]
     scenarios: Vec<PathBuf>,
     /// Comma-separated methods (default: all).
-    #[arg(long)]
-    methods: Option<String>,
+    #[arg(long, value_enum, value_delimiter = ',')]
+    methods: Vec<crate::Method>,
     /// Seeds per scenario and method: the scenario's seed, seed + 1, ...
     #[arg(long, default_value_t = 1)]
     seeds: u32,
@@ -38,10 +36,13 @@ pub struct Args {
 
 /// Run the subcommand.
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
-    let methods = match &a.methods {
-        Some(m) => parse_methods(m, METHODS).map_err(anyhow::Error::msg)?,
-        None => METHODS.iter().map(|s| s.to_string()).collect(),
-    };
+    let all = <crate::Method as clap::ValueEnum>::value_variants();
+    let mut methods: Vec<String> = Vec::new();
+    for m in if a.methods.is_empty() { all } else { &a.methods[..] } {
+        if !methods.contains(&m.name()) {
+            methods.push(m.name());
+        }
+    }
     if a.seeds == 0 {
         anyhow::bail!("--seeds must be >= 1");
     }
