@@ -33,8 +33,11 @@ pub struct RunOptions {
     pub seed: Option<u64>,
     /// Result folder (created; existing files are overwritten).
     pub out: PathBuf,
-    /// Run `sumo-gui`.
+    /// Run `sumo-gui` (playing from the start, closing at the end, zoomed to the junction).
     pub gui: bool,
+    /// With `gui`: milliseconds of wall time per simulated second (sumo-gui's delay; `None`:
+    /// 1000, real time; 0: as fast as possible).
+    pub gui_delay_ms: Option<f64>,
     /// Set by a Ctrl-C handler: the run stops, SUMO is closed, the summary says `interrupted`.
     pub interrupt: Option<Arc<AtomicBool>>,
     /// Override of the scenario's `[controller] guard` (`None`: the scenario's; `--no-guard`
@@ -154,7 +157,8 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         overlaps: 0,
         overlap_events: Vec::new(),
         planning_cycles: 0,
-        planning_hz: 0.0,
+        planner_capacity_hz: 0.0,
+        planning_period_s: 0.0,
         ce_fallbacks: 0,
         guard: opts.guard.unwrap_or(true),
         guard_interventions: 0,
@@ -198,6 +202,23 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         return Err(fail(RunStatus::SetupError, format!("unknown method {:?} (known: {})", opts.method, METHODS.join(", "))));
     }
     let mut scenario = Scenario::load(&opts.scenario).map_err(|e| fail(RunStatus::SetupError, e))?;
+    if !scenario.sumo.net.exists() {
+        // Name the field; without it the default path alone would read as ceim's own fault.
+        let named = std::fs::read_to_string(&opts.scenario)
+            .ok()
+            .and_then(|t| t.parse::<toml::Table>().ok())
+            .is_some_and(|t| t.get("sumo").and_then(|s| s.get("net")).is_some());
+        let file = opts.scenario.display();
+        let net = scenario.sumo.net.display();
+        return Err(fail(
+            RunStatus::SetupError,
+            if named {
+                format!("{file}: sumo.net: {net} does not exist")
+            } else {
+                format!("{file}: sumo.net is not set and the default ({net}, relative to the scenario file) does not exist: set [sumo] net = \"<path to the .net.xml>\"")
+            },
+        ));
+    }
     if let Some(net) = variant_net(&scenario.sumo.net, &opts.method, scenario.sumo.major_road) {
         if !net.exists() {
             return Err(fail(RunStatus::SetupError, format!("method {}: net {} does not exist (run scripts/build-net-variants)", opts.method, net.display())));
@@ -208,6 +229,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         scenario.controller.guard = g;
     }
     summary.guard = scenario.controller.guard;
+    summary.planning_period_s = scenario.planner.planning_period_s.0;
     let seed = opts.seed.unwrap_or(scenario.seed);
     scenario.expand_flows(seed).map_err(|e| fail(RunStatus::SetupError, format!("{}: {e}", opts.scenario.display())))?;
     summary.scenario = scenario.name.clone();
@@ -228,6 +250,12 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     // A summary exists from the start: a run killed hard still leaves one saying `running`.
     summary.write(&opts.out).map_err(out_err)?;
 
+    let mut args = args;
+    if opts.gui {
+        let view = files.dir.join("view.xml");
+        std::fs::write(&view, crate::sumo::inputs::gui_settings_xml(&scenario, opts.gui_delay_ms)).map_err(|e| fail(RunStatus::SetupError, format!("{}: {e}", view.display())))?;
+        args.extend(crate::sumo::inputs::gui_args(&scenario, &view, opts.gui_delay_ms));
+    }
     let mut launch = LaunchOptions::new(args, files.log.clone());
     launch.gui = opts.gui;
     let t_launch = Instant::now();
@@ -242,6 +270,9 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     let mut step_times: Vec<f64> = Vec::new();
     let mut loop_result: Result<(), Failure> = Ok(());
     let mut last_time = 0.0;
+    // Plan rows of vehicles the method planned, and the first reason one could not be.
+    let mut planned_rows = 0u64;
+    let mut unplanned: Option<String> = None;
     loop {
         if opts.interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst)) {
             loop_result = Err(fail(RunStatus::Interrupted, "interrupted by the user"));
@@ -277,6 +308,11 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
             vlog.flush()?;
             if !out.plan_rows.is_empty() {
                 for r in &out.plan_rows {
+                    if r.status == "planned" {
+                        planned_rows += 1;
+                    } else if r.status.starts_with("no_path") && unplanned.is_none() {
+                        unplanned = Some(format!("{} at t = {:.2} s: {}", r.id, r.t, r.status));
+                    }
                     plog.row(r)?;
                 }
                 plog.flush()?;
@@ -354,7 +390,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     };
     let total_plan: f64 = s[5].iter().sum();
     summary.planning_wall_s = total_plan;
-    summary.planning_hz = if total_plan > 0.0 { s[5].len() as f64 / total_plan } else { 0.0 };
+    summary.planner_capacity_hz = if total_plan > 0.0 { s[5].len() as f64 / total_plan } else { 0.0 };
     summary.controller_step = Stat::of(&ctrl_times);
     summary.sumo_step = Stat::of(&step_times);
     summary.overlaps = ctl.overlaps.events.len();
@@ -374,6 +410,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
             length_m: o.length.0,
             arrived: o.arrived,
             brakes: o.brakes,
+            max_jerk_mps3: o.max_jerk_mps3,
             zone_entry_s: o.zone_entry.map(|t| t.0),
             zone_exit_s: o.zone_exit.map(|t| t.0),
             box_in_m: o.box_in_out.0 .0,
@@ -403,8 +440,21 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         }
     }
     loop_result?;
+    nothing_planned(ctl.cycles, planned_rows, unplanned.as_deref())?;
     if let Some(v) = summary.vehicles.iter().find(|v| !v.arrived) {
         return Err(fail(RunStatus::Timeout, format!("vehicle {} never arrived", v.id)));
+    }
+    Ok(())
+}
+
+/// A run whose planning cycles planned no vehicle at all is not `ok`: every vehicle went
+/// through on SUMO's own driving and nothing of the method was tested.
+fn nothing_planned(cycles: u64, planned_rows: u64, first_unplanned: Option<&str>) -> Result<(), Failure> {
+    if cycles > 0 && planned_rows == 0 {
+        return Err(fail(
+            RunStatus::PlannerError,
+            format!("no vehicle could be planned in {cycles} planning cycles (first: {})", first_unplanned.unwrap_or("no plan rows")),
+        ));
     }
     Ok(())
 }
@@ -413,4 +463,19 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
 pub fn default_out(scenario: &Path) -> PathBuf {
     let stem = scenario.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
     PathBuf::from("results").join(stem)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_with_no_planned_vehicle_is_a_planner_error() {
+        let f = nothing_planned(12, 0, Some("a at t = 0.00 s: no_path: route does not pass through the grid's drivable cells")).unwrap_err();
+        assert_eq!(f.status, RunStatus::PlannerError);
+        assert!(f.message.contains("no vehicle could be planned in 12 planning cycles") && f.message.contains("no_path"), "{}", f.message);
+        assert!(nothing_planned(12, 1, None).is_ok());
+        // `sumo-*` methods plan nothing and have no cycles.
+        assert!(nothing_planned(0, 0, None).is_ok());
+    }
 }
