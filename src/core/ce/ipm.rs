@@ -70,6 +70,13 @@ pub struct Ipm {
     tt: Vec<f64>,
     gt: Vec<f64>,
     last_delta: f64,
+    red: Vec<usize>,
+    last: Vec<usize>,
+    dxp: Vec<f64>,
+    bz: Vec<f64>,
+    kz: Vec<f64>,
+    fac: Vec<f64>,
+    rz: Vec<f64>,
     /// Per iteration of the last run: (mu, KKT error, step length, regularisation, objective).
     pub trace: Vec<[f64; 5]>,
 }
@@ -202,6 +209,8 @@ impl Ipm {
         self.dy.resize(nv, 0.0);
         self.dl.resize(nv, 0.0);
         self.dz.resize(n, 0.0);
+        self.dxp.resize(nv, 0.0);
+        self.bz.resize(n, 0.0);
         self.last_delta = 0.0;
         let mut nu: f64 = 1.0;
         // Least-squares y at the start.
@@ -318,33 +327,65 @@ impl Ipm {
                     self.rhs[gi] += row[gi] * coef;
                 }
             }
-            // Augmented-Lagrangian shift rho A^T A (block all-ones): K + rho A^T A is positive
-            // definite iff K is on the null space of A (for rho large), which is the inertia
-            // condition of the KKT system; the step is unchanged since A dx = -(A x - 1).
-            let kmax = self.kmat.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let rho = kmax.max(1.0);
+            // Null-space step: the simplex rows are eliminated by writing each vehicle's last
+            // entry as the row total minus the others, `dx = dx_p + Z du` with `dx_p` the
+            // row-residual correction on the last entries; the reduced matrix `Z^T K Z` has
+            // `dim - nv` rows (no Schur complement, no forward solves per vehicle).
+            // Inertia correction on `Z^T (K + delta I) Z` (Ipopt's rule on the null space of A).
+            let nz = n - nv;
+            self.red.clear();
+            self.last.clear();
+            for i in 0..nv {
+                let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+                for g in lo..hi - 1 {
+                    self.red.push(g);
+                    self.last.push(hi - 1);
+                }
+            }
             for i in 0..nv {
                 let (lo, hi) = (pb.off[i], pb.off[i + 1]);
                 let re: f64 = (lo..hi).map(|gi| self.x[gi]).sum::<f64>() - pb.row_tot[i];
-                for a in lo..hi {
-                    self.rhs[a] -= rho * re;
-                    for b in lo..=a {
-                        self.kmat[a * n + b] += rho;
-                    }
+                self.dxp[i] = -re;
+            }
+            let kget = |k: &[f64], a: usize, b: usize| if a >= b { k[a * n + b] } else { k[b * n + a] };
+            // b - K dx_p.
+            for gi in 0..n {
+                let mut acc = self.rhs[gi];
+                for i in 0..nv {
+                    let li = pb.off[i + 1] - 1;
+                    acc -= kget(&self.kmat, gi, li) * self.dxp[i];
+                }
+                self.bz[gi] = acc;
+            }
+            self.kz.resize(nz * nz, 0.0);
+            self.rz.resize(nz, 0.0);
+            for p in 0..nz {
+                let (a, la) = (self.red[p], self.last[p]);
+                self.rz[p] = self.bz[a] - self.bz[la];
+                let kla_la = kget(&self.kmat, la, la);
+                for q in 0..=p {
+                    let (b, lb) = (self.red[q], self.last[q]);
+                    self.kz[p * nz + q] = kget(&self.kmat, a, b) - kget(&self.kmat, a, lb) - kget(&self.kmat, la, b)
+                        + if la == lb { kla_la } else { kget(&self.kmat, la, lb) };
                 }
             }
-            // Factorise with inertia correction.
             // Ipopt's rule, except that delta = 0 is skipped while the last step needed a shift
             // (the reverse-convex CE terms make W indefinite at almost every iterate).
             let mut delta = if self.last_delta > 0.0 { (self.last_delta / 3.0).max(1e-20) } else { 0.0 };
+            self.fac.resize(nz * nz, 0.0);
             let factored = loop {
-                self.h.copy_from_slice(&self.kmat);
+                self.fac.copy_from_slice(&self.kz);
                 if delta > 0.0 {
-                    for gi in 0..n {
-                        self.h[gi * n + gi] += delta;
+                    // Z^T (delta I) Z: delta (I + 1 1^T) on each vehicle's block.
+                    for p in 0..nz {
+                        for q in 0..=p {
+                            if self.last[p] == self.last[q] {
+                                self.fac[p * nz + q] += delta * if p == q { 2.0 } else { 1.0 };
+                            }
+                        }
                     }
                 }
-                if cholesky(&mut self.h, n) {
+                if cholesky(&mut self.fac, nz) {
                     break true;
                 }
                 delta = if delta == 0.0 {
@@ -362,46 +403,26 @@ impl Ipm {
                 break;
             }
             self.last_delta = delta;
-            // W = L^-1 A^T (forward solves, each column zero before its vehicle's block),
-            // S = A K^-1 A^T = W^T W, dy = S^-1 (-(A x - 1) - A K^-1 b),
-            // dx = K^-1 b + K^-1 A^T dy = K^-1 b + L^-T (W dy).
-            chol_solve(&self.h, n, &mut self.rhs);
+            chol_solve(&self.fac, nz, &mut self.rz);
             for i in 0..nv {
-                let col = &mut self.u[i * n..(i + 1) * n];
-                col.iter_mut().for_each(|v| *v = 0.0);
-                for gi in pb.off[i]..pb.off[i + 1] {
-                    col[gi] = 1.0;
+                self.dx[pb.off[i + 1] - 1] = self.dxp[i];
+            }
+            for p in 0..nz {
+                self.dx[self.red[p]] = self.rz[p];
+                self.dx[self.last[p]] -= self.rz[p];
+            }
+            // Simplex multipliers: (K + delta I) dx - b = A^T dy, averaged over each block.
+            for i in 0..nv {
+                let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+                let mut acc = 0.0;
+                for a in lo..hi {
+                    let mut kd = delta * self.dx[a] - self.rhs[a];
+                    for bb in 0..n {
+                        kd += kget(&self.kmat, a, bb) * self.dx[bb];
+                    }
+                    acc += kd;
                 }
-                fwd_solve(&self.h, n, col, pb.off[i]);
-            }
-            for a in 0..nv {
-                for b in 0..=a {
-                    let lo = pb.off[a].max(pb.off[b]);
-                    let v = dot(&self.u[a * n + lo..(a + 1) * n], &self.u[b * n + lo..(b + 1) * n]);
-                    self.schur[a * nv + b] = v;
-                    self.schur[b * nv + a] = v;
-                }
-            }
-            for a in 0..nv {
-                let re: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.x[gi]).sum::<f64>() - pb.row_tot[a];
-                let akb: f64 = (pb.off[a]..pb.off[a + 1]).map(|gi| self.rhs[gi]).sum();
-                self.dy[a] = -re - akb;
-            }
-            if !cholesky(&mut self.schur, nv) {
-                break;
-            }
-            chol_solve(&self.schur, nv, &mut self.dy);
-            self.dx.iter_mut().for_each(|v| *v = 0.0);
-            for b in 0..nv {
-                let d = self.dy[b];
-                let lo = pb.off[b];
-                for (v, w) in self.dx[lo..].iter_mut().zip(&self.u[b * n + lo..(b + 1) * n]) {
-                    *v += w * d;
-                }
-            }
-            bwd_solve(&self.h, n, &mut self.dx);
-            for gi in 0..n {
-                self.dx[gi] += self.rhs[gi];
+                self.dy[i] = acc / (hi - lo) as f64;
             }
             // Slack and multiplier steps.
             for c in 0..nv {

@@ -69,7 +69,7 @@ pub mod pure;
 pub mod solver;
 
 pub use problem::{CeError, Problem, Reduction, Work};
-pub use solver::{CeOptions, CeSolver, SIMPLEX_TOL, SLACK_TOL};
+pub use solver::{ipm_iteration_cost, CeOptions, CeSolver, SIMPLEX_TOL, SLACK_TOL};
 
 use serde::{Deserialize, Serialize};
 
@@ -134,6 +134,9 @@ pub enum CeStatus {
     /// No better feasible point found; `p` is `p0`.
     #[serde(rename = "fallback_p0")]
     FallbackP0,
+    /// The work budget (`CeOptions::work_budget`) ran out: `p` is the best verified point found
+    /// until then (feasible, never worse than `p0`; `p0` itself if nothing better was found).
+    Budget,
 }
 
 /// A `ce-solution/1`.

@@ -405,6 +405,26 @@ impl Problem {
         }
         for m in 0..self.n_rp() {
             let r = self.rp_members(m);
+            if r.len() == 2 {
+                // Two members (the usual case): no products of other members.
+                for (a, c) in [(r.start, r.start + 1), (r.start + 1, r.start)] {
+                    let row = self.mem_vehicle[a] * n;
+                    let sa = self.mem_sigma[a];
+                    let ca = -sa * w.rest[a];
+                    if ca != 0.0 {
+                        for &g in self.tr(a) {
+                            jac[row + g] += ca;
+                        }
+                    }
+                    let cc = -sa * (w.psum[a] - self.mem_p0[a]);
+                    if cc != 0.0 {
+                        for &g in self.tr(c) {
+                            jac[row + g] += cc;
+                        }
+                    }
+                }
+                continue;
+            }
             for a in r.clone() {
                 let i = self.mem_vehicle[a];
                 let sa = self.mem_sigma[a];
@@ -441,6 +461,19 @@ impl Problem {
             let mut lin = wf;
             for a in r.clone() {
                 lin += lambda[self.mem_vehicle[a]] * self.mem_sigma[a];
+            }
+            if r.len() == 2 {
+                // Two members: the cross term is `lin` on both off-diagonal blocks.
+                if lin != 0.0 {
+                    let (c, d) = (r.start, r.start + 1);
+                    for &gc in self.tr(c) {
+                        for &gd in self.tr(d) {
+                            h[gd * n + gc] += lin;
+                            h[gc * n + gd] += lin;
+                        }
+                    }
+                }
+                continue;
             }
             for c in r.clone() {
                 for d in r.clone() {

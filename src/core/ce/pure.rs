@@ -39,6 +39,9 @@ pub struct PureSearch {
     x_try: Vec<f64>,
     /// Moves evaluated in the last runs (for the iteration count).
     pub evaluations: u64,
+    /// The searches stop (returning their current, feasible point) once `evaluations` reaches
+    /// this (the solver's work budget; `u64::MAX`: none). Set after [`PureSearch::bind`].
+    pub limit: u64,
 }
 
 impl PureSearch {
@@ -61,8 +64,17 @@ impl PureSearch {
         self.own.resize(pb.nv, 0.0);
     }
 
-    /// Prepare for searches on `pb` (call once per problem, before any other method).
+    /// The evaluation limit is reached: searches return their current point.
+    #[inline]
+    pub fn spent(&self) -> bool {
+        self.evaluations >= self.limit
+    }
+
+    /// Prepare for searches on `pb` (call once per problem, before any other method). Resets the
+    /// evaluation count and lifts the limit.
     pub fn bind(&mut self, pb: &Problem) {
+        self.evaluations = 0;
+        self.limit = u64::MAX;
         self.nb_start.clear();
         self.nb.clear();
         self.mark.clear();
@@ -146,6 +158,9 @@ impl PureSearch {
         for _sweep in 0..100 {
             let mut improved = false;
             for &i in order {
+                if self.spent() {
+                    return f;
+                }
                 if self.single_move(pb, x, i, &mut f) {
                     improved = true;
                 }
@@ -164,6 +179,7 @@ impl PureSearch {
     /// the lowest objective given the others' current rows (ties: higher `p0`). No feasibility
     /// check; the caller verifies the result.
     pub fn greedy_profile(&mut self, pb: &Problem, x: &mut [f64], order: &[usize]) {
+        self.evaluations += 1;
         self.load(pb, x);
         for &i in order {
             self.vertex_deltas(pb, i);
@@ -182,17 +198,24 @@ impl PureSearch {
 
     /// Partial vertex moves from the feasible point `x` (modified in place): a vehicle moves
     /// part of the way towards one of its vertices, `x_i + t (v - x_i)`, the largest `t` that
-    /// keeps every CE slack `>= 0` (found by bisection: along such a line the objective and
-    /// the other vehicles' slacks are linear in `t`, the vehicle's own slack convex, so the
-    /// feasible `t` form an interval `[0, a]`). This is where the slack regime's optima sit when
-    /// a full vertex move would break the mover's own CE constraint. Per vehicle the
-    /// `cands` best vertices are tried and the largest decrease is taken; at most `sweeps`
-    /// sweeps over `order`. Returns the objective at `x`.
+    /// keeps every CE slack `>= 0`. Along such a line the objective and the other vehicles'
+    /// slacks are linear in `t` (every risk point holds the mover once), so their limits come
+    /// from the slacks at `t = 0` and `t = 1` in closed form; the mover's own slack is convex
+    /// in `t` (its entropy term plus a linear risk part), and its boundary is found by bisection
+    /// on that one-vehicle function (`O(k)` per step, no re-evaluation of the neighbours). One
+    /// line costs two evaluations of the search, whatever the number of vehicles. This is where
+    /// the slack regime's optima sit when a full vertex move would break the mover's own CE
+    /// constraint. Per vehicle the `cands` best vertices are tried and the largest decrease is
+    /// taken; at most `sweeps` sweeps over `order`. Returns the objective at `x`.
     pub fn line_descend(&mut self, pb: &Problem, x: &mut [f64], order: &[usize], cands: usize, sweeps: usize) -> f64 {
         let (_, mut f) = self.check(pb, x);
+        let mut s0: Vec<f64> = Vec::new();
         for _ in 0..sweeps {
             let f_start = f;
             for &i in order {
+                if self.spent() {
+                    return f;
+                }
                 self.vertex_deltas(pb, i);
                 let thr = -1e-13 * f.abs().max(1e-12);
                 self.cand.clear();
@@ -204,23 +227,50 @@ impl PureSearch {
                 self.x_try.clear();
                 self.x_try.extend_from_slice(&x[lo..hi]);
                 let big = pb.row_tot[i] - (hi - lo - 1) as f64 * pb.eps;
+                // Slacks of the vehicles a move of `i` changes, at t = 0 (the current point).
+                self.feasible(pb, x);
+                let (nb_lo, nb_hi) = (self.nb_start[i], self.nb_start[i + 1]);
+                s0.clear();
+                s0.extend(self.nb[nb_lo..nb_hi].iter().map(|&j| self.slack[j]));
+                let own_t0 = self.own_line(pb, i, 0, 0.0, big);
                 // Best (t, candidate) by predicted decrease t * delta_n.
                 let mut best: Option<(f64, usize)> = None;
                 let cand = std::mem::take(&mut self.cand);
                 for &n in &cand {
-                    let (mut tlo, mut thi) = (0.0f64, 1.0f64);
-                    for _ in 0..30 {
-                        let t = 0.5 * (tlo + thi);
-                        self.set_line(pb, x, i, n, t, big);
-                        self.evaluations += 1;
-                        if self.feasible(pb, x) {
-                            tlo = t;
-                        } else {
-                            thi = t;
+                    self.set_line(pb, x, i, n, 1.0, big);
+                    self.evaluations += 1;
+                    self.feasible(pb, x);
+                    // Linear limits of the other vehicles.
+                    let mut tmax = 1.0f64;
+                    let mut own_s = (0.0, 0.0);
+                    for (q, &j) in self.nb[nb_lo..nb_hi].iter().enumerate() {
+                        let (a, b) = (s0[q].max(0.0), self.slack[j]);
+                        if j == i {
+                            own_s = (s0[q], b);
+                        } else if b < 0.0 {
+                            tmax = tmax.min(a / (a - b));
                         }
                     }
-                    if tlo > 0.0 && best.is_none_or(|(tb, nb)| tlo * delta[n] < tb * delta[nb]) {
-                        best = Some((tlo, n));
+                    // The mover's own slack: g(t) = own(t) - own0 + r0 + t (r1 - r0).
+                    let own_t1 = self.own_line(pb, i, n, 1.0, big);
+                    let (r0, r1) = (own_s.0 - own_t0, own_s.1 - own_t1);
+                    let g = |me: &Self, t: f64| me.own_line(pb, i, n, t, big) + r0 + t * (r1 - r0);
+                    let t = if g(self, tmax) >= 0.0 {
+                        tmax
+                    } else {
+                        let (mut tlo, mut thi) = (0.0f64, tmax);
+                        for _ in 0..50 {
+                            let tm = 0.5 * (tlo + thi);
+                            if g(self, tm) >= 0.0 {
+                                tlo = tm;
+                            } else {
+                                thi = tm;
+                            }
+                        }
+                        tlo
+                    };
+                    if t > 0.0 && best.is_none_or(|(tb, nb)| t * delta[n] < tb * delta[nb]) {
+                        best = Some((t, n));
                     }
                 }
                 self.cand = cand;
@@ -243,6 +293,18 @@ impl PureSearch {
             }
         }
         f
+    }
+
+    /// `Problem::own(i, .)` of vehicle `i`'s row at `x_try + t (vertex n - x_try)`.
+    fn own_line(&self, pb: &Problem, i: usize, n: usize, t: f64, big: f64) -> f64 {
+        let lo = pb.off[i];
+        let mut u = 0.0;
+        for (g, &q0) in (lo..pb.off[i + 1]).zip(&self.x_try) {
+            let v = if g == lo + n { big } else { pb.eps };
+            let q = q0 + t * (v - q0);
+            u += if q > 0.0 { q * q.ln() } else { 0.0 } + q * pb.s[g];
+        }
+        u
     }
 
     /// Vehicle `i`'s row at `x_try + t (vertex n - x_try)` (the vertex's big entry is `big`).
@@ -278,6 +340,9 @@ impl PureSearch {
         let cand = std::mem::take(&mut self.cand);
         let mut moved = false;
         for &n in &cand {
+            if self.spent() {
+                break;
+            }
             pb.set_pure(x, i, n);
             let (ok, fnew) = self.check_moved(pb, x, i);
             if ok && fnew < accept - 1e-15 {
@@ -310,7 +375,7 @@ impl PureSearch {
                     self.x_pair.extend_from_slice(&x[lj..hj]);
                     for n in 0..ki {
                         spent += 1;
-                        if spent > budget {
+                        if spent > budget || self.spent() {
                             return false;
                         }
                         pb.set_pure(x, i, n);

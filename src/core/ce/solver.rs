@@ -46,11 +46,27 @@ pub struct CeOptions {
     /// [`Problem::objective_lower_bound`]): the remaining risk is then negligible. Dimensionless;
     /// 0 disables the skip.
     pub skip_gap: f64,
+    /// Work budget of one solve, in evaluations (anytime mode; `u64::MAX`: none): one
+    /// evaluation is one candidate point of the pure-profile search, one interior-point
+    /// iteration counts [`ipm_iteration_cost`] evaluations. Deterministic (never wall-clock):
+    /// when it runs out, the remaining phases are cut or skipped and the best verified point
+    /// found so far is returned (never worse than `p0`, never infeasible) with status
+    /// [`CeStatus::Budget`]. Shared by the components in proportion to their reduced size.
+    pub work_budget: u64,
+}
+
+/// Evaluations one interior-point iteration counts against [`CeOptions::work_budget`] on a
+/// problem of `dim` variables and `nv` vehicles: `1 + d^3 / 6000` with `d = dim - nv` the size
+/// of its factorised null-space matrix (the factorisation's `d^3 / 3` flops against the ~2000
+/// of one pure-search evaluation on the dense instances).
+pub fn ipm_iteration_cost(dim: usize, nv: usize) -> u64 {
+    let d = dim.saturating_sub(nv) as u64;
+    1 + d * d * d / 6000
 }
 
 impl Default for CeOptions {
     fn default() -> Self {
-        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 160, polish_max_iter: 60, ipm_iteration_budget: usize::MAX, extra_polish: 3, line_candidates: 3, skip_gap: 1e-3 }
+        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 160, polish_max_iter: 60, ipm_iteration_budget: usize::MAX, extra_polish: 3, line_candidates: 3, skip_gap: 1e-3, work_budget: u64::MAX }
     }
 }
 
@@ -61,6 +77,9 @@ impl CeOptions {
         }
         if !(self.skip_gap >= 0.0 && self.skip_gap.is_finite()) {
             return Err(CeError::Option { option: "skip_gap", reason: format!("{}, expected a finite number >= 0", self.skip_gap) });
+        }
+        if self.work_budget == 0 {
+            return Err(CeError::Option { option: "work_budget", reason: "0, expected at least 1 evaluation (u64::MAX: no budget)".into() });
         }
         if !(self.ipm.mu0 > 0.0 && self.ipm.mu0.is_finite()) {
             return Err(CeError::Option { option: "ipm.mu0", reason: format!("{}, expected > 0", self.ipm.mu0) });
@@ -90,14 +109,22 @@ struct CoreOut {
     /// That point is a local optimum (KKT or pure-profile local minimum).
     optimal: bool,
     iterations: u64,
+    /// Work spent against the budget, in evaluations.
+    used: u64,
+    /// The work budget cut or skipped a phase.
+    exhausted: bool,
 }
 
 /// Pure-profile search, interior point and vertex rounding on one problem; the best verified
 /// point (at worst `pb.p0`) is left in `sc.best`.
-fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scratch) -> CoreOut {
+/// `allot` is this problem's share of the work budget, in evaluations.
+fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, allot: u64, sc: &mut Scratch) -> CoreOut {
         let n = pb.dim();
-        sc.pure.evaluations = 0;
         sc.pure.bind(pb);
+        sc.pure.limit = allot;
+        let ipm_cost = ipm_iteration_cost(n, pb.nv);
+        let mut ipm_used: u64 = 0;
+        let mut exhausted = false;
         sc.ipm_traces.clear();
         let f0 = pb.eval(&pb.p0, &mut sc.work, &mut sc.slack);
         let mut best_f = f0;
@@ -270,6 +297,7 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
             }
         }
         iterations += sc.pure.evaluations;
+        exhausted |= sc.pure.spent();
         if pure_best < best_f {
             best_f = pure_best;
             sc.best.copy_from_slice(&pure_x);
@@ -309,9 +337,14 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
                 if sc.ipm_left == 0 || (*kind == EXTRA && !polish_gained) {
                     break;
                 }
+                let left = allot.saturating_sub(sc.pure.evaluations + ipm_used) / ipm_cost;
+                if left == 0 {
+                    exhausted = true;
+                    break;
+                }
                 let mut iopt = opt.ipm;
                 iopt.mu0 = *mu0;
-                iopt.max_iter = (*max_iter).min(sc.ipm_left);
+                iopt.max_iter = (*max_iter).min(sc.ipm_left).min(usize::try_from(left).unwrap_or(usize::MAX));
                 let mut cand_f = f64::INFINITY;
                 let mut cand: Vec<f64> = Vec::new();
                 let work = &mut sc.work;
@@ -329,6 +362,10 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
                     }
                 });
                 iterations += out.iterations as u64;
+                ipm_used += out.iterations.max(1) as u64 * ipm_cost;
+                if !out.converged && out.iterations as u64 >= left {
+                    exhausted = true;
+                }
                 sc.ipm_left = sc.ipm_left.saturating_sub(out.iterations.max(1));
                 sc.ipm_traces.push(sc.ipm.trace.clone());
                 // Ipopt-like final point: prefer it when converged and verified.
@@ -345,12 +382,14 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
 
         // 3. Vertex moves from the best (possibly mixed) point: rounds vehicles whose CE
         //    constraint leaves room.
-        if local_best > best_f {
+        if local_best > best_f && !exhausted {
             sc.cur.clear();
             sc.cur.extend_from_slice(&sc.best);
             let before = sc.pure.evaluations;
+            sc.pure.limit = allot.saturating_sub(ipm_used);
             let f = sc.pure.descend(pb, &mut sc.cur, &orders[0], 0);
             iterations += sc.pure.evaluations - before;
+            exhausted |= sc.pure.spent();
             if f < best_f {
                 if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
                     if fv < best_f {
@@ -363,7 +402,8 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, sc: &mut Scra
         }
 
         let improved = best_f < f0;
-        CoreOut { improved, optimal: improved && (best_is_kkt || local_best <= best_f), iterations }
+        let used = sc.pure.evaluations + ipm_used;
+        CoreOut { improved, optimal: improved && (best_is_kkt || local_best <= best_f) && !exhausted, iterations, used, exhausted }
 }
 
 /// Reusable CE solver. Deterministic: the same instance gives the same solution.
@@ -455,8 +495,11 @@ impl CeSolver {
         let mut iterations = 0u64;
         let mut all_optimal = true;
         let mut ywarm: Vec<f64> = Vec::new();
-        for comp in pb.components() {
-            let (rpb, red) = pb.reduce(&comp);
+        let mut exhausted = false;
+        let reduced: Vec<(Problem, super::Reduction)> = pb.components().iter().map(|c| pb.reduce(c)).collect();
+        let mut dims_left: u64 = reduced.iter().map(|(r, _)| r.dim() as u64).sum();
+        let mut work_left = self.opt.work_budget;
+        for (rpb, red) in &reduced {
             let wr = match &warm {
                 Some(w) => {
                     red.project(w, pb.eps, &mut ywarm);
@@ -464,9 +507,21 @@ impl CeSolver {
                 }
                 None => None,
             };
-            let out = solve_core(&self.opt, &rpb, wr, sc);
+            // This component's share of the budget left, by reduced size.
+            let d = rpb.dim() as u64;
+            let allot = if work_left == u64::MAX || dims_left <= d {
+                work_left
+            } else {
+                ((work_left as u128 * d as u128) / dims_left as u128).max(1) as u64
+            };
+            dims_left -= d;
+            let out = solve_core(&self.opt, rpb, wr, allot.max(1), sc);
+            if work_left != u64::MAX {
+                work_left = work_left.saturating_sub(out.used);
+            }
             iterations += out.iterations;
             all_optimal &= out.optimal;
+            exhausted |= out.exhausted;
             if out.improved {
                 red.expand(&sc.best, pb.eps, &mut x);
             }
@@ -474,11 +529,17 @@ impl CeSolver {
         let status;
         let p_flat: &[f64] = match verify(pb, &x, &mut sc.work, &mut sc.slack) {
             Some(f) if f < f0 => {
-                status = if all_optimal { CeStatus::Optimal } else { CeStatus::Feasible };
+                status = if exhausted {
+                    CeStatus::Budget
+                } else if all_optimal {
+                    CeStatus::Optimal
+                } else {
+                    CeStatus::Feasible
+                };
                 &x
             }
             _ => {
-                status = CeStatus::FallbackP0;
+                status = if exhausted { CeStatus::Budget } else { CeStatus::FallbackP0 };
                 &pb.p0
             }
         };
