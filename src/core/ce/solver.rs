@@ -412,6 +412,7 @@ pub struct CeSolver {
     opt: CeOptions,
     pb: Problem,
     sc: Scratch,
+    last_work: u64,
 }
 
 /// Verify a candidate: simplex and floor to [`SIMPLEX_TOL`], slacks `>= -SLACK_TOL`.
@@ -457,7 +458,18 @@ impl CeSolver {
             opt: options,
             pb: Problem::default(),
             sc: Scratch::default(),
+            last_work: 0,
         })
+    }
+
+    /// Work of the last solve counted against [`CeOptions::work_budget`], in evaluations.
+    pub fn last_work(&self) -> u64 {
+        self.last_work
+    }
+
+    /// The options.
+    pub fn options(&self) -> &CeOptions {
+        &self.opt
     }
 
     /// The compiled form of the last instance (for evaluation by callers and tests).
@@ -499,6 +511,7 @@ impl CeSolver {
         let reduced: Vec<(Problem, super::Reduction)> = pb.components().iter().map(|c| pb.reduce(c)).collect();
         let mut dims_left: u64 = reduced.iter().map(|(r, _)| r.dim() as u64).sum();
         let mut work_left = self.opt.work_budget;
+        let mut work: u64 = 0;
         for (rpb, red) in &reduced {
             let wr = match &warm {
                 Some(w) => {
@@ -519,6 +532,7 @@ impl CeSolver {
             if work_left != u64::MAX {
                 work_left = work_left.saturating_sub(out.used);
             }
+            work += out.used;
             iterations += out.iterations;
             all_optimal &= out.optimal;
             exhausted |= out.exhausted;
@@ -526,6 +540,7 @@ impl CeSolver {
                 red.expand(&sc.best, pb.eps, &mut x);
             }
         }
+        self.last_work = work;
         let status;
         let p_flat: &[f64] = match verify(pb, &x, &mut sc.work, &mut sc.slack) {
             Some(f) if f < f0 => {
