@@ -66,6 +66,9 @@ pub enum MotionModel {
     Paper,
 }
 
+/// Default of [`PlannerSettings::ce_budget`], in CE solver evaluations.
+pub const DEFAULT_CE_BUDGET: u64 = 4000;
+
 /// Planner parameters (paper Sects. III–V).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -116,6 +119,12 @@ pub struct PlannerSettings {
     pub motion: MotionModel,
     /// Jerk limit of the executed motion (`motion = "body"`), in metres per second cubed (> 0).
     pub max_jerk_mps3: f64,
+    /// Work budget of the CE solver per planning cycle, in solver evaluations (one candidate
+    /// point of its pure-profile search; an interior-point iteration counts as several,
+    /// `core::ce::ipm_iteration_cost`); deterministic, never wall-clock. When it runs out the
+    /// solver returns its best verified point (never worse than `p0`) with `ce_status` `budget`.
+    /// 0: no budget; otherwise in 100..=1e9. The default leaves the 4-vehicle cycles untouched.
+    pub ce_budget: u64,
 }
 
 impl Default for PlannerSettings {
@@ -138,6 +147,7 @@ impl Default for PlannerSettings {
             bezier_degree: 5,
             motion: MotionModel::Body,
             max_jerk_mps3: 10.0,
+            ce_budget: DEFAULT_CE_BUDGET,
         }
     }
 }
@@ -163,6 +173,11 @@ impl PlannerSettings {
         )?;
         check(self.bezier_degree >= 4 && self.bezier_degree <= 9, &f("bezier_degree"), "must be in 4..=9")?;
         check(self.max_jerk_mps3.is_finite() && self.max_jerk_mps3 > 0.0, &f("max_jerk_mps3"), "must be > 0")?;
+        check(
+            self.ce_budget == 0 || (100..=1_000_000_000).contains(&self.ce_budget),
+            &f("ce_budget"),
+            "must be 0 (no budget) or in 100..=1000000000 evaluations",
+        )?;
         Ok(())
     }
 }
