@@ -413,7 +413,8 @@ impl Planner {
     pub fn new(settings: PlannerSettings, geometry: CrossroadGeometry) -> Result<Planner, PlannerError> {
         validate_inputs(&settings, &geometry)?;
         let grid = Grid::new(&geometry, &settings).map_err(PlannerError::Grid)?;
-        let solver = CeSolver::new(CeOptions::default()).map_err(|e| PlannerError::Solver(e.to_string()))?;
+        let work_budget = if settings.ce_budget == 0 { u64::MAX } else { settings.ce_budget };
+        let solver = CeSolver::new(CeOptions { work_budget, ..CeOptions::default() }).map_err(|e| PlannerError::Solver(e.to_string()))?;
         let refiner = Refiner::new(&settings, RefineOptions::default()).map_err(|e| PlannerError::Refiner(e.to_string()))?;
         let frame = GridFrame::new(grid.origin(), grid.cell_size()).map_err(|e| PlannerError::Refiner(e.to_string()))?;
         Ok(Planner {
