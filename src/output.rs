@@ -180,6 +180,10 @@ pub struct Summary {
     pub planning_hz: f64,
     /// Cycles in which the CE solver fell back to `p0` or failed.
     pub ce_fallbacks: u64,
+    /// Planning cycles per CE solver status (`optimal`, `feasible`, `fallback_p0`, `budget`:
+    /// the work budget `[planner] ce_budget` ran out); empty for methods without a CE stage.
+    #[serde(default)]
+    pub ce_status_counts: std::collections::BTreeMap<String, u64>,
     /// Whether the controller's safety guard and deadlock breaker were on (`[controller] guard`;
     /// summaries written before the switch existed had it on).
     #[serde(default = "guard_default")]

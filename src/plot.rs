@@ -386,6 +386,7 @@ mod tests {
             planning_cycles: 0,
             planning_hz: 0.0,
             ce_fallbacks: 0,
+            ce_status_counts: Default::default(),
             guard: true,
             guard_interventions: 0,
             deadlock_breaks: 0,

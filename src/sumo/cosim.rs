@@ -246,6 +246,8 @@ pub struct Controller {
     pub cycles: u64,
     /// Cycles whose CE stage fell back to `p0`.
     pub ce_fallbacks: u64,
+    /// Cycles per CE solver status (`summary.json` `ce_status_counts`).
+    pub ce_status_counts: std::collections::BTreeMap<String, u64>,
     /// Vehicle-cycles whose refinement fell back while the controller drove the vehicle (taken
     /// over, not handed back): the fallbacks that reach SUMO as commands.
     pub qp_fallbacks_controlled: u64,
@@ -337,6 +339,7 @@ impl Controller {
             overlaps: OverlapDetector::default(),
             cycles: 0,
             ce_fallbacks: 0,
+            ce_status_counts: Default::default(),
             qp_fallbacks_controlled: 0,
             guard_on: scenario.controller.guard,
             guard_interventions: 0,
@@ -743,6 +746,10 @@ impl Controller {
         self.cycles += 1;
         if plan.ce.status == crate::core::ce::CeStatus::FallbackP0 && plan.ce.error.is_some() {
             self.ce_fallbacks += 1;
+        }
+        if method.name() == "ce" {
+            let key = serde_json::to_value(plan.ce.status).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
+            *self.ce_status_counts.entry(key).or_insert(0) += 1;
         }
         let t = &plan.timings;
         if t.cycle.0 > self.period.0 {

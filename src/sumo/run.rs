@@ -156,6 +156,7 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
         planning_cycles: 0,
         planning_hz: 0.0,
         ce_fallbacks: 0,
+        ce_status_counts: Default::default(),
         guard: opts.guard.unwrap_or(true),
         guard_interventions: 0,
         deadlock_breaks: 0,
@@ -331,6 +332,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         }
     }
     summary.ce_fallbacks = ctl.ce_fallbacks;
+    summary.ce_status_counts = ctl.ce_status_counts.clone();
     summary.guard_interventions = ctl.guard_interventions;
     summary.deadlock_breaks = ctl.deadlock_breaks;
     summary.qp_fallbacks = dumps.fallbacks;
