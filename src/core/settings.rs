@@ -67,7 +67,7 @@ pub enum MotionModel {
 }
 
 /// Default of [`PlannerSettings::ce_budget`], in CE solver evaluations.
-pub const DEFAULT_CE_BUDGET: u64 = 4000;
+pub const DEFAULT_CE_BUDGET: u64 = 1500;
 
 /// Planner parameters (paper Sects. III–V).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
