@@ -4,9 +4,10 @@
 //! `x >= eps`. Barrier `-mu sum log(x - eps) - mu sum log t`; Newton steps on the primal-dual
 //! equations with the exact Hessian `W = grad^2 f - sum lambda_i grad^2 g_i` (see
 //! `Problem::hessian_lagrangian`). The slacks and their multipliers are eliminated, giving
-//! `K = W + Z/(X - eps) + J^T (Lambda/T) J`; the simplex rows are handled by a Schur complement
-//! on `K`. Inertia correction: `K + delta I` is factorised by Cholesky, `delta` raised (Ipopt's
-//! rule) until it succeeds, so the step is a descent direction of the merit function on the
+//! `K = W + Z/(X - eps) + J^T (Lambda/T) J`; the simplex rows are eliminated by a null-space
+//! basis `Z` (each vehicle's last entry is the row total minus the others), so one Cholesky of
+//! `Z^T K Z` (size `dim - nv`) gives the step. Inertia correction: `Z^T (K + delta I) Z` is factorised by
+//! Cholesky, `delta` raised (Ipopt's rule) until it succeeds, so the step is a descent direction of the merit function on the
 //! null space of `A`. Fraction-to-the-boundary rule, Fiacco–McCormick barrier update, and a
 //! backtracking line search on the exact l1 merit `phi_mu(x, t) + nu |g(x) - t|_1`.
 //! The simplex rows are linear, so every iterate keeps them (the start is on the simplex).

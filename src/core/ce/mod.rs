@@ -22,7 +22,9 @@
 //!    recomputes the moved vehicle's risk points and (lazily) its neighbours' CE slacks.
 //!    Then **partial vertex moves** from the best pure result ([`pure::PureSearch::line_descend`]):
 //!    a vehicle moves part of the way to a better vertex, as far as the CE constraints allow
-//!    (bisection; the feasible part of such a line is an interval). In the slack regime this is
+//!    (the other vehicles' slacks are linear along the line, so their limits are closed-form from
+//!    two evaluations; only the mover's own convex slack is bisected, on an `O(k)` function).
+//!    In the slack regime this is
 //!    where the optimum sits when a full vertex move would break the mover's own constraint; on
 //!    the planner's instances it matches or beats what the interior-point polish found.
 //! 2. **Certificate**: if the best pure or partial-move result is within `CeOptions::skip_gap` (1e-3) times
@@ -39,6 +41,13 @@
 //! 4. **Verification**: simplex and floor to 1e-9, CE slack >= -1e-7; otherwise fall back to the
 //!    best verified point, at worst `p0` (status `fallback_p0`).
 //!
+//! **Work budget** (`CeOptions::work_budget`, anytime mode; the planner's `[planner] ce_budget`):
+//! every phase counts its work in evaluations (one candidate point of the pure search; an
+//! interior-point iteration counts [`solver::ipm_iteration_cost`], `1 + (dim - nv)^3 / 6000`),
+//! deterministically. When the budget runs out the remaining phases are cut or skipped and the
+//! best verified point is returned with status [`CeStatus::Budget`] (never worse than `p0`,
+//! never infeasible). Components share the budget in proportion to their reduced size.
+//!
 //! Before all this, the vehicles are split into connected components of the vehicle–risk-point
 //! graph (each solved on its own; vehicles without risk points keep `p0`), and each component is
 //! reduced exactly: trajectories of a vehicle with the same risk-point membership only matter
@@ -50,7 +59,10 @@
 //! The interior-point method runs from `p0` with the initial barrier parameter `ipm.mu0`
 //! (default Ipopt's 0.1; any other value adds a second run with 0.1) and, capped, from the
 //! pure-profile results; afterwards vertex moves are tried from
-//! the best point. It is dense (Cholesky of `dim x dim`, `dim` the reduced dimension), so it is
+//! the best point. Each Newton step eliminates the simplex rows by a null-space basis (each
+//! vehicle's last entry is the row total minus the others) and factorises the dense
+//! `(dim - nv) x (dim - nv)` reduced matrix (no Schur complement on the simplex rows). It is
+//! dense, so it is
 //! skipped above `CeOptions::ipm_max_dim` (160) reduced variables.
 //!
 //! At every line-search trial point the CE slacks `t` are set to their merit-optimal value
