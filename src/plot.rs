@@ -421,6 +421,7 @@ mod tests {
             planner_capacity_hz: 0.0,
             planning_period_s: 0.0,
             ce_fallbacks: 0,
+            ce_status_counts: Default::default(),
             guard: true,
             guard_interventions: 0,
             deadlock_breaks: 0,
