@@ -24,6 +24,8 @@ use super::geometry::RoutePolyline;
 use super::refine::{RefineOptions, Refiner, StartState};
 use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
+use super::motion::{track_to_a_middle, AlongMotion, AlongStart, MotionLimits, Reference};
+use super::occupancy::END_TOLERANCE_CELLS;
 use super::library::{preferences_into, Preferences, TrajectoryLibrary};
 use super::planner::{CeReport, Plan, Planner, PlannerError, Snapshot, StageClock, StageTimings, VehiclePlan, VehicleState, VehicleStatus};
 use super::sample::{Choice, SafetyReport, SampleKind, SampleVehicle};
@@ -241,6 +243,72 @@ impl GridStage {
             out.push(vp);
         }
         Ok((out, planned))
+    }
+}
+
+/// Where a grid path crosses the junction box: its first and last box cell (path indices) and the
+/// exact along-route range `[s_in, s_out]` of those cells.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxSpan {
+    /// First path index in the box.
+    pub first: usize,
+    /// Last path index in the box.
+    pub last: usize,
+    /// Along-route distance where the path enters the box (exact cell boundary), m.
+    pub s_in: f64,
+    /// Along-route distance where it leaves the box, m.
+    pub s_out: f64,
+}
+
+impl GridStage {
+    /// The grid frame (cell size and origin) the body rasters use.
+    pub fn frame(&self) -> &GridFrame { &self.frame }
+
+    /// Whether a cell is a junction-box cell (its centre inside the box), as the planner reads it.
+    pub fn in_box(&self, c: Cell) -> bool {
+        let p = self.grid.cell_center(c);
+        let h = self.geometry.half_box().0;
+        p.x.0.abs() < h && p.y.0.abs() < h
+    }
+
+    /// Where `path` crosses the box (`None`: it does not).
+    pub fn box_of(&self, path: &GridPath) -> Option<BoxSpan> {
+        let cells = path.cells();
+        let first = cells.iter().position(|&c| self.in_box(c))?;
+        let last = cells.iter().rposition(|&c| self.in_box(c))?;
+        Some(BoxSpan { first, last, s_in: path.exact_range(first).0 .0, s_out: path.exact_range(last).1 .0 })
+    }
+
+    /// The executed motion of grid trajectory `indices` (absolute path indices, one per grid point,
+    /// the first the current cell) of vehicle `v` on `path`, exactly as the planner's body model
+    /// builds its options (`core::motion`: reference through the cell middles of the arrivals,
+    /// jerk-limited tracking from the vehicle's state, a vehicle that cannot stop at its hold point
+    /// goes on to the next cell middle outside the box).
+    pub fn body_motion(&self, v: &VehicleState, path: &GridPath, indices: &[u32]) -> AlongMotion {
+        let step = self.settings.step_s.0;
+        let lim = MotionLimits::of(&v.limits, self.settings.max_jerk_mps3);
+        let start = AlongStart { s: v.along.0, v: v.speed.0, a: v.accel.0 };
+        let mid = |ix: usize| {
+            let (a, b) = path.exact_range(ix);
+            0.5 * (a.0 + b.0)
+        };
+        let last = path.len().saturating_sub(1);
+        let steps = indices.len().saturating_sub(1);
+        let span = self.box_of(path);
+        let next_mid = |x: f64| {
+            let jx = match path.project(super::units::Meters(x)) {
+                Projection::At(jx) if mid(jx) >= x => jx,
+                Projection::At(jx) => jx + 1,
+                _ => return None,
+            };
+            if span.is_some_and(|b| (b.first..=b.last).contains(&jx)) {
+                return None;
+            }
+            (jx <= last).then(|| mid(jx))
+        };
+        let tol = 0.5 * END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
+        let r = Reference::of_grid(indices, mid, start.s, step, last, lim.v_max);
+        track_to_a_middle(start, &r, step, steps, &lim, tol, next_mid)
     }
 }
 
