@@ -52,7 +52,7 @@ use super::{assemble, one_hot, BoxSpan, GridStage, MethodDiagnostics, MethodPlan
 use crate::core::geometry::RoutePolyline;
 use crate::core::grid::GridPath;
 use crate::core::ids::{Cell, VehicleId};
-use crate::core::motion::AlongMotion;
+use crate::core::motion::{AlongMotion, Reference, Tail};
 use crate::core::occupancy::{BodyRaster, Footprints, END_TOLERANCE_CELLS};
 use crate::core::planner::{PlannerError, Snapshot, StageClock, VehicleState};
 use crate::core::priority::{right_of_way, PriorityKey};
@@ -68,6 +68,77 @@ pub const FOLLOW_GAP_FRACTION: f64 = 0.25;
 /// Time headway a follower keeps behind its leader on a shared lane, in seconds (SUMO's car
 /// following `tau` is 0.5 s, `sumo::inputs`).
 pub const FOLLOW_HEADWAY_S: f64 = 0.6;
+/// Lateral acceleration behind the speed cap on turns, m/s² (SUMO's netconvert limits the speed of
+/// a turn's internal lane to about `sqrt(a · radius)` with `junctions.limit-turn-speed` = 5.5 m/s²;
+/// SUMO holds a vehicle to it whatever speed it is commanded, so a motion faster than that through a
+/// turn would lag its reservation).
+pub const TURN_LATERAL_ACCEL_MPS2: f64 = 5.5;
+
+/// The speed cap at along-route distance `s` of `route` from its curvature over `±w` (module doc;
+/// `v_max` where the route is straight).
+pub fn turn_cap(route: &RoutePolyline, s: f64, w: f64, v_max: f64) -> f64 {
+    let a = route.heading_at(Meters((s - w).max(0.0))).0;
+    let b = route.heading_at(Meters((s + w).min(route.length().0))).0;
+    let mut d = (b - a).abs() % std::f64::consts::TAU;
+    if d > std::f64::consts::PI {
+        d = std::f64::consts::TAU - d;
+    }
+    let kappa = d / (2.0 * w).max(1e-9);
+    if kappa < 1e-6 {
+        return v_max;
+    }
+    (TURN_LATERAL_ACCEL_MPS2 / kappa).sqrt().min(v_max)
+}
+
+/// `m` slowed down where the route's [`turn_cap`] is below its speed (braking towards a cap with
+/// half the deceleration, as the tracker plans its stops): the vehicle is never ahead of `m`, and a
+/// motion that ended at rest still comes to rest where `m` did. `m` itself when no cap binds.
+pub fn capped(m: &AlongMotion, route: &RoutePolyline, leaving: bool, cell: f64, v_max: f64, a_max: f64, d_max: f64) -> AlongMotion {
+    let (s0, s_end) = (m.s[0], *m.s.last().unwrap_or(&m.s[0]));
+    let ds = cell / 8.0;
+    let w = 0.5 * cell;
+    let hi = s_end + v_max * v_max / d_max + cell;
+    let k = (((hi - s0) / ds).ceil().max(1.0) as usize).min(200_000);
+    let mut env: Vec<f64> = (0..=k).map(|i| turn_cap(route, s0 + i as f64 * ds, w, v_max)).collect();
+    if env.iter().all(|&c| c >= v_max - 1e-9) {
+        return m.clone();
+    }
+    let d_b = 0.5 * d_max;
+    for i in (0..k).rev() {
+        env[i] = env[i].min((env[i + 1] * env[i + 1] + 2.0 * d_b * ds).sqrt());
+    }
+    let env_at = |s: f64| env[(((s - s0) / ds).floor().max(0.0) as usize).min(k)].min(env[(((s - s0) / ds).ceil().max(0.0) as usize).min(k)]);
+    let h = m.h;
+    let mut out = AlongMotion { h, per_step: m.per_step, checked_steps: m.checked_steps, s: vec![s0], v: vec![m.v[0].min(env_at(s0))], a: vec![m.a[0]] };
+    let (mut s, mut v) = (s0, out.v[0]);
+    let mut i = 0usize;
+    loop {
+        i += 1;
+        let beyond = i >= m.s.len();
+        if beyond && (leaving || v <= 1e-9 || s >= s_end - 1e-9 || i > m.s.len() + 200_000) {
+            break;
+        }
+        let want = if beyond { (2.0 * d_b * (s_end - s).max(0.0)).sqrt().min(v_max) } else { m.v[i] };
+        let v1 = want.min(env_at(s)).min(v + a_max * h).max((v - d_max * h).max(0.0));
+        let mut s1 = s + 0.5 * (v + v1) * h;
+        if !beyond {
+            s1 = s1.min(m.s[i]);
+        }
+        s1 = s1.min(if leaving { f64::INFINITY } else { s_end }).max(s);
+        out.a.push((v1 - v) / h);
+        out.s.push(s1);
+        out.v.push(v1);
+        s = s1;
+        v = v1;
+    }
+    if !leaving {
+        if let Some(last) = out.v.last_mut() {
+            *last = 0.0;
+        }
+    }
+    out
+}
+
 /// Most extension windows of a leaving motion.
 const MAX_EXTENSION_WINDOWS: usize = 400;
 
@@ -469,14 +540,14 @@ impl Fcfs {
             };
             let free = |g: &Grant, table: &HashMap<VehicleId, Grant>| table.values().all(|o| !grants_conflict(g, o, now));
             // The library options, fastest first, as grants.
+            // First the two kinematic extremes (AIM's request at full speed, and full speed up to
+            // the wait point before the box), then the library fastest first.
             let fastest = pv.fastest_first();
-            let motions: Vec<AlongMotion> = fastest.iter().map(|&k| self.stage.body_motion(v, &pv.path, pv.lib.trajectory(k))).collect();
-            self.prepare_raster(v, pv, &motions);
-            let options: Vec<Grant> = fastest
-                .iter()
-                .zip(motions)
-                .map(|(&k, m)| self.grant_of(v, pv, spans[j], m, Some(k), pv.lib.trajectory(k).to_vec(), SampleKind::Sampled, now, true))
-                .collect();
+            let mut motions: Vec<(AlongMotion, Vec<u32>, Option<usize>)> = self.extremes(v, pv, spans[j]);
+            motions.extend(fastest.iter().map(|&k| (self.stage.body_motion(v, &pv.path, pv.lib.trajectory(k)), pv.lib.trajectory(k).to_vec(), Some(k))));
+            let just: Vec<AlongMotion> = motions.iter().map(|m| m.0.clone()).collect();
+            self.prepare_raster(v, pv, &just);
+            let options: Vec<Grant> = motions.into_iter().map(|(m, ix, k)| self.grant_of(v, pv, spans[j], m, k, ix, SampleKind::Sampled, now, true)).collect();
             let first_free = |want: &dyn Fn(Class) -> bool| options.iter().position(|g| want(class(g)) && free(g, &table));
             let fb_free = free(&fallback, &table);
             let fb_class = class(&fallback);
@@ -528,6 +599,37 @@ impl Fcfs {
         c
     }
 
+    /// The kinematic extremes of `v`'s options (module doc): accelerate to `v_max` and drive out of
+    /// the control zone; drive at up to `v_max` to the middle of the last cell before the box and
+    /// stop there (only before the box). With their grid trajectories (indices at the grid times).
+    fn extremes(&self, v: &VehicleState, pv: &Prepared, span: Option<BoxSpan>) -> Vec<(AlongMotion, Vec<u32>, Option<usize>)> {
+        let settings = self.stage.settings();
+        let (step, n) = (settings.step_s.0, settings.horizon_steps as usize);
+        let l = &v.limits;
+        let (vmax, s0) = (l.max_speed_mps.0, v.along.0);
+        let path_end = pv.path.exact_range(pv.path.len() - 1).1 .0;
+        let mut out = Vec::with_capacity(2);
+        let t_out = (path_end - s0).max(0.0) / vmax + vmax / l.max_accel_mps2.0.max(1e-6);
+        let k_out = ((t_out / step).ceil() as usize + 1).clamp(n.saturating_sub(1).max(1), 400);
+        let r = Reference { anchors: vec![(0.0, s0)], tail: Tail::Continue(vmax) };
+        let m = self.stage.motion_of_reference(v, &r, k_out);
+        let ix = self.stage.indices_of_motion(&m, &pv.path, pv.l, k_out + 1);
+        out.push((m, ix, None));
+        if let Some(b) = span {
+            if b.first > 0 && pv.l < b.first {
+                let (a, z) = pv.path.exact_range(b.first - 1);
+                let s_w = 0.5 * (a.0 + z.0);
+                if s_w > s0 {
+                    let r = Reference { anchors: vec![(0.0, s0), ((s_w - s0) / vmax, s_w)], tail: Tail::Hold };
+                    let m = self.stage.motion_of_reference(v, &r, n.saturating_sub(1));
+                    let ix = self.stage.indices_of_motion(&m, &pv.path, pv.l, n);
+                    out.push((m, ix, None));
+                }
+            }
+        }
+        out
+    }
+
     /// The body raster of `v` over the range its options reach (and its grid path's end).
     fn prepare_raster(&mut self, v: &VehicleState, pv: &Prepared, motions: &[AlongMotion]) {
         let path_end = pv.path.exact_range(pv.path.len() - 1).1 .0;
@@ -549,6 +651,8 @@ impl Fcfs {
         let path_end = pv.path.exact_range(pv.path.len() - 1).1 .0;
         let step = self.stage.settings().step_s.0;
         let leaving = indices.last().is_some_and(|&ix| ix as usize + 1 >= pv.path.len());
+        let l = &v.limits;
+        let motion = capped(&motion, &v.route, leaving, self.stage.settings().cell_size_m.0, l.max_speed_mps.0, l.max_accel_mps2.0, l.max_decel_mps2.0);
         let windows = windows_of(&motion, leaving, &self.raster, &mut self.foot, now, step, path_end);
         Grant {
             t0: now,
@@ -610,7 +714,7 @@ impl Method for Fcfs {
             vp.p = one_hot(pv.lib.len(), chosen);
             vp.path_indices = driven.indices.clone();
             vp.trajectory = driven.indices.iter().map(|&ix| pv.path.cells()[ix as usize]).collect();
-            vp.footprint = g.rows(now.0, step, n);
+            vp.footprint = g.rows(now.0, step, n.max(driven.indices.len()));
             if std::env::var_os("CEIM_DEBUG_FCFS").is_some() {
                 eprintln!("FCFS t={:.2} {} kind={:?} t0={:.2} along={:.3} s_end={:.3} v_end={:.4} dur={:.2} win={:?} rows={:?}", now.0, v.id, g.kind, g.t0, v.along.0, g.motion.s.last().unwrap(), g.motion.v.last().unwrap(), g.motion.duration(), g.windows.iter().map(|w| (w.from, w.to, w.cells.len())).collect::<Vec<_>>(), vp.footprint);
             }

@@ -24,7 +24,7 @@ use super::geometry::RoutePolyline;
 use super::refine::{RefineOptions, Refiner, StartState};
 use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
-use super::motion::{track_to_a_middle, AlongMotion, AlongStart, MotionLimits, Reference};
+use super::motion::{track, track_to_a_middle, AlongMotion, AlongStart, MotionLimits, Reference};
 use super::occupancy::END_TOLERANCE_CELLS;
 use super::library::{preferences_into, Preferences, TrajectoryLibrary};
 use super::planner::{CeReport, Plan, Planner, PlannerError, Snapshot, StageClock, StageTimings, VehiclePlan, VehicleState, VehicleStatus};
@@ -309,6 +309,27 @@ impl GridStage {
         let tol = 0.5 * END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
         let r = Reference::of_grid(indices, mid, start.s, step, last, lim.v_max);
         track_to_a_middle(start, &r, step, steps, &lim, tol, next_mid)
+    }
+
+    /// The motion of `v` tracking reference `r` (`core::motion::track`) for `steps` grid steps.
+    pub fn motion_of_reference(&self, v: &VehicleState, r: &Reference, steps: usize) -> AlongMotion {
+        let lim = MotionLimits::of(&v.limits, self.settings.max_jerk_mps3);
+        let start = AlongStart { s: v.along.0, v: v.speed.0, a: v.accel.0 };
+        track(start, r, self.settings.step_s.0, steps, &lim)
+    }
+
+    /// The grid trajectory (absolute path indices at the `n` grid times, never behind `l`; the
+    /// last path index once past the path) of a motion on `path`.
+    pub fn indices_of_motion(&self, m: &AlongMotion, path: &GridPath, l: usize, n: usize) -> Vec<u32> {
+        let step = self.settings.step_s.0;
+        let last = path.len().saturating_sub(1);
+        (0..n)
+            .map(|k| match path.project(super::units::Meters(m.at(k as f64 * step).0)) {
+                Projection::At(ix) => ix.max(l) as u32,
+                Projection::Before => l as u32,
+                Projection::After => last as u32,
+            })
+            .collect()
     }
 }
 
