@@ -42,6 +42,7 @@
 use super::{assemble, GridStage, Method, MethodDiagnostics, MethodPlan, SpeedSchedule};
 use crate::core::geometry::RoutePolyline;
 use crate::core::grid::Projection;
+use crate::core::priority::{has_priority, PriorityKey};
 use crate::core::ids::VehicleId;
 use crate::core::planner::{PlannerError, Snapshot, StageClock, VehicleState};
 use crate::core::sample::SafetyReport;
@@ -107,11 +108,19 @@ pub struct ConflictZone {
     pub b: (Meters, Meters),
 }
 
+/// Two route points whose headings differ by less than 20° (or more than 160°) are not a crossing.
+pub const PARALLEL_COS: f64 = 0.94;
+
 /// The conflict zones of routes `ra` and `rb` for safety distance `d_safe`, sampling every `ds`.
 pub fn conflict_zone(ra: &RoutePolyline, rb: &RoutePolyline, d_safe: Meters, ds: Meters) -> Option<ConflictZone> {
     let sample = |r: &RoutePolyline| {
         let n = (r.length().0 / ds.0).ceil().max(1.0) as usize;
-        (0..=n).map(|k| (r.length().0 * k as f64 / n as f64, r.point_at(Meters(r.length().0 * k as f64 / n as f64)))).collect::<Vec<_>>()
+        (0..=n)
+            .map(|k| {
+                let s = Meters(r.length().0 * k as f64 / n as f64);
+                (s.0, r.point_at(s), r.heading_at(s).0)
+            })
+            .collect::<Vec<_>>()
     };
     let (pa, pb) = (sample(ra), sample(rb));
     let mut za: Option<(f64, f64)> = None;
@@ -122,9 +131,11 @@ pub fn conflict_zone(ra: &RoutePolyline, rb: &RoutePolyline, d_safe: Meters, ds:
             Some((a, b)) => (a.min(s), b.max(s)),
         })
     };
-    for &(sa, a) in &pa {
-        for &(sb, b) in &pb {
-            if a.dist(b).0 < d_safe.0 {
+    for &(sa, a, ha) in &pa {
+        for &(sb, b, hb) in &pb {
+            // Parallel or opposite headings are lanes side by side, or one lane after a merge
+            // (car following): not a crossing.
+            if a.dist(b).0 < d_safe.0 && (ha - hb).cos().abs() < PARALLEL_COS {
                 grow(&mut za, sa);
                 grow(&mut zb, sb);
             }
@@ -270,6 +281,21 @@ pub fn plan_speed(s0: f64, v0: f64, a_prev: f64, vmax: f64, accel: f64, decel: f
     }
 }
 
+/// Braking at `decel` from `(s0, v0)` to a standstill, `h` steps of `dt`.
+pub fn brake_plan(s0: f64, v0: f64, decel: f64, dt: f64, h: usize) -> SpeedPlan {
+    let (mut s, mut v) = (s0, v0.max(0.0));
+    let (mut positions, mut speeds) = (Vec::with_capacity(h), Vec::with_capacity(h));
+    for _ in 0..h {
+        let v1 = (v - decel * dt).max(0.0);
+        let ds = 0.5 * (v + v1) * dt;
+        s += ds;
+        v = v1;
+        positions.push(s);
+        speeds.push(ds / dt);
+    }
+    SpeedPlan { positions, speeds, max_slack: 0.0, failed: true }
+}
+
 /// The MPC baseline (see the module doc).
 pub struct Mpc {
     stage: GridStage,
@@ -301,11 +327,9 @@ impl Mpc {
     /// The stop bounds of vehicle `i` (module doc), one per QP step.
     fn stops_for(&mut self, snapshot: &Snapshot, i: usize) -> Vec<Option<f64>> {
         let h = self.mpc.horizon_steps;
-        let dt = self.stage.settings().planning_period_s.0;
-        let margin = self.mpc.margin_s.0;
-        let cell = self.stage.settings().cell_size_m.0;
         let me = &snapshot.vehicles[i];
         let mut stops: Vec<Option<f64>> = vec![None; h];
+        let entry_i = box_entry(&me.route, self.stage.geometry().half_box().0);
         for (j, other) in snapshot.vehicles.iter().enumerate() {
             if j == i || other.approach == me.approach {
                 continue;
@@ -314,57 +338,45 @@ impl Mpc {
             let (in_i, out_i) = (z.a.0 .0, z.a.1 .0);
             let (in_j, out_j) = (z.b.0 .0, z.b.1 .0);
             let (si, sj) = (me.along.0, other.along.0);
-            // Committed once half a length past the stop line (creeping up to the line within
-            // the QP's tolerance does not count as having entered).
-            let (commit_i, commit_j) = (in_i + 0.5 * me.limits.length_m.0, in_j + 0.5 * other.limits.length_m.0);
-            if si > commit_i || sj > out_j {
+            // Either one is past its zone: no conflict left.
+            if si > out_i || sj > out_j {
                 continue;
             }
-            let vj = other.speed.0.max(0.0);
-            let moving = vj > 0.02 * other.limits.max_speed_mps.0;
-            let j_inside = sj > commit_j;
-            let (t_in_j, t_out_j) = if j_inside {
-                (0.0, if moving { (out_j - sj) / vj } else { f64::INFINITY })
-            } else if moving {
-                (((in_j - sj) / vj).max(0.0), (out_j - sj) / vj)
-            } else {
-                (f64::INFINITY, f64::INFINITY)
+            // Committed once half a length past the zone's entry (creeping up to it within the
+            // QP's tolerance does not count as having entered).
+            let (commit_i, commit_j) = (si > in_i + 0.5 * me.limits.length_m.0, sj > in_j + 0.5 * other.limits.length_m.0);
+            let entry_j = box_entry(&other.route, self.stage.geometry().half_box().0);
+            let ki = PriorityKey::new(&me.id, me.along, me.limits.length_m, Meters(entry_i));
+            let kj = PriorityKey::new(&other.id, other.along, other.limits.length_m, Meters(entry_j));
+            let j_first = match (commit_i, commit_j) {
+                (true, false) => false,
+                (false, true) => true,
+                _ => has_priority(&kj, &ki),
             };
-            let lim = &me.limits;
-            let t_clear_i = time_to_cover(out_i - si, me.speed.0, lim.max_speed_mps.0, lim.max_accel_mps2.0);
-            let yields_by_convention = convention_yields(me.approach, &me.id, other.approach, &other.id);
-            let me_standing = me.speed.0 <= 0.02 * me.limits.max_speed_mps.0;
-            let yield_until = if j_inside && !moving && me_standing {
-                // Both standing, the foe in its zone: the convention decides (two vehicles
-                // standing in each other's zones would otherwise wait for each other forever).
-                yields_by_convention.then_some(f64::INFINITY)
-            } else if j_inside {
-                Some(t_out_j + margin)
-            } else if !moving {
-                // Standing before its zone: predicted never to enter.
-                let close = in_j - sj < 2.0 * cell;
-                // (A foe standing at or past its line counts as close.)
-                (close && yields_by_convention).then_some(f64::INFINITY)
-            } else if t_clear_i + margin <= t_in_j {
-                // I can go first; would the other also think so?
-                let vi = me.speed.0.max(0.0);
-                let t_in_i = if vi > 1e-9 { ((in_i - si) / vi).max(0.0) } else { f64::INFINITY };
-                let t_clear_j = time_to_cover(out_j - sj, vj, other.limits.max_speed_mps.0, other.limits.max_accel_mps2.0);
-                (t_clear_j + margin <= t_in_i && yields_by_convention).then_some(t_out_j + margin)
-            } else {
-                Some(t_out_j + margin)
-            };
-            if let Some(until) = yield_until {
-                for (k, s) in stops.iter_mut().enumerate() {
-                    let t = (k + 1) as f64 * dt;
-                    if t <= until {
-                        *s = Some(s.map_or(in_i, |x: f64| x.min(in_i)));
-                    }
+            // The one second stays before its zone until the first is seen past its own (no
+            // prediction: a foe that slows down is waited for). One that is in the zone already
+            // cannot stop before it and goes on.
+            if j_first && !commit_i {
+                for s in stops.iter_mut() {
+                    *s = Some(s.map_or(in_i, |x: f64| x.min(in_i)));
                 }
             }
         }
         stops
     }
+}
+
+/// Where a route first enters the junction box (`|x|, |y| < half`), along-route metres (its end if
+/// it never does).
+fn box_entry(route: &RoutePolyline, half: f64) -> f64 {
+    let n = ((route.length().0 / (0.05 * half.max(1e-3))).ceil() as usize).clamp(1, 100_000);
+    (0..=n)
+        .map(|k| route.length().0 * k as f64 / n as f64)
+        .find(|&s| {
+            let p = route.point_at(Meters(s));
+            p.x.0.abs() < half && p.y.0.abs() < half
+        })
+        .unwrap_or(route.length().0)
 }
 
 impl Method for Mpc {
@@ -387,9 +399,14 @@ impl Method for Mpc {
             let v = &snapshot.vehicles[pv.index];
             let stops = self.stops_for(snapshot, pv.index);
             let lim = &v.limits;
-            let sp = plan_speed(v.along.0, v.speed.0, v.accel.0, lim.max_speed_mps.0, lim.max_accel_mps2.0, lim.max_decel_mps2.0, dt.0, &stops, &self.mpc);
+            let mut sp = plan_speed(v.along.0, v.speed.0, v.accel.0, lim.max_speed_mps.0, lim.max_accel_mps2.0, lim.max_decel_mps2.0, dt.0, &stops, &self.mpc);
             if sp.failed || sp.max_slack > 1e-3 {
                 fallbacks += 1;
+                // A stop bound it cannot keep: brake as hard as it can (stop as short of the zone
+                // as possible), never drive on into the conflict.
+                if !sp.failed {
+                    sp = brake_plan(v.along.0, v.speed.0, lim.max_decel_mps2.0, dt.0, stops.len());
+                }
             }
             if sp.positions.last().is_some_and(|&s| s - v.along.0 < 1e-3) {
                 holds += 1;
