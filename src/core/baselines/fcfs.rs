@@ -64,7 +64,7 @@ use std::sync::Arc;
 
 /// Extra gap a follower keeps behind its leader on a shared lane, as a fraction of its length
 /// (SUMO's `minGap` is a fifth of the length, `sumo::inputs`).
-pub const FOLLOW_GAP_FRACTION: f64 = 0.25;
+pub const FOLLOW_GAP_FRACTION: f64 = 0.5;
 /// Time headway a follower keeps behind its leader on a shared lane, in seconds (SUMO's car
 /// following `tau` is 0.5 s, `sumo::inputs`).
 pub const FOLLOW_HEADWAY_S: f64 = 0.6;
@@ -519,6 +519,19 @@ impl Fcfs {
             };
             table.insert(v.id.clone(), g);
         }
+        // New vehicles behind a queue: their hold stops behind their leader, not at a cell middle.
+        for (j, pv) in planned.iter().enumerate() {
+            let v = &snapshot.vehicles[pv.index];
+            if prev.contains_key(&v.id) {
+                continue;
+            }
+            let Some(stop) = Self::behind_leader(v, &table, now) else { continue };
+            if table[&v.id].motion.s.last().is_some_and(|&e| e > stop) {
+                let (m, ix) = self.stop_at(v, pv, stop);
+                let g = self.grant_of(v, pv, spans[j], m, None, ix, SampleKind::Hold, now, false);
+                table.insert(v.id.clone(), g);
+            }
+        }
         let mut c = Counters::default();
         for j in order {
             let pv = &planned[j];
@@ -544,6 +557,10 @@ impl Fcfs {
             // the wait point before the box), then the library fastest first.
             let fastest = pv.fastest_first();
             let mut motions: Vec<(AlongMotion, Vec<u32>, Option<usize>)> = self.extremes(v, pv, spans[j]);
+            if let Some(stop) = Self::behind_leader(v, &table, now) {
+                let (m, ix) = self.stop_at(v, pv, stop);
+                motions.push((m, ix, None));
+            }
             motions.extend(fastest.iter().map(|&k| (self.stage.body_motion(v, &pv.path, pv.lib.trajectory(k)), pv.lib.trajectory(k).to_vec(), Some(k))));
             let just: Vec<AlongMotion> = motions.iter().map(|m| m.0.clone()).collect();
             self.prepare_raster(v, pv, &just);
@@ -628,6 +645,36 @@ impl Fcfs {
             }
         }
         out
+    }
+
+    /// Where `v` must come to rest at the latest behind its leader on its approach lane (the
+    /// nearest vehicle of its approach ahead in `table`, where that one comes to rest), with the
+    /// following distance at a standstill of the module doc; `None` without a leader at rest.
+    fn behind_leader(v: &VehicleState, table: &HashMap<VehicleId, Grant>, now: f64) -> Option<f64> {
+        let lead = table
+            .iter()
+            .filter(|(id, g)| **id != v.id && g.approach == v.approach)
+            .map(|(_, g)| (motion_at(&g.motion, g.leaving, g.t0, now).0, g))
+            .filter(|(s, _)| *s > v.along.0)
+            .min_by(|a, b| a.0.total_cmp(&b.0))?;
+        let g = lead.1;
+        if g.leaving {
+            return None;
+        }
+        let rest = g.motion.s.last().copied()?;
+        let len = v.limits.length_m.0;
+        Some(rest - (0.5 * (g.length + len) + FOLLOW_GAP_FRACTION * len) - 0.02 * len)
+    }
+
+    /// The motion of `v` braking (half its deceleration, as the tracker plans stops) to rest at
+    /// `stop`, with its grid trajectory.
+    fn stop_at(&self, v: &VehicleState, pv: &Prepared, stop: f64) -> (AlongMotion, Vec<u32>) {
+        let n = self.stage.settings().horizon_steps as usize;
+        let s0 = v.along.0;
+        let r = Reference { anchors: vec![(0.0, s0), (((stop - s0).max(0.0) / v.limits.max_speed_mps.0).max(1e-3), stop.max(s0))], tail: Tail::Hold };
+        let m = self.stage.motion_of_reference(v, &r, n.saturating_sub(1));
+        let ix = self.stage.indices_of_motion(&m, &pv.path, pv.l, n);
+        (m, ix)
     }
 
     /// The body raster of `v` over the range its options reach (and its grid path's end).
