@@ -139,6 +139,9 @@ pub fn capped(m: &AlongMotion, route: &RoutePolyline, leaving: bool, cell: f64, 
     out
 }
 
+/// Largest deceleration of a granted motion, as a fraction of the vehicle's maximal deceleration.
+pub const GENTLE_DECEL_FRACTION: f64 = 0.8;
+
 /// Most extension windows of a leaving motion.
 const MAX_EXTENSION_WINDOWS: usize = 400;
 
@@ -565,7 +568,12 @@ impl Fcfs {
             let just: Vec<AlongMotion> = motions.iter().map(|m| m.0.clone()).collect();
             self.prepare_raster(v, pv, &just);
             let options: Vec<Grant> = motions.into_iter().map(|(m, ix, k)| self.grant_of(v, pv, spans[j], m, k, ix, SampleKind::Sampled, now, true)).collect();
-            let first_free = |want: &dyn Fn(Class) -> bool| options.iter().position(|g| want(class(g)) && free(g, &table));
+            // SUMO follows a motion by position feedback: a plan braking at the vehicle's full
+            // deceleration leaves no room for the smallest lead, so options brake with at most
+            // GENTLE_DECEL_FRACTION of it.
+            let d_ok = -GENTLE_DECEL_FRACTION * v.limits.max_decel_mps2.0;
+            let gentle = |g: &Grant| g.motion.a.iter().all(|&a| a >= d_ok);
+            let first_free = |want: &dyn Fn(Class) -> bool| options.iter().position(|g| want(class(g)) && gentle(g) && free(g, &table));
             let fb_free = free(&fallback, &table);
             let fb_class = class(&fallback);
             // None: the fallback.
@@ -762,9 +770,6 @@ impl Method for Fcfs {
             vp.path_indices = driven.indices.clone();
             vp.trajectory = driven.indices.iter().map(|&ix| pv.path.cells()[ix as usize]).collect();
             vp.footprint = g.rows(now.0, step, n.max(driven.indices.len()));
-            if std::env::var_os("CEIM_DEBUG_FCFS").is_some() {
-                eprintln!("FCFS t={:.2} {} kind={:?} t0={:.2} along={:.3} s_end={:.3} v_end={:.4} dur={:.2} win={:?} rows={:?}", now.0, v.id, g.kind, g.t0, v.along.0, g.motion.s.last().unwrap(), g.motion.v.last().unwrap(), g.motion.duration(), g.windows.iter().map(|w| (w.from, w.to, w.cells.len())).collect::<Vec<_>>(), vp.footprint);
-            }
             vp.motion = Some(driven.motion);
             vp.conflicted = g.conflicted;
         }
