@@ -789,3 +789,153 @@ impl Method for Fcfs {
         Ok(MethodPlan { plan, speeds, diagnostics: MethodDiagnostics { executed_conflicts: c.conflicted, holds: c.holds, fallbacks: 0 } })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::testutil::{snapshot, vehicle, FakeClock};
+    use super::*;
+    use crate::core::occupancy::BodyRaster;
+    use crate::core::settings::Turn;
+
+    fn fcfs() -> Fcfs { Fcfs::new(PlannerSettings::default(), CrossroadGeometry::default()).unwrap() }
+
+    fn four() -> Snapshot {
+        snapshot(
+            0.0,
+            vec![
+                vehicle("n", Approach::North, Turn::Straight, 0.45, 0.5),
+                vehicle("e", Approach::East, Turn::Left, 0.45, 0.5),
+                vehicle("s", Approach::South, Turn::Straight, 0.75, 0.5),
+                vehicle("w", Approach::West, Turn::Left, 0.45, 0.5),
+            ],
+        )
+    }
+
+    #[test]
+    fn grants_are_pairwise_conflict_free_and_carry_motion_and_reserved_cells() {
+        let mut f = fcfs();
+        let s = four();
+        let mp = f.step(&s, &FakeClock).unwrap();
+        assert_eq!(mp.diagnostics.executed_conflicts, 0);
+        let ids: Vec<&VehicleId> = f.grants.keys().collect();
+        for a in &ids {
+            for b in &ids {
+                if a != b {
+                    assert!(!grants_conflict(&f.grants[*a], &f.grants[*b], 0.0), "{a:?} {b:?}");
+                }
+            }
+        }
+        // Every plan carries the motion to drive and its reserved cells; the body along the motion
+        // at each grid time is inside the reserved cells of that time.
+        let frame = *f.stage.frame();
+        for (vp, v) in mp.plan.vehicles.iter().zip(&s.vehicles) {
+            let m = vp.motion.as_ref().expect("a motion");
+            assert!(vp.footprint.len() >= 6 && mp.speeds.iter().all(|x| x.is_none()));
+            let r = BodyRaster::build(&v.route, m.s[0], *m.s.last().unwrap() + 1.0, v.limits.length_m.0, v.limits.width_m.0, &frame);
+            for k in 0..6 {
+                let (sk, _, _) = m.at(0.6 * k as f64);
+                let mut cells = Vec::new();
+                r.cells_between(sk, sk, &mut cells);
+                let row = &vp.footprint[k.max(1)];
+                assert!(cells.iter().all(|c| row.contains(c) || vp.footprint[(k + 1).min(vp.footprint.len() - 1)].contains(c)), "{:?} t={k}: {cells:?} not in {row:?}", v.id);
+            }
+        }
+    }
+
+    #[test]
+    fn a_reservation_is_kept_between_allocations_and_the_table_stays_conflict_free() {
+        let mut f = fcfs();
+        f.step(&four(), &FakeClock).unwrap();
+        let first: HashMap<VehicleId, Vec<Window>> = f.grants.iter().map(|(k, g)| (k.clone(), g.windows.clone())).collect();
+        // Nobody moved (SUMO may lag): the next allocation keeps the table conflict-free.
+        let mut s = four();
+        s.time = Seconds(0.6);
+        let mp = f.step(&s, &FakeClock).unwrap();
+        assert_eq!(mp.diagnostics.executed_conflicts, 0);
+        assert_eq!(f.grants.len(), first.len());
+        let ids: Vec<&VehicleId> = f.grants.keys().collect();
+        for a in &ids {
+            for b in &ids {
+                if a != b {
+                    assert!(!grants_conflict(&f.grants[*a], &f.grants[*b], 0.6), "{a:?} {b:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_motion_at_rest_keeps_its_last_window_open_without_a_gap() {
+        // Regression: a hold motion ending with a tiny speed was read as leaving and got windows
+        // from the end of its samples on, with a gap after the last checked step (the body stood in
+        // unreserved cells).
+        let f = fcfs();
+        let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 0.9, 0.5)]);
+        let mut st = GridStage::new(PlannerSettings::default(), CrossroadGeometry::default()).unwrap();
+        let (_, planned) = st.prepare(&s).unwrap();
+        let pv = &planned[0];
+        let v = &s.vehicles[0];
+        let mut m = f.stage.body_motion(v, &pv.path, &[pv.l as u32; 6]);
+        *m.v.last_mut().unwrap() = 1e-4;
+        let r = BodyRaster::build(&v.route, m.s[0], *m.s.last().unwrap() + 1.0, v.limits.length_m.0, v.limits.width_m.0, f.stage.frame());
+        let w = windows_of(&m, false, &r, &mut Footprints::default(), 2.0, 0.6, 10.0);
+        assert_eq!(w.len(), 5);
+        for k in 1..w.len() {
+            assert!((w[k].from - w[k - 1].to).abs() < 1e-9, "gap: {:?}", w);
+        }
+        assert!(w.last().unwrap().to.is_infinite());
+        assert!(w.iter().all(|x| !x.cells.is_empty()));
+    }
+
+    #[test]
+    fn turning_motions_are_slowed_to_the_turn_speed() {
+        // Regression: SUMO holds a turning vehicle to its internal lane's speed (4.9 m/s on the
+        // road net's right turns); a motion at 10 m/s through the turn lagged its reservation.
+        let g = CrossroadGeometry { lane_width_m: Meters(5.0), lanes_per_direction: 1, arm_length_m: Meters(100.0), control_zone_m: Meters(60.0) };
+        let route = crate::core::geometry::crossroad_route(&g, Approach::North, Turn::Right, 0).unwrap();
+        let n = 400;
+        let h = 0.05;
+        let m = AlongMotion { h, per_step: 20, checked_steps: n / 20, s: (0..=n).map(|i| 70.0 + 10.0 * h * i as f64).collect(), v: vec![10.0; n + 1], a: vec![0.0; n + 1] };
+        let c = capped(&m, &route, true, 5.0, 10.0, 2.6, 4.5);
+        let mut slowed = false;
+        for (s, v) in c.s.iter().zip(&c.v) {
+            // Within the step's discretisation (the cap is read at the start of each sample).
+            assert!(*v <= 1.05 * turn_cap(&route, *s, 2.5, 10.0), "{v} at {s}: cap {}", turn_cap(&route, *s, 2.5, 10.0));
+            slowed |= *v < 9.0;
+        }
+        assert!(slowed, "no slow-down on a right turn");
+        assert!(c.s.iter().zip(&m.s).all(|(a, b)| a <= &(b + 1e-9)), "ahead of the original");
+        // Straight on: untouched.
+        let straight = crate::core::geometry::crossroad_route(&g, Approach::North, Turn::Straight, 0).unwrap();
+        assert_eq!(capped(&m, &straight, true, 5.0, 10.0, 2.6, 4.5), m);
+    }
+
+    #[test]
+    fn a_follower_keeps_its_distance_behind_a_standing_leader() {
+        let mut f = fcfs();
+        let mut lead = vehicle("a", Approach::West, Turn::Straight, 0.15, 0.0);
+        lead.speed = crate::core::units::MetersPerSecond(0.0);
+        let foll = vehicle("b", Approach::West, Turn::Straight, 1.8, 1.0);
+        // A crossing vehicle in the box holds the leader at the line.
+        let cross = vehicle("c", Approach::South, Turn::Straight, -0.3, 1.0);
+        let s = snapshot(0.0, vec![cross, lead, foll]);
+        f.step(&s, &FakeClock).unwrap();
+        let (a, b) = (&f.grants[&VehicleId::new("a")], &f.grants[&VehicleId::new("b")]);
+        assert!(!a.conflicted && !b.conflicted);
+        assert!(follows_safely(&Mover { part_at: f64::INFINITY, ..a.mover() }, &Mover { part_at: f64::INFINITY, ..b.mover() }, 0.0, 10.0, 0.01));
+        let gap = motion_at(&a.motion, a.leaving, 0.0, 10.0).0 - motion_at(&b.motion, b.leaving, 0.0, 10.0).0;
+        assert!(gap >= 0.3 * (1.0 + FOLLOW_GAP_FRACTION) - 1e-6, "gap {gap}");
+    }
+
+    #[test]
+    fn earlier_arrival_is_served_first() {
+        let mut f = fcfs();
+        let s0 = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, 0.45, 0.5), vehicle("s", Approach::South, Turn::Straight, 3.0, 0.5)]);
+        f.step(&s0, &FakeClock).unwrap();
+        let s1 = snapshot(0.6, vec![vehicle("w", Approach::West, Turn::Straight, 0.3, 0.5), vehicle("s", Approach::South, Turn::Straight, 0.3, 0.5)]);
+        let mp = f.step(&s1, &FakeClock).unwrap();
+        assert!(f.arrival(&VehicleId::new("w")) < f.arrival(&VehicleId::new("s")));
+        assert_eq!(mp.plan.vehicles[0].sample_kind, Some(SampleKind::Sampled), "w must get its first option");
+        assert!(f.reserved_since(&VehicleId::new("w")).is_some());
+        assert_eq!(mp.diagnostics.executed_conflicts, 0);
+    }
+}
