@@ -3,13 +3,14 @@
 //! explicit speed schedules) out.
 //!
 //! - [`Planner`] itself (`ce`): the CE manager;
-//! - [`fcfs::Fcfs`] (`fcfs`): first-come-first-served reservation of the space-time grid
-//!   (Dresner & Stone's AIM on the planner's grid and libraries); communication, no game;
+//! - [`fcfs::Fcfs`] (`fcfs`): first-come-first-served reservation (Dresner & Stone's AIM) of the
+//!   body footprints of the planner's motions (`core::motion`, `core::occupancy`); communication, no game;
 //! - [`ne::NashPlanner`] (`ne`): every vehicle computes a Nash equilibrium of the trajectory game
 //!   on its own (iterated best response from its own initial guess) and drives its own part; a
 //!   stand-in for the paper's Algames, which is a continuous game solver in Julia;
-//! - [`mpc::Mpc`] (`mpc`): predict-then-plan without communication: constant-velocity prediction
-//!   of the others and a receding-horizon speed QP (Clarabel) per vehicle with a safety distance.
+//! - [`mpc::Mpc`] (`mpc`): observe-then-plan without communication: a right-of-way order every
+//!   vehicle computes alike, the second waits before its conflict zone until the first is past it,
+//!   a receding-horizon speed QP (Clarabel) per vehicle.
 //!
 //! SUMO's own junction control (`sumo-*` methods) needs no planner at all and lives in the run
 //! loop. All grid baselines share [`GridStage`]: the planner's grid, its cached grid paths and

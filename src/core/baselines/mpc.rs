@@ -1,29 +1,24 @@
-//! Predict-then-plan MPC without communication (the paper's MPC baseline, after Fan et al.'s
-//! Baidu Apollo planner): every vehicle predicts the others at constant velocity along their
-//! routes and plans its own along-route motion by a receding-horizon QP (Clarabel), replanned
-//! every `planning_period_s` (5 Hz at the paper's 0.2 s).
+//! Observe-then-plan MPC without communication (the paper's MPC baseline, after Fan et al.'s
+//! Baidu Apollo planner): every vehicle observes the others' positions along their routes and plans
+//! its own along-route motion by a receding-horizon QP (Clarabel), replanned every
+//! `planning_period_s` (5 Hz at the paper's 0.2 s).
 //!
 //! # Conflict zones
 //! For two vehicles from different approaches, the conflict zone on vehicle `i`'s route is the
 //! range `[in_i, out_i]` of along-route distances where `i`'s centre is closer than the safety
-//! distance `d_safe` ([`MpcSettings::safety_factor`] × the larger vehicle length) to any point of
-//! `j`'s route; `j`'s zone likewise. Zones are computed once per pair of routes (cached).
+//! distance `d_safe` ([`MpcSettings::safety_factor`] × the larger vehicle length: a margin for the
+//! bodies' extent) to a point of `j`'s route where the two headings cross (points on parallel or
+//! opposite headings are lanes side by side, or one lane after a merge, where SUMO's car following
+//! applies: [`PARALLEL_COS`]); `j`'s zone likewise. Cached per pair of routes.
 //!
-//! # Decision per foe (no communication: only `j`'s observed position and speed)
-//! `j` is predicted at constant speed: it occupies its zone during `[t_in_j, t_out_j]` (infinite
-//! if it stands before / inside it). For each foe `j`, vehicle `i`:
-//! - has no constraint if it is committed (its centre more than half a length past `in_i`) or
-//!   `j` is past its zone (`j` counts as inside its zone once committed the same way);
-//! - *goes first* if, accelerating at its limit, it clears its zone at least `margin_s` before
-//!   `j`'s predicted entry — unless `j` could symmetrically clear before `i`'s predicted entry
-//!   too, in which case the no-communication convention decides (a fixed total order of the
-//!   vehicles: the smaller id goes; right-before-left would deadlock with all four arms busy);
-//! - otherwise *yields*: its centre stays before `in_i` for every step predicted before
-//!   `t_out_j + margin_s` (the whole horizon if `j` stands in its zone).
-//!   If both stand and the foe is in its zone, the convention decides too.
-//!   A foe standing still before its zone is predicted never to enter; if it is within two cells
-//!   of its zone and has priority by the convention, `i` yields to it anyway (otherwise two
-//!   vehicles stopped at the line would wait for each other forever).
+//! # Who goes first (no communication: only what every vehicle observes)
+//! A total order every vehicle computes alike from the same observation, so two vehicles never
+//! both go: a vehicle whose centre is more than half a length into its zone goes before one that is
+//! not; otherwise the right-of-way order of `core::priority` (front in the box, then closer to /
+//! further past its box entry, then the smaller id). The second one keeps its centre before `in_i`
+//! over the whole horizon until the first is *seen* past its own zone (`s_j > out_j`) — no
+//! prediction that a foe which slows down would break. A vehicle already committed into its zone
+//! is never told to stop in it.
 //!
 //! # The QP (per vehicle, `H` steps of `dt = planning_period_s`)
 //! Variables: positions `s_1..s_H`, speeds `v_1..v_H`, accelerations `a_0..a_{H-1}` and a slack
@@ -32,9 +27,9 @@
 //! position plus a linear upper bound of the stopping distance, so the vehicle can still stop
 //! after the horizon), `slack ≥ 0`. Objective:
 //! `Σ w_v (v_k − v_max)² + w_a a_k² + w_j (a_k − a_{k−1})² + w_s slack_k² + w_l slack_k`. The slack
-//! (heavily weighted) keeps the QP feasible when the vehicle can no longer stop before the zone;
-//! a positive slack is reported as a fallback. A Clarabel failure gives a full-braking schedule
-//! (also a fallback).
+//! (heavily weighted) keeps the QP feasible when the vehicle can no longer stop before the zone; a
+//! positive slack (a stop bound it cannot keep) or a Clarabel failure gives a full-braking schedule
+//! instead (a fallback): it stops as short of the zone as it can, never drives on into it.
 //!
 //! The plan's grid trajectory (for logs and space-time plots) is the QP's positions at the grid
 //! steps projected onto the vehicle's grid path; the loop follows the explicit speed schedule.
@@ -530,5 +525,40 @@ mod tests {
             }
         }
         assert_eq!(mp.diagnostics.fallbacks, 0);
+    }
+
+    #[test]
+    fn opposite_lanes_are_no_conflict_at_the_default_safety_distance() {
+        // Regression: with d_safe = 2 lengths (0.6 m) the opposite straight lanes, 0.3 m apart, were
+        // one long "conflict zone": vehicles on them waited for each other.
+        let g = CrossroadGeometry::default();
+        let w = crate::core::geometry::crossroad_route(&g, Approach::West, Turn::Straight, 0).unwrap();
+        let e = crate::core::geometry::crossroad_route(&g, Approach::East, Turn::Straight, 0).unwrap();
+        assert!(conflict_zone(&w, &e, Meters(0.6), Meters(0.02)).is_none());
+        // A left turn against the oncoming straight still is one.
+        let el = crate::core::geometry::crossroad_route(&g, Approach::East, Turn::Left, 0).unwrap();
+        assert!(conflict_zone(&w, &el, Meters(0.6), Meters(0.02)).is_some());
+    }
+
+    #[test]
+    fn of_two_vehicles_exactly_one_yields_whatever_their_speeds() {
+        // Regression: each predicted the other and both went (collisions in paper four-vehicle-2/3).
+        for (ow, os, vw, vs) in [(0.3, 0.3, 1.0, 1.0), (0.3, 0.6, 0.2, 1.0), (0.9, 0.3, 1.0, 0.0), (0.15, 0.15, 0.0, 0.0)] {
+            let mut m = mpc();
+            let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, ow, vw), vehicle("s", Approach::South, Turn::Straight, os, vs)]);
+            let (a, b) = (m.stops_for(&s, 0).iter().any(|x| x.is_some()), m.stops_for(&s, 1).iter().any(|x| x.is_some()));
+            assert!(a != b, "offsets {ow} {os}: w yields {a}, s yields {b}");
+        }
+    }
+
+    #[test]
+    fn a_stop_bound_it_cannot_keep_brakes() {
+        // 0.05 m before the zone at full speed: the QP needs slack; the plan is full braking.
+        let mut m = mpc();
+        let s = snapshot(0.0, vec![vehicle("s", Approach::South, Turn::Straight, -0.1, 1.0), vehicle("w", Approach::West, Turn::Straight, 0.05, 1.0)]);
+        let mp = m.step(&s, &FakeClock).unwrap();
+        let sw = mp.speeds[1].as_ref().unwrap();
+        assert!(sw.speeds.windows(2).all(|w| w[1].0 <= w[0].0 + 1e-9), "not braking: {sw:?}");
+        assert!(sw.speeds.last().unwrap().0 < 1e-9);
     }
 }
