@@ -1,29 +1,24 @@
-//! Predict-then-plan MPC without communication (the paper's MPC baseline, after Fan et al.'s
-//! Baidu Apollo planner): every vehicle predicts the others at constant velocity along their
-//! routes and plans its own along-route motion by a receding-horizon QP (Clarabel), replanned
-//! every `planning_period_s` (5 Hz at the paper's 0.2 s).
+//! Observe-then-plan MPC without communication (the paper's MPC baseline, after Fan et al.'s
+//! Baidu Apollo planner): every vehicle observes the others' positions along their routes and plans
+//! its own along-route motion by a receding-horizon QP (Clarabel), replanned every
+//! `planning_period_s` (5 Hz at the paper's 0.2 s).
 //!
 //! # Conflict zones
 //! For two vehicles from different approaches, the conflict zone on vehicle `i`'s route is the
 //! range `[in_i, out_i]` of along-route distances where `i`'s centre is closer than the safety
-//! distance `d_safe` ([`MpcSettings::safety_factor`] × the larger vehicle length) to any point of
-//! `j`'s route; `j`'s zone likewise. Zones are computed once per pair of routes (cached).
+//! distance `d_safe` ([`MpcSettings::safety_factor`] × the larger vehicle length: a margin for the
+//! bodies' extent) to a point of `j`'s route where the two headings cross (points on parallel or
+//! opposite headings are lanes side by side, or one lane after a merge, where SUMO's car following
+//! applies: [`PARALLEL_COS`]); `j`'s zone likewise. Cached per pair of routes.
 //!
-//! # Decision per foe (no communication: only `j`'s observed position and speed)
-//! `j` is predicted at constant speed: it occupies its zone during `[t_in_j, t_out_j]` (infinite
-//! if it stands before / inside it). For each foe `j`, vehicle `i`:
-//! - has no constraint if it is committed (its centre more than half a length past `in_i`) or
-//!   `j` is past its zone (`j` counts as inside its zone once committed the same way);
-//! - *goes first* if, accelerating at its limit, it clears its zone at least `margin_s` before
-//!   `j`'s predicted entry — unless `j` could symmetrically clear before `i`'s predicted entry
-//!   too, in which case the no-communication convention decides (a fixed total order of the
-//!   vehicles: the smaller id goes; right-before-left would deadlock with all four arms busy);
-//! - otherwise *yields*: its centre stays before `in_i` for every step predicted before
-//!   `t_out_j + margin_s` (the whole horizon if `j` stands in its zone).
-//!   If both stand and the foe is in its zone, the convention decides too.
-//!   A foe standing still before its zone is predicted never to enter; if it is within two cells
-//!   of its zone and has priority by the convention, `i` yields to it anyway (otherwise two
-//!   vehicles stopped at the line would wait for each other forever).
+//! # Who goes first (no communication: only what every vehicle observes)
+//! A total order every vehicle computes alike from the same observation, so two vehicles never
+//! both go: a vehicle whose centre is more than half a length into its zone goes before one that is
+//! not; otherwise the right-of-way order of `core::priority` (front in the box, then closer to /
+//! further past its box entry, then the smaller id). The second one keeps its centre before `in_i`
+//! over the whole horizon until the first is *seen* past its own zone (`s_j > out_j`) — no
+//! prediction that a foe which slows down would break. A vehicle already committed into its zone
+//! is never told to stop in it.
 //!
 //! # The QP (per vehicle, `H` steps of `dt = planning_period_s`)
 //! Variables: positions `s_1..s_H`, speeds `v_1..v_H`, accelerations `a_0..a_{H-1}` and a slack
@@ -32,9 +27,9 @@
 //! position plus a linear upper bound of the stopping distance, so the vehicle can still stop
 //! after the horizon), `slack ≥ 0`. Objective:
 //! `Σ w_v (v_k − v_max)² + w_a a_k² + w_j (a_k − a_{k−1})² + w_s slack_k² + w_l slack_k`. The slack
-//! (heavily weighted) keeps the QP feasible when the vehicle can no longer stop before the zone;
-//! a positive slack is reported as a fallback. A Clarabel failure gives a full-braking schedule
-//! (also a fallback).
+//! (heavily weighted) keeps the QP feasible when the vehicle can no longer stop before the zone; a
+//! positive slack (a stop bound it cannot keep) or a Clarabel failure gives a full-braking schedule
+//! instead (a fallback): it stops as short of the zone as it can, never drives on into it.
 //!
 //! The plan's grid trajectory (for logs and space-time plots) is the QP's positions at the grid
 //! steps projected onto the vehicle's grid path; the loop follows the explicit speed schedule.
@@ -42,6 +37,7 @@
 use super::{assemble, GridStage, Method, MethodDiagnostics, MethodPlan, SpeedSchedule};
 use crate::core::geometry::RoutePolyline;
 use crate::core::grid::Projection;
+use crate::core::priority::{has_priority, PriorityKey};
 use crate::core::ids::VehicleId;
 use crate::core::planner::{PlannerError, Snapshot, StageClock, VehicleState};
 use crate::core::sample::SafetyReport;
@@ -107,11 +103,19 @@ pub struct ConflictZone {
     pub b: (Meters, Meters),
 }
 
+/// Two route points whose headings differ by less than 20° (or more than 160°) are not a crossing.
+pub const PARALLEL_COS: f64 = 0.94;
+
 /// The conflict zones of routes `ra` and `rb` for safety distance `d_safe`, sampling every `ds`.
 pub fn conflict_zone(ra: &RoutePolyline, rb: &RoutePolyline, d_safe: Meters, ds: Meters) -> Option<ConflictZone> {
     let sample = |r: &RoutePolyline| {
         let n = (r.length().0 / ds.0).ceil().max(1.0) as usize;
-        (0..=n).map(|k| (r.length().0 * k as f64 / n as f64, r.point_at(Meters(r.length().0 * k as f64 / n as f64)))).collect::<Vec<_>>()
+        (0..=n)
+            .map(|k| {
+                let s = Meters(r.length().0 * k as f64 / n as f64);
+                (s.0, r.point_at(s), r.heading_at(s).0)
+            })
+            .collect::<Vec<_>>()
     };
     let (pa, pb) = (sample(ra), sample(rb));
     let mut za: Option<(f64, f64)> = None;
@@ -122,9 +126,11 @@ pub fn conflict_zone(ra: &RoutePolyline, rb: &RoutePolyline, d_safe: Meters, ds:
             Some((a, b)) => (a.min(s), b.max(s)),
         })
     };
-    for &(sa, a) in &pa {
-        for &(sb, b) in &pb {
-            if a.dist(b).0 < d_safe.0 {
+    for &(sa, a, ha) in &pa {
+        for &(sb, b, hb) in &pb {
+            // Parallel or opposite headings are lanes side by side, or one lane after a merge
+            // (car following): not a crossing.
+            if a.dist(b).0 < d_safe.0 && (ha - hb).cos().abs() < PARALLEL_COS {
                 grow(&mut za, sa);
                 grow(&mut zb, sb);
             }
@@ -270,6 +276,21 @@ pub fn plan_speed(s0: f64, v0: f64, a_prev: f64, vmax: f64, accel: f64, decel: f
     }
 }
 
+/// Braking at `decel` from `(s0, v0)` to a standstill, `h` steps of `dt`.
+pub fn brake_plan(s0: f64, v0: f64, decel: f64, dt: f64, h: usize) -> SpeedPlan {
+    let (mut s, mut v) = (s0, v0.max(0.0));
+    let (mut positions, mut speeds) = (Vec::with_capacity(h), Vec::with_capacity(h));
+    for _ in 0..h {
+        let v1 = (v - decel * dt).max(0.0);
+        let ds = 0.5 * (v + v1) * dt;
+        s += ds;
+        v = v1;
+        positions.push(s);
+        speeds.push(ds / dt);
+    }
+    SpeedPlan { positions, speeds, max_slack: 0.0, failed: true }
+}
+
 /// The MPC baseline (see the module doc).
 pub struct Mpc {
     stage: GridStage,
@@ -301,11 +322,9 @@ impl Mpc {
     /// The stop bounds of vehicle `i` (module doc), one per QP step.
     fn stops_for(&mut self, snapshot: &Snapshot, i: usize) -> Vec<Option<f64>> {
         let h = self.mpc.horizon_steps;
-        let dt = self.stage.settings().planning_period_s.0;
-        let margin = self.mpc.margin_s.0;
-        let cell = self.stage.settings().cell_size_m.0;
         let me = &snapshot.vehicles[i];
         let mut stops: Vec<Option<f64>> = vec![None; h];
+        let entry_i = box_entry(&me.route, self.stage.geometry().half_box().0);
         for (j, other) in snapshot.vehicles.iter().enumerate() {
             if j == i || other.approach == me.approach {
                 continue;
@@ -314,57 +333,45 @@ impl Mpc {
             let (in_i, out_i) = (z.a.0 .0, z.a.1 .0);
             let (in_j, out_j) = (z.b.0 .0, z.b.1 .0);
             let (si, sj) = (me.along.0, other.along.0);
-            // Committed once half a length past the stop line (creeping up to the line within
-            // the QP's tolerance does not count as having entered).
-            let (commit_i, commit_j) = (in_i + 0.5 * me.limits.length_m.0, in_j + 0.5 * other.limits.length_m.0);
-            if si > commit_i || sj > out_j {
+            // Either one is past its zone: no conflict left.
+            if si > out_i || sj > out_j {
                 continue;
             }
-            let vj = other.speed.0.max(0.0);
-            let moving = vj > 0.02 * other.limits.max_speed_mps.0;
-            let j_inside = sj > commit_j;
-            let (t_in_j, t_out_j) = if j_inside {
-                (0.0, if moving { (out_j - sj) / vj } else { f64::INFINITY })
-            } else if moving {
-                (((in_j - sj) / vj).max(0.0), (out_j - sj) / vj)
-            } else {
-                (f64::INFINITY, f64::INFINITY)
+            // Committed once half a length past the zone's entry (creeping up to it within the
+            // QP's tolerance does not count as having entered).
+            let (commit_i, commit_j) = (si > in_i + 0.5 * me.limits.length_m.0, sj > in_j + 0.5 * other.limits.length_m.0);
+            let entry_j = box_entry(&other.route, self.stage.geometry().half_box().0);
+            let ki = PriorityKey::new(&me.id, me.along, me.limits.length_m, Meters(entry_i));
+            let kj = PriorityKey::new(&other.id, other.along, other.limits.length_m, Meters(entry_j));
+            let j_first = match (commit_i, commit_j) {
+                (true, false) => false,
+                (false, true) => true,
+                _ => has_priority(&kj, &ki),
             };
-            let lim = &me.limits;
-            let t_clear_i = time_to_cover(out_i - si, me.speed.0, lim.max_speed_mps.0, lim.max_accel_mps2.0);
-            let yields_by_convention = convention_yields(me.approach, &me.id, other.approach, &other.id);
-            let me_standing = me.speed.0 <= 0.02 * me.limits.max_speed_mps.0;
-            let yield_until = if j_inside && !moving && me_standing {
-                // Both standing, the foe in its zone: the convention decides (two vehicles
-                // standing in each other's zones would otherwise wait for each other forever).
-                yields_by_convention.then_some(f64::INFINITY)
-            } else if j_inside {
-                Some(t_out_j + margin)
-            } else if !moving {
-                // Standing before its zone: predicted never to enter.
-                let close = in_j - sj < 2.0 * cell;
-                // (A foe standing at or past its line counts as close.)
-                (close && yields_by_convention).then_some(f64::INFINITY)
-            } else if t_clear_i + margin <= t_in_j {
-                // I can go first; would the other also think so?
-                let vi = me.speed.0.max(0.0);
-                let t_in_i = if vi > 1e-9 { ((in_i - si) / vi).max(0.0) } else { f64::INFINITY };
-                let t_clear_j = time_to_cover(out_j - sj, vj, other.limits.max_speed_mps.0, other.limits.max_accel_mps2.0);
-                (t_clear_j + margin <= t_in_i && yields_by_convention).then_some(t_out_j + margin)
-            } else {
-                Some(t_out_j + margin)
-            };
-            if let Some(until) = yield_until {
-                for (k, s) in stops.iter_mut().enumerate() {
-                    let t = (k + 1) as f64 * dt;
-                    if t <= until {
-                        *s = Some(s.map_or(in_i, |x: f64| x.min(in_i)));
-                    }
+            // The one second stays before its zone until the first is seen past its own (no
+            // prediction: a foe that slows down is waited for). One that is in the zone already
+            // cannot stop before it and goes on.
+            if j_first && !commit_i {
+                for s in stops.iter_mut() {
+                    *s = Some(s.map_or(in_i, |x: f64| x.min(in_i)));
                 }
             }
         }
         stops
     }
+}
+
+/// Where a route first enters the junction box (`|x|, |y| < half`), along-route metres (its end if
+/// it never does).
+fn box_entry(route: &RoutePolyline, half: f64) -> f64 {
+    let n = ((route.length().0 / (0.05 * half.max(1e-3))).ceil() as usize).clamp(1, 100_000);
+    (0..=n)
+        .map(|k| route.length().0 * k as f64 / n as f64)
+        .find(|&s| {
+            let p = route.point_at(Meters(s));
+            p.x.0.abs() < half && p.y.0.abs() < half
+        })
+        .unwrap_or(route.length().0)
 }
 
 impl Method for Mpc {
@@ -387,9 +394,14 @@ impl Method for Mpc {
             let v = &snapshot.vehicles[pv.index];
             let stops = self.stops_for(snapshot, pv.index);
             let lim = &v.limits;
-            let sp = plan_speed(v.along.0, v.speed.0, v.accel.0, lim.max_speed_mps.0, lim.max_accel_mps2.0, lim.max_decel_mps2.0, dt.0, &stops, &self.mpc);
+            let mut sp = plan_speed(v.along.0, v.speed.0, v.accel.0, lim.max_speed_mps.0, lim.max_accel_mps2.0, lim.max_decel_mps2.0, dt.0, &stops, &self.mpc);
             if sp.failed || sp.max_slack > 1e-3 {
                 fallbacks += 1;
+                // A stop bound it cannot keep: brake as hard as it can (stop as short of the zone
+                // as possible), never drive on into the conflict.
+                if !sp.failed {
+                    sp = brake_plan(v.along.0, v.speed.0, lim.max_decel_mps2.0, dt.0, stops.len());
+                }
             }
             if sp.positions.last().is_some_and(|&s| s - v.along.0 < 1e-3) {
                 holds += 1;
@@ -513,5 +525,40 @@ mod tests {
             }
         }
         assert_eq!(mp.diagnostics.fallbacks, 0);
+    }
+
+    #[test]
+    fn opposite_lanes_are_no_conflict_at_the_default_safety_distance() {
+        // Regression: with d_safe = 2 lengths (0.6 m) the opposite straight lanes, 0.3 m apart, were
+        // one long "conflict zone": vehicles on them waited for each other.
+        let g = CrossroadGeometry::default();
+        let w = crate::core::geometry::crossroad_route(&g, Approach::West, Turn::Straight, 0).unwrap();
+        let e = crate::core::geometry::crossroad_route(&g, Approach::East, Turn::Straight, 0).unwrap();
+        assert!(conflict_zone(&w, &e, Meters(0.6), Meters(0.02)).is_none());
+        // A left turn against the oncoming straight still is one.
+        let el = crate::core::geometry::crossroad_route(&g, Approach::East, Turn::Left, 0).unwrap();
+        assert!(conflict_zone(&w, &el, Meters(0.6), Meters(0.02)).is_some());
+    }
+
+    #[test]
+    fn of_two_vehicles_exactly_one_yields_whatever_their_speeds() {
+        // Regression: each predicted the other and both went (collisions in paper four-vehicle-2/3).
+        for (ow, os, vw, vs) in [(0.3, 0.3, 1.0, 1.0), (0.3, 0.6, 0.2, 1.0), (0.9, 0.3, 1.0, 0.0), (0.15, 0.15, 0.0, 0.0)] {
+            let mut m = mpc();
+            let s = snapshot(0.0, vec![vehicle("w", Approach::West, Turn::Straight, ow, vw), vehicle("s", Approach::South, Turn::Straight, os, vs)]);
+            let (a, b) = (m.stops_for(&s, 0).iter().any(|x| x.is_some()), m.stops_for(&s, 1).iter().any(|x| x.is_some()));
+            assert!(a != b, "offsets {ow} {os}: w yields {a}, s yields {b}");
+        }
+    }
+
+    #[test]
+    fn a_stop_bound_it_cannot_keep_brakes() {
+        // 0.05 m before the zone at full speed: the QP needs slack; the plan is full braking.
+        let mut m = mpc();
+        let s = snapshot(0.0, vec![vehicle("s", Approach::South, Turn::Straight, -0.1, 1.0), vehicle("w", Approach::West, Turn::Straight, 0.05, 1.0)]);
+        let mp = m.step(&s, &FakeClock).unwrap();
+        let sw = mp.speeds[1].as_ref().unwrap();
+        assert!(sw.speeds.windows(2).all(|w| w[1].0 <= w[0].0 + 1e-9), "not braking: {sw:?}");
+        assert!(sw.speeds.last().unwrap().0 < 1e-9);
     }
 }
