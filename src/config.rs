@@ -157,8 +157,8 @@ impl VehicleSpec {
 /// the planner's value). FCFS requests library trajectories that must be kinematically reachable
 /// and cross the whole box within the horizon; at a fine grid step the m-limited library has no
 /// slow enough start from rest and the horizon is too short to cross, so waiting vehicles are
-/// never granted (measured: timeouts at 0.3 s / 0.36 s with `horizon_steps = 6`). The scenario
-/// files give it the horizon (lab) or the grid step (road) it runs live with.
+/// never granted (measured at 0.36 s on the road files: timeouts). The road scenario files give
+/// it the 1 s grid step it runs live with.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FcfsSettings {
