@@ -405,6 +405,25 @@ impl GridPath {
     /// boundaries (see the module doc).
     pub fn exact_range(&self, i: usize) -> (Meters, Meters) { (Meters(self.e_in[i]), Meters(self.e_out[i])) }
 
+    /// The along-route middle of cell `i` between its exact transitions ([`GridPath::exact_range`]),
+    /// in metres: where the body model's references anchor.
+    pub fn middle(&self, i: usize) -> f64 { 0.5 * (self.e_in[i] + self.e_out[i]) }
+
+    /// The first cell middle at or after along-route distance `x` (metres), unless that cell lies in
+    /// `avoid` (an inclusive index range, e.g. the junction box) or past the path: where a motion
+    /// that cannot stop at its hold point may come to rest instead (`core::motion::track_to_a_middle`).
+    pub fn next_middle_outside(&self, x: f64, avoid: Option<(usize, usize)>) -> Option<f64> {
+        let jx = match self.project(Meters(x)) {
+            Projection::At(jx) if self.middle(jx) >= x => jx,
+            Projection::At(jx) => jx + 1,
+            _ => return None,
+        };
+        if avoid.is_some_and(|(b0, b1)| (b0..=b1).contains(&jx)) {
+            return None;
+        }
+        (jx < self.len()).then(|| self.middle(jx))
+    }
+
     /// Index of a cell on the path.
     pub fn index_of(&self, c: Cell) -> Option<usize> { self.cells.iter().position(|&q| q == c) }
 

@@ -851,36 +851,20 @@ impl Planner {
             let start = AlongStart { s: v.along.0, v: v.speed.0, a: v.accel.0 };
             // Exact cell transitions (the sampled `along_range` is off by up to 1/16 cell, enough
             // for a car held at a "middle" to reach into the next cell).
-            let mid = |ix: usize| {
-                let (a, b) = path.exact_range(ix);
-                0.5 * (a.0 + b.0)
-            };
+            let mid = |ix: usize| path.middle(ix);
             let last = path.len().saturating_sub(1);
             let steps = n.saturating_sub(1);
             let in_box: Vec<usize> = (0..path.len()).filter(|&ix| self.in_box(path.cells()[ix])).collect();
-            let box_range = match (in_box.first(), in_box.last()) {
-                (Some(&b0), Some(&b1)) => Some((path.exact_range(b0).0 .0, path.exact_range(b1).1 .0)),
-                _ => None,
-            };
-            // The first cell middle at or after `x`, unless it is in the junction box: a vehicle
-            // that cannot stop where its option holds goes on to the next middle, never into the box.
             let box_ix = match (in_box.first(), in_box.last()) {
                 (Some(&b0), Some(&b1)) => Some((b0, b1)),
                 _ => None,
             };
-            let next_mid = |x: f64| {
-                let jx = match path.project(Meters(x)) {
-                    Projection::At(jx) if mid(jx) >= x => jx,
-                    Projection::At(jx) => jx + 1,
-                    _ => return None,
-                };
-                // Not into (or through) the box: there it would stand in the crossing vehicles' way
-                // or drive through unasked; it stays where it can stop (straddling the box edge).
-                if box_ix.is_some_and(|(b0, b1)| (b0..=b1).contains(&jx)) {
-                    return None;
-                }
-                (jx <= last).then(|| mid(jx))
-            };
+            let box_range = box_ix.map(|(b0, b1)| (path.exact_range(b0).0 .0, path.exact_range(b1).1 .0));
+            // The first cell middle at or after `x`, unless it is in the junction box: a vehicle
+            // that cannot stop where its option holds goes on to the next middle, never into the
+            // box (there it would stand in the crossing vehicles' way or drive through unasked; it
+            // stays where it can stop, straddling the box edge).
+            let next_mid = |x: f64| path.next_middle_outside(x, box_ix);
             let motions = &mut self.motions[j];
             motions.clear();
             let tol = 0.5 * END_TOLERANCE_CELLS * self.settings.cell_size_m.0;

@@ -289,24 +289,11 @@ impl GridStage {
         let step = self.settings.step_s.0;
         let lim = MotionLimits::of(&v.limits, self.settings.max_jerk_mps3);
         let start = AlongStart { s: v.along.0, v: v.speed.0, a: v.accel.0 };
-        let mid = |ix: usize| {
-            let (a, b) = path.exact_range(ix);
-            0.5 * (a.0 + b.0)
-        };
+        let mid = |ix: usize| path.middle(ix);
         let last = path.len().saturating_sub(1);
         let steps = indices.len().saturating_sub(1);
-        let span = self.box_of(path);
-        let next_mid = |x: f64| {
-            let jx = match path.project(super::units::Meters(x)) {
-                Projection::At(jx) if mid(jx) >= x => jx,
-                Projection::At(jx) => jx + 1,
-                _ => return None,
-            };
-            if span.is_some_and(|b| (b.first..=b.last).contains(&jx)) {
-                return None;
-            }
-            (jx <= last).then(|| mid(jx))
-        };
+        let span = self.box_of(path).map(|b| (b.first, b.last));
+        let next_mid = |x: f64| path.next_middle_outside(x, span);
         let tol = 0.5 * END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
         let r = Reference::of_grid(indices, mid, start.s, step, last, lim.v_max);
         track_to_a_middle(start, &r, step, steps, &lim, tol, next_mid)
