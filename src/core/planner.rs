@@ -30,7 +30,7 @@ use super::motion::{track_to_a_middle, AlongMotion, AlongStart, MotionLimits, Re
 use super::occupancy::{BodyRaster, Footprints, END_TOLERANCE_CELLS};
 use super::risk::LibraryFootprints;
 use super::settings::{MotionModel, Recommendation};
-use super::ce::efficient::Preferred;
+use super::ce::efficient::{MoveRules, Preferred};
 use super::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
 use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
@@ -275,6 +275,8 @@ pub struct CeReport {
     /// `recommendation = "preferred"`: vehicles moved to a more preferred trajectory after the
     /// solve (risk not raised, CE constraints kept; `core::ce::efficient`).
     pub preference_moves: usize,
+    /// Vehicles that yielded to such moves (`recommendation = "right-of-way"`).
+    pub preference_yields: usize,
 }
 
 /// Wall time of each stage of a cycle, from the injected clock.
@@ -692,6 +694,7 @@ impl Planner {
                     iterations: sol.iterations,
                     error: None,
                     preference_moves: 0,
+                    preference_yields: 0,
                 };
                 (sol.p, rep)
             }
@@ -702,18 +705,24 @@ impl Planner {
                 };
                 let p: Vec<Vec<f64>> = instance.vehicles.iter().map(|v| v.p0.clone()).collect();
                 let objective_at_p0 = objective_at(&instance, &p);
-                let rep = CeReport { status: CeStatus::FallbackP0, objective_at_p0, objective: objective_at_p0, iterations: 0, error: Some(error), preference_moves: 0 };
+                let rep = CeReport { status: CeStatus::FallbackP0, objective_at_p0, objective: objective_at_p0, iterations: 0, error: Some(error), preference_moves: 0, preference_yields: 0 };
                 (p, rep)
             }
         };
         // Least risk first, then each vehicle's most preferred (beyond the paper), in right-of-way order.
         let ranks = self.ranks(snapshot, &out, &planned);
         let (mut p, mut ce) = (p, ce);
-        if self.settings.recommendation == Recommendation::Preferred && !planned.is_empty() {
+        if self.settings.recommendation != Recommendation::LeastRisk && !planned.is_empty() {
             let mut order: Vec<usize> = (0..planned.len()).collect();
             order.sort_by_key(|&j| ranks[j]);
-            if let Ok(r) = self.preferred.more_preferred(&instance, &mut p, &order) {
+            let yields = self.settings.recommendation == Recommendation::RightOfWay;
+            // Progress over the horizon (sum of path indices): among equally preferred
+            // trajectories, the one that moves first.
+            let progress: Vec<Vec<f64>> = if yields { (0..planned.len()).map(|j| self.libs[j].iter().map(|tr| tr.iter().map(|&x| x as f64).sum()).collect()).collect() } else { Vec::new() };
+            let rules = MoveRules { yields, tiebreak: yields.then_some(&progress[..]) };
+            if let Ok(r) = self.preferred.more_preferred_with(&instance, &mut p, &order, &rules) {
                 ce.preference_moves = r.moves;
+                ce.preference_yields = r.yields;
                 ce.objective = r.objective_after;
             }
         }

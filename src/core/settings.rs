@@ -70,12 +70,19 @@ pub enum MotionModel {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Recommendation {
-    /// Beyond the paper (default): least risk first, then each vehicle's most preferred — the
-    /// solver's recommendation, then vehicles in right-of-way order moved to the trajectory they
-    /// prefer most (largest `p0`; the fastest at the paper's preferences) where the risk does not
-    /// rise and every CE constraint still holds (`core::ce::efficient`).
-    #[default]
+    /// Beyond the paper: least risk first, then each vehicle's most preferred — the solver's
+    /// recommendation, then vehicles in right-of-way order moved to the trajectory they prefer
+    /// most (largest `p0`; the fastest at the paper's preferences) where the risk does not rise
+    /// and every CE constraint still holds (`core::ce::efficient`).
     Preferred,
+    /// Beyond the paper (default): as `preferred`, and a move that would raise the risk is still
+    /// taken if the vehicles after the mover in right-of-way order that share a risk point with
+    /// it yield (each to its least-risk vertex given the others, the most preferred within `eps`
+    /// of it whose CE constraint holds), so that every CE constraint holds and the risk rises by
+    /// at most the floor's mass (`eps` per vehicle over the stage): the least-risk CE that is
+    /// best in right-of-way order. Among equally preferred trajectories, the one that moves first.
+    #[default]
+    RightOfWay,
     /// The paper's eqs. (6)–(12) as stated: the least-risk recommendation the solver reaches,
     /// whatever its efficiency (vehicles without a risk point keep `p0`).
     LeastRisk,
@@ -133,8 +140,9 @@ pub struct PlannerSettings {
     pub motion: MotionModel,
     /// Jerk limit of the executed motion (`motion = "body"`), in metres per second cubed (> 0).
     pub max_jerk_mps3: f64,
-    /// Which CE-feasible recommendation the IM hands out: `preferred` (default: least risk,
-    /// then each vehicle's most preferred trajectory) or `least-risk` (the paper's)
+    /// Which CE-feasible recommendation the IM hands out: `right-of-way` (default: least risk,
+    /// then each vehicle's most preferred trajectory in right-of-way order, later vehicles
+    /// yielding), `preferred` (the same without yields) or `least-risk` (the paper's)
     /// ([`Recommendation`]).
     pub recommendation: Recommendation,
     /// Work budget of the CE solver per planning cycle, in solver evaluations (one candidate
@@ -165,7 +173,7 @@ impl Default for PlannerSettings {
             bezier_degree: 5,
             motion: MotionModel::Body,
             max_jerk_mps3: 10.0,
-            recommendation: Recommendation::Preferred,
+            recommendation: Recommendation::RightOfWay,
             ce_budget: DEFAULT_CE_BUDGET,
         }
     }

@@ -387,7 +387,7 @@ pub fn one_hot(k: usize, at: Option<usize>) -> Vec<f64> {
 
 /// The CE report of a method that does not run the CE stage.
 pub fn no_ce() -> CeReport {
-    CeReport { status: super::ce::CeStatus::FallbackP0, objective_at_p0: 0.0, objective: 0.0, iterations: 0, error: None, preference_moves: 0 }
+    CeReport { status: super::ce::CeStatus::FallbackP0, objective_at_p0: 0.0, objective: 0.0, iterations: 0, error: None, preference_moves: 0, preference_yields: 0 }
 }
 
 /// A plan of a grid method from its parts: `t_lib` after stages 1–2, `t_decide` after the

@@ -35,6 +35,8 @@ const OBJ_TOL: f64 = 1e-12;
 pub struct PreferenceReport {
     /// Vehicles moved to a more preferred vertex (counted once per move).
     pub moves: usize,
+    /// Vehicles that yielded to such a move (see [`MoveRules::yields`]).
+    pub yields: usize,
     /// Expected utility `sum_i sum_n p_n ln p0_n` before.
     pub utility_before: f64,
     /// Expected utility after.
@@ -53,6 +55,25 @@ pub struct Preferred {
     x: Vec<f64>,
     row: Vec<f64>,
     cand: Vec<usize>,
+    later: Vec<usize>,
+    yielded: Vec<(usize, Vec<f64>)>,
+    order_of: Vec<Vec<usize>>,
+    f_of: Vec<f64>,
+}
+
+/// How [`Preferred::more_preferred_with`] may move vehicles.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MoveRules<'a> {
+    /// A move that would raise the risk is still taken if the vehicles after the mover in the
+    /// order, that share a risk point with it, can yield (each to its least-risk vertex given
+    /// the others) so that the risk does not rise and every CE constraint still holds: the
+    /// least-risk recommendation that is best in right-of-way order (`recommendation =
+    /// "right-of-way"`).
+    pub yields: bool,
+    /// Per vehicle and trajectory, a tie-break among trajectories of equal `p0` and `s` (larger
+    /// first; e.g. the progress along the path over the horizon, so that among equally long
+    /// trajectories the one that moves first is taken).
+    pub tiebreak: Option<&'a [Vec<f64>]>,
 }
 
 impl Preferred {
@@ -60,6 +81,12 @@ impl Preferred {
     /// the module doc. `order` lists vehicle indices, first served first; vehicles missing from
     /// it are not moved. Fails only if `inst` is malformed or `p` does not fit it.
     pub fn more_preferred(&mut self, inst: &CeInstance, p: &mut [Vec<f64>], order: &[usize]) -> Result<PreferenceReport, CeError> {
+        self.more_preferred_with(inst, p, order, &MoveRules::default())
+    }
+
+    /// [`Preferred::more_preferred`] with [`MoveRules`]: yields by the vehicles later in `order`
+    /// and a tie-break among equally preferred trajectories.
+    pub fn more_preferred_with(&mut self, inst: &CeInstance, p: &mut [Vec<f64>], order: &[usize], rules: &MoveRules<'_>) -> Result<PreferenceReport, CeError> {
         self.pb.compile_from(inst)?;
         let pb = &self.pb;
         if p.len() != pb.nv || (0..pb.nv).any(|i| p[i].len() != pb.off[i + 1] - pb.off[i]) {
@@ -76,11 +103,34 @@ impl Preferred {
         let total_eff = |x: &[f64]| (0..pb.nv).map(|i| eff(x, i)).sum::<f64>();
         let f0 = pb.objective_prepared(w);
         let cap = f0 + OBJ_TOL * f0.abs().max(1e-300);
+        // Yields end on floored vertices, whose risk is that of the floor's mass (`eps` on each
+        // trajectory): the total may rise by at most `eps` per vehicle over the stage.
+        let cap_yield = cap + pb.eps * pb.nv as f64;
         let mut rep = PreferenceReport { utility_before: total_eff(x), objective_before: f0, ..Default::default() };
         // A vehicle's slack may be slightly negative on input (the solver accepts -SLACK_TOL):
         // a move must then not lower it further.
         let floor: Vec<f64> = (0..pb.nv).map(|i| pb.slack_prepared(i, x, w).min(0.0)).collect();
         let slack_ok = |i: usize, x: &[f64], w: &Work| pb.slack_prepared(i, x, w) >= floor[i];
+        // Position of each vehicle in `order` (vehicles missing from it: after everyone, never
+        // asked to yield) and, for yields, each vehicle's trajectories most preferred first.
+        let mut pos = vec![usize::MAX; pb.nv];
+        for (r, &i) in order.iter().enumerate() {
+            if i < pb.nv {
+                pos[i] = pos[i].min(r);
+            }
+        }
+        if rules.yields {
+            self.order_of.resize_with(pb.nv, Vec::new);
+            for i in 0..pb.nv {
+                let lo = pb.off[i];
+                let tie = |n: usize| rules.tiebreak.and_then(|t| t.get(i)).and_then(|r| r.get(n)).copied().unwrap_or(0.0);
+                let o = &mut self.order_of[i];
+                o.clear();
+                o.extend(0..pb.off[i + 1] - lo);
+                o.sort_by(|&a, &b| pb.p0[lo + b].total_cmp(&pb.p0[lo + a]).then(pb.s[lo + b].total_cmp(&pb.s[lo + a])).then(tie(b).total_cmp(&tie(a))).then(a.cmp(&b)));
+            }
+        }
+        let pos = &pos;
         for _ in 0..MAX_PASSES {
             let mut moved = false;
             for &i in order.iter().filter(|&&i| i < pb.nv) {
@@ -92,7 +142,10 @@ impl Preferred {
                 let here = eff(x, i);
                 self.cand.clear();
                 self.cand.extend(0..k);
-                self.cand.sort_by(|&a, &b| pb.p0[lo + b].total_cmp(&pb.p0[lo + a]).then(pb.s[lo + b].total_cmp(&pb.s[lo + a])).then(a.cmp(&b)));
+                let tie = |n: usize| rules.tiebreak.and_then(|t| t.get(i)).and_then(|r| r.get(n)).copied().unwrap_or(0.0);
+                self.cand.sort_by(|&a, &b| {
+                    pb.p0[lo + b].total_cmp(&pb.p0[lo + a]).then(pb.s[lo + b].total_cmp(&pb.s[lo + a])).then(tie(b).total_cmp(&tie(a))).then(a.cmp(&b))
+                });
                 self.row.clear();
                 self.row.extend_from_slice(&x[lo..hi]);
                 for &n in &self.cand {
@@ -103,11 +156,63 @@ impl Preferred {
                     }
                     pb.set_pure(x, i, n);
                     pb.update_vehicle(i, x, w);
-                    let ok = pb.objective_prepared(w) <= cap && slack_ok(i, x, w) && neighbours(pb, i).all(|j| slack_ok(j, x, w));
+                    self.yielded.clear();
+                    if rules.yields && pb.objective_prepared(w) > cap {
+                        // The move adds risk: let the vehicles after `i` in the order that share
+                        // a risk point with it yield (each to its least-risk vertex given the
+                        // others, the most preferred among equals), first in order first.
+                        self.later.clear();
+                        self.later.extend(neighbours(pb, i).filter(|&j| pos[j] > pos[i]));
+                        self.later.sort_by_key(|&j| pos[j]);
+                        self.later.dedup();
+                        for &j in &self.later {
+                            if pb.objective_prepared(w) <= cap {
+                                break;
+                            }
+                            let (jlo, jhi) = (pb.off[j], pb.off[j + 1]);
+                            self.yielded.push((j, x[jlo..jhi].to_vec()));
+                            // Its least risk given the others, then the most preferred vertex
+                            // within `eps` of it whose CE constraint holds (else the least-risk one).
+                            self.f_of.clear();
+                            for &m in &self.order_of[j] {
+                                pb.set_pure(x, j, m);
+                                pb.update_vehicle(j, x, w);
+                                self.f_of.push(pb.objective_prepared(w));
+                            }
+                            let f_min = self.f_of.iter().copied().fold(f64::INFINITY, f64::min);
+                            let mut pick = None;
+                            for (r, &m) in self.order_of[j].iter().enumerate() {
+                                if self.f_of[r] <= f_min + pb.eps {
+                                    pb.set_pure(x, j, m);
+                                    pb.update_vehicle(j, x, w);
+                                    if slack_ok(j, x, w) {
+                                        pick = Some(m);
+                                        break;
+                                    }
+                                }
+                            }
+                            let m = pick.unwrap_or_else(|| {
+                                let r = (0..self.f_of.len()).min_by(|&a, &b| self.f_of[a].total_cmp(&self.f_of[b])).unwrap_or(0);
+                                self.order_of[j][r]
+                            });
+                            pb.set_pure(x, j, m);
+                            pb.update_vehicle(j, x, w);
+                        }
+                    }
+                    let limit = if self.yielded.is_empty() { cap } else { cap_yield };
+                    let ok = pb.objective_prepared(w) <= limit
+                        && slack_ok(i, x, w)
+                        && neighbours(pb, i).all(|j| slack_ok(j, x, w))
+                        && self.yielded.iter().all(|(j, _)| slack_ok(*j, x, w) && neighbours(pb, *j).all(|q| slack_ok(q, x, w)));
                     if ok {
                         rep.moves += 1;
+                        rep.yields += self.yielded.len();
                         moved = true;
                         break;
+                    }
+                    for (j, row) in self.yielded.drain(..).rev() {
+                        x[pb.off[j]..pb.off[j + 1]].copy_from_slice(&row);
+                        pb.update_vehicle(j, x, w);
                     }
                     x[lo..hi].copy_from_slice(&self.row);
                     pb.update_vehicle(i, x, w);
@@ -120,9 +225,9 @@ impl Preferred {
         // Final check on a fresh evaluation (no drift of the incremental one).
         pb.prepare(x, w);
         let f1 = pb.objective_prepared(w);
-        if f1 > cap || (0..pb.nv).any(|i| !slack_ok(i, x, w)) {
+        if f1 > if rep.yields > 0 { cap_yield } else { cap } || (0..pb.nv).any(|i| !slack_ok(i, x, w)) {
             // Never hand back something worse than the input: keep the solver's point.
-            return Ok(PreferenceReport { moves: 0, utility_after: rep.utility_before, objective_after: f0, ..rep });
+            return Ok(PreferenceReport { moves: 0, yields: 0, utility_after: rep.utility_before, objective_after: f0, ..rep });
         }
         rep.utility_after = total_eff(x);
         rep.objective_after = f1;
@@ -187,6 +292,53 @@ mod tests {
         // a cannot take the fast trajectory without raising the risk: nothing moves.
         assert_eq!(r.moves, 0);
         assert_eq!(p[0][1], 1.0 - 1e-4);
+    }
+
+    #[test]
+    fn with_yields_the_first_in_order_goes_first_and_the_risk_stays_at_the_floor() {
+        // As above, but the later vehicle may yield: a takes the fast trajectory, b the slow one.
+        let rp = CeRiskPoint {
+            cell: [0, 0, 1],
+            members: vec![CeMember { vehicle: 0, trajectories: vec![0], d: 1 }, CeMember { vehicle: 1, trajectories: vec![0], d: 1 }],
+        };
+        // b loses little by yielding (s 5.0 vs 4.9), so yielding to a sure conflict is in its interest.
+        let i = inst(vec![veh("a", &[0.6, 0.4], &[5.0, 3.0]), veh("b", &[0.6, 0.4], &[5.0, 4.9])], vec![rp]);
+        let mut p = vec![vec![1e-4, 1.0 - 1e-4], vec![1.0 - 1e-4, 1e-4]];
+        let (f0, sl0) = objective(&i, &p);
+        let rules = MoveRules { yields: true, tiebreak: None };
+        let r = Preferred::default().more_preferred_with(&i, &mut p, &[0, 1], &rules).unwrap();
+        let (f1, sl) = objective(&i, &p);
+        assert_eq!((r.moves, r.yields), (1, 1), "{r:?}");
+        assert_eq!(p[0][0], 1.0 - 1e-4, "a goes first: {p:?}");
+        assert_eq!(p[1][1], 1.0 - 1e-4, "b yields: {p:?}");
+        // The risk is the floor's (eps on the other's conflicting trajectory), within eps per vehicle.
+        assert!(f1 <= f0 + 2.0 * 1e-4, "{f1} vs {f0}");
+        assert!(sl.iter().zip(&sl0).all(|(&g, &g0)| g >= g0.min(0.0)), "{sl:?} vs {sl0:?}");
+        // In the other order b keeps going first.
+        let mut q = vec![vec![1e-4, 1.0 - 1e-4], vec![1.0 - 1e-4, 1e-4]];
+        let r = Preferred::default().more_preferred_with(&i, &mut q, &[1, 0], &rules).unwrap();
+        assert_eq!(r.yields, 0);
+        assert_eq!(q[1][0], 1.0 - 1e-4);
+    }
+
+    #[test]
+    fn a_yield_that_breaks_the_yielders_ce_constraint_is_not_taken() {
+        // b's slow trajectory is far worse for it (s = -50) than the small risk it would avoid:
+        // it would deviate, so a's move with b yielding is not a CE and nothing moves.
+        let rp = CeRiskPoint {
+            cell: [0, 0, 1],
+            members: vec![CeMember { vehicle: 0, trajectories: vec![0], d: 1 }, CeMember { vehicle: 1, trajectories: vec![0], d: 1 }],
+        };
+        let i = inst(vec![veh("a", &[0.6, 0.4], &[5.0, 3.0]), veh("b", &[0.999, 0.001], &[5.0, -50.0])], vec![rp]);
+        let mut p = vec![vec![1e-4, 1.0 - 1e-4], vec![1.0 - 1e-4, 1e-4]];
+        let before = p.clone();
+        let (_, sl0) = objective(&i, &p);
+        let r = Preferred::default().more_preferred_with(&i, &mut p, &[0, 1], &MoveRules { yields: true, tiebreak: None }).unwrap();
+        let (_, sl) = objective(&i, &p);
+        assert!(sl.iter().zip(&sl0).all(|(&g, &g0)| g >= g0.min(0.0)), "{sl:?} vs {sl0:?}");
+        if r.yields == 0 {
+            assert_eq!(p, before);
+        }
     }
 
     #[test]
