@@ -7,7 +7,9 @@
 //! Regressions: `fcfs` reserved grid points with padding and collided in every flow (e.g. flow-600
 //! seed 2: 2 collisions); `fcfs` bodies stood in unreserved cells (a motion at rest read as leaving,
 //! turning vehicles held to the internal lane's speed by SUMO, plans braking at full deceleration:
-//! flow-900 seed 4 had 15 occupancy violations); `mpc` collided in paper four-vehicle-2 and -3 with
+//! flow-900 seed 4 had 15 occupancy violations); `fcfs` granted reservations to vehicles in the
+//! grid but not yet in the control zone, which the controller does not drive by their plans until
+//! the next cycle (flow-1200 seed 1: 104 samples outside the reserved cells, flow-900 seed 2: 52); `mpc` collided in paper four-vehicle-2 and -3 with
 //! every seed (each vehicle predicted the other and both went) and timed out on the flows.
 
 #[path = "closed_loop_support/mod.rs"]
@@ -58,7 +60,7 @@ fn fcfs_lab_and_road_cases_stay_inside_their_reserved_cells() {
 
 #[test]
 fn fcfs_flows_are_safe_and_inside_their_reserved_cells() {
-    for (sc, seed) in [("scenarios/road/flow-600.toml", 2), ("scenarios/road/flow-900.toml", 4), ("scenarios/road/burst-32.toml", 1), ("tests/fixtures/scenarios/baselines-left50-flow.toml", 1)] {
+    for (sc, seed) in [("scenarios/road/flow-600.toml", 2), ("scenarios/road/flow-900.toml", 4), ("scenarios/road/flow-900.toml", 2), ("scenarios/road/flow-1200.toml", 1), ("scenarios/road/burst-32.toml", 1), ("tests/fixtures/scenarios/baselines-left50-flow.toml", 1)] {
         check(sc, "fcfs", seed);
     }
 }

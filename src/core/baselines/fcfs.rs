@@ -735,6 +735,9 @@ impl Method for Fcfs {
     fn step(&mut self, snapshot: &Snapshot, clock: &dyn StageClock) -> Result<MethodPlan, PlannerError> {
         let t_start = clock.now();
         let (mut out, planned) = self.stage.prepare(snapshot)?;
+        // Only vehicles the controller drives by their plans hold reservations (a grant made
+        // before the vehicle is in the control zone would not be driven: `keep_in_zone`).
+        let planned = self.stage.keep_in_zone(snapshot, &mut out, planned);
         let t_lib = clock.now();
         let now = snapshot.time;
         let step = self.stage.settings().step_s.0;
@@ -924,6 +927,27 @@ mod tests {
         assert!(follows_safely(&Mover { part_at: f64::INFINITY, ..a.mover() }, &Mover { part_at: f64::INFINITY, ..b.mover() }, 0.0, 10.0, 0.01));
         let gap = motion_at(&a.motion, a.leaving, 0.0, 10.0).0 - motion_at(&b.motion, b.leaving, 0.0, 10.0).0;
         assert!(gap >= 0.3 * (1.0 + FOLLOW_GAP_FRACTION) - 1e-6, "gap {gap}");
+    }
+
+    #[test]
+    fn vehicles_outside_the_control_zone_hold_no_reservation() {
+        // Regression: a vehicle in the grid but not yet in the control zone got a grant, which the
+        // controller does not drive (it takes a vehicle over only inside the zone): the body ran
+        // one planning period ahead of its reservation.
+        let mut f = fcfs();
+        let zone = CrossroadGeometry::default().control_zone_m.0;
+        let half = CrossroadGeometry::default().half_box().0;
+        // The grid reaches beyond the zone: the first offset outside it that is still in the grid.
+        let outside = (1..200)
+            .map(|k| vehicle("o", Approach::West, Turn::Straight, zone - half + 0.005 * k as f64, 0.5))
+            .find(|o| f.stage.prepare(&snapshot(0.0, vec![o.clone()])).unwrap().1.len() == 1 && !f.stage.in_control_zone(o))
+            .expect("a grid position outside the control zone");
+        let inside = vehicle("i", Approach::South, Turn::Straight, 0.45, 0.5);
+        let mp = f.step(&snapshot(0.0, vec![outside, inside]), &FakeClock).unwrap();
+        assert_eq!(mp.plan.vehicles[0].status, crate::core::planner::VehicleStatus::NotYetInGrid);
+        assert!(mp.plan.vehicles[0].motion.is_none() && mp.plan.vehicles[0].footprint.is_empty());
+        assert!(!f.grants.contains_key(&VehicleId::new("o")) && f.grants.contains_key(&VehicleId::new("i")));
+        assert!(f.arrival(&VehicleId::new("o")).is_none());
     }
 
     #[test]

@@ -247,6 +247,39 @@ impl GridStage {
     }
 }
 
+impl GridStage {
+    /// Whether `v`'s centre is inside the control zone (within `control_zone_m` of the junction
+    /// centre along both axes), the controller's rule for taking a vehicle over (`sumo::cosim`).
+    pub fn in_control_zone(&self, v: &VehicleState) -> bool {
+        let z = self.geometry.control_zone_m.0;
+        v.position.x.0.abs() <= z && v.position.y.0.abs() <= z
+    }
+
+    /// Keep only the prepared vehicles inside the control zone; the others' plan entries become
+    /// `NotYetInGrid` (before the box) or `LeftGrid` (past it), without a library. The grid reaches
+    /// a little beyond the zone, and the controller drives a vehicle by its plan only from the
+    /// first cycle that plans it inside the zone: a plan made before is not driven (SUMO's own car
+    /// following drives the vehicle until the next cycle), so a method reasoning about what the
+    /// vehicles will do must not count on it (measured: an fcfs grant made 0.2 m outside the zone
+    /// was driven one planning period late, and the body left its reserved cells).
+    pub fn keep_in_zone(&self, snapshot: &Snapshot, out: &mut [VehiclePlan], planned: Vec<Prepared>) -> Vec<Prepared> {
+        planned
+            .into_iter()
+            .filter(|pv| {
+                let v = &snapshot.vehicles[pv.index];
+                if self.in_control_zone(v) {
+                    return true;
+                }
+                let past = self.box_of(&pv.path).is_none_or(|b| pv.l > b.last);
+                let vp = &mut out[pv.index];
+                *vp = VehiclePlan { path: vp.path.take(), ..VehiclePlan::empty(v.id.clone()) };
+                vp.status = if past { VehicleStatus::LeftGrid } else { VehicleStatus::NotYetInGrid };
+                false
+            })
+            .collect()
+    }
+}
+
 /// Where a grid path crosses the junction box: its first and last box cell (path indices) and the
 /// exact along-route range `[s_in, s_out]` of those cells.
 #[derive(Debug, Clone, Copy, PartialEq)]
