@@ -10,7 +10,8 @@
 //! flow-900 seed 4 had 15 occupancy violations); `fcfs` granted reservations to vehicles in the
 //! grid but not yet in the control zone, which the controller does not drive by their plans until
 //! the next cycle (flow-1200 seed 1: 104 samples outside the reserved cells, flow-900 seed 2: 52); `mpc` collided in paper four-vehicle-2 and -3 with
-//! every seed (each vehicle predicted the other and both went) and timed out on the flows.
+//! every seed (each vehicle predicted the other and both went) and timed out on the flows; `mpc`'s
+//! conflict zones of two lengths starved the heavy flows (flow-1200 seed 1: mean delay 82 s).
 
 #[path = "closed_loop_support/mod.rs"]
 mod closed_loop_support;
@@ -27,7 +28,7 @@ fn run_unguarded(scenario: &str, method: &str, seed: u64) -> Summary {
     s
 }
 
-fn check(scenario: &str, method: &str, seed: u64) {
+fn check(scenario: &str, method: &str, seed: u64) -> Summary {
     let s = run_unguarded(scenario, method, seed);
     let what = format!("{scenario} {method} seed {seed}");
     assert_eq!(s.status, RunStatus::Ok, "{what}: {:?}", s.message);
@@ -39,6 +40,7 @@ fn check(scenario: &str, method: &str, seed: u64) {
         assert!(s.occupancy_checks > 100, "{what}: {} occupancy checks", s.occupancy_checks);
         assert_eq!(s.occupancy_violations, 0, "{what}: bodies outside their reserved cells");
     }
+    s
 }
 
 const LAB: &[&str] = &[
@@ -53,7 +55,7 @@ const LAB: &[&str] = &[
 fn fcfs_lab_and_road_cases_stay_inside_their_reserved_cells() {
     for sc in LAB.iter().chain(&["scenarios/road/four-vehicle-3.toml"]) {
         for seed in [1, 3] {
-            check(sc, "fcfs", seed);
+            let _ = check(sc, "fcfs", seed);
         }
     }
 }
@@ -61,7 +63,7 @@ fn fcfs_lab_and_road_cases_stay_inside_their_reserved_cells() {
 #[test]
 fn fcfs_flows_are_safe_and_inside_their_reserved_cells() {
     for (sc, seed) in [("scenarios/road/flow-600.toml", 2), ("scenarios/road/flow-900.toml", 4), ("scenarios/road/flow-900.toml", 2), ("scenarios/road/flow-1200.toml", 1), ("scenarios/road/burst-32.toml", 1), ("tests/fixtures/scenarios/baselines-left50-flow.toml", 1)] {
-        check(sc, "fcfs", seed);
+        let _ = check(sc, "fcfs", seed);
     }
 }
 
@@ -69,7 +71,7 @@ fn fcfs_flows_are_safe_and_inside_their_reserved_cells() {
 fn mpc_lab_and_road_cases_are_safe_by_their_own_plans() {
     for sc in LAB.iter().chain(&["scenarios/road/four-vehicle-3.toml"]) {
         for seed in [1, 3] {
-            check(sc, "mpc", seed);
+            let _ = check(sc, "mpc", seed);
         }
     }
 }
@@ -77,6 +79,17 @@ fn mpc_lab_and_road_cases_are_safe_by_their_own_plans() {
 #[test]
 fn mpc_flows_are_safe_and_live_by_their_own_plans() {
     for (sc, seed) in [("scenarios/road/flow-600.toml", 3), ("tests/fixtures/scenarios/baselines-left50-flow.toml", 2)] {
-        check(sc, "mpc", seed);
+        let _ = check(sc, "mpc", seed);
     }
+}
+
+#[test]
+fn mpc_serves_the_heaviest_flow_safely() {
+    // Regression: conflict zones of 2 lengths (10 m at road scale) held every crossing foe for 4-5 s
+    // and the junction served fewer vehicles than arrived: flow-1200 seed 1 had a mean delay of 82 s
+    // (33 vehicles in the zone); with the contact distance and a 10 % margin it was 6.5-9.9 s over
+    // seeds 1-5.
+    let s = check("scenarios/road/flow-1200.toml", "mpc", 1);
+    let d = s.flow.as_ref().and_then(|f| f.delay_mean_s).expect("flow metrics with a mean delay");
+    assert!(d < 20.0, "mean delay {d} s at 1200 veh/h");
 }

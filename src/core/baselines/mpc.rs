@@ -6,8 +6,8 @@
 //! # Conflict zones
 //! For two vehicles from different approaches, the conflict zone on vehicle `i`'s route is the
 //! range `[in_i, out_i]` of along-route distances where `i`'s centre is closer than the safety
-//! distance `d_safe` ([`MpcSettings::safety_factor`] × the larger vehicle length: a margin for the
-//! bodies' extent) to a point of `j`'s route where the two headings cross (points on parallel or
+//! distance `d_safe` ([`MpcSettings::safety_factor`] × the [`contact_distance`] of the two bodies,
+//! half the sum of their diagonals: closer than that two bodies can touch, whatever their headings) to a point of `j`'s route where the two headings cross (points on parallel or
 //! opposite headings are lanes side by side, or one lane after a merge, where SUMO's car following
 //! applies: [`PARALLEL_COS`]); `j`'s zone likewise. Cached per pair of routes.
 //!
@@ -53,7 +53,12 @@ use std::sync::Arc;
 pub struct MpcSettings {
     /// Prediction/planning horizon, in planning periods (dimensionless; default 15 = 3 s at 5 Hz).
     pub horizon_steps: usize,
-    /// Safety distance as a multiple of the larger vehicle length (dimensionless; default 2).
+    /// Safety distance as a multiple of the centre distance at which the two bodies can touch
+    /// ([`contact_distance`], half the sum of their diagonals; dimensionless; default 1.1: a margin
+    /// for the zone's sampling and SUMO's tracking). It was 2 × the larger length (10 m for 5 m cars,
+    /// almost twice the contact distance of 5.3 m): the zones reached 7.5 m before the road box and
+    /// a vehicle held its foes for 4–5 s, so the junction served fewer vehicles than arrived
+    /// (flow-1200 seed 1: mean delay 82 s; 6.6–9.9 s now, 0 collisions, guard off).
     pub safety_factor: f64,
     /// Time margin around a foe's predicted occupation of its zone, in seconds (default 0.4).
     pub margin_s: Seconds,
@@ -69,7 +74,7 @@ pub struct MpcSettings {
 
 impl Default for MpcSettings {
     fn default() -> Self {
-        Self { horizon_steps: 15, safety_factor: 2.0, margin_s: Seconds(0.4), w_speed: 1.0, w_accel: 0.1, w_jerk: 0.5, w_slack: 1e5 }
+        Self { horizon_steps: 15, safety_factor: 1.1, margin_s: Seconds(0.4), w_speed: 1.0, w_accel: 0.1, w_jerk: 0.5, w_slack: 1e5 }
     }
 }
 
@@ -313,7 +318,7 @@ impl Mpc {
                 return *z;
             }
         }
-        let d_safe = a.limits.length_m.max(b.limits.length_m) * self.mpc.safety_factor;
+        let d_safe = Meters(contact_distance(&a.limits, &b.limits) * self.mpc.safety_factor);
         let z = conflict_zone(&a.route, &b.route, d_safe, self.stage.settings().cell_size_m / 8.0);
         self.zones.insert(key, (a.route.clone(), b.route.clone(), z));
         z
@@ -359,6 +364,11 @@ impl Mpc {
         }
         stops
     }
+}
+
+/// The largest centre distance at which two bodies can touch: half the sum of their diagonals, m.
+pub fn contact_distance(a: &crate::core::settings::VehicleLimits, b: &crate::core::settings::VehicleLimits) -> f64 {
+    0.5 * (a.length_m.0.hypot(a.width_m.0) + b.length_m.0.hypot(b.width_m.0))
 }
 
 /// Where a route first enters the junction box (`|x|, |y| < half`), along-route metres (its end if
@@ -538,6 +548,25 @@ mod tests {
         // A left turn against the oncoming straight still is one.
         let el = crate::core::geometry::crossroad_route(&g, Approach::East, Turn::Left, 0).unwrap();
         assert!(conflict_zone(&w, &el, Meters(0.6), Meters(0.02)).is_some());
+    }
+
+    #[test]
+    fn zones_reach_the_contact_distance_with_a_margin_not_two_lengths() {
+        // Regression: d_safe was 2 × the length (10 m for road cars): a west-east car waited 7.5 m
+        // before the box and held every crossing foe for 4-5 s (flow-1200: mean delay 82 s).
+        let g = CrossroadGeometry { lane_width_m: Meters(5.0), lanes_per_direction: 1, arm_length_m: Meters(100.0), control_zone_m: Meters(60.0) };
+        let settings = PlannerSettings { cell_size_m: Meters(5.0), ..PlannerSettings::default() };
+        let mut m = Mpc::new(settings, g.clone(), MpcSettings::default()).unwrap();
+        let car = crate::core::settings::VehicleLimits { length_m: Meters(5.0), width_m: Meters(1.8), ..Default::default() };
+        let at = |a, off| VehicleState { limits: car, ..VehicleState::on_crossroad_route(VehicleId::new(&format!("{a:?}")), &g, a, Turn::Straight, 0, Meters(off), crate::core::units::MetersPerSecond(10.0), Default::default(), car).unwrap() };
+        let (w, s) = (at(Approach::West, 30.0), at(Approach::South, 30.0));
+        let z = m.zone(&w, &s).unwrap();
+        let contact = contact_distance(&car, &car);
+        assert!((contact - 0.5 * 2.0 * 5.0f64.hypot(1.8)).abs() < 1e-9);
+        // Straight across: the zone is the stretch of the west route within d_safe of the south
+        // route's line, symmetric about the crossing.
+        let reach = 0.5 * (z.a.1 .0 - z.a.0 .0);
+        assert!(reach >= contact - 0.7 && reach <= 1.1 * contact + 0.7, "zone reaches {reach} m either side of the crossing (contact {contact}): {z:?}");
     }
 
     #[test]
