@@ -47,7 +47,7 @@ fn every_method_completes_the_two_vehicle_scenario() {
     }
     // The outputs exist and the CSV has the contract's header.
     let csv = std::fs::read_to_string(o.out.join("compare.csv")).unwrap();
-    assert!(csv.starts_with("scenario,method,seed,status,t_total_s,d_min_m,brakes_total,collisions,planner_capacity_hz,mean_delay_s,overlaps,guard,guard_interventions,deadlock_breaks,max_jerk_mps3\n"), "{csv}");
+    assert!(csv.starts_with("scenario,method,seed,status,t_total_s,d_min_m,brakes_total,collisions,planner_capacity_hz,mean_delay_s,overlaps,guard,guard_interventions,deadlock_breaks,max_jerk_mps3,occupancy_violations\n"), "{csv}");
     let table = std::fs::read_to_string(o.out.join("table.md")).unwrap();
     assert!(table.contains("| t_total (s) |") && table.contains("| w_s |"));
     for f in ["weights.svg", "metrics.svg", "space_time/two-vehicle-ne.svg", "space_time/two-vehicle-sumo-tls-static.svg"] {

@@ -133,6 +133,7 @@ mod tests {
             guard_interventions: 0,
             deadlock_breaks: 0,
             max_jerk_mps3: 0.0,
+            occupancy_violations: 0,
         };
         let s = summarize(&[row("ce", 11.0, 0.4), row("ne", 7.6, 0.36), row("mpc", 15.7, 1.9)], &[]);
         let w = weights_svg(&s);

@@ -67,6 +67,12 @@ pub struct CompareRow {
     /// `max_jerk_mps3`; 0 for the `sumo-*` methods, whose vehicles the controller never drives).
     #[serde(default)]
     pub max_jerk_mps3: f64,
+    /// Controller samples (vehicles × SUMO steps) of a body outside the cells its plan's checked
+    /// footprint allows (`summary.json` `occupancy_violations`; only methods whose plans carry a
+    /// footprint are checked: `ce` in the body model, `fcfs`; 0 for the others). Empty in files
+    /// written before the column existed.
+    #[serde(default)]
+    pub occupancy_violations: u64,
 }
 
 impl CompareRow {
@@ -373,6 +379,7 @@ mod tests {
             guard_interventions: 0,
             deadlock_breaks: 0,
             max_jerk_mps3: 0.0,
+            occupancy_violations: 0,
         }
     }
 

@@ -115,6 +115,7 @@ pub fn row_of(summary: &Summary, scenario: &str, method: &str, seed: u64, dir: &
         guard_interventions: summary.guard_interventions,
         deadlock_breaks: summary.deadlock_breaks,
         max_jerk_mps3: summary.max_jerk_mps3,
+        occupancy_violations: summary.occupancy_violations,
     }
 }
 
