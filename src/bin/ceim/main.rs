@@ -117,7 +117,7 @@ pub enum Method {
     Fcfs,
     /// Nash equilibrium by iterated best response (the Algames stand-in).
     Ne,
-    /// Constant-velocity prediction + speed QP.
+    /// Observed right of way (the second waits before its conflict zone) + speed QP.
     Mpc,
     /// SUMO's own priority junction.
     SumoPriority,
