@@ -158,6 +158,8 @@ mod planner_level {
         sc.planner.motion = ceim::core::settings::MotionModel::Paper;
         // The case below is built for 1 s grid steps (the road files' step before it became cell / v_max).
         sc.planner.step_s = Seconds(1.0);
+        // ... and for the paper's 6-point horizon (13 trajectories).
+        sc.planner.horizon_steps = 6;
         let limits = sc.vtypes["car"];
         let mk = |id: &str, approach, offset: f64, speed: f64| {
             VehicleState::on_crossroad_route(VehicleId::new(id), &sc.geometry, approach, Turn::Straight, 0, Meters(offset), MetersPerSecond(speed), Preference::default(), limits).unwrap()

@@ -27,6 +27,10 @@ use super::{CeError, CeInstance};
 /// Largest number of passes over the vehicles.
 pub const MAX_PASSES: usize = 3;
 
+/// Most preferred candidates of one vehicle (per pass) for which yields are tried: each try
+/// scans the later vehicles' libraries (cost `O(k)` incremental evaluations per yielder).
+pub const MAX_YIELD_TRIES: usize = 3;
+
 /// Relative tolerance on "the objective is no larger" (rounding of the incremental evaluation).
 const OBJ_TOL: f64 = 1e-12;
 
@@ -148,6 +152,7 @@ impl Preferred {
                 });
                 self.row.clear();
                 self.row.extend_from_slice(&x[lo..hi]);
+                let mut tries = 0;
                 for &n in &self.cand {
                     let u = |g: usize| pb.p0[g].ln();
                     let vertex_u = pb.row_tot[i] * u(lo + n) - pb.eps * (0..k).map(|m| u(lo + n) - u(lo + m)).sum::<f64>();
@@ -157,7 +162,8 @@ impl Preferred {
                     pb.set_pure(x, i, n);
                     pb.update_vehicle(i, x, w);
                     self.yielded.clear();
-                    if rules.yields && pb.objective_prepared(w) > cap {
+                    if rules.yields && tries < MAX_YIELD_TRIES && pb.objective_prepared(w) > cap {
+                        tries += 1;
                         // The move adds risk: let the vehicles after `i` in the order that share
                         // a risk point with it yield (each to its least-risk vertex given the
                         // others, the most preferred among equals), first in order first.
@@ -171,17 +177,23 @@ impl Preferred {
                             }
                             let (jlo, jhi) = (pb.off[j], pb.off[j + 1]);
                             self.yielded.push((j, x[jlo..jhi].to_vec()));
-                            // Its least risk given the others, then the most preferred vertex
-                            // within `eps` of it whose CE constraint holds (else the least-risk one).
+                            // The most preferred vertex that brings the risk within the limit and
+                            // keeps its CE constraint (early exit); else the most preferred within
+                            // `eps` of its least risk whose CE constraint holds; else the least-risk one.
                             self.f_of.clear();
+                            let mut pick = None;
                             for &m in &self.order_of[j] {
                                 pb.set_pure(x, j, m);
                                 pb.update_vehicle(j, x, w);
-                                self.f_of.push(pb.objective_prepared(w));
+                                let f = pb.objective_prepared(w);
+                                self.f_of.push(f);
+                                if f <= cap_yield && slack_ok(j, x, w) {
+                                    pick = Some(m);
+                                    break;
+                                }
                             }
                             let f_min = self.f_of.iter().copied().fold(f64::INFINITY, f64::min);
-                            let mut pick = None;
-                            for (r, &m) in self.order_of[j].iter().enumerate() {
+                            for (r, &m) in self.order_of[j].iter().enumerate().filter(|_| pick.is_none()) {
                                 if self.f_of[r] <= f_min + pb.eps {
                                     pb.set_pure(x, j, m);
                                     pb.update_vehicle(j, x, w);
