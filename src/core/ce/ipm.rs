@@ -57,7 +57,6 @@ pub struct Ipm {
     g: Vec<f64>,
     grad: Vec<f64>,
     jac: Vec<f64>,
-    h: Vec<f64>,
     kmat: Vec<f64>,
     rhs: Vec<f64>,
     u: Vec<f64>,
@@ -78,6 +77,11 @@ pub struct Ipm {
     kz: Vec<f64>,
     fac: Vec<f64>,
     rz: Vec<f64>,
+    st: Vec<f64>,
+    jd: Vec<f64>,
+    jdx: Vec<f64>,
+    bt: Vec<f64>,
+    nzl: Vec<usize>,
     /// Per iteration of the last run: (mu, KKT error, step length, regularisation, objective).
     pub trace: Vec<[f64; 5]>,
 }
@@ -103,7 +107,17 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
+/// `y += a x` (lengths equal).
+#[inline]
+fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
+    for (yv, &xv) in y.iter_mut().zip(x) {
+        *yv += a * xv;
+    }
+}
+
 /// In-place Cholesky of the row-major `n x n` matrix `a` (lower triangle used and overwritten).
+/// Left-looking by columns; the rows below the diagonal are done four at a time, sharing the
+/// loads of row `j` (each row's dot product accumulates exactly as [`dot`] does).
 fn cholesky(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let (head, tail) = a.split_at_mut((j + 1) * n);
@@ -115,12 +129,53 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
         let d = d.sqrt();
         rowj[j] = d;
         let rj = &rowj[..j];
-        for ri in tail.chunks_exact_mut(n) {
+        let mut quads = tail.chunks_exact_mut(4 * n);
+        for q in &mut quads {
+            let (r0, r) = q.split_at_mut(n);
+            let (r1, r) = r.split_at_mut(n);
+            let (r2, r3) = r.split_at_mut(n);
+            let s = dot4(rj, &r0[..j], &r1[..j], &r2[..j], &r3[..j]);
+            r0[j] = (r0[j] - s[0]) / d;
+            r1[j] = (r1[j] - s[1]) / d;
+            r2[j] = (r2[j] - s[2]) / d;
+            r3[j] = (r3[j] - s[3]) / d;
+        }
+        for ri in quads.into_remainder().chunks_exact_mut(n) {
             let s = ri[j] - dot(&ri[..j], rj);
             ri[j] = s / d;
         }
     }
     true
+}
+
+/// Four dot products with the same `x`, each accumulated exactly as [`dot`] does.
+#[inline]
+fn dot4(x: &[f64], a: &[f64], b: &[f64], c: &[f64], e: &[f64]) -> [f64; 4] {
+    let m = x.len();
+    let full = m - m % 8;
+    let mut acc = [[0.0f64; 8]; 4];
+    let rows = [a, b, c, e];
+    let mut k = 0;
+    while k < full {
+        let xs = &x[k..k + 8];
+        for (r, row) in rows.iter().enumerate() {
+            let ys = &row[k..k + 8];
+            for l in 0..8 {
+                acc[r][l] += ys[l] * xs[l];
+            }
+        }
+        k += 8;
+    }
+    let mut out = [0.0; 4];
+    for (r, row) in rows.iter().enumerate() {
+        let ac = &acc[r];
+        let mut s = ((ac[0] + ac[4]) + (ac[1] + ac[5])) + ((ac[2] + ac[6]) + (ac[3] + ac[7]));
+        for t in full..m {
+            s += row[t] * x[t];
+        }
+        out[r] = s;
+    }
+    out
 }
 
 /// Solve `L L^T v = b` in place with the factor of [`cholesky`].
@@ -200,7 +255,6 @@ impl Ipm {
         self.y.resize(nv, 0.0);
         self.grad.resize(n, 0.0);
         self.jac.resize(nv * n, 0.0);
-        self.h.resize(n * n, 0.0);
         self.kmat.resize(n * n, 0.0);
         self.rhs.resize(n, 0.0);
         self.u.resize(nv * n, 0.0);
@@ -297,35 +351,24 @@ impl Ipm {
                 mu = (0.2 * mu).min(mu.powf(1.5)).max(opt.tol / 10.0);
             }
             let _ = rdmu_inf;
-            // Build K = W + Sigma_x + J^T Sigma_t J.
-            pb.hessian_lagrangian(&self.x, 1.0, &self.lam, &self.w, &mut self.h);
-            self.kmat.copy_from_slice(&self.h);
+            // K = W + Sigma_x + J^T Sigma_t J is never formed in full: H = W + Sigma_x is (the
+            // exact Hessian plus the bound term), and the rank-nv CE term enters only the reduced
+            // matrix, as (J Z)^T Sigma_t (J Z) (a product of nv-long rows, O(nz^2 nv)).
+            pb.hessian_lagrangian(&self.x, 1.0, &self.lam, &self.w, &mut self.kmat);
             for gi in 0..n {
                 self.kmat[gi * n + gi] += self.z[gi] / (self.x[gi] - eps);
             }
-            for c in 0..nv {
-                let st = self.lam[c] / self.t[c];
-                let row = &self.jac[c * n..(c + 1) * n];
-                for a in 0..n {
-                    let ra = row[a] * st;
-                    if ra == 0.0 {
-                        continue;
-                    }
-                    let krow = &mut self.kmat[a * n..(a + 1) * n];
-                    for b in 0..=a {
-                        krow[b] += ra * row[b];
-                    }
-                }
-            }
+            self.st.clear();
+            self.st.extend((0..nv).map(|c| self.lam[c] / self.t[c]));
             // rhs b = -(grad f - A^T y - J^T lam - mu/xs) + J^T (mu/t - lam - Sigma_t (g - t)).
             for gi in 0..n {
                 self.rhs[gi] = -(self.rhs[gi] - mu / (self.x[gi] - eps));
             }
             for c in 0..nv {
-                let coef = mu / self.t[c] - self.lam[c] - self.lam[c] / self.t[c] * (self.g[c] - self.t[c]);
+                let coef = mu / self.t[c] - self.lam[c] - self.st[c] * (self.g[c] - self.t[c]);
                 let row = &self.jac[c * n..(c + 1) * n];
-                for gi in 0..n {
-                    self.rhs[gi] += row[gi] * coef;
+                for (r, &j) in self.rhs.iter_mut().zip(row) {
+                    *r += j * coef;
                 }
             }
             // Null-space step: the simplex rows are eliminated by writing each vehicle's last
@@ -348,26 +391,87 @@ impl Ipm {
                 let re: f64 = (lo..hi).map(|gi| self.x[gi]).sum::<f64>() - pb.row_tot[i];
                 self.dxp[i] = -re;
             }
-            let kget = |k: &[f64], a: usize, b: usize| if a >= b { k[a * n + b] } else { k[b * n + a] };
-            // b - K dx_p.
+            // bz = b - H dx_p - J^T Sigma_t J dx_p (dx_p lives on the last entries).
+            self.jd.resize(nv, 0.0);
+            for c in 0..nv {
+                let row = &self.jac[c * n..(c + 1) * n];
+                let mut acc = 0.0;
+                for i in 0..nv {
+                    acc += row[pb.off[i + 1] - 1] * self.dxp[i];
+                }
+                self.jd[c] = acc * self.st[c];
+            }
             for gi in 0..n {
+                let hrow = &self.kmat[gi * n..(gi + 1) * n];
                 let mut acc = self.rhs[gi];
                 for i in 0..nv {
-                    let li = pb.off[i + 1] - 1;
-                    acc -= kget(&self.kmat, gi, li) * self.dxp[i];
+                    acc -= hrow[pb.off[i + 1] - 1] * self.dxp[i];
                 }
                 self.bz[gi] = acc;
             }
+            for c in 0..nv {
+                let s = self.jd[c];
+                if s != 0.0 {
+                    let row = &self.jac[c * n..(c + 1) * n];
+                    for (bz, &j) in self.bz.iter_mut().zip(row) {
+                        *bz -= j * s;
+                    }
+                }
+            }
+            // Z^T H Z (lower triangle), then the CE term (J Z)^T Sigma_t (J Z). Row `p` of the
+            // reduced matrix is `u_p = H[a] - H[la]` taken at the reduced columns minus the
+            // column of each block's last entry: contiguous per vehicle block. The CE term is
+            // added row by row from the nv-by-nz matrix `J Z` (zero entries skipped: a vehicle's
+            // row of J vanishes outside its own block and its neighbours' member trajectories).
             self.kz.resize(nz * nz, 0.0);
             self.rz.resize(nz, 0.0);
+            self.bt.resize(nv * nz, 0.0);
+            self.nzl.resize(nv, 0);
+            for c in 0..nv {
+                let row = &self.jac[c * n..(c + 1) * n];
+                let bc = &mut self.bt[c * nz..(c + 1) * nz];
+                for p in 0..nz {
+                    bc[p] = row[self.red[p]] - row[self.last[p]];
+                }
+                self.nzl[c] = bc.iter().position(|&v| v != 0.0).unwrap_or(nz);
+            }
+            self.u.resize(n, 0.0);
             for p in 0..nz {
                 let (a, la) = (self.red[p], self.last[p]);
                 self.rz[p] = self.bz[a] - self.bz[la];
-                let kla_la = kget(&self.kmat, la, la);
-                for q in 0..=p {
-                    let (b, lb) = (self.red[q], self.last[q]);
-                    self.kz[p * nz + q] = kget(&self.kmat, a, b) - kget(&self.kmat, a, lb) - kget(&self.kmat, la, b)
-                        + if la == lb { kla_la } else { kget(&self.kmat, la, lb) };
+                {
+                    let ha = &self.kmat[a * n..(a + 1) * n];
+                    let hla = &self.kmat[la * n..(la + 1) * n];
+                    for ((u, &x), &y) in self.u.iter_mut().zip(ha).zip(hla) {
+                        *u = x - y;
+                    }
+                }
+                let kzp = &mut self.kz[p * nz..p * nz + p + 1];
+                // Reduced columns 0..=p block by block (vehicle i: columns off[i] - i ..
+                // off[i+1] - 1 - i, the block's last entry off[i+1] - 1 is eliminated).
+                let mut q0 = 0usize;
+                for i in 0..nv {
+                    if q0 > p {
+                        break;
+                    }
+                    let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+                    let len = (hi - 1 - lo).min(p + 1 - q0);
+                    let ul = self.u[hi - 1];
+                    for (k, &uv) in kzp[q0..q0 + len].iter_mut().zip(&self.u[lo..lo + len]) {
+                        *k = uv - ul;
+                    }
+                    q0 += hi - 1 - lo;
+                }
+                for c in 0..nv {
+                    let first = self.nzl[c];
+                    if first > p {
+                        continue;
+                    }
+                    let bc = &self.bt[c * nz..c * nz + p + 1];
+                    let v = bc[p] * self.st[c];
+                    if v != 0.0 {
+                        axpy(&mut kzp[first..], v, &bc[first..]);
+                    }
                 }
             }
             // Ipopt's rule, except that delta = 0 is skipped while the last step needed a shift
@@ -412,14 +516,21 @@ impl Ipm {
                 self.dx[self.red[p]] = self.rz[p];
                 self.dx[self.last[p]] -= self.rz[p];
             }
+            // J dx (for the slack steps) and Sigma_t J dx.
+            self.jdx.resize(nv, 0.0);
+            for c in 0..nv {
+                let v = dot(&self.jac[c * n..(c + 1) * n], &self.dx);
+                self.jdx[c] = v;
+                self.jd[c] = v * self.st[c];
+            }
             // Simplex multipliers: (K + delta I) dx - b = A^T dy, averaged over each block.
             for i in 0..nv {
                 let (lo, hi) = (pb.off[i], pb.off[i + 1]);
                 let mut acc = 0.0;
                 for a in lo..hi {
-                    let mut kd = delta * self.dx[a] - self.rhs[a];
-                    for bb in 0..n {
-                        kd += kget(&self.kmat, a, bb) * self.dx[bb];
+                    let mut kd = delta * self.dx[a] - self.rhs[a] + dot(&self.kmat[a * n..(a + 1) * n], &self.dx);
+                    for c in 0..nv {
+                        kd += self.jac[c * n + a] * self.jd[c];
                     }
                     acc += kd;
                 }
@@ -427,10 +538,8 @@ impl Ipm {
             }
             // Slack and multiplier steps.
             for c in 0..nv {
-                let row = &self.jac[c * n..(c + 1) * n];
-                let jdx: f64 = row.iter().zip(&self.dx).map(|(a, b)| a * b).sum();
-                self.dt[c] = jdx + (self.g[c] - self.t[c]);
-                self.dl[c] = mu / self.t[c] - self.lam[c] - self.lam[c] / self.t[c] * self.dt[c];
+                self.dt[c] = self.jdx[c] + (self.g[c] - self.t[c]);
+                self.dl[c] = mu / self.t[c] - self.lam[c] - self.st[c] * self.dt[c];
             }
             for gi in 0..n {
                 let xs = self.x[gi] - eps;
