@@ -16,8 +16,10 @@
 //!   `scenarios/road/burst-32.toml`, default settings otherwise as in that file): 16 vehicles (the
 //!   first 4 of each approach's queue) and 32; every cycle plans a different state (each
 //!   vehicle's offset and speed jittered by a seeded RNG, cycle `c` uses seed `c`), so the
-//!   percentiles cover a spread of CE instances. Stages `road_cycle`, `road_ce`; the row counts
-//!   the cycles whose CE stopped on its budget. Targets (printed, not asserted): p99 of the
+//!   percentiles cover a spread of CE instances. Stages `road_cycle`, `road_ce` (the rows count
+//!   the cycles whose CE stopped on its budget), `road_library`, `road_risk`, `road_sample`,
+//!   `road_refine`; the `road_cycle` row also gives the mean time per stage over its slowest 5 %
+//!   of cycles (`tail_ms`: what makes the tail). Targets (printed, not asserted): p99 of the
 //!   cycle <= 20 ms at 16 vehicles and <= 50 ms at 32 (issue 17).
 
 use crate::plan::InstantClock;
@@ -92,6 +94,11 @@ struct Row {
     /// The p99 target of the row, in milliseconds (road section; printed, not asserted).
     #[serde(skip_serializing_if = "Option::is_none")]
     target_p99_ms: Option<f64>,
+    /// Road section, `road_cycle` rows: mean milliseconds per stage (`library`, `risk`, `ce`,
+    /// `sample`, `refine`, `other`) over the slowest 5 % of the cycles (at least 2), i.e. what
+    /// makes the tail.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tail_ms: Option<std::collections::BTreeMap<&'static str, f64>>,
 }
 
 /// This thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`), in seconds.
@@ -157,6 +164,7 @@ fn row(stage: &'static str, vehicles: usize, trajectories: usize, mut v: Vec<f64
         status: None,
         budget_cycles: None,
         target_p99_ms: None,
+        tail_ms: None,
     }
 }
 
@@ -283,6 +291,8 @@ fn road(args: &Args, rows: &mut Vec<Row>) -> Result<()> {
         planner.step(&snapshot(u64::MAX)?, &clock)?;
         let mut cycle = Vec::new();
         let mut ce = Vec::new();
+        // Per cycle: library, risk, ce, sample, refine (ms).
+        let mut parts: Vec<[f64; 5]> = Vec::new();
         let mut budget_cycles = 0usize;
         let start = Instant::now();
         let mut c = 0u64;
@@ -292,16 +302,43 @@ fn road(args: &Args, rows: &mut Vec<Row>) -> Result<()> {
             let plan = planner.step(&snap, &clock)?;
             cycle.push(plan.timings.cycle.0 * 1e3);
             ce.push(plan.timings.ce.0 * 1e3);
+            let t = &plan.timings;
+            parts.push([t.library.0 * 1e3, t.risk.0 * 1e3, t.ce.0 * 1e3, t.sample.0 * 1e3, t.refine.0 * 1e3]);
             budget_cycles += usize::from(plan.ce.status == CeStatus::Budget);
         }
         let k = planner.last_instance().map_or(0, |i| i.vehicles.iter().map(|v| v.p0.len()).max().unwrap_or(0));
+        // The slowest 5 % of the cycles (at least 2): mean time per stage.
+        let mut idx: Vec<usize> = (0..cycle.len()).collect();
+        idx.sort_by(|&a, &b| cycle[b].total_cmp(&cycle[a]));
+        let tail = &idx[..(cycle.len() / 20).max(2).min(cycle.len())];
+        let names = ["library", "risk", "ce", "sample", "refine"];
+        let mut tail_ms: std::collections::BTreeMap<&'static str, f64> = Default::default();
+        for &c in tail {
+            let mut known = 0.0;
+            for (q, name) in names.iter().enumerate() {
+                *tail_ms.entry(name).or_insert(0.0) += parts[c][q] / tail.len() as f64;
+                known += parts[c][q];
+            }
+            *tail_ms.entry("other").or_insert(0.0) += (cycle[c] - known).max(0.0) / tail.len() as f64;
+            *tail_ms.entry("cycle").or_insert(0.0) += cycle[c] / tail.len() as f64;
+        }
+        let stage_rows: Vec<(&'static str, Vec<f64>)> = vec![
+            ("road_library", parts.iter().map(|p| p[0]).collect()),
+            ("road_risk", parts.iter().map(|p| p[1]).collect()),
+            ("road_sample", parts.iter().map(|p| p[3]).collect()),
+            ("road_refine", parts.iter().map(|p| p[4]).collect()),
+        ];
         let mut r = row("road_cycle", n, k, cycle);
         r.budget_cycles = Some(budget_cycles);
         r.target_p99_ms = Some(target);
+        r.tail_ms = Some(tail_ms);
         rows.push(r);
         let mut r = row("road_ce", n, k, ce);
         r.budget_cycles = Some(budget_cycles);
         rows.push(r);
+        for (stage, v) in stage_rows {
+            rows.push(row(stage, n, k, v));
+        }
     }
     Ok(())
 }
@@ -339,6 +376,10 @@ pub fn run(args: Args) -> Result<ExitCode> {
             }
             if let Some(t) = r.target_p99_ms {
                 extra.push_str(&format!("; target p99 <= {t} ms: {}", if r.p99_ms <= t { "met" } else { "NOT met" }));
+            }
+            if let Some(tail) = &r.tail_ms {
+                let parts: Vec<String> = tail.iter().map(|(k, v)| format!("{k} {v:.2}")).collect();
+                extra.push_str(&format!("; slowest 5 % (ms): {}", parts.join(", ")));
             }
             println!(
                 "{:<10} {:>8} {:>12} {:>6} {:>11.4} {:>10.4} {:>10.4}  {extra}",
