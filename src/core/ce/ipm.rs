@@ -28,11 +28,19 @@ pub struct IpmOptions {
     /// Smallest distance of the start from the floor, as a fraction of the room of a vehicle's
     /// row above its floors (each row is renormalised afterwards; Ipopt's `bound_push` is 1e-2).
     pub bound_push: f64,
+    /// Give up once the barrier parameter is at most [`STOP_MU`] and the objective is still above
+    /// this value (the caller's incumbent plus a margin: from there a run gains well under 1 %,
+    /// so it cannot beat the incumbent). `f64::INFINITY`: never.
+    pub stop_above: f64,
 }
+
+/// Barrier parameter from which [`IpmOptions::stop_above`] applies (the last barrier stages,
+/// where the objective still moves by well under 1 %).
+pub const STOP_MU: f64 = 1e-5;
 
 impl Default for IpmOptions {
     fn default() -> Self {
-        Self { max_iter: 150, tol: 1e-9, mu0: 0.1, slack_reset: true, bound_push: 0.0 }
+        Self { max_iter: 150, tol: 1e-9, mu0: 0.1, slack_reset: true, bound_push: 0.0, stop_above: f64::INFINITY }
     }
 }
 
@@ -291,6 +299,9 @@ impl Ipm {
         while it < opt.max_iter {
             pb.prepare(&self.x, &mut self.w);
             let f = pb.objective_prepared(&self.w);
+            if mu <= STOP_MU && f > opt.stop_above {
+                break;
+            }
             for i in 0..nv {
                 self.g[i] = pb.slack_prepared(i, &self.x, &self.w);
             }

@@ -61,8 +61,14 @@
 //! pure-profile results; afterwards vertex moves are tried from
 //! the best point. Each Newton step eliminates the simplex rows by a null-space basis (each
 //! vehicle's last entry is the row total minus the others) and factorises the dense
-//! `(dim - nv) x (dim - nv)` reduced matrix (no Schur complement on the simplex rows). It is
-//! dense, so it is
+//! `(dim - nv) x (dim - nv)` reduced matrix (no Schur complement on the simplex rows). The full
+//! `K = W + Sigma_x + J^T Sigma_t J` is never formed: the rank-`nv` CE term enters the reduced
+//! matrix directly as `(J Z)^T Sigma_t (J Z)`, row by row over each CE row's nonzero range, and
+//! `Z^T (W + Sigma_x) Z` is read off by contiguous vehicle blocks; per iteration the cost is the
+//! Cholesky (`nz^3 / 6`) plus `nv nz^2 / 2` for the CE term (`nz = dim - nv`). Polishes from
+//! pure-profile starts stop once the barrier parameter is at most `ipm::STOP_MU` (1e-5) while
+//! their objective is still 1 % above the incumbent (the last barrier stages move it by well
+//! under 1 %, so such a run cannot win). It is dense, so it is
 //! skipped above `CeOptions::ipm_max_dim` (160) reduced variables.
 //!
 //! At every line-search trial point the CE slacks `t` are set to their merit-optimal value

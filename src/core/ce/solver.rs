@@ -8,6 +8,10 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+/// Relative margin above the incumbent objective from which an interior-point polish is stopped
+/// once its barrier parameter reaches [`super::ipm::STOP_MU`] (dimensionless).
+const STOP_MARGIN: f64 = 0.01;
+
 /// Final acceptance tolerance on the simplex and the floor (format doc).
 pub const SIMPLEX_TOL: f64 = 1e-9;
 /// Final acceptance tolerance on the CE slack (format doc).
@@ -345,6 +349,11 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, allot: u64, s
                 let mut iopt = opt.ipm;
                 iopt.mu0 = *mu0;
                 iopt.max_iter = (*max_iter).min(sc.ipm_left).min(usize::try_from(left).unwrap_or(usize::MAX));
+                // A polish that is still 1 % above the incumbent in the last barrier stages cannot
+                // win (they move the objective by well under 1 %): stop it there.
+                if *kind != FROM_P0 && best_f.is_finite() {
+                    iopt.stop_above = best_f + STOP_MARGIN * best_f.abs();
+                }
                 let mut cand_f = f64::INFINITY;
                 let mut cand: Vec<f64> = Vec::new();
                 let work = &mut sc.work;
