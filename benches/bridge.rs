@@ -6,7 +6,8 @@
 use ceim::bridge::bag::{cdr, BagMsg, BagWriter};
 use ceim::bridge::config::{ControlConfig, LabConfig, LabFrame};
 use ceim::bridge::gate::PoseGate;
-use ceim::bridge::control::{footprint_guard, track, CarModel, GuardCar, Observed, Reference};
+use ceim::bridge::control::{track, CarModel, Observed, Reference};
+use ceim::supervise::footprint::{footprint_guard, GuardCar};
 use ceim::core::geometry::RoutePolyline;
 use ceim::core::ids::VehicleId;
 use ceim::bridge::rosbridge::{AckermannDrive, AckermannDriveStamped, Header, MsgType, Op, PoseStamped, RosVersion, Stamp};

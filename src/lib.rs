@@ -15,4 +15,5 @@ pub mod plot_hist;
 pub mod qp_dumps;
 pub mod core;
 pub mod sumo;
+pub mod supervise;
 pub mod traci;

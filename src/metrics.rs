@@ -289,48 +289,8 @@ impl BrakeCounter {
     }
 }
 
-/// A vehicle body: a rectangle around its centre, oriented along its heading.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Body {
-    /// Centre.
-    pub centre: Point2,
-    /// Heading, radians counter-clockwise from east.
-    pub heading: f64,
-    /// Length, in metres.
-    pub length: f64,
-    /// Width, in metres.
-    pub width: f64,
-}
-
-impl Body {
-    fn corners(&self) -> [(f64, f64); 4] {
-        let (c, s) = (self.heading.cos(), self.heading.sin());
-        let (hl, hw) = (0.5 * self.length, 0.5 * self.width);
-        let (x, y) = (self.centre.x.0, self.centre.y.0);
-        [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw)].map(|(a, b)| (x + a * c - b * s, y + a * s + b * c))
-    }
-
-    /// Whether two bodies intersect (separating-axis test; touching does not count).
-    pub fn overlaps(&self, o: &Body) -> bool {
-        let (ca, cb) = (self.corners(), o.corners());
-        for h in [self.heading, o.heading] {
-            for (ax, ay) in [(h.cos(), h.sin()), (-h.sin(), h.cos())] {
-                let proj = |cs: &[(f64, f64); 4]| {
-                    cs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (x, y)| {
-                        let p = x * ax + y * ay;
-                        (lo.min(p), hi.max(p))
-                    })
-                };
-                let (a0, a1) = proj(&ca);
-                let (b0, b1) = proj(&cb);
-                if a1 <= b0 + 1e-9 || b1 <= a0 + 1e-9 {
-                    return false;
-                }
-            }
-        }
-        true
-    }
-}
+/// A vehicle body (the supervisor's one rectangle-overlap test).
+pub use crate::supervise::body::Body;
 
 /// One episode of two vehicle bodies overlapping.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

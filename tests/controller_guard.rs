@@ -66,12 +66,12 @@ fn replay() -> (Vec<Vec<String>>, Option<(usize, String, String)>, u64) {
             .collect();
         stops.push(zero);
         if first.is_none() {
-            if let Some(e) = ctl.overlaps.events.first() {
+            if let Some(e) = ctl.stats.overlaps.events.first() {
                 first = Some((k, e.a.clone(), e.b.clone()));
             }
         }
     }
-    (stops, first, ctl.guard_interventions)
+    (stops, first, ctl.supervisor_stats().guard_interventions)
 }
 
 #[test]

@@ -23,6 +23,7 @@ use super::config::{LabConfig, LabFrame};
 use super::rosbridge::{AckermannDriveStamped, Header, MsgType, Op, PathMsg, PoseStamped, Stamp};
 use crate::core::geometry::{box_entry_along, crossroad_route};
 use crate::core::units::{Meters, Point2};
+use crate::supervise::body::Body;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::{HashSet, VecDeque};
@@ -169,49 +170,9 @@ impl SimCar {
         Point2::new(self.rx + h * self.yaw.cos(), self.ry + h * self.yaw.sin())
     }
     fn truth(&self) -> CarTruth { CarTruth { pos: self.centre(), heading: self.yaw, speed: self.v, steer: self.steer } }
-    fn corners(&self) -> [(f64, f64); 4] {
-        let c = self.centre();
-        let (s, co) = self.yaw.sin_cos();
-        let (hl, hw) = (0.5 * self.length, 0.5 * self.width);
-        let p = |a: f64, b: f64| (c.x.0 + a * co - b * s, c.y.0 + a * s + b * co);
-        [p(hl, hw), p(-hl, hw), p(-hl, -hw), p(hl, -hw)]
-    }
+    fn body(&self) -> Body { Body { centre: self.centre(), heading: self.yaw, length: self.length, width: self.width } }
 }
 
-/// Whether two oriented rectangles (corner lists, in order) overlap (separating-axis test).
-pub fn rects_overlap(a: &[(f64, f64); 4], b: &[(f64, f64); 4]) -> bool {
-    for poly in [a, b] {
-        for i in 0..2 {
-            let (x0, y0) = poly[i];
-            let (x1, y1) = poly[i + 1];
-            let (nx, ny) = (-(y1 - y0), x1 - x0);
-            let proj = |p: &[(f64, f64); 4]| {
-                let mut lo = f64::INFINITY;
-                let mut hi = f64::NEG_INFINITY;
-                for &(x, y) in p {
-                    let d = x * nx + y * ny;
-                    lo = lo.min(d);
-                    hi = hi.max(d);
-                }
-                (lo, hi)
-            };
-            let (alo, ahi) = proj(a);
-            let (blo, bhi) = proj(b);
-            if ahi < blo || bhi < alo {
-                return false;
-            }
-        }
-    }
-    true
-}
-
-/// The corners of an oriented rectangle of `length × width` centred at `c` with heading `yaw`.
-pub fn footprint(c: Point2, yaw: f64, length: f64, width: f64) -> [(f64, f64); 4] {
-    let (s, co) = yaw.sin_cos();
-    let (hl, hw) = (0.5 * length, 0.5 * width);
-    let p = |a: f64, b: f64| (c.x.0 + a * co - b * s, c.y.0 + a * s + b * co);
-    [p(hl, hw), p(-hl, hw), p(-hl, -hw), p(hl, -hw)]
-}
 
 struct World {
     cars: Vec<SimCar>,
@@ -484,10 +445,10 @@ fn physics_loop(sh: &Shared) {
                 c.yaw = super::config::wrap_angle(c.yaw + c.v * c.steer.tan() / c.wheelbase * dt);
             }
             let n = w.cars.len();
-            let corners: Vec<[(f64, f64); 4]> = w.cars.iter().map(SimCar::corners).collect();
+            let bodies: Vec<Body> = w.cars.iter().map(SimCar::body).collect();
             for a in 0..n {
                 for b in a + 1..n {
-                    let hit = rects_overlap(&corners[a], &corners[b]);
+                    let hit = bodies[a].overlaps(&bodies[b]);
                     if hit && w.colliding.insert((a, b)) {
                         w.collisions.push(Collision { t, a, b });
                     } else if !hit {
@@ -688,18 +649,3 @@ fn handle_frame(sh: &Shared, conn: u64, text: &str, ws: &mut WebSocket<TcpStream
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn overlap_test() {
-        let a = footprint(Point2::new(0.0, 0.0), 0.0, 0.3, 0.15);
-        assert!(rects_overlap(&a, &footprint(Point2::new(0.25, 0.0), 0.0, 0.3, 0.15)));
-        assert!(!rects_overlap(&a, &footprint(Point2::new(0.31, 0.0), 0.0, 0.3, 0.15)));
-        assert!(!rects_overlap(&a, &footprint(Point2::new(0.0, 0.16), 0.0, 0.3, 0.15)));
-        // Rotated 45°: the corner reaches sqrt(2)·0.15·... closer than the axis-aligned box.
-        assert!(rects_overlap(&a, &footprint(Point2::new(0.0, 0.18), std::f64::consts::FRAC_PI_4, 0.3, 0.15)));
-        assert!(!rects_overlap(&a, &footprint(Point2::new(0.0, 0.25), std::f64::consts::FRAC_PI_4, 0.3, 0.15)));
-    }
-}

@@ -31,17 +31,16 @@
 use super::bag::{BagMsg, BagWriter};
 use super::clock::{RosClock, Stamper};
 use super::config::{CarConfig, LabConfig};
-use super::control::{
-    cruise, decide, drive_is_free, footprint_guard, track, CarModel, CarSafety, Command, GuardCar, Observed, Reference, SafetyInputs, StopCause,
-    Transition,
-};
+use super::control::{cruise, decide, track, CarModel, CarSafety, Command, Observed, Reference, SafetyInputs, StopCause, Transition};
+use crate::supervise::footprint::{footprint_guard, release_first, GuardCar};
+use crate::supervise::motion::{read_plan, Motion, Reading};
+use crate::supervise::{stall_due, STALL_PERIODS};
 use super::gate::{PoseGate, PoseReject};
 use super::link::{Backoff, Link, LinkEvent, LinkSetup};
 use super::rosbridge::{AckermannDrive, AckermannDriveStamped, BoolMsg, Header, MsgType, Op, PathMsg, PoseStamped, RosVersion, Stamp};
 use crate::core::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
 use crate::core::ids::VehicleId;
 use crate::core::planner::{Planner, PlannerError, Snapshot, StageClock, VehicleState, VehicleStatus};
-use crate::core::priority::{priority_order, PriorityKey};
 use crate::core::settings::{InvalidSetting, VehicleLimits};
 use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 use std::path::PathBuf;
@@ -362,10 +361,6 @@ const GUARD_MARGIN_M: f64 = 0.02;
 const EXIT_CELLS: usize = 2;
 /// A plan older than this many planning periods is not followed.
 const PLAN_STALE_PERIODS: f64 = 5.0;
-/// Planning periods every planned car must have stood still before the deadlock breaker acts
-/// (the SUMO controller's `STALL_PERIODS` is 3 at 0.2 s; the lab cars' speed lag and pose noise
-/// ask for a little more).
-pub const STALL_PERIODS: f64 = 5.0;
 /// A car that has moved less than this along its route stands still (pose noise is ~2 mm).
 const STILL_DIST_M: f64 = 0.03;
 /// Horizon over which a released car's drive at cruise speed must be free of the others.
@@ -811,7 +806,7 @@ impl<'a> Bridge<'a> {
         }
         let stalled = cand.iter().all(|&i| {
             let c = &self.cars[i];
-            matches!(c.safety.stop_cause(), None | Some(StopCause::Conflict(_))) && t - c.still_since >= STALL_PERIODS * period
+            matches!(c.safety.stop_cause(), None | Some(StopCause::Conflict(_))) && stall_due(Seconds(t - c.still_since), Seconds(period))
         });
         if !stalled {
             return;
@@ -826,15 +821,8 @@ impl<'a> Bridge<'a> {
             }
         }
         let cruise_v = MetersPerSecond(self.cfg.control.cruise_speed_mps);
-        let released = {
-            let cars = self.guard_cars(&idx, &speeds);
-            let keys: Vec<PriorityKey<'_>> = cars.iter().map(|g| PriorityKey::new(g.id, g.obs.along, g.size.0, g.box_entry)).collect();
-            priority_order(&keys)
-                .into_iter()
-                .filter(|&k| standing[k])
-                .find(|&k| drive_is_free(&cars, &standing, k, cruise_v, Seconds(BREAK_HORIZON_S), Meters(GUARD_MARGIN_M)))
-                .map(|k| idx[k])
-        };
+        let cars = self.guard_cars(&idx, &speeds);
+        let released = release_first(&cars, &standing, cruise_v, Seconds(BREAK_HORIZON_S), Meters(GUARD_MARGIN_M)).map(|k| idx[k]);
         if let Some(i) = released {
             let c = &mut self.cars[i];
             c.forced = true;
@@ -955,36 +943,38 @@ impl PlanWorker {
                 let mut out = Vec::with_capacity(plan.vehicles.len());
                 for (vp, vs) in plan.vehicles.iter().zip(&req.snapshot.vehicles) {
                     let max_v = self.max_speed.iter().find(|(id, _)| *id == vp.id).map_or(vs.limits.max_speed_mps, |x| x.1);
-                    // The planner parks a car at the last cell of its grid path (the edge of the
-                    // control zone); from the last cells on it leaves along its route.
-                    let leaving = matches!((&vp.path, vp.l), (Some(p), Some(l)) if l + EXIT_CELLS >= p.len());
-                    let g = match &vp.status {
-                        VehicleStatus::Planned if leaving => Guidance::Cruise,
+                    // The supervisor's reading of the plan (shared with the SUMO loop); the planner
+                    // parks a car at the last cell of its grid path (the edge of the control
+                    // zone), so from the last cells on it leaves along its route.
+                    let reading = Reading { exit_cells: Some(EXIT_CELLS) };
+                    let g = match read_plan(vp, None, vs.speed, vs.limits.max_speed_mps, reading) {
+                        Motion::Cruise => Guidance::Cruise,
                         // The planner's motion along the route (`motion = "body"`: what the IM checked).
-                        VehicleStatus::Planned if vp.motion.is_some() => {
+                        Motion::Body(m) => {
                             refined += 1;
-                            Guidance::Track(Reference::from_motion(vp.motion.as_ref().expect("checked"), Seconds(t), self.dt, &vs.route))
+                            Guidance::Track(Reference::from_motion(m, Seconds(t), self.dt, &vs.route))
                         }
                         // The planner's own refinement (from the snapshot's start state).
-                        VehicleStatus::Planned => match (&vp.refinement, &vp.refine_error) {
-                            (Some(r), _) if !r.status.is_fallback() => match Reference::from_refined(&r.trajectory, Seconds(t), self.dt, &vs.route, vs.heading) {
-                                Ok(reference) => {
-                                    refined += 1;
-                                    Guidance::Track(reference)
-                                }
-                                Err(e) => Guidance::Failed(format!("refinement: {e}")),
-                            },
-                            (Some(_), _) => match &vp.path {
-                                Some(path) => {
-                                    grid_references += 1;
-                                    Guidance::Track(Reference::from_grid(path, &vp.path_indices, vs.along, Seconds(t), step, self.dt, &vs.route, max_v))
-                                }
-                                None => Guidance::Failed("refinement infeasible and no grid path".into()),
-                            },
-                            (None, e) => Guidance::Failed(format!("refinement: {}", e.as_deref().unwrap_or("no refinement"))),
+                        Motion::Refined(traj) => match Reference::from_refined(traj, Seconds(t), self.dt, &vs.route, vs.heading) {
+                            Ok(reference) => {
+                                refined += 1;
+                                Guidance::Track(reference)
+                            }
+                            Err(e) => Guidance::Failed(format!("refinement: {e}")),
                         },
-                        VehicleStatus::NotYetInGrid | VehicleStatus::LeftGrid => Guidance::Cruise,
-                        VehicleStatus::NoPath(r) => Guidance::Failed(format!("no grid path: {r}")),
+                        Motion::Grid => match &vp.path {
+                            Some(path) => {
+                                grid_references += 1;
+                                Guidance::Track(Reference::from_grid(path, &vp.path_indices, vs.along, Seconds(t), step, self.dt, &vs.route, max_v))
+                            }
+                            None => Guidance::Failed("no grid path".into()),
+                        },
+                        // The planner gives the bridge no speed schedules (it runs the CE planner).
+                        Motion::Schedule(_) => Guidance::Failed("speed schedules are not supported by the bridge".into()),
+                        Motion::Hold(why) => Guidance::Failed(match &vp.status {
+                            VehicleStatus::NoPath(r) => format!("{why}: {r}"),
+                            _ => why.to_string(),
+                        }),
                     };
                     out.push((vp.id.clone(), g));
                 }

@@ -351,13 +351,15 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     }
 
     // Metrics.
-    summary.planning_cycles = ctl.cycles;
+    let st = &ctl.stats;
+    let sv = ctl.supervisor_stats();
+    summary.planning_cycles = st.cycles;
     let report = MethodReport {
         method: opts.method.clone(),
-        cycles: ctl.cycles,
-        executed_conflicts: ctl.executed_conflicts,
-        holds: ctl.holds,
-        fallbacks: ctl.method_fallbacks,
+        cycles: st.cycles,
+        executed_conflicts: st.executed_conflicts,
+        holds: st.holds,
+        fallbacks: st.method_fallbacks,
         net: scenario.sumo.net.display().to_string(),
     };
     if let Ok(text) = serde_json::to_string_pretty(&report) {
@@ -367,37 +369,37 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
             }
         }
     }
-    summary.ce_fallbacks = ctl.ce_fallbacks;
-    summary.ce_status_counts = ctl.ce_status_counts.clone();
-    summary.guard_interventions = ctl.guard_interventions;
-    summary.deadlock_breaks = ctl.deadlock_breaks;
+    summary.ce_fallbacks = st.ce_fallbacks;
+    summary.ce_status_counts = st.ce_status_counts.clone();
+    summary.guard_interventions = sv.guard_interventions;
+    summary.deadlock_breaks = sv.deadlock_breaks;
     summary.qp_fallbacks = dumps.fallbacks;
-    summary.qp_fallbacks_controlled = ctl.qp_fallbacks_controlled;
-    summary.controlled_plan_cycles = ctl.controlled_plan_cycles;
-    summary.refine_fallback_share = if ctl.controlled_plan_cycles > 0 { ctl.qp_fallbacks_controlled as f64 / ctl.controlled_plan_cycles as f64 } else { 0.0 };
-    summary.max_jerk_mps3 = ctl.max_jerk_mps3;
-    summary.occupancy_checks = ctl.occupancy_checks;
-    summary.occupancy_violations = ctl.occupancy_violations;
+    summary.qp_fallbacks_controlled = sv.qp_fallbacks_controlled;
+    summary.controlled_plan_cycles = sv.controlled_plan_cycles;
+    summary.refine_fallback_share = if sv.controlled_plan_cycles > 0 { sv.qp_fallbacks_controlled as f64 / sv.controlled_plan_cycles as f64 } else { 0.0 };
+    summary.max_jerk_mps3 = st.max_jerk_mps3;
+    summary.occupancy_checks = st.occupancy_checks;
+    summary.occupancy_violations = st.occupancy_violations;
     summary.qp_dumps_written = dumps.written;
     summary.qp_dumps_skipped = dumps.skipped;
-    summary.cycles_over_budget = ctl.cycles_over_budget;
-    let s = &ctl.stage_samples;
+    summary.cycles_over_budget = st.cycles_over_budget;
+    let s = &st.stages;
     summary.stages = StageStats {
-        library: Stat::of(&s[0]),
-        risk: Stat::of(&s[1]),
-        ce: Stat::of(&s[2]),
-        sample: Stat::of(&s[3]),
-        refine: Stat::of(&s[4]),
-        cycle: Stat::of(&s[5]),
+        library: Stat::of(&s.library),
+        risk: Stat::of(&s.risk),
+        ce: Stat::of(&s.ce),
+        sample: Stat::of(&s.sample),
+        refine: Stat::of(&s.refine),
+        cycle: Stat::of(&s.cycle),
     };
-    let total_plan: f64 = s[5].iter().sum();
+    let total_plan: f64 = s.cycle.iter().sum();
     summary.planning_wall_s = total_plan;
-    summary.planner_capacity_hz = if total_plan > 0.0 { s[5].len() as f64 / total_plan } else { 0.0 };
+    summary.planner_capacity_hz = if total_plan > 0.0 { s.cycle.len() as f64 / total_plan } else { 0.0 };
     summary.controller_step = Stat::of(&ctrl_times);
     summary.sumo_step = Stat::of(&step_times);
-    summary.overlaps = ctl.overlaps.events.len();
-    summary.overlap_events = ctl.overlaps.events.clone();
-    if let Some(p) = ctl.min_distance.result() {
+    summary.overlaps = st.overlaps.events.len();
+    summary.overlap_events = st.overlaps.events.clone();
+    if let Some(p) = st.min_distance.result() {
         summary.d_min_m = Some(p.d_m);
         summary.d_min_at = Some(p.clone());
     }
@@ -438,11 +440,11 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         }
         if let Some(flow) = &scenario.flow {
             let generated = scenario.vehicles.len() - scenario.generated_from.unwrap_or(scenario.vehicles.len());
-            summary.flow = Some(FlowMetrics::from_trips(flow, &trips, generated, ctl.max_in_zone));
+            summary.flow = Some(FlowMetrics::from_trips(flow, &trips, generated, ctl.stats.max_in_zone));
         }
     }
     loop_result?;
-    nothing_planned(ctl.cycles, planned_rows, unplanned.as_deref())?;
+    nothing_planned(ctl.stats.cycles, planned_rows, unplanned.as_deref())?;
     if let Some(v) = summary.vehicles.iter().find(|v| !v.arrived) {
         return Err(fail(RunStatus::Timeout, format!("vehicle {} never arrived", v.id)));
     }

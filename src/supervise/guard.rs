@@ -1,0 +1,253 @@
+//! The SUMO loop's last-line safety guard and deadlock breaker (beyond the paper; both switched
+//! by `[controller] guard` / `--no-guard`), over the supervisor's vehicles.
+
+use super::body::{overlap_in_step, Body};
+use super::motion::drive_on;
+use super::{stall_due, Phase, Supervised};
+use crate::core::priority::{has_priority, right_of_way, PriorityKey};
+use crate::core::units::{Meters, Seconds};
+
+/// The safety guard's body margin on every side, as a fraction of the vehicle's length.
+pub const GUARD_MARGIN: f64 = 0.1;
+/// The safety guard's prediction horizon beyond the largest stopping time, in seconds.
+pub const GUARD_EXTRA_S: f64 = 0.5;
+/// Largest number of steps a prediction covers.
+const MAX_STEPS: usize = 400;
+
+/// The guard's priority key of a vehicle: how far its front is past its box entry
+/// ([`crate::core::priority`]).
+fn key(v: &Supervised) -> PriorityKey<'_> { PriorityKey::new(&v.id, v.along, v.limits.length_m, v.box_in_out.0) }
+
+/// The last-line safety guard: which controlled vehicles must stop now.
+///
+/// Every step each present vehicle's motion over a short horizon (the largest stopping time
+/// `v_max / b` plus [`GUARD_EXTRA_S`]) is predicted step by step as the simulator will execute it
+/// ([`predict`]). When two vehicles of different approaches would overlap, the one of lower
+/// priority is commanded to stop (at its maximal deceleration), unless stopping it cannot clear
+/// the conflict while stopping the other can (then the other stops); the prediction is
+/// repeated, and if a conflict remains, the other one stops too. Priority is the total order of
+/// [`crate::core::priority`] (front in the box first, then further past its box entry, then the
+/// smaller id). A vehicle the supervisor does not control cannot be stopped.
+///
+/// Two vehicles driving body plans of the same cycle (`motion = "body"`), both on their plan
+/// (within `tol` of their target, no cell outside their checked footprint, not stopped or
+/// released), are not checked: the IM checked their bodies against each other and they execute
+/// exactly that; the guard is for plans that were not checked or are not followed.
+pub fn guard(vehicles: &[Supervised], now: Seconds, step: Seconds, tol: Meters) -> Vec<bool> {
+    let n = vehicles.len();
+    let mut stop = vec![false; n];
+    let dt = step.0.max(1e-3);
+    let horizon = vehicles
+        .iter()
+        .filter(|v| v.phase.present())
+        .map(|v| v.limits.max_speed_mps.0 / v.limits.max_decel_mps2.0.max(1e-6))
+        .fold(0.0, f64::max)
+        + GUARD_EXTRA_S;
+    let steps = ((horizon / dt).ceil() as usize).clamp(1, MAX_STEPS);
+    let at_target = |v: &Supervised| v.profile.as_ref().and_then(|p| p.target(now)).is_some_and(|x| (x.0 - v.along.0).abs() <= tol.0);
+    for _ in 0..=n {
+        let bodies: Vec<Option<Vec<Body>>> = vehicles.iter().zip(&stop).map(|(v, &s)| v.phase.present().then(|| predict(v, now, dt, steps, s))).collect();
+        let mut changed = false;
+        for i in 0..n {
+            for j in i + 1..n {
+                let (a, b) = (&vehicles[i], &vehicles[j]);
+                // Same approach: car following (SUMO's, speed mode bit 0) keeps them apart on a
+                // shared lane; only where their routes part inside the box (different turns, one
+                // of them in it) is the pair checked.
+                if a.approach == b.approach && (a.turn == b.turn || !(key(a).in_box() || key(b).in_box())) {
+                    continue;
+                }
+                let on_plan = |v: &Supervised, k: usize| v.phase == Phase::Planned && !stop[k] && !v.off_plan && v.plan_clean && v.checked.is_some() && at_target(v);
+                if on_plan(a, i) && on_plan(b, j) && a.checked.as_ref().map(|c| c.0) == b.checked.as_ref().map(|c| c.0) {
+                    continue;
+                }
+                let (Some(pa), Some(pb)) = (&bodies[i], &bodies[j]) else { continue };
+                if !overlap_in_step(pa, pb) {
+                    continue;
+                }
+                let (hi, lo) = if has_priority(&key(a), &key(b)) { (i, j) } else { (j, i) };
+                let can = |k: usize| vehicles[k].phase.controlled() && !stop[k];
+                // Whether stopping `k` alone clears this pair.
+                let clears = |k: usize| {
+                    let other = if k == i { pb } else { pa };
+                    !overlap_in_step(&predict(&vehicles[k], now, dt, steps, true), other)
+                };
+                // The lower-priority vehicle stops; if that cannot clear the conflict but
+                // stopping the other can (it is the one in the way), the other stops.
+                let pick = if can(lo) && (clears(lo) || !can(hi) || !clears(hi)) {
+                    Some(lo)
+                } else if can(hi) {
+                    Some(hi)
+                } else {
+                    None
+                };
+                if let Some(k) = pick {
+                    stop[k] = true;
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    stop
+}
+
+/// The deadlock breaker. The receding horizon can re-sample "wait first" for every vehicle cycle
+/// after cycle (or the guard can hold the vehicles the plan lets go): when every controlled
+/// vehicle has stood still ([`Supervised::standing`]) for [`super::STALL_PERIODS`] planning
+/// periods (`stall` accumulates the standing time, one `step` per call), the vehicle first in
+/// the guard's priority order whose drive along its route at `v_max` the guard finds free of
+/// conflicts with the others (standing as they are) is released ([`Phase::Forced`]): it drives
+/// on and no longer follows the plan until it is handed back; the guard still stops it if a
+/// conflict appears. Vehicles already released count as standing when they stand (the guard
+/// stopped them). If no vehicle's drive is free with the guard's margin, a second pass tries
+/// each (released ones too) with its real body: one that passes is released *tight* and the
+/// guard predicts its body without margin (the others keep theirs). Returns whether it released
+/// a vehicle.
+pub fn break_deadlock(vehicles: &mut [Supervised], stall: &mut Seconds, now: Seconds, step: Seconds, period: Seconds) -> bool {
+    let ctl: Vec<usize> = (0..vehicles.len()).filter(|&i| vehicles[i].phase.controlled()).collect();
+    let still = !ctl.is_empty() && ctl.iter().all(|&i| vehicles[i].standing());
+    if !still {
+        *stall = Seconds::ZERO;
+        return false;
+    }
+    *stall += step;
+    if !stall_due(*stall, period) {
+        return false;
+    }
+    *stall = Seconds::ZERO;
+    let mut order = ctl.clone();
+    order.sort_by(|&a, &b| right_of_way(&key(&vehicles[a]), &key(&vehicles[b])));
+    let dt = step.0.max(1e-3);
+    // First pass with the guard's margin; if no vehicle can go, a second pass with the released
+    // vehicle's real body (a vehicle standing at the box edge can intrude on the enlarged body
+    // of one crossing diagonally in front of it while the real bodies are clear; each then waits
+    // for the other forever). Already released vehicles that stand again (the guard stopped
+    // them) are candidates again in the second pass.
+    for tight in [false, true] {
+        for &i in &order {
+            let forced = vehicles[i].phase == Phase::Forced;
+            if forced && (!tight || vehicles[i].tight) {
+                continue;
+            }
+            let v = &mut vehicles[i];
+            let saved = (v.profile.take(), v.phase, v.tight);
+            let steps = ((((v.limits.max_speed_mps.0 / v.limits.max_accel_mps2.0.max(1e-6)) + 2.0 * GUARD_EXTRA_S + 1.0) / dt).ceil() as usize).clamp(1, MAX_STEPS);
+            v.profile = Some(drive_on(v.along, v.route.length(), now, step, v.limits.max_speed_mps));
+            v.phase = Phase::Forced;
+            v.tight = tight;
+            let v = &vehicles[i];
+            let mine = predict(v, now, dt, steps, false);
+            let free = ctl.iter().filter(|&&j| j != i && vehicles[j].approach != v.approach).all(|&j| !overlap_in_step(&mine, &predict(&vehicles[j], now, dt, steps, true)));
+            if free {
+                return true;
+            }
+            let v = &mut vehicles[i];
+            (v.profile, v.phase, v.tight) = saved;
+        }
+    }
+    false
+}
+
+/// The predicted bodies of `v` at steps 1..=steps of `dt` from `now`, as the simulator will
+/// execute its commands: a controlled vehicle tracks its profile (speed clipped to
+/// `[0, v_max]` and to the acceleration limits; 0 if `stop`), an uncontrolled one keeps its
+/// speed. The body (length × width enlarged by [`GUARD_MARGIN`] of its length on every side,
+/// unless released tight) is placed on its route polyline at the predicted distance.
+pub fn predict(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop: bool) -> Vec<Body> {
+    let l = &v.limits;
+    let margin = if v.tight { 0.0 } else { GUARD_MARGIN * l.length_m.0 };
+    let (mut s, mut speed) = (v.along.0, v.speed.0);
+    let controlled = v.phase.controlled();
+    let mut out = Vec::with_capacity(steps);
+    for k in 0..steps {
+        let t = now.0 + dt * k as f64;
+        let cmd = if !controlled {
+            speed
+        } else if stop {
+            0.0
+        } else {
+            match v.profile.as_ref().and_then(|p| p.target(Seconds(t + dt))) {
+                Some(target) => ((target.0 - s) / dt).clamp(0.0, l.max_speed_mps.0),
+                None => speed,
+            }
+        };
+        speed = cmd.clamp((speed - l.max_decel_mps2.0 * dt).max(0.0), speed + l.max_accel_mps2.0 * dt);
+        s += speed * dt;
+        let along = Meters(s.min(v.route.length().0));
+        let centre = v.route.point_at(along);
+        let heading = v.route.heading_at(along).0;
+        out.push(Body { centre, heading, length: l.length_m.0 + 2.0 * margin, width: l.width_m.0 + 2.0 * margin });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::geometry::crossroad_route;
+    use crate::core::ids::VehicleId;
+    use crate::core::settings::{Approach, CrossroadGeometry, Turn, VehicleLimits};
+    use crate::core::units::MetersPerSecond;
+    use crate::supervise::motion::Profile;
+    use std::sync::Arc;
+
+    /// A controlled vehicle of the default lab geometry `along` its straight route from
+    /// `approach`, driving at `speed` and told to keep it.
+    fn vehicle(id: &str, approach: Approach, along: f64, speed: f64) -> Supervised {
+        let geom = CrossroadGeometry::default();
+        let route = Arc::new(crossroad_route(&geom, approach, Turn::Straight, 0).unwrap());
+        let entry = crate::core::geometry::box_entry_along(&geom);
+        let exit = route.length() - geom.arm_length_m;
+        let mut v = Supervised::new(VehicleId::new(id), approach, Turn::Straight, VehicleLimits::default(), route, (entry, exit));
+        v.phase = Phase::Planned;
+        v.along = Meters(along);
+        v.speed = MetersPerSecond(speed);
+        v.profile = Some(drive_on(v.along, v.route.length(), Seconds::ZERO, Seconds(0.05), MetersPerSecond(speed)));
+        v
+    }
+
+    #[test]
+    fn the_lower_priority_vehicle_stops_and_uncontrolled_ones_cannot() {
+        let geom = CrossroadGeometry::default();
+        let entry = crate::core::geometry::box_entry_along(&geom).0;
+        // Both heading for the box at the same speed; the westbound one is closer to it.
+        let mut vs = vec![vehicle("a", Approach::West, entry - 0.2, 0.5), vehicle("b", Approach::South, entry - 0.3, 0.5)];
+        let stop = guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01));
+        assert_eq!(stop, vec![false, true]);
+        // Far apart: nobody stops.
+        vs[1].along = Meters(0.0);
+        vs[1].profile = Some(Profile { t0: Seconds::ZERO, dt: Seconds(0.05), along: vec![Meters(0.0)] });
+        vs[1].speed = MetersPerSecond(0.0);
+        assert_eq!(guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01)), vec![false, false]);
+        // The lower-priority one is not controlled: the other stops if that clears the pair.
+        let mut vs = vec![vehicle("a", Approach::West, entry - 0.2, 0.5), vehicle("b", Approach::South, entry - 0.3, 0.5)];
+        vs[1].phase = Phase::Free;
+        let stop = guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01));
+        assert!(!stop[1]);
+    }
+
+    #[test]
+    fn the_breaker_waits_for_the_stall_then_releases_the_first_free_vehicle() {
+        let geom = CrossroadGeometry::default();
+        let entry = crate::core::geometry::box_entry_along(&geom).0;
+        let mut vs = vec![vehicle("a", Approach::West, entry - 0.2, 0.0), vehicle("b", Approach::South, entry - 0.3, 0.0)];
+        let (step, period) = (Seconds(0.05), Seconds(0.2));
+        let mut stall = Seconds::ZERO;
+        let calls = (super::super::STALL_PERIODS * period.0 / step.0).round() as usize;
+        for _ in 1..calls {
+            assert!(!break_deadlock(&mut vs, &mut stall, Seconds::ZERO, step, period));
+        }
+        assert!(break_deadlock(&mut vs, &mut stall, Seconds::ZERO, step, period));
+        // The one first in the right-of-way order (closer to its box entry) goes.
+        assert_eq!(vs[0].phase, Phase::Forced);
+        assert_eq!(vs[1].phase, Phase::Planned);
+        // A moving vehicle resets the stall.
+        vs[1].speed = MetersPerSecond(0.5);
+        let mut stall = Seconds(10.0);
+        assert!(!break_deadlock(&mut vs, &mut stall, Seconds::ZERO, step, period));
+        assert_eq!(stall, Seconds::ZERO);
+    }
+}
