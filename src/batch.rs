@@ -28,6 +28,7 @@
 use crate::config::{ConfigError, Scenario};
 use crate::core::settings::Preference;
 use crate::output::RunStatus;
+use crate::sumo::method::MethodId;
 use crate::sumo::run::{run, RunOptions};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -202,7 +203,7 @@ pub struct BatchSpec {
     /// The scenario's name.
     pub scenario_name: String,
     /// Planning method.
-    pub method: String,
+    pub method: MethodId,
     /// Batch seed `S`.
     pub seed: u64,
     /// Number of runs of the whole batch (ids `0..runs`), all shards together.
@@ -623,7 +624,7 @@ pub struct BatchOptions {
     /// The noise.
     pub noise: Noise,
     /// Planning method.
-    pub method: String,
+    pub method: MethodId,
     /// Batch seed.
     pub seed: u64,
     /// Worker threads, each with its own SUMO (≥ 1).
@@ -657,9 +658,6 @@ impl BatchOptions {
         }
         if self.jobs == 0 {
             return Err(BatchError::Usage("--jobs must be >= 1".into()));
-        }
-        if !crate::sumo::run::METHODS.contains(&self.method.as_str()) {
-            return Err(BatchError::Usage(format!("unknown method {:?} (known: {})", self.method, crate::sumo::run::METHODS.join(", "))));
         }
         Ok(())
     }
@@ -726,7 +724,7 @@ pub fn run_draw(
     let mut rec = RunRecord {
         run_id: d.run_id,
         seed: d.seed,
-        method: spec.method.clone(),
+        method: spec.method.name().to_string(),
         ok: false,
         t_total_s: None,
         d_min_m: None,
@@ -755,7 +753,7 @@ pub fn run_draw(
     }
     let opts = RunOptions {
         scenario: file,
-        method: spec.method.clone(),
+        method: spec.method,
         seed: Some(d.seed),
         out: dir.to_path_buf(),
         gui: false,
@@ -804,7 +802,7 @@ pub fn spec_for(opts: &BatchOptions, base: &Scenario) -> BatchSpec {
     BatchSpec {
         scenario: opts.scenario.display().to_string(),
         scenario_name: base.name.clone(),
-        method: opts.method.clone(),
+        method: opts.method,
         seed: opts.seed,
         runs: opts.runs,
         noise: opts.noise,
@@ -1298,7 +1296,7 @@ mod tests {
             scenario: PathBuf::from("x.toml"),
             runs,
             noise: Noise::new(0.5, 0.5).unwrap(),
-            method: "ce".into(),
+            method: MethodId::Ce,
             seed: 1,
             jobs: 1,
             out: PathBuf::from("unused"),
@@ -1338,7 +1336,7 @@ mod tests {
             scenario: PathBuf::from("s.toml"),
             runs: 4,
             noise: Noise::new(0.5, 0.5).unwrap(),
-            method: "ce".into(),
+            method: MethodId::Ce,
             seed: 1,
             jobs: 1,
             out: PathBuf::from("unused"),
@@ -1399,7 +1397,7 @@ mod tests {
             scenario: PathBuf::from("x.toml"),
             runs: 3,
             noise: Noise::new(0.5, 0.5).unwrap(),
-            method: "ce".into(),
+            method: MethodId::Ce,
             seed: 1,
             jobs: 2,
             out: dir.clone(),

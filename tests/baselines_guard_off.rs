@@ -19,7 +19,7 @@ use closed_loop_support::{root, tmp_dir};
 
 fn run_unguarded(scenario: &str, method: &str, seed: u64) -> Summary {
     let out = tmp_dir(&format!("guard-off-{method}-{}-{seed}", scenario.replace('/', "-")));
-    let opts = RunOptions { scenario: root().join(scenario), method: method.into(), seed: Some(seed), out: out.clone(), gui: false, gui_delay_ms: None, interrupt: None, guard: Some(false) };
+    let opts = RunOptions { scenario: root().join(scenario), method: method.parse().expect("method"), seed: Some(seed), out: out.clone(), gui: false, gui_delay_ms: None, interrupt: None, guard: Some(false) };
     let s = run(&opts).unwrap_or_else(|e| panic!("{scenario} {method} seed {seed}: {e}"));
     let _ = std::fs::remove_dir_all(&out);
     s

@@ -13,7 +13,7 @@ use closed_loop_support::{root, tmp_dir};
 
 fn run_unguarded(scenario: &str, seed: u64) -> ceim::output::Summary {
     let out = tmp_dir(&format!("occupancy-{}-{seed}", scenario.replace('/', "-")));
-    let opts = RunOptions { scenario: root().join(scenario), method: "ce".into(), seed: Some(seed), out, gui: false, gui_delay_ms: None, interrupt: None, guard: Some(false) };
+    let opts = RunOptions { scenario: root().join(scenario), method: "ce".parse().expect("method"), seed: Some(seed), out, gui: false, gui_delay_ms: None, interrupt: None, guard: Some(false) };
     run(&opts).unwrap_or_else(|e| panic!("{scenario} seed {seed}: {e}"))
 }
 

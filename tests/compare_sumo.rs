@@ -6,7 +6,7 @@
 
 use ceim::compare::runner::{compare, CompareOptions};
 use ceim::compare::CompareRow;
-use ceim::sumo::run::METHODS;
+use ceim::sumo::method::MethodId;
 use std::path::PathBuf;
 
 fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
@@ -16,7 +16,7 @@ fn opts(name: &str, scenarios: &[&str], methods: &[&str], seeds: u32, jobs: usiz
     let _ = std::fs::remove_dir_all(&out);
     CompareOptions {
         scenarios: scenarios.iter().map(|s| root().join("scenarios/paper").join(format!("{s}.toml"))).collect(),
-        methods: methods.iter().map(|s| s.to_string()).collect(),
+        methods: methods.iter().map(|s| s.parse().expect("method")).collect(),
         seeds,
         out,
         jobs,
@@ -32,9 +32,10 @@ fn show(rows: &[CompareRow]) -> String {
 
 #[test]
 fn every_method_completes_the_two_vehicle_scenario() {
-    let o = opts("all", &["two-vehicle"], METHODS, 1, 2);
+    let all: Vec<&str> = MethodId::ALL.iter().map(|m| m.name()).collect();
+    let o = opts("all", &["two-vehicle"], &all, 1, 2);
     let rows = compare(&o).expect("compare");
-    assert_eq!(rows.len(), METHODS.len());
+    assert_eq!(rows.len(), MethodId::ALL.len());
     for r in &rows {
         assert_eq!(r.status, "ok", "{}", show(&rows));
         assert!(r.t_total_s.is_some_and(|t| t > 0.0) && r.d_min_m.is_some(), "{}", show(&rows));

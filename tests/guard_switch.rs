@@ -17,7 +17,7 @@ fn ne_case3(guard: Option<bool>, name: &str) -> (CompareRow, Summary, String) {
     let _ = std::fs::remove_dir_all(&out);
     let o = CompareOptions {
         scenarios: vec![root().join("scenarios/paper/four-vehicle-3.toml")],
-        methods: vec!["ne".into()],
+        methods: vec![ceim::sumo::method::MethodId::Ne],
         seeds: 1,
         out: out.clone(),
         jobs: 1,

@@ -104,8 +104,8 @@ fn an_unknown_method_is_claps_error_and_no_folder() {
     assert!(err.contains("invalid value 'nosuch'") && err.contains("sumo-tls-actuated"), "{err}");
     assert!(!out.exists());
     let help = String::from_utf8_lossy(&ceim(&["run", "--help"]).stdout).to_string();
-    for m in ceim::sumo::run::METHODS {
-        assert!(help.contains(m), "--help lacks {m}");
+    for m in ceim::sumo::method::MethodId::ALL {
+        assert!(help.contains(m.name()), "--help lacks {m}");
     }
 }
 

@@ -37,7 +37,7 @@ fn run_major(major: &str) -> (Summary, String, HashMap<String, f64>) {
     std::fs::write(&file, scenario(major)).unwrap();
     let opts = RunOptions {
         scenario: file,
-        method: "sumo-priority".into(),
+        method: "sumo-priority".parse().expect("method"),
         seed: None,
         out: dir.join("out"),
         gui: false,

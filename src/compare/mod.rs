@@ -294,23 +294,6 @@ pub fn table_md(summaries: &[(String, Vec<MethodSummary>)], command: &str) -> St
     s
 }
 
-/// Parse a `--methods` list (comma separated), checking each name against `known`.
-pub fn parse_methods(list: &str, known: &[&str]) -> Result<Vec<String>, String> {
-    let mut out = Vec::new();
-    for m in list.split(',').map(str::trim).filter(|m| !m.is_empty()) {
-        if !known.contains(&m) {
-            return Err(format!("--methods: unknown method {m:?} (known: {})", known.join(", ")));
-        }
-        if !out.iter().any(|x: &String| x == m) {
-            out.push(m.to_string());
-        }
-    }
-    if out.is_empty() {
-        return Err("--methods: empty list".into());
-    }
-    Ok(out)
-}
-
 /// Rows keyed by `(scenario, method, seed)`, for comparisons that ignore order.
 pub fn by_key(rows: &[CompareRow]) -> BTreeMap<(String, String, u64), &CompareRow> {
     rows.iter().map(|r| ((r.scenario.clone(), r.method.clone(), r.seed), r)).collect()
@@ -396,10 +379,4 @@ mod tests {
         assert!(md.contains("| ok/runs | 2/3 | 1/1 |"));
     }
 
-    #[test]
-    fn methods_list() {
-        let known = ["ce", "fcfs", "mpc"];
-        assert_eq!(parse_methods("ce, mpc,ce", &known).unwrap(), vec!["ce", "mpc"]);
-        assert!(parse_methods("ce,foo", &known).unwrap_err().contains("foo"));
-    }
 }

@@ -11,6 +11,7 @@
 use super::{figures, flows, summarize, table_md, CompareRow};
 use crate::config::Scenario;
 use crate::output::{read_csv, Summary, VehicleRow};
+use crate::sumo::method::MethodId;
 use crate::sumo::run::{run, RunOptions};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -22,7 +23,7 @@ pub struct CompareOptions {
     /// Scenario files.
     pub scenarios: Vec<PathBuf>,
     /// Methods, in table order.
-    pub methods: Vec<String>,
+    pub methods: Vec<MethodId>,
     /// Seeds per scenario and method.
     pub seeds: u32,
     /// Output folder.
@@ -62,7 +63,7 @@ pub enum CompareError {
 struct Job {
     scenario_file: PathBuf,
     scenario: String,
-    method: String,
+    method: MethodId,
     seed: u64,
     dir: PathBuf,
 }
@@ -128,8 +129,8 @@ pub fn compare(opts: &CompareOptions) -> Result<Vec<CompareRow>, CompareError> {
         for m in &opts.methods {
             for k in 0..opts.seeds.max(1) {
                 let seed = sc.seed + k as u64;
-                let dir = opts.out.join("runs").join(dir_name(&sc.name)).join(dir_name(m)).join(format!("seed-{seed}"));
-                jobs.push(Job { scenario_file: file.clone(), scenario: sc.name.clone(), method: m.clone(), seed, dir });
+                let dir = opts.out.join("runs").join(dir_name(&sc.name)).join(dir_name(m.name())).join(format!("seed-{seed}"));
+                jobs.push(Job { scenario_file: file.clone(), scenario: sc.name.clone(), method: *m, seed, dir });
             }
         }
     }
@@ -150,7 +151,7 @@ pub fn compare(opts: &CompareOptions) -> Result<Vec<CompareRow>, CompareError> {
                 let Some(job) = jobs.get(i) else { break };
                 let ro = RunOptions {
                     scenario: job.scenario_file.clone(),
-                    method: job.method.clone(),
+                    method: job.method,
                     seed: Some(job.seed),
                     out: job.dir.clone(),
                     gui: false,
@@ -160,7 +161,7 @@ pub fn compare(opts: &CompareOptions) -> Result<Vec<CompareRow>, CompareError> {
                 };
                 let label = format!("{}/{}/seed {}", job.scenario, job.method, job.seed);
                 let res = match run(&ro) {
-                    Ok(s) => Ok(row_of(&s, &job.scenario, &job.method, job.seed, &job.dir)),
+                    Ok(s) => Ok(row_of(&s, &job.scenario, job.method.name(), job.seed, &job.dir)),
                     Err(e) => Err(CompareError::Run(label, e.to_string())),
                 };
                 if let Ok(mut r) = results.lock() {
@@ -182,7 +183,8 @@ pub fn compare(opts: &CompareOptions) -> Result<Vec<CompareRow>, CompareError> {
     let bytes = w.into_inner().map_err(|e| CompareError::Write { file: opts.out.join("compare.csv"), message: e.to_string() })?;
     write(&opts.out.join("compare.csv"), &String::from_utf8_lossy(&bytes))?;
     // Table and figures.
-    let sums = summarize(&rows, &opts.methods);
+    let names: Vec<String> = opts.methods.iter().map(|m| m.name().to_string()).collect();
+    let sums = summarize(&rows, &names);
     write(&opts.out.join("table.md"), &table_md(&sums, &opts.command))?;
     write(&opts.out.join("weights.svg"), &figures::weights_svg(&sums))?;
     write(&opts.out.join("metrics.svg"), &figures::metrics_svg(&sums))?;
@@ -190,7 +192,7 @@ pub fn compare(opts: &CompareOptions) -> Result<Vec<CompareRow>, CompareError> {
     let flow_rows: Vec<flows::FlowRow> = jobs
         .iter()
         .zip(&rows)
-        .filter_map(|(job, row)| Summary::read(&job.dir).ok().and_then(|s| flows::FlowRow::of(&s, &job.scenario, &job.method, job.seed, &row.status)))
+        .filter_map(|(job, row)| Summary::read(&job.dir).ok().and_then(|s| flows::FlowRow::of(&s, &job.scenario, job.method.name(), job.seed, &row.status)))
         .collect();
     if !flow_rows.is_empty() {
         let file = opts.out.join("flows.csv");
@@ -200,8 +202,8 @@ pub fn compare(opts: &CompareOptions) -> Result<Vec<CompareRow>, CompareError> {
         }
         let bytes = w.into_inner().map_err(|e| CompareError::Write { file: file.clone(), message: e.to_string() })?;
         write(&file, &String::from_utf8_lossy(&bytes))?;
-        write(&opts.out.join("flows.md"), &flows::flows_md(&flow_rows, &opts.methods, &opts.command))?;
-        write(&opts.out.join("delay_vs_demand.svg"), &flows::delay_vs_demand_svg(&flow_rows, &opts.methods))?;
+        write(&opts.out.join("flows.md"), &flows::flows_md(&flow_rows, &names, &opts.command))?;
+        write(&opts.out.join("delay_vs_demand.svg"), &flows::delay_vs_demand_svg(&flow_rows, &names))?;
     }
     // One space-time diagram per scenario and method: the first seed (not for flow scenarios:
     // a hundred vehicles make it unreadable).
@@ -212,7 +214,7 @@ pub fn compare(opts: &CompareOptions) -> Result<Vec<CompareRow>, CompareError> {
         }
         let mut svg = crate::plot::space_time_svg(&summary, &vrows);
         svg = svg.replacen(": space-time", &format!(" — {} (seed {}): space-time", job.method, job.seed), 1);
-        write(&opts.out.join("space_time").join(format!("{}-{}.svg", dir_name(&job.scenario), dir_name(&job.method))), &svg)?;
+        write(&opts.out.join("space_time").join(format!("{}-{}.svg", dir_name(&job.scenario), dir_name(job.method.name()))), &svg)?;
     }
     Ok(rows)
 }

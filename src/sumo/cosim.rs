@@ -38,6 +38,7 @@ use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radi
 use crate::metrics::{in_zone, Body, BrakeCounter, MinDistance, OverlapDetector};
 use crate::output::{join_f64, PlanRow, VehicleRow};
 use crate::sumo::inputs::route_edges;
+use crate::sumo::method::MethodId;
 use crate::sumo::net::{polyline_length, LanePath, NetError, Network};
 use crate::supervise::{Actuation, Phase, Supervised, Supervisor};
 use crate::traci::client::sumo_angle_to_heading;
@@ -215,6 +216,7 @@ pub struct VehicleOutcome {
 pub struct Controller {
     /// The planning method; `None` for SUMO's own junction control (`sumo-*`: no IM at all).
     method: Option<Box<dyn Method + Send>>,
+    method_id: MethodId,
     settings: PlannerSettings,
     vehicles: Vec<Tracked>,
     /// The supervisor's view of the same vehicles (same index).
@@ -247,18 +249,15 @@ fn lane_scale(net: &Network, path: &LanePath) -> Vec<f64> {
 impl Controller {
     /// A controller for `scenario` on `net` with `seed`.
     pub fn new(scenario: &Scenario, net: &Network, seed: u64) -> Result<Controller, CosimError> {
-        Self::with_method(scenario, net, seed, "ce")
+        Self::with_method(scenario, net, seed, MethodId::Ce)
     }
 
-    /// A controller running `method`: a planner method of [`baselines::PLANNER_METHODS`], or a
-    /// `sumo-*` method (no planner: the vehicles stay under SUMO's default speed mode).
-    pub fn with_method(scenario: &Scenario, net: &Network, seed: u64, method: &str) -> Result<Controller, CosimError> {
-        let settings = scenario.method_settings(method);
-        let method = if method.starts_with("sumo-") {
-            None
-        } else {
-            Some(baselines::build(method, settings.clone(), scenario.geometry.clone(), seed)?)
-        };
+    /// A controller running `method`: a planner method, or a `sumo-*` method (no planner: the
+    /// vehicles stay under SUMO's default speed mode).
+    pub fn with_method(scenario: &Scenario, net: &Network, seed: u64, method: MethodId) -> Result<Controller, CosimError> {
+        let settings = scenario.method_settings(method.name());
+        let method_id = method;
+        let method = if method.is_sumo() { None } else { Some(baselines::build(method.name(), settings.clone(), scenario.geometry.clone(), seed)?) };
         let (mut vehicles, mut sup) = (Vec::new(), Vec::new());
         let mut index = HashMap::new();
         for v in &scenario.vehicles {
@@ -272,6 +271,7 @@ impl Controller {
             supervisor: Supervisor::new(&settings, scenario.sumo.step_length_s, scenario.controller.guard),
             frame,
             method,
+            method_id,
             vehicles,
             sup,
             index,
@@ -462,7 +462,7 @@ impl Controller {
         if plan.ce.status == crate::core::ce::CeStatus::FallbackP0 && plan.ce.error.is_some() {
             st.ce_fallbacks += 1;
         }
-        if method.name() == "ce" {
+        if self.method_id == MethodId::Ce {
             let key = serde_json::to_value(plan.ce.status).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
             *st.ce_status_counts.entry(key).or_insert(0) += 1;
         }

@@ -3,5 +3,6 @@
 pub mod cosim;
 pub mod inputs;
 pub mod launch;
+pub mod method;
 pub mod net;
 pub mod run;

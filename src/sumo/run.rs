@@ -5,7 +5,8 @@
 //! and writes a summary whose `status` says why; [`run`] returns that summary and the caller
 //! turns a non-ok status into a non-zero exit code.
 
-use crate::config::{MajorRoad, Scenario};
+use crate::config::Scenario;
+use crate::sumo::method::MethodId;
 use crate::flows::FlowMetrics;
 use crate::core::planner::StageClock;
 use crate::core::units::Seconds;
@@ -27,8 +28,8 @@ use std::time::Instant;
 pub struct RunOptions {
     /// The scenario file.
     pub scenario: PathBuf,
-    /// Planning method (one of [`METHODS`]).
-    pub method: String,
+    /// Planning method.
+    pub method: MethodId,
     /// Seed override (default: the scenario's).
     pub seed: Option<u64>,
     /// Result folder (created; existing files are overwritten).
@@ -69,43 +70,6 @@ impl StageClock for WallClock {
     fn now(&self) -> Seconds { Seconds(self.0.elapsed().as_secs_f64()) }
 }
 
-/// The methods `ceim run` knows: the planner methods (`core::baselines`) and SUMO's own junction
-/// control on the net variants of `scripts/build-net-variants`.
-pub const METHODS: &[&str] = &[
-    "ce",
-    "fcfs",
-    "ne",
-    "mpc",
-    "sumo-priority",
-    "sumo-right-before-left",
-    "sumo-allway-stop",
-    "sumo-tls-static",
-    "sumo-tls-actuated",
-];
-
-/// The net of a `sumo-*` method: the scenario's net (`<stem>.net.xml`, a priority junction with
-/// the east-west road major) or its variant next to it, `<stem>-<variant>.net.xml`; with the
-/// north-south road major (`[sumo] major_road`) `<stem>-major_ns.net.xml` for `sumo-priority` and
-/// `<stem>-major_ns-<variant>.net.xml` for the signal programs (right-before-left and all-way stop
-/// have no major road). `None` for planner methods. Built by `scripts/build-net-variants`.
-pub fn variant_net(net: &Path, method: &str, major: MajorRoad) -> Option<PathBuf> {
-    let (variant, has_major) = match method {
-        "sumo-priority" => ("", true),
-        "sumo-right-before-left" => ("-right_before_left", false),
-        "sumo-allway-stop" => ("-allway_stop", false),
-        "sumo-tls-static" => ("-tls_static", true),
-        "sumo-tls-actuated" => ("-tls_actuated", true),
-        _ => return None,
-    };
-    let major = if has_major && major == MajorRoad::NorthSouth { "-major_ns" } else { "" };
-    if variant.is_empty() && major.is_empty() {
-        return Some(net.to_path_buf());
-    }
-    let name = net.file_name()?.to_string_lossy();
-    let stem = name.strip_suffix(".net.xml").unwrap_or(&name);
-    Some(net.with_file_name(format!("{stem}{major}{variant}.net.xml")))
-}
-
 /// Method counters of a run, written to `method.json` next to `summary.json`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MethodReport {
@@ -144,7 +108,7 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
     let mut summary = Summary {
         scenario: String::new(),
         scenario_file: opts.scenario.display().to_string(),
-        method: opts.method.clone(),
+        method: opts.method.name().to_string(),
         seed: opts.seed.unwrap_or(0),
         versions: Versions { ceim: env!("CARGO_PKG_VERSION").to_string(), sumo: String::new() },
         status: RunStatus::Running,
@@ -199,9 +163,6 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
 }
 
 fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
-    if !METHODS.contains(&opts.method.as_str()) {
-        return Err(fail(RunStatus::SetupError, format!("unknown method {:?} (known: {})", opts.method, METHODS.join(", "))));
-    }
     let mut scenario = Scenario::load(&opts.scenario).map_err(|e| fail(RunStatus::SetupError, e))?;
     if !scenario.sumo.net.exists() {
         // Name the field; without it the default path alone would read as ceim's own fault.
@@ -220,7 +181,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
             },
         ));
     }
-    if let Some(net) = variant_net(&scenario.sumo.net, &opts.method, scenario.sumo.major_road) {
+    if let Some(net) = opts.method.variant_net(&scenario.sumo.net, scenario.sumo.major_road) {
         if !net.exists() {
             return Err(fail(RunStatus::SetupError, format!("method {}: net {} does not exist (run scripts/build-net-variants)", opts.method, net.display())));
         }
@@ -238,7 +199,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     let net = Network::load(&scenario.sumo.net).map_err(|e| fail(RunStatus::SetupError, e))?;
     let files = SumoFiles::in_dir(&opts.out.join("sumo"));
     let args = prepare(&net, &scenario, seed, &files).map_err(|e| fail(RunStatus::SetupError, e))?;
-    let mut ctl = Controller::with_method(&scenario, &net, seed, &opts.method).map_err(|e| fail(RunStatus::SetupError, e))?;
+    let mut ctl = Controller::with_method(&scenario, &net, seed, opts.method).map_err(|e| fail(RunStatus::SetupError, e))?;
     let out_err = |e: OutputError| fail(RunStatus::SetupError, e);
     let mut vlog = CsvLog::create(&opts.out.join("vehicles.csv")).map_err(out_err)?;
     let mut plog = CsvLog::create(&opts.out.join("plans.csv")).map_err(out_err)?;
@@ -355,7 +316,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     let sv = ctl.supervisor_stats();
     summary.planning_cycles = st.cycles;
     let report = MethodReport {
-        method: opts.method.clone(),
+        method: opts.method.name().to_string(),
         cycles: st.cycles,
         executed_conflicts: st.executed_conflicts,
         holds: st.holds,

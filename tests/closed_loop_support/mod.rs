@@ -24,7 +24,7 @@ pub fn run_scenario(scenario: &str, out: &Path, seed: Option<u64>) -> Summary { 
 pub fn run_scenario_with(scenario: &str, out: &Path, seed: Option<u64>, method: &str) -> Summary {
     let opts = RunOptions {
         scenario: root().join(scenario),
-        method: method.into(),
+        method: method.parse().expect("method"),
         seed,
         out: out.to_path_buf(),
         gui: false,

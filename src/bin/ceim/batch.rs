@@ -96,7 +96,7 @@ fn sbatch_script(jobs: Option<usize>, opts: &BatchOptions, k: u64) -> anyhow::Re
         "--sigma-beta".into(),
         opts.noise.sigma_beta.to_string(),
         "--method".into(),
-        opts.method.clone(),
+        opts.method.name().to_string(),
     ];
     for (on, flag) in [(opts.no_safety_layer, "--no-safety-layer"), (opts.no_guard, "--no-guard"), (opts.keep_runs, "--keep-runs")] {
         if on {
@@ -205,7 +205,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         scenario: a.scenario,
         runs: a.runs,
         noise: Noise::new(a.sigma_alpha, a.sigma_beta)?,
-        method: a.method.name(),
+        method: a.method,
         seed: a.seed,
         jobs,
         out: out.clone(),

@@ -36,11 +36,10 @@ pub struct Args {
 
 /// Run the subcommand.
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
-    let all = <crate::Method as clap::ValueEnum>::value_variants();
-    let mut methods: Vec<String> = Vec::new();
-    for m in if a.methods.is_empty() { all } else { &a.methods[..] } {
-        if !methods.contains(&m.name()) {
-            methods.push(m.name());
+    let mut methods: Vec<crate::Method> = Vec::new();
+    for &m in if a.methods.is_empty() { &crate::Method::ALL[..] } else { &a.methods[..] } {
+        if !methods.contains(&m) {
+            methods.push(m);
         }
     }
     if a.seeds == 0 {

@@ -9,7 +9,7 @@ mod plan;
 mod plot;
 mod run;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod solve_ce;
@@ -107,50 +107,13 @@ fn sumo_info() -> anyhow::Result<ExitCode> {
 }
 
 /// The methods of `ceim run` / `ceim batch` `--method` (clap lists them in `--help` and rejects
-/// others before anything runs); [`Method::name`] is the name the library takes
-/// (`ceim::sumo::run::METHODS`, checked equal by a test).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Method {
-    /// Correlated equilibrium (ours).
-    Ce,
-    /// First come, first served reservation (AIM-style).
-    Fcfs,
-    /// Nash equilibrium by iterated best response (the Algames stand-in).
-    Ne,
-    /// Constant-velocity prediction + speed QP.
-    Mpc,
-    /// SUMO's own priority junction.
-    SumoPriority,
-    /// SUMO's right-before-left junction.
-    SumoRightBeforeLeft,
-    /// SUMO's all-way stop.
-    SumoAllwayStop,
-    /// SUMO's static signal program.
-    SumoTlsStatic,
-    /// SUMO's actuated signal program.
-    SumoTlsActuated,
-}
-
-impl Method {
-    /// The method's name, as in `summary.json` (`ce`, `sumo-priority`, ...).
-    pub fn name(self) -> String {
-        self.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default()
-    }
-}
-
-impl std::fmt::Display for Method {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result { f.write_str(&self.name()) }
-}
+/// others before anything runs): the library's typed method id.
+pub use ceim::sumo::method::MethodId as Method;
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn cli_methods_are_the_library_methods() {
-        let names: Vec<String> = Method::value_variants().iter().map(|m| m.name()).collect();
-        assert_eq!(names, ceim::sumo::run::METHODS.iter().map(|s| s.to_string()).collect::<Vec<_>>());
-    }
 
     #[test]
     fn error_chain_printed_once() {
