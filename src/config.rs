@@ -14,22 +14,10 @@ use std::path::{Path, PathBuf};
 /// Why a scenario could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        /// The scenario file.
-        file: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// The file is not valid TOML or does not match the schema (unknown field, wrong type).
-    #[error("{file}: {message}")]
-    Parse {
-        /// The scenario file.
-        file: PathBuf,
-        /// The parser's message, naming the field and line.
-        message: String,
-    },
+    /// The file could not be read, or is not valid TOML or does not match the schema (unknown
+    /// field, wrong type; the parser's message names the field and line).
+    #[error(transparent)]
+    File(#[from] crate::error::FileError),
     /// A value is out of range or inconsistent.
     #[error("{file}: {source}")]
     Invalid {
@@ -420,11 +408,11 @@ impl Scenario {
     /// against the file's folder.
     pub fn load(path: &Path) -> Result<Scenario, ConfigError> {
         let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+            .map_err(|source| crate::error::FileError::Io { file: path.to_path_buf(), source })?;
         if text.parse::<toml::Table>().is_ok_and(|t| t.is_empty()) {
-            return Err(ConfigError::Parse { file: path.to_path_buf(), message: "the file is empty (no settings, no vehicles)".into() });
+            return Err(crate::error::FileError::parse(path, "the file is empty (no settings, no vehicles)").into());
         }
-        let mut s = Scenario::parse(&text).map_err(|message| ConfigError::Parse { file: path.to_path_buf(), message })?;
+        let mut s = Scenario::parse(&text).map_err(|message| crate::error::FileError::parse(path, message))?;
         if s.sumo.net.is_relative() {
             let dir = path.parent().unwrap_or(Path::new("."));
             s.sumo.net = dir.join(&s.sumo.net);

@@ -7,6 +7,7 @@ pub mod bridge;
 pub mod batch;
 pub mod compare;
 pub mod config;
+pub mod error;
 pub mod flows;
 pub mod metrics;
 pub mod output;

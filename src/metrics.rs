@@ -26,28 +26,10 @@ use crate::core::units::{Meters, Point2, Seconds};
 use quick_xml::events::{BytesStart, Event};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-/// Why a SUMO output file could not be read.
-#[derive(Debug, thiserror::Error)]
-pub enum OutputParseError {
-    /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        /// The file.
-        file: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// Malformed XML or a missing / non-numeric attribute.
-    #[error("{file}: {message}")]
-    Parse {
-        /// The file.
-        file: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
-}
+/// Why a SUMO output file could not be read or parsed.
+pub type OutputParseError = crate::error::FileError;
 
 /// One vehicle in one `<timestep>` of SUMO's fcd output.
 #[derive(Debug, Clone, PartialEq)]
@@ -113,8 +95,8 @@ fn attr(e: &BytesStart, name: &str) -> Option<String> {
 
 /// Visit every element (start or empty tag) of an XML file.
 fn for_each_element(path: &Path, mut f: impl FnMut(&BytesStart) -> Result<(), String>) -> Result<(), OutputParseError> {
-    let text = std::fs::read_to_string(path).map_err(|source| OutputParseError::Io { file: path.to_path_buf(), source })?;
-    let perr = |message: String| OutputParseError::Parse { file: path.to_path_buf(), message };
+    let text = OutputParseError::read(path)?;
+    let perr = |message: String| OutputParseError::parse(path, message);
     let mut reader = quick_xml::Reader::from_str(&text);
     loop {
         match reader.read_event() {

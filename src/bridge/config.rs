@@ -15,23 +15,10 @@ use std::path::Path;
 /// Why a lab config could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum LabConfigError {
-    /// The file could not be read.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: String,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// The TOML does not parse or has unknown fields / wrong types.
-    #[error("{path}: {message}")]
-    Parse {
-        /// The file.
-        path: String,
-        /// The parser's message (names the key).
-        message: String,
-    },
+    /// The file could not be read, or the TOML does not parse or has unknown fields / wrong
+    /// types (the parser's message names the key).
+    #[error(transparent)]
+    File(#[from] crate::error::FileError),
     /// A value is out of range.
     #[error("{path}: {source}")]
     Invalid {
@@ -371,7 +358,7 @@ fn topic_ok(t: &str) -> bool { t.starts_with('/') && t.len() > 1 && !t.contains(
 impl LabConfig {
     /// Parse a TOML text (`path` only names the source in errors) and validate it.
     pub fn from_toml(text: &str, path: &str) -> Result<LabConfig, LabConfigError> {
-        let cfg: LabConfig = toml::from_str(text).map_err(|e| LabConfigError::Parse { path: path.to_string(), message: e.message().to_string() + &span_hint(text, e.span()) })?;
+        let cfg: LabConfig = toml::from_str(text).map_err(|e| crate::error::FileError::parse(Path::new(path), e.message().to_string() + &span_hint(text, e.span())))?;
         cfg.validate().map_err(|source| LabConfigError::Invalid { path: path.to_string(), source })?;
         Ok(cfg)
     }
@@ -379,7 +366,7 @@ impl LabConfig {
     /// Read, parse and validate a file.
     pub fn load(path: &Path) -> Result<LabConfig, LabConfigError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| LabConfigError::Io { path: p.clone(), source })?;
+        let text = crate::error::FileError::read(path)?;
         LabConfig::from_toml(&text, &p)
     }
 

@@ -9,30 +9,19 @@
 //! build each vehicle's world polyline: incoming lane, the internal junction lanes SUMO really
 //! drives, outgoing lane.
 
+use crate::error::FileError;
 use crate::core::units::{Meters, Point2};
 use quick_xml::events::{BytesStart, Event};
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Why a network could not be read or does not have what a scenario needs.
 #[derive(Debug, thiserror::Error)]
 pub enum NetError {
-    /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        /// The network file.
-        file: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// The XML is malformed or an attribute is missing / not a number.
-    #[error("{file}: {message}")]
-    Parse {
-        /// The network file.
-        file: PathBuf,
-        /// What is wrong (element, attribute).
-        message: String,
-    },
+    /// The file could not be read, or the XML is malformed or an attribute is missing / not a
+    /// number.
+    #[error(transparent)]
+    File(#[from] crate::error::FileError),
     /// A lane or connection the scenario needs is not in the network.
     #[error("network: {0}")]
     Missing(String),
@@ -179,8 +168,8 @@ pub fn polyline_length(p: &[Point2]) -> Meters {
 impl Network {
     /// Read and parse a `.net.xml` file.
     pub fn load(path: &Path) -> Result<Network, NetError> {
-        let text = std::fs::read_to_string(path).map_err(|source| NetError::Io { file: path.to_path_buf(), source })?;
-        Network::parse(&text).map_err(|message| NetError::Parse { file: path.to_path_buf(), message })
+        let text = FileError::read(path)?;
+        Ok(Network::parse(&text).map_err(|message| FileError::parse(path, message))?)
     }
 
     /// Parse network XML text. The error names the element and attribute.

@@ -9,8 +9,6 @@ use ceim::batch::{run_batch, summary_text, write_histogram, BatchOptions, Noise,
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 /// Arguments of `ceim batch`.
 #[derive(clap::Args)]
@@ -188,19 +186,9 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         let stem = a.scenario.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "batch".into());
         PathBuf::from("results").join(format!("batch-{stem}"))
     });
-    let interrupt = Arc::new(AtomicBool::new(false));
-    {
-        let flag = interrupt.clone();
-        // First Ctrl-C: start no new run, stop the running ones (they write no row; --resume
-        // redoes them); second: kill every SUMO now and exit.
-        let _ = ctrlc::set_handler(move || {
-            if flag.swap(true, Ordering::SeqCst) {
-                ceim::sumo::launch::kill_all();
-                std::process::exit(130);
-            }
-            eprintln!("\nceim batch: interrupted; finishing (Ctrl-C again to kill SUMO now)");
-        });
-    }
+    // First Ctrl-C: start no new run, stop the running ones (they write no row; --resume redoes
+    // them); second: kill every SUMO now and exit.
+    let interrupt = crate::interrupt_flag(Some("ceim batch: interrupted; finishing (Ctrl-C again to kill SUMO now)"));
     let opts = BatchOptions {
         scenario: a.scenario,
         runs: a.runs,

@@ -7,8 +7,7 @@ use anyhow::Context;
 use ceim::compare::runner::{compare, CompareOptions};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 
 /// Arguments of `ceim compare`.
 #[derive(clap::Args)]
@@ -48,16 +47,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     if a.jobs == 0 {
         anyhow::bail!("--jobs must be >= 1");
     }
-    let interrupt = Arc::new(AtomicBool::new(false));
-    {
-        let flag = interrupt.clone();
-        let _ = ctrlc::set_handler(move || {
-            if flag.swap(true, Ordering::SeqCst) {
-                ceim::sumo::launch::kill_all();
-                std::process::exit(130);
-            }
-        });
-    }
+    let interrupt = crate::interrupt_flag(None);
     let command = std::iter::once("ceim".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let opts = CompareOptions { scenarios: a.scenarios, methods, seeds: a.seeds, out: a.out.clone(), jobs: a.jobs, command, interrupt: Some(interrupt.clone()), guard: a.no_guard.then_some(false) };
     let rows = compare(&opts).with_context(|| format!("comparison into {}", a.out.display()))?;

@@ -6,8 +6,6 @@ use anyhow::Context;
 use ceim::sumo::run::{default_out, run as run_once, RunOptions};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 /// Arguments of `ceim run`.
 #[derive(clap::Args)]
@@ -52,18 +50,8 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     // A scenario that does not load is one error line and no result folder.
     let scenario = ceim::config::Scenario::load(&a.scenario)?;
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.scenario));
-    let interrupt = Arc::new(AtomicBool::new(false));
-    {
-        let flag = interrupt.clone();
-        // First Ctrl-C (or SIGTERM, SIGHUP: the `ctrlc` crate's `termination` feature): stop after
-        // the current step and write the summary; second: kill SUMO now.
-        let _ = ctrlc::set_handler(move || {
-            if flag.swap(true, Ordering::SeqCst) {
-                ceim::sumo::launch::kill_all();
-                std::process::exit(130);
-            }
-        });
-    }
+    // First Ctrl-C: stop after the current step and write the summary; second: kill SUMO now.
+    let interrupt = crate::interrupt_flag(None);
     let opts = RunOptions { scenario: a.scenario, method: a.method, seed: a.seed, out: out.clone(), gui: a.gui, gui_delay_ms: a.delay, interrupt: Some(interrupt), guard: a.no_guard.then_some(false) };
     let s = run_once(&opts).with_context(|| format!("writing results into {}", out.display()))?;
     if !a.no_plots && out.join("vehicles.csv").exists() && !s.vehicles.is_empty() {
