@@ -13,7 +13,7 @@
 #[path = "closed_loop_support/mod.rs"]
 mod closed_loop_support;
 
-use ceim::output::{RunStatus, Summary};
+use ceim::report::output::{RunStatus, Summary};
 use ceim::sumo::run::{run, RunOptions};
 use closed_loop_support::{root, tmp_dir};
 

@@ -2,17 +2,11 @@
 //! `--jobs 1`, `--jobs 2`, and as two shards joined by `ceim merge`; the finished `runs.csv` is
 //! in run-id order whatever order the runs finished in.
 
-use ceim::batch::{read_dir, RunRecord};
+mod support;
+use support::{root, tmp_dir};
+use ceim::experiments::batch::{read_dir, RunRecord};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
-
-fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ceim-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 fn ceim(args: &[&str]) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_ceim")).current_dir(root()).args(args).output().unwrap();
@@ -30,7 +24,7 @@ fn batch(out: &Path, extra: &[&str]) -> String {
 
 /// The run ids of `runs.csv` in file order.
 fn file_order(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join(ceim::batch::RUNS_CSV)).unwrap();
+    let text = std::fs::read_to_string(dir.join(ceim::experiments::batch::RUNS_CSV)).unwrap();
     text.lines().skip(1).map(|l| l.split(',').next().unwrap_or_default().to_string()).collect()
 }
 

@@ -1,12 +1,12 @@
 //! Real-SUMO batch failure handling: a run whose SUMO is killed (SIGKILL from outside) becomes a
 //! row with status `error` and the message, and the other runs complete.
 
-use ceim::batch::read_dir;
+mod support;
+use support::{root};
+use ceim::experiments::batch::read_dir;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
 
 /// Pids of the processes named `name` whose parent is `ppid` (Linux /proc).
 fn children_named(ppid: u32, name: &str) -> Vec<u32> {

@@ -8,19 +8,12 @@
 //! - `--emit-sbatch K` prints a submit script with the batch's arguments and runs nothing (the
 //!   script is run on a real Slurm by `scripts/test-slurm`).
 
-use ceim::batch::{BatchSpec, MAX_RUNS};
+mod support;
+use support::{root, fresh_dir as tmp_dir};
+use ceim::experiments::batch::{BatchSpec, MAX_RUNS};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
-
-fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
-
-fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ceim-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn ceim(args: &[&str]) -> Output { Command::new(env!("CARGO_BIN_EXE_ceim")).current_dir(root()).args(args).output().unwrap() }
 
@@ -123,7 +116,7 @@ fn batch_status_counts_rows_per_shard() {
         assert!(r.status.success(), "{}", text(&r));
     }
     // Shard 1/3 has ids 0 and 3, shard 3/3 has id 2; shard 2/3 has no folder.
-    let st = ceim::batch::status(std::slice::from_ref(&shards)).unwrap();
+    let st = ceim::experiments::batch::status(std::slice::from_ref(&shards)).unwrap();
     assert_eq!(st.folders.iter().map(|f| (f.rows, f.expected)).collect::<Vec<_>>(), [(2, 2), (1, 1)]);
     assert_eq!(st.not_started, [2]);
     assert_eq!((st.rows(), st.expected(), st.complete()), (3, 5, false));
@@ -153,7 +146,7 @@ fn a_batch_whose_runs_all_failed_exits_non_zero() {
     let t = text(&r);
     assert_eq!(r.status.code(), Some(1), "{t}");
     assert!(t.contains("all 2 runs failed (run 0: timeout"), "{t}");
-    let (_, rows) = ceim::batch::read_dir(&out).unwrap();
+    let (_, rows) = ceim::experiments::batch::read_dir(&out).unwrap();
     assert_eq!(rows.len(), 2);
     assert!(rows.iter().all(|r| !r.ok));
     // The same batch with the scenario's own time limit: ok runs, exit 0.

@@ -2,19 +2,13 @@
 //! exactly N well-formed rows with ids 0..N once each; `merge` catches missing and doubled ids;
 //! `histogram.csv` counts equal `runs.csv`.
 
-use ceim::batch::{merge, read_dir, BatchError, RUNS_CSV};
+mod support;
+use support::{root, tmp_dir};
+use ceim::experiments::batch::{merge, read_dir, BatchError, RUNS_CSV};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
-
-fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ceim-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 const N: u64 = 5;
 

@@ -11,7 +11,7 @@ mod closed_loop_support;
 use ceim::sumo::run::{run, RunOptions};
 use closed_loop_support::{root, tmp_dir};
 
-fn run_unguarded(scenario: &str, seed: u64) -> ceim::output::Summary {
+fn run_unguarded(scenario: &str, seed: u64) -> ceim::report::output::Summary {
     let out = tmp_dir(&format!("occupancy-{}-{seed}", scenario.replace('/', "-")));
     let opts = RunOptions { scenario: root().join(scenario), method: "ce".parse().expect("method"), seed: Some(seed), out, gui: false, gui_delay_ms: None, interrupt: None, guard: Some(false) };
     run(&opts).unwrap_or_else(|e| panic!("{scenario} seed {seed}: {e}"))
@@ -23,7 +23,7 @@ fn executed_bodies_stay_inside_the_cells_the_im_checked() {
         for seed in 1..=3 {
             let s = run_unguarded(scenario, seed);
             let what = format!("{scenario} seed {seed}");
-            assert_eq!(s.status, ceim::output::RunStatus::Ok, "{what}: {:?}", s.message);
+            assert_eq!(s.status, ceim::report::output::RunStatus::Ok, "{what}: {:?}", s.message);
             assert!(!s.guard, "{what}: the guard must be off");
             assert!(s.occupancy_checks > 100, "{what}: {} checks", s.occupancy_checks);
             assert_eq!(s.occupancy_violations, 0, "{what}: bodies outside the checked cells");

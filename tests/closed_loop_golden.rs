@@ -8,7 +8,7 @@ mod closed_loop_support;
 use closed_loop_support::{root, run_scenario, tmp_dir};
 use serde_json::Value;
 
-use ceim::output::WALL_CLOCK_FIELDS as WALL_CLOCK;
+use ceim::report::output::WALL_CLOCK_FIELDS as WALL_CLOCK;
 
 fn close(path: &str, a: &Value, b: &Value, diffs: &mut Vec<String>) {
     match (a, b) {

@@ -1,14 +1,14 @@
 //! The paper scenarios (two vehicles, four four-vehicle cases) at lab and road scale, each run
 //! through a real SUMO: every vehicle arrives, SUMO reports no collision, no two vehicle bodies
-//! ever overlap (the geometric check of `ceim::metrics`), and the summary's
+//! ever overlap (the geometric check of `ceim::report::metrics`), and the summary's
 //! `d_min_m` equals the value recomputed from SUMO's own fcd output.
 
 mod closed_loop_support;
 
 use ceim::config::Scenario;
 use ceim::core::units::Meters;
-use ceim::metrics::{d_min_from_fcd, parse_fcd, parse_tripinfo};
-use ceim::output::RunStatus;
+use ceim::report::metrics::{d_min_from_fcd, parse_fcd, parse_tripinfo};
+use ceim::report::output::RunStatus;
 use closed_loop_support::{root, run_scenario, tmp_dir};
 use std::collections::HashMap;
 

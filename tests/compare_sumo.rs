@@ -4,12 +4,12 @@
 //! depends only on scenario, method and seed: no planner stage reads the clock, and every run
 //! has its own SUMO on a port no other live run of the process holds, checked to be that SUMO).
 
-use ceim::compare::runner::{compare, CompareOptions};
-use ceim::compare::CompareRow;
+mod support;
+use support::{root};
+use ceim::experiments::compare::runner::{compare, CompareOptions};
+use ceim::experiments::compare::CompareRow;
 use ceim::sumo::method::MethodId;
 use std::path::PathBuf;
-
-fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
 
 fn opts(name: &str, scenarios: &[&str], methods: &[&str], seeds: u32, jobs: usize) -> CompareOptions {
     let out = std::env::temp_dir().join(format!("ceim-compare-{name}-{}", std::process::id()));

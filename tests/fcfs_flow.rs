@@ -11,7 +11,7 @@
 mod closed_loop_support;
 
 use ceim::config::Scenario;
-use ceim::output::{RunStatus, Summary};
+use ceim::report::output::{RunStatus, Summary};
 use closed_loop_support::{root, run_scenario_with, tmp_dir};
 
 fn check_live(scenario: &str, s: &Summary) {

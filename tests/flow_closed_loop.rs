@@ -10,8 +10,8 @@
 mod closed_loop_support;
 
 use ceim::config::Scenario;
-use ceim::metrics::parse_tripinfo;
-use ceim::output::{RunStatus, Summary};
+use ceim::report::metrics::parse_tripinfo;
+use ceim::report::output::{RunStatus, Summary};
 use std::path::Path;
 use closed_loop_support::{root, run_scenario, tmp_dir};
 

@@ -5,12 +5,12 @@
 //! `guard = false`; with the guard on (the default) the same run is collision-free because the
 //! guard stopped vehicles, and the rows say `guard = true`.
 
-use ceim::compare::runner::{compare, CompareOptions};
-use ceim::compare::CompareRow;
-use ceim::output::Summary;
+mod support;
+use support::{root};
+use ceim::experiments::compare::runner::{compare, CompareOptions};
+use ceim::experiments::compare::CompareRow;
+use ceim::report::output::Summary;
 use std::path::PathBuf;
-
-fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
 
 fn ne_case3(guard: Option<bool>, name: &str) -> (CompareRow, Summary, String) {
     let out = std::env::temp_dir().join(format!("ceim-guard-{name}-{}", std::process::id()));

@@ -10,13 +10,13 @@
 //! a permissive green (`g`) must yield to every conflicting green. The major-road variants
 //! (`[sumo] major_road`) are checked for whose right of way and which phase comes first.
 
+mod support;
+use support::{root};
 use ceim::config::Scenario;
 use ceim::core::units::Point2;
 use ceim::sumo::net::{Junction, Network};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-
-fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
 
 /// Every `.net.xml` under `sumo-nets/<scale>/`, by scale.
 fn nets() -> BTreeMap<String, Vec<PathBuf>> {

@@ -3,7 +3,7 @@
 //! re-solved with Clarabel and the refiner's settings, and must give the verdict the refiner
 //! recorded in its `ceim` object (infeasible stays infeasible). See ARCHITECTURE.md.
 
-use ceim::qp_dumps::{agrees, resolve};
+use ceim::report::qp_dumps::{agrees, resolve};
 use std::path::PathBuf;
 
 #[test]

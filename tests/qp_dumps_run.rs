@@ -5,7 +5,7 @@
 
 mod closed_loop_support;
 
-use ceim::qp_dumps::{agrees, resolve, DumpFile};
+use ceim::report::qp_dumps::{agrees, resolve, DumpFile};
 use closed_loop_support::{root, run_scenario, tmp_dir};
 use std::path::{Path, PathBuf};
 
@@ -35,7 +35,7 @@ fn capped_scenario(dir: &Path, cap: usize) -> String {
 fn run_writes_reloadable_dumps_counted_in_the_summary() {
     let out = tmp_dir("qp-dumps-default");
     let s = run_scenario("tests/fixtures/scenarios/two-vehicle-paper-motion.toml", &out, Some(7));
-    assert_eq!(s.status, ceim::output::RunStatus::Ok, "{:?}", s.message);
+    assert_eq!(s.status, ceim::report::output::RunStatus::Ok, "{:?}", s.message);
     let files = dump_files(&out);
     assert!(s.qp_fallbacks > 0, "the scenario is chosen for its fallbacks");
     assert!(!files.is_empty());
@@ -43,14 +43,14 @@ fn run_writes_reloadable_dumps_counted_in_the_summary() {
     assert!(s.qp_dumps_written + s.qp_dumps_skipped <= s.qp_fallbacks);
     assert!(s.qp_fallbacks_controlled <= s.qp_fallbacks);
     // summary.json on disk says the same
-    let on_disk: ceim::output::Summary = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let on_disk: ceim::report::output::Summary = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!((on_disk.qp_fallbacks, on_disk.qp_dumps_written, on_disk.qp_dumps_skipped), (s.qp_fallbacks, s.qp_dumps_written, s.qp_dumps_skipped));
     let mut seen = std::collections::HashSet::new();
     for f in &files {
         let d: DumpFile = serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap();
         assert_eq!(d.ceim.seed, 7);
         let name = f.file_name().unwrap().to_string_lossy().into_owned();
-        assert_eq!(name, ceim::qp_dumps::file_name(ceim::core::units::Seconds(d.ceim.time_s), &d.ceim.vehicle));
+        assert_eq!(name, ceim::report::qp_dumps::file_name(ceim::core::units::Seconds(d.ceim.time_s), &d.ceim.vehicle));
         assert!(seen.insert((d.ceim.vehicle.clone(), d.ceim.kind.clone(), d.ceim.status.clone())), "one dump per vehicle and reason: {name}");
         let (meta, status) = resolve(f).unwrap();
         assert!(agrees(&meta, status), "{name}: recorded {}, Clarabel says {status:?}", meta.reason);
@@ -67,7 +67,7 @@ fn the_cap_is_honoured_and_the_rest_counted() {
     let scenario = capped_scenario(&dir, 1);
     let out = dir.join("out");
     let s = run_scenario(&scenario, &out, Some(7));
-    assert_eq!(s.status, ceim::output::RunStatus::Ok, "{:?}", s.message);
+    assert_eq!(s.status, ceim::report::output::RunStatus::Ok, "{:?}", s.message);
     assert_eq!(dump_files(&out).len(), 1);
     assert_eq!(s.qp_dumps_written, 1);
     assert!(s.qp_dumps_skipped >= 1, "the uncapped run writes more than one");

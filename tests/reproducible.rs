@@ -3,18 +3,12 @@
 //! everything a run must not depend on: each seeds its `HashMap`s at random, and the two run at
 //! the same time so that they are scheduled (and timed) differently.
 
-use ceim::output::WALL_CLOCK_FIELDS;
+mod support;
+use support::{root, tmp_dir};
+use ceim::report::output::WALL_CLOCK_FIELDS;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
-
-fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ceim-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 /// Runs `ceim` twice with the same arguments (plus `extra[k]` for run `k`) at the same time.
 fn twice(args: &[&str], extra: [&[&str]; 2]) -> [Output; 2] {

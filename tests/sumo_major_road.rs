@@ -3,12 +3,12 @@
 //! road drives through without slowing down and leaves first, the other one slows down for it
 //! (yields), with either road major. The run uses the matching net variant, and nobody collides.
 
-use ceim::output::{RunStatus, Summary};
+mod support;
+use support::{root};
+use ceim::report::output::{RunStatus, Summary};
 use ceim::sumo::run::{run, RunOptions};
 use std::collections::HashMap;
 use std::path::PathBuf;
-
-fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
 
 fn scenario(major: &str) -> String {
     let net = root().join("sumo-nets/lab/crossroad.net.xml");

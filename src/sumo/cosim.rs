@@ -35,8 +35,8 @@ use crate::core::planner::{Plan, PlannerError, Snapshot, StageClock, VehiclePlan
 use crate::core::refine::RefineStatus;
 use crate::core::settings::{Approach, PlannerSettings, Preference, Turn};
 use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
-use crate::metrics::{in_zone, Body, BrakeCounter, MinDistance, OverlapDetector};
-use crate::output::{join_f64, PlanRow, VehicleRow};
+use crate::report::metrics::{in_zone, Body, BrakeCounter, MinDistance, OverlapDetector};
+use crate::report::output::{join_f64, PlanRow, VehicleRow};
 use crate::sumo::inputs::route_edges;
 use crate::sumo::method::MethodId;
 use crate::sumo::net::{polyline_length, LanePath, NetError, Network};

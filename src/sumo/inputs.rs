@@ -144,8 +144,8 @@ pub fn route_xml(net: &Network, scenario: &Scenario) -> Result<String, InputsErr
     let index: std::collections::HashMap<&str, usize> = scenario.vehicles.iter().enumerate().map(|(i, v)| (v.id.as_str(), i)).collect();
     for v in &order {
         let pos = depart_pos(net, scenario, v)?;
-        // The colour of the vehicle in ceim's figures (`crate::plot::vehicle_color`), for sumo-gui.
-        let color = rgb(crate::plot::COLORS[index.get(v.id.as_str()).copied().unwrap_or(0) % crate::plot::COLORS.len()]);
+        // The colour of the vehicle in ceim's figures (`crate::report::plot::vehicle_color`), for sumo-gui.
+        let color = rgb(crate::report::plot::COLORS[index.get(v.id.as_str()).copied().unwrap_or(0) % crate::report::plot::COLORS.len()]);
         // Placed vehicles are inserted exactly where the scenario puts them; generated (flow)
         // vehicles keep SUMO's insertion checks, so a queue reaching their insertion point delays
         // them (tripinfo departDelay) instead of inserting them into it.

@@ -7,12 +7,12 @@
 
 use crate::config::Scenario;
 use crate::sumo::method::MethodId;
-use crate::flows::FlowMetrics;
+use crate::report::flows::FlowMetrics;
 use crate::core::planner::StageClock;
 use crate::core::units::Seconds;
-use crate::metrics::{parse_collisions, parse_tripinfo};
-use crate::qp_dumps::DumpWriter;
-use crate::output::{CsvLog, OutputError, RunStatus, Stat, StageStats, Summary, VehicleSummary, Versions};
+use crate::report::metrics::{parse_collisions, parse_tripinfo};
+use crate::report::qp_dumps::DumpWriter;
+use crate::report::output::{CsvLog, OutputError, RunStatus, Stat, StageStats, Summary, VehicleSummary, Versions};
 use crate::sumo::cosim::{Command, Controller, StepOutput};
 use crate::sumo::inputs::{prepare, SumoFiles};
 use crate::sumo::launch::{LaunchOptions, Sumo};

@@ -2,20 +2,14 @@
 //! temporary folder.
 #![allow(dead_code)]
 
-use ceim::output::Summary;
+use ceim::report::output::Summary;
 use ceim::sumo::run::{run, RunOptions};
 use std::path::{Path, PathBuf};
 
-/// The crate root.
-pub fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
-
-/// A fresh, empty temporary folder for one test.
-pub fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ceim-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+#[path = "../support/mod.rs"]
+mod support;
+/// The repository root; a fresh, empty temporary folder for one test.
+pub use support::{fresh_dir as tmp_dir, root};
 
 /// Run `scenario` (path relative to the crate root) with CE into `out`.
 pub fn run_scenario(scenario: &str, out: &Path, seed: Option<u64>) -> Summary { run_scenario_with(scenario, out, seed, "ce") }

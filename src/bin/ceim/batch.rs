@@ -1,11 +1,11 @@
 //! `ceim batch SCENARIO.toml --runs N [--sigma-alpha A] [--sigma-beta B] [--method M] [--seed S]
 //! [--jobs J] [--out DIR] [--resume] [--shard I/K] [--no-safety-layer] [--no-guard] [--keep-runs]
 //! [--emit-sbatch K]`:
-//! a Monte Carlo batch over preference noise (see `ceim::batch`). Writes `DIR/runs.csv`,
+//! a Monte Carlo batch over preference noise (see `ceim::experiments::batch`). Writes `DIR/runs.csv`,
 //! `DIR/batch.json`, `DIR/histogram.csv` and `DIR/histogram.svg`; prints a summary. Exit code 1
 //! when every run of the folder failed, 130 when interrupted.
 
-use ceim::batch::{run_batch, summary_text, write_histogram, BatchOptions, Noise, Progress, Shard};
+use ceim::experiments::batch::{run_batch, summary_text, write_histogram, BatchOptions, Noise, Progress, Shard};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -16,7 +16,7 @@ pub struct Args {
     /// The scenario file (TOML); its vehicles' alpha/beta are the means of the noise.
     scenario: PathBuf,
     /// Number of runs of the whole batch (ids 0..N, all shards together), 1..=10000000
-    /// (`ceim::batch::MAX_RUNS`).
+    /// (`ceim::experiments::batch::MAX_RUNS`).
     #[arg(long)]
     runs: u64,
     /// Standard deviation of the Gaussian noise on each vehicle's alpha (dimensionless).

@@ -15,11 +15,11 @@ pub struct Args {
 
 /// Run the subcommand.
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
-    let st = ceim::batch::status(&a.dirs)?;
+    let st = ceim::experiments::batch::status(&a.dirs)?;
     let s = &st.folders[0].spec;
     let shards = s.shard.map_or("no shards".to_string(), |k| format!("{} shards", k.count));
     println!("batch {} ({}), method {}, seed {}, {} runs, {shards}", s.scenario_name, s.scenario, s.method, s.seed, s.runs);
-    let line = |f: &ceim::batch::FolderStatus| {
+    let line = |f: &ceim::experiments::batch::FolderStatus| {
         let name = f.spec.shard.map_or("batch".to_string(), |k| format!("shard {k}"));
         let state = if f.rows == f.expected { "complete" } else if f.rows == 0 { "no row yet" } else { "running or stopped" };
         println!("{name}: {}/{} rows ({} ok, {} error), {state}  {}", f.rows, f.expected, f.ok, f.rows - f.ok, f.dir.display());

@@ -4,7 +4,7 @@
 //! `DIR/space_time/<scenario>-<method>.svg` and every run's folder under `DIR/runs/`.
 
 use anyhow::Context;
-use ceim::compare::runner::{compare, CompareOptions};
+use ceim::experiments::compare::runner::{compare, CompareOptions};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;

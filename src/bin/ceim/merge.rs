@@ -18,8 +18,8 @@ pub struct Args {
 
 /// Run the subcommand.
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
-    let (spec, rows) = ceim::batch::merge(&a.dirs, &a.out)?;
-    print!("{}", ceim::batch::summary_text(&spec, &rows));
+    let (spec, rows) = ceim::experiments::batch::merge(&a.dirs, &a.out)?;
+    print!("{}", ceim::experiments::batch::summary_text(&spec, &rows));
     println!("merged {} folders, {} rows -> {}", a.dirs.len(), rows.len(), a.out.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -94,7 +94,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
     let clock = InstantClock::new();
     let plan = planner.step(&snapshot, &clock)?;
     if let Some(dir) = &args.dump_dir {
-        let mut w = ceim::qp_dumps::DumpWriter::new(dir, sc.output.max_qp_dumps, &sc.name, seed);
+        let mut w = ceim::report::qp_dumps::DumpWriter::new(dir, sc.output.max_qp_dumps, &sc.name, seed);
         w.record(snapshot.time, &plan)?;
         eprintln!("{} refinement fallbacks, {} QP dumps written to {}, {} skipped", w.fallbacks, w.written, dir.display(), w.skipped);
     }

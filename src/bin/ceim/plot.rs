@@ -15,14 +15,14 @@ pub struct Args {
 /// Run the subcommand.
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let mut files = Vec::new();
-    let is_batch = a.dir.join(ceim::batch::BATCH_JSON).exists();
+    let is_batch = a.dir.join(ceim::experiments::batch::BATCH_JSON).exists();
     if is_batch {
-        let (spec, rows) = ceim::batch::read_dir(&a.dir)?;
-        files.extend(ceim::batch::write_histogram(&a.dir, &spec, &rows)?);
-        eprint!("{}", ceim::batch::summary_text(&spec, &rows));
+        let (spec, rows) = ceim::experiments::batch::read_dir(&a.dir)?;
+        files.extend(ceim::experiments::batch::write_histogram(&a.dir, &spec, &rows)?);
+        eprint!("{}", ceim::experiments::batch::summary_text(&spec, &rows));
     }
     if !is_batch || a.dir.join("summary.json").exists() {
-        files.extend(ceim::plot::plot_dir(&a.dir)?);
+        files.extend(ceim::report::plot::plot_dir(&a.dir)?);
     }
     for f in files {
         println!("{}", f.display());

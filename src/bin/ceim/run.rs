@@ -55,7 +55,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let opts = RunOptions { scenario: a.scenario, method: a.method, seed: a.seed, out: out.clone(), gui: a.gui, gui_delay_ms: a.delay, interrupt: Some(interrupt), guard: a.no_guard.then_some(false) };
     let s = run_once(&opts).with_context(|| format!("writing results into {}", out.display()))?;
     if !a.no_plots && out.join("vehicles.csv").exists() && !s.vehicles.is_empty() {
-        if let Err(e) = ceim::plot::plot_dir(&out) {
+        if let Err(e) = ceim::report::plot::plot_dir(&out) {
             eprintln!("ceim: plots: {e}");
         }
     }

@@ -6,7 +6,7 @@
 //! - `probabilities.svg`: the paper's "preference vs recommended probabilities" bars for one
 //!   planning cycle (the cycle where the CE recommendation lowered the risk objective most).
 
-use crate::output::{read_csv, split_f64, OutputError, PlanRow, Summary, VehicleRow};
+use crate::report::output::{read_csv, split_f64, OutputError, PlanRow, Summary, VehicleRow};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -408,7 +408,7 @@ mod tests {
             method: "ce".into(),
             seed: 1,
             versions: Default::default(),
-            status: crate::output::RunStatus::Ok,
+            status: crate::report::output::RunStatus::Ok,
             message: None,
             t_total_s: None,
             d_min_m: None,

@@ -3,7 +3,7 @@
 //! warm-up excluded. Pure: trips in, numbers out.
 
 use crate::config::FlowSpec;
-use crate::metrics::TripInfo;
+use crate::report::metrics::TripInfo;
 use serde::{Deserialize, Serialize};
 
 /// The metrics of one flow run (in `summary.json` as `flow`).

@@ -4,7 +4,7 @@
 //! The CSV files are written incrementally and flushed after every step / cycle, so a run that
 //! dies keeps everything up to the failure. Every row carries the run's seed.
 
-use crate::metrics::{ClosestPair, CollisionEvent, OverlapEvent};
+use crate::report::metrics::{ClosestPair, CollisionEvent, OverlapEvent};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -104,7 +104,7 @@ pub struct Stat {
 impl Stat {
     /// From a sample (seconds); zeros when empty.
     pub fn of(xs: &[f64]) -> Stat {
-        crate::metrics::median_p95(xs).map(|(m, p)| Stat { median_s: m, p95_s: p }).unwrap_or_default()
+        crate::report::metrics::median_p95(xs).map(|(m, p)| Stat { median_s: m, p95_s: p }).unwrap_or_default()
     }
 }
 
@@ -138,7 +138,7 @@ pub struct VehicleSummary {
     pub length_m: f64,
     /// Whether it reached the end of its route.
     pub arrived: bool,
-    /// Stops after moving (see `crate::metrics`): the vehicle's stops.
+    /// Stops after moving (see `crate::report::metrics`): the vehicle's stops.
     pub brakes: u32,
     /// Largest |jerk| of its executed motion while the controller drove it (SUMO's accelerations
     /// differenced over one SUMO step), m/s³; 0 when it was never driven (`sumo-*` methods).
@@ -192,7 +192,7 @@ pub struct Summary {
     pub collisions: usize,
     /// SUMO's collision output entries.
     pub collision_events: Vec<CollisionEvent>,
-    /// Episodes of two vehicle bodies overlapping (geometric check, see `crate::metrics`).
+    /// Episodes of two vehicle bodies overlapping (geometric check, see `crate::report::metrics`).
     pub overlaps: usize,
     /// The overlap episodes.
     pub overlap_events: Vec<OverlapEvent>,
@@ -249,7 +249,7 @@ pub struct Summary {
     /// Of those, the ones whose body covered a cell outside them (0: the plan is the motion).
     #[serde(default)]
     pub occupancy_violations: u64,
-    /// Failed refinement QPs written to `qp-dumps/` (see `crate::qp_dumps`).
+    /// Failed refinement QPs written to `qp-dumps/` (see `crate::report::qp_dumps`).
     #[serde(default)]
     pub qp_dumps_written: u64,
     /// Failed refinement QPs not written (repeated vehicle and reason, or past
@@ -282,7 +282,7 @@ pub struct Summary {
     pub cycles_over_budget: u64,
     /// Continuous-traffic metrics (scenarios with a `[flow]` section), from SUMO's tripinfo.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub flow: Option<crate::flows::FlowMetrics>,
+    pub flow: Option<crate::report::flows::FlowMetrics>,
 }
 
 impl Summary {

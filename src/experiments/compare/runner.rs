@@ -10,7 +10,7 @@
 
 use super::{figures, flows, summarize, table_md, CompareRow};
 use crate::config::Scenario;
-use crate::output::{read_csv, Summary, VehicleRow};
+use crate::report::output::{read_csv, Summary, VehicleRow};
 use crate::sumo::method::MethodId;
 use crate::sumo::run::{run, RunOptions};
 use std::path::{Path, PathBuf};
@@ -212,7 +212,7 @@ pub fn compare(opts: &CompareOptions) -> Result<Vec<CompareRow>, CompareError> {
         if vrows.is_empty() {
             continue;
         }
-        let mut svg = crate::plot::space_time_svg(&summary, &vrows);
+        let mut svg = crate::report::plot::space_time_svg(&summary, &vrows);
         svg = svg.replacen(": space-time", &format!(" — {} (seed {}): space-time", job.method, job.seed), 1);
         write(&opts.out.join("space_time").join(format!("{}-{}.svg", dir_name(&job.scenario), dir_name(job.method.name()))), &svg)?;
     }

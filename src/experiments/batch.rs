@@ -27,7 +27,7 @@
 
 use crate::config::{ConfigError, Scenario};
 use crate::core::settings::Preference;
-use crate::output::RunStatus;
+use crate::report::output::RunStatus;
 use crate::sumo::method::MethodId;
 use crate::sumo::run::{run, RunOptions};
 use rand::{RngExt, SeedableRng};
@@ -652,7 +652,7 @@ impl BatchOptions {
     pub fn validate(&self) -> Result<(), BatchError> {
         if self.runs == 0 || self.runs > MAX_RUNS {
             return Err(BatchError::Usage(format!(
-                "--runs {}: must be in 1..={MAX_RUNS} (ceim::batch::MAX_RUNS; for more, run several batches with different --seed)",
+                "--runs {}: must be in 1..={MAX_RUNS} (ceim::experiments::batch::MAX_RUNS; for more, run several batches with different --seed)",
                 self.runs
             )));
         }
@@ -1069,7 +1069,7 @@ pub fn write_histogram(dir: &Path, spec: &BatchSpec, records: &[RunRecord]) -> R
         if spec.safety_layer { "on" } else { "off" },
         if spec.guard { "on" } else { "off" }
     );
-    std::fs::write(&svg_f, crate::plot_hist::histogram_svg(&title, &h.counts, &PAPER_SHARES)).map_err(io(&svg_f))?;
+    std::fs::write(&svg_f, crate::report::plot_hist::histogram_svg(&title, &h.counts, &PAPER_SHARES)).map_err(io(&svg_f))?;
     Ok(vec![csv_f, svg_f])
 }
 

@@ -4,7 +4,7 @@
 //! one line per method). Pure: summaries in, strings out.
 
 use super::MeanStd;
-use crate::output::Summary;
+use crate::report::output::Summary;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
