@@ -39,12 +39,13 @@ pub enum OutputError {
 }
 
 /// How a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum RunStatus {
     /// Every vehicle arrived (collisions, if any, are reported separately).
     Ok,
     /// Still running (the summary is rewritten at the end; seen only if the process was killed).
+    #[default]
     Running,
     /// The scenario or network could not be prepared.
     SetupError,
@@ -165,7 +166,8 @@ pub const WALL_CLOCK_FIELDS: &[&str] =
     &["stages", "planner_capacity_hz", "controller_step", "sumo_step", "wall_time_s", "sumo_launch_s", "planning_wall_s", "real_time_factor", "cycles_over_budget"];
 
 /// `summary.json`. Wall-clock fields: [`WALL_CLOCK_FIELDS`] (marked "wall clock" below).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// `Default`: an empty summary of a run that is starting (status `running`, every count 0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Summary {
     /// Scenario name.
     pub scenario: String,
