@@ -6,7 +6,7 @@ mod support;
 use support::{root, tmp_dir};
 use ceim::experiments::batch::{merge, read_dir, BatchError, RUNS_CSV};
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 

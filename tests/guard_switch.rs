@@ -10,7 +10,6 @@ use support::{root};
 use ceim::experiments::compare::runner::{compare, CompareOptions};
 use ceim::experiments::compare::CompareRow;
 use ceim::report::output::Summary;
-use std::path::PathBuf;
 
 fn ne_case3(guard: Option<bool>, name: &str) -> (CompareRow, Summary, String) {
     let out = std::env::temp_dir().join(format!("ceim-guard-{name}-{}", std::process::id()));

@@ -4,7 +4,7 @@
 
 use ceim::report::output::Summary;
 use ceim::sumo::run::{run, RunOptions};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 #[path = "../support/mod.rs"]
 mod support;
