@@ -4,19 +4,19 @@
 //! depends only on scenario, method and seed: no planner stage reads the clock, and every run
 //! has its own SUMO on a port no other live run of the process holds, checked to be that SUMO).
 
-use ceim::compare::runner::{compare, CompareOptions};
-use ceim::compare::CompareRow;
-use ceim::sumo::run::METHODS;
+mod support;
+use support::{root};
+use ceim::experiments::compare::runner::{compare, CompareOptions};
+use ceim::experiments::compare::CompareRow;
+use ceim::sumo::method::MethodId;
 use std::path::PathBuf;
-
-fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
 
 fn opts(name: &str, scenarios: &[&str], methods: &[&str], seeds: u32, jobs: usize) -> CompareOptions {
     let out = std::env::temp_dir().join(format!("ceim-compare-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     CompareOptions {
         scenarios: scenarios.iter().map(|s| root().join("scenarios/paper").join(format!("{s}.toml"))).collect(),
-        methods: methods.iter().map(|s| s.to_string()).collect(),
+        methods: methods.iter().map(|s| s.parse().expect("method")).collect(),
         seeds,
         out,
         jobs,
@@ -32,9 +32,10 @@ fn show(rows: &[CompareRow]) -> String {
 
 #[test]
 fn every_method_completes_the_two_vehicle_scenario() {
-    let o = opts("all", &["two-vehicle"], METHODS, 1, 2);
+    let all: Vec<&str> = MethodId::ALL.iter().map(|m| m.name()).collect();
+    let o = opts("all", &["two-vehicle"], &all, 1, 2);
     let rows = compare(&o).expect("compare");
-    assert_eq!(rows.len(), METHODS.len());
+    assert_eq!(rows.len(), MethodId::ALL.len());
     for r in &rows {
         assert_eq!(r.status, "ok", "{}", show(&rows));
         assert!(r.t_total_s.is_some_and(|t| t > 0.0) && r.d_min_m.is_some(), "{}", show(&rows));

@@ -5,19 +5,18 @@
 //! `guard = false`; with the guard on (the default) the same run is collision-free because the
 //! guard stopped vehicles, and the rows say `guard = true`.
 
-use ceim::compare::runner::{compare, CompareOptions};
-use ceim::compare::CompareRow;
-use ceim::output::Summary;
-use std::path::PathBuf;
-
-fn root() -> PathBuf { PathBuf::from(env!("CARGO_MANIFEST_DIR")) }
+mod support;
+use support::{root};
+use ceim::experiments::compare::runner::{compare, CompareOptions};
+use ceim::experiments::compare::CompareRow;
+use ceim::report::output::Summary;
 
 fn ne_case3(guard: Option<bool>, name: &str) -> (CompareRow, Summary, String) {
     let out = std::env::temp_dir().join(format!("ceim-guard-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let o = CompareOptions {
         scenarios: vec![root().join("scenarios/paper/four-vehicle-3.toml")],
-        methods: vec!["ne".into()],
+        methods: vec![ceim::sumo::method::MethodId::Ne],
         seeds: 1,
         out: out.clone(),
         jobs: 1,

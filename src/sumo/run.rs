@@ -5,13 +5,14 @@
 //! and writes a summary whose `status` says why; [`run`] returns that summary and the caller
 //! turns a non-ok status into a non-zero exit code.
 
-use crate::config::{MajorRoad, Scenario};
-use crate::flows::FlowMetrics;
+use crate::config::Scenario;
+use crate::sumo::method::MethodId;
+use crate::report::flows::FlowMetrics;
 use crate::core::planner::StageClock;
 use crate::core::units::Seconds;
-use crate::metrics::{parse_collisions, parse_tripinfo};
-use crate::qp_dumps::DumpWriter;
-use crate::output::{CsvLog, OutputError, RunStatus, Stat, StageStats, Summary, VehicleSummary, Versions};
+use crate::report::metrics::{parse_collisions, parse_tripinfo};
+use crate::report::qp_dumps::DumpWriter;
+use crate::report::output::{CsvLog, OutputError, RunStatus, Stat, StageStats, Summary, VehicleSummary, Versions};
 use crate::sumo::cosim::{Command, Controller, StepOutput};
 use crate::sumo::inputs::{prepare, SumoFiles};
 use crate::sumo::launch::{LaunchOptions, Sumo};
@@ -27,8 +28,8 @@ use std::time::Instant;
 pub struct RunOptions {
     /// The scenario file.
     pub scenario: PathBuf,
-    /// Planning method (one of [`METHODS`]).
-    pub method: String,
+    /// Planning method.
+    pub method: MethodId,
     /// Seed override (default: the scenario's).
     pub seed: Option<u64>,
     /// Result folder (created; existing files are overwritten).
@@ -69,43 +70,6 @@ impl StageClock for WallClock {
     fn now(&self) -> Seconds { Seconds(self.0.elapsed().as_secs_f64()) }
 }
 
-/// The methods `ceim run` knows: the planner methods (`core::baselines`) and SUMO's own junction
-/// control on the net variants of `scripts/build-net-variants`.
-pub const METHODS: &[&str] = &[
-    "ce",
-    "fcfs",
-    "ne",
-    "mpc",
-    "sumo-priority",
-    "sumo-right-before-left",
-    "sumo-allway-stop",
-    "sumo-tls-static",
-    "sumo-tls-actuated",
-];
-
-/// The net of a `sumo-*` method: the scenario's net (`<stem>.net.xml`, a priority junction with
-/// the east-west road major) or its variant next to it, `<stem>-<variant>.net.xml`; with the
-/// north-south road major (`[sumo] major_road`) `<stem>-major_ns.net.xml` for `sumo-priority` and
-/// `<stem>-major_ns-<variant>.net.xml` for the signal programs (right-before-left and all-way stop
-/// have no major road). `None` for planner methods. Built by `scripts/build-net-variants`.
-pub fn variant_net(net: &Path, method: &str, major: MajorRoad) -> Option<PathBuf> {
-    let (variant, has_major) = match method {
-        "sumo-priority" => ("", true),
-        "sumo-right-before-left" => ("-right_before_left", false),
-        "sumo-allway-stop" => ("-allway_stop", false),
-        "sumo-tls-static" => ("-tls_static", true),
-        "sumo-tls-actuated" => ("-tls_actuated", true),
-        _ => return None,
-    };
-    let major = if has_major && major == MajorRoad::NorthSouth { "-major_ns" } else { "" };
-    if variant.is_empty() && major.is_empty() {
-        return Some(net.to_path_buf());
-    }
-    let name = net.file_name()?.to_string_lossy();
-    let stem = name.strip_suffix(".net.xml").unwrap_or(&name);
-    Some(net.with_file_name(format!("{stem}{major}{variant}.net.xml")))
-}
-
 /// Method counters of a run, written to `method.json` next to `summary.json`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MethodReport {
@@ -144,46 +108,12 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
     let mut summary = Summary {
         scenario: String::new(),
         scenario_file: opts.scenario.display().to_string(),
-        method: opts.method.clone(),
+        method: opts.method.name().to_string(),
         seed: opts.seed.unwrap_or(0),
         versions: Versions { ceim: env!("CARGO_PKG_VERSION").to_string(), sumo: String::new() },
         status: RunStatus::Running,
-        message: None,
-        t_total_s: None,
-        d_min_m: None,
-        d_min_at: None,
-        collisions: 0,
-        collision_events: Vec::new(),
-        overlaps: 0,
-        overlap_events: Vec::new(),
-        planning_cycles: 0,
-        planner_capacity_hz: 0.0,
-        planning_period_s: 0.0,
-        ce_fallbacks: 0,
-        ce_status_counts: Default::default(),
         guard: opts.guard.unwrap_or(true),
-        guard_interventions: 0,
-        deadlock_breaks: 0,
-        qp_fallbacks: 0,
-        qp_fallbacks_controlled: 0,
-        controlled_plan_cycles: 0,
-        refine_fallback_share: 0.0,
-        max_jerk_mps3: 0.0,
-        occupancy_checks: 0,
-        occupancy_violations: 0,
-        qp_dumps_written: 0,
-        qp_dumps_skipped: 0,
-        stages: StageStats::default(),
-        controller_step: Stat::default(),
-        sumo_step: Stat::default(),
-        sim_time_s: 0.0,
-        wall_time_s: 0.0,
-        sumo_launch_s: 0.0,
-        planning_wall_s: 0.0,
-        real_time_factor: 0.0,
-        vehicles: Vec::new(),
-        cycles_over_budget: 0,
-        flow: None,
+        ..Summary::default()
     };
     let result = run_inner(opts, &mut summary);
     if let Err(f) = result {
@@ -199,9 +129,6 @@ pub fn run(opts: &RunOptions) -> Result<Summary, RunError> {
 }
 
 fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
-    if !METHODS.contains(&opts.method.as_str()) {
-        return Err(fail(RunStatus::SetupError, format!("unknown method {:?} (known: {})", opts.method, METHODS.join(", "))));
-    }
     let mut scenario = Scenario::load(&opts.scenario).map_err(|e| fail(RunStatus::SetupError, e))?;
     if !scenario.sumo.net.exists() {
         // Name the field; without it the default path alone would read as ceim's own fault.
@@ -220,7 +147,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
             },
         ));
     }
-    if let Some(net) = variant_net(&scenario.sumo.net, &opts.method, scenario.sumo.major_road) {
+    if let Some(net) = opts.method.variant_net(&scenario.sumo.net, scenario.sumo.major_road) {
         if !net.exists() {
             return Err(fail(RunStatus::SetupError, format!("method {}: net {} does not exist (run scripts/build-net-variants)", opts.method, net.display())));
         }
@@ -238,7 +165,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     let net = Network::load(&scenario.sumo.net).map_err(|e| fail(RunStatus::SetupError, e))?;
     let files = SumoFiles::in_dir(&opts.out.join("sumo"));
     let args = prepare(&net, &scenario, seed, &files).map_err(|e| fail(RunStatus::SetupError, e))?;
-    let mut ctl = Controller::with_method(&scenario, &net, seed, &opts.method).map_err(|e| fail(RunStatus::SetupError, e))?;
+    let mut ctl = Controller::with_method(&scenario, &net, seed, opts.method).map_err(|e| fail(RunStatus::SetupError, e))?;
     let out_err = |e: OutputError| fail(RunStatus::SetupError, e);
     let mut vlog = CsvLog::create(&opts.out.join("vehicles.csv")).map_err(out_err)?;
     let mut plog = CsvLog::create(&opts.out.join("plans.csv")).map_err(out_err)?;
@@ -351,13 +278,15 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     }
 
     // Metrics.
-    summary.planning_cycles = ctl.cycles;
+    let st = &ctl.stats;
+    let sv = ctl.supervisor_stats();
+    summary.planning_cycles = st.cycles;
     let report = MethodReport {
-        method: opts.method.clone(),
-        cycles: ctl.cycles,
-        executed_conflicts: ctl.executed_conflicts,
-        holds: ctl.holds,
-        fallbacks: ctl.method_fallbacks,
+        method: opts.method.name().to_string(),
+        cycles: st.cycles,
+        executed_conflicts: st.executed_conflicts,
+        holds: st.holds,
+        fallbacks: st.method_fallbacks,
         net: scenario.sumo.net.display().to_string(),
     };
     if let Ok(text) = serde_json::to_string_pretty(&report) {
@@ -367,37 +296,37 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
             }
         }
     }
-    summary.ce_fallbacks = ctl.ce_fallbacks;
-    summary.ce_status_counts = ctl.ce_status_counts.clone();
-    summary.guard_interventions = ctl.guard_interventions;
-    summary.deadlock_breaks = ctl.deadlock_breaks;
+    summary.ce_fallbacks = st.ce_fallbacks;
+    summary.ce_status_counts = st.ce_status_counts.clone();
+    summary.guard_interventions = sv.guard_interventions;
+    summary.deadlock_breaks = sv.deadlock_breaks;
     summary.qp_fallbacks = dumps.fallbacks;
-    summary.qp_fallbacks_controlled = ctl.qp_fallbacks_controlled;
-    summary.controlled_plan_cycles = ctl.controlled_plan_cycles;
-    summary.refine_fallback_share = if ctl.controlled_plan_cycles > 0 { ctl.qp_fallbacks_controlled as f64 / ctl.controlled_plan_cycles as f64 } else { 0.0 };
-    summary.max_jerk_mps3 = ctl.max_jerk_mps3;
-    summary.occupancy_checks = ctl.occupancy_checks;
-    summary.occupancy_violations = ctl.occupancy_violations;
+    summary.qp_fallbacks_controlled = sv.qp_fallbacks_controlled;
+    summary.controlled_plan_cycles = sv.controlled_plan_cycles;
+    summary.refine_fallback_share = if sv.controlled_plan_cycles > 0 { sv.qp_fallbacks_controlled as f64 / sv.controlled_plan_cycles as f64 } else { 0.0 };
+    summary.max_jerk_mps3 = st.max_jerk_mps3;
+    summary.occupancy_checks = st.occupancy_checks;
+    summary.occupancy_violations = st.occupancy_violations;
     summary.qp_dumps_written = dumps.written;
     summary.qp_dumps_skipped = dumps.skipped;
-    summary.cycles_over_budget = ctl.cycles_over_budget;
-    let s = &ctl.stage_samples;
+    summary.cycles_over_budget = st.cycles_over_budget;
+    let s = &st.stages;
     summary.stages = StageStats {
-        library: Stat::of(&s[0]),
-        risk: Stat::of(&s[1]),
-        ce: Stat::of(&s[2]),
-        sample: Stat::of(&s[3]),
-        refine: Stat::of(&s[4]),
-        cycle: Stat::of(&s[5]),
+        library: Stat::of(&s.library),
+        risk: Stat::of(&s.risk),
+        ce: Stat::of(&s.ce),
+        sample: Stat::of(&s.sample),
+        refine: Stat::of(&s.refine),
+        cycle: Stat::of(&s.cycle),
     };
-    let total_plan: f64 = s[5].iter().sum();
+    let total_plan: f64 = s.cycle.iter().sum();
     summary.planning_wall_s = total_plan;
-    summary.planner_capacity_hz = if total_plan > 0.0 { s[5].len() as f64 / total_plan } else { 0.0 };
+    summary.planner_capacity_hz = if total_plan > 0.0 { s.cycle.len() as f64 / total_plan } else { 0.0 };
     summary.controller_step = Stat::of(&ctrl_times);
     summary.sumo_step = Stat::of(&step_times);
-    summary.overlaps = ctl.overlaps.events.len();
-    summary.overlap_events = ctl.overlaps.events.clone();
-    if let Some(p) = ctl.min_distance.result() {
+    summary.overlaps = st.overlaps.events.len();
+    summary.overlap_events = st.overlaps.events.clone();
+    if let Some(p) = st.min_distance.result() {
         summary.d_min_m = Some(p.d_m);
         summary.d_min_at = Some(p.clone());
     }
@@ -438,11 +367,11 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         }
         if let Some(flow) = &scenario.flow {
             let generated = scenario.vehicles.len() - scenario.generated_from.unwrap_or(scenario.vehicles.len());
-            summary.flow = Some(FlowMetrics::from_trips(flow, &trips, generated, ctl.max_in_zone));
+            summary.flow = Some(FlowMetrics::from_trips(flow, &trips, generated, ctl.stats.max_in_zone));
         }
     }
     loop_result?;
-    nothing_planned(ctl.cycles, planned_rows, unplanned.as_deref())?;
+    nothing_planned(ctl.stats.cycles, planned_rows, unplanned.as_deref())?;
     if let Some(v) = summary.vehicles.iter().find(|v| !v.arrived) {
         return Err(fail(RunStatus::Timeout, format!("vehicle {} never arrived", v.id)));
     }

@@ -1,16 +1,14 @@
 //! `ceim batch SCENARIO.toml --runs N [--sigma-alpha A] [--sigma-beta B] [--method M] [--seed S]
 //! [--jobs J] [--out DIR] [--resume] [--shard I/K] [--no-safety-layer] [--no-guard] [--keep-runs]
 //! [--emit-sbatch K]`:
-//! a Monte Carlo batch over preference noise (see `ceim::batch`). Writes `DIR/runs.csv`,
+//! a Monte Carlo batch over preference noise (see `ceim::experiments::batch`). Writes `DIR/runs.csv`,
 //! `DIR/batch.json`, `DIR/histogram.csv` and `DIR/histogram.svg`; prints a summary. Exit code 1
 //! when every run of the folder failed, 130 when interrupted.
 
-use ceim::batch::{run_batch, summary_text, write_histogram, BatchOptions, Noise, Progress, Shard};
+use ceim::experiments::batch::{run_batch, summary_text, write_histogram, BatchOptions, Noise, Progress, Shard};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 /// Arguments of `ceim batch`.
 #[derive(clap::Args)]
@@ -18,7 +16,7 @@ pub struct Args {
     /// The scenario file (TOML); its vehicles' alpha/beta are the means of the noise.
     scenario: PathBuf,
     /// Number of runs of the whole batch (ids 0..N, all shards together), 1..=10000000
-    /// (`ceim::batch::MAX_RUNS`).
+    /// (`ceim::experiments::batch::MAX_RUNS`).
     #[arg(long)]
     runs: u64,
     /// Standard deviation of the Gaussian noise on each vehicle's alpha (dimensionless).
@@ -96,7 +94,7 @@ fn sbatch_script(jobs: Option<usize>, opts: &BatchOptions, k: u64) -> anyhow::Re
         "--sigma-beta".into(),
         opts.noise.sigma_beta.to_string(),
         "--method".into(),
-        opts.method.clone(),
+        opts.method.name().to_string(),
     ];
     for (on, flag) in [(opts.no_safety_layer, "--no-safety-layer"), (opts.no_guard, "--no-guard"), (opts.keep_runs, "--keep-runs")] {
         if on {
@@ -188,24 +186,14 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         let stem = a.scenario.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "batch".into());
         PathBuf::from("results").join(format!("batch-{stem}"))
     });
-    let interrupt = Arc::new(AtomicBool::new(false));
-    {
-        let flag = interrupt.clone();
-        // First Ctrl-C: start no new run, stop the running ones (they write no row; --resume
-        // redoes them); second: kill every SUMO now and exit.
-        let _ = ctrlc::set_handler(move || {
-            if flag.swap(true, Ordering::SeqCst) {
-                ceim::sumo::launch::kill_all();
-                std::process::exit(130);
-            }
-            eprintln!("\nceim batch: interrupted; finishing (Ctrl-C again to kill SUMO now)");
-        });
-    }
+    // First Ctrl-C: start no new run, stop the running ones (they write no row; --resume redoes
+    // them); second: kill every SUMO now and exit.
+    let interrupt = crate::interrupt_flag(Some("ceim batch: interrupted; finishing (Ctrl-C again to kill SUMO now)"));
     let opts = BatchOptions {
         scenario: a.scenario,
         runs: a.runs,
         noise: Noise::new(a.sigma_alpha, a.sigma_beta)?,
-        method: a.method.name(),
+        method: a.method,
         seed: a.seed,
         jobs,
         out: out.clone(),

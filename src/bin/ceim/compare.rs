@@ -4,11 +4,10 @@
 //! `DIR/space_time/<scenario>-<method>.svg` and every run's folder under `DIR/runs/`.
 
 use anyhow::Context;
-use ceim::compare::runner::{compare, CompareOptions};
+use ceim::experiments::compare::runner::{compare, CompareOptions};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 
 /// Arguments of `ceim compare`.
 #[derive(clap::Args)]
@@ -36,11 +35,10 @@ pub struct Args {
 
 /// Run the subcommand.
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
-    let all = <crate::Method as clap::ValueEnum>::value_variants();
-    let mut methods: Vec<String> = Vec::new();
-    for m in if a.methods.is_empty() { all } else { &a.methods[..] } {
-        if !methods.contains(&m.name()) {
-            methods.push(m.name());
+    let mut methods: Vec<crate::Method> = Vec::new();
+    for &m in if a.methods.is_empty() { &crate::Method::ALL[..] } else { &a.methods[..] } {
+        if !methods.contains(&m) {
+            methods.push(m);
         }
     }
     if a.seeds == 0 {
@@ -49,16 +47,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     if a.jobs == 0 {
         anyhow::bail!("--jobs must be >= 1");
     }
-    let interrupt = Arc::new(AtomicBool::new(false));
-    {
-        let flag = interrupt.clone();
-        let _ = ctrlc::set_handler(move || {
-            if flag.swap(true, Ordering::SeqCst) {
-                ceim::sumo::launch::kill_all();
-                std::process::exit(130);
-            }
-        });
-    }
+    let interrupt = crate::interrupt_flag(None);
     let command = std::iter::once("ceim".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let opts = CompareOptions { scenarios: a.scenarios, methods, seeds: a.seeds, out: a.out.clone(), jobs: a.jobs, command, interrupt: Some(interrupt.clone()), guard: a.no_guard.then_some(false) };
     let rows = compare(&opts).with_context(|| format!("comparison into {}", a.out.display()))?;

@@ -9,7 +9,7 @@ mod plan;
 mod plot;
 mod run;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod solve_ce;
@@ -106,51 +106,34 @@ fn sumo_info() -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The subcommands' Ctrl-C handling (also SIGTERM and SIGHUP: the `ctrlc` crate's `termination`
+/// feature): the first sets the returned flag (the running work stops at its next check and
+/// writes what it has; `message` is printed), the second kills every SUMO of the process and
+/// exits with 130.
+pub fn interrupt_flag(message: Option<&'static str>) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let interrupt = std::sync::Arc::new(AtomicBool::new(false));
+    let flag = interrupt.clone();
+    let _ = ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            ceim::sumo::launch::kill_all();
+            std::process::exit(130);
+        }
+        if let Some(m) = message {
+            eprintln!("\n{m}");
+        }
+    });
+    interrupt
+}
+
 /// The methods of `ceim run` / `ceim batch` `--method` (clap lists them in `--help` and rejects
-/// others before anything runs); [`Method::name`] is the name the library takes
-/// (`ceim::sumo::run::METHODS`, checked equal by a test).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Method {
-    /// Correlated equilibrium (ours).
-    Ce,
-    /// First come, first served reservation (AIM-style).
-    Fcfs,
-    /// Nash equilibrium by iterated best response (the Algames stand-in).
-    Ne,
-    /// Observed right of way (the second waits before its conflict zone) + speed QP.
-    Mpc,
-    /// SUMO's own priority junction.
-    SumoPriority,
-    /// SUMO's right-before-left junction.
-    SumoRightBeforeLeft,
-    /// SUMO's all-way stop.
-    SumoAllwayStop,
-    /// SUMO's static signal program.
-    SumoTlsStatic,
-    /// SUMO's actuated signal program.
-    SumoTlsActuated,
-}
-
-impl Method {
-    /// The method's name, as in `summary.json` (`ce`, `sumo-priority`, ...).
-    pub fn name(self) -> String {
-        self.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default()
-    }
-}
-
-impl std::fmt::Display for Method {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result { f.write_str(&self.name()) }
-}
+/// others before anything runs): the library's typed method id.
+pub use ceim::sumo::method::MethodId as Method;
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn cli_methods_are_the_library_methods() {
-        let names: Vec<String> = Method::value_variants().iter().map(|m| m.name()).collect();
-        assert_eq!(names, ceim::sumo::run::METHODS.iter().map(|s| s.to_string()).collect::<Vec<_>>());
-    }
 
     #[test]
     fn error_chain_printed_once() {

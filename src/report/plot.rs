@@ -6,7 +6,7 @@
 //! - `probabilities.svg`: the paper's "preference vs recommended probabilities" bars for one
 //!   planning cycle (the cycle where the CE recommendation lowered the risk objective most).
 
-use crate::output::{read_csv, split_f64, OutputError, PlanRow, Summary, VehicleRow};
+use crate::report::output::{read_csv, split_f64, OutputError, PlanRow, Summary, VehicleRow};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -408,43 +408,9 @@ mod tests {
             method: "ce".into(),
             seed: 1,
             versions: Default::default(),
-            status: crate::output::RunStatus::Ok,
-            message: None,
-            t_total_s: None,
-            d_min_m: None,
-            d_min_at: None,
-            collisions: 0,
-            collision_events: vec![],
-            overlaps: 0,
-            overlap_events: vec![],
-            planning_cycles: 0,
-            planner_capacity_hz: 0.0,
-            planning_period_s: 0.0,
-            ce_fallbacks: 0,
-            ce_status_counts: Default::default(),
+            status: crate::report::output::RunStatus::Ok,
             guard: true,
-            guard_interventions: 0,
-            deadlock_breaks: 0,
-            qp_fallbacks: 0,
-            qp_fallbacks_controlled: 0,
-            controlled_plan_cycles: 0,
-            refine_fallback_share: 0.0,
-            max_jerk_mps3: 0.0,
-            occupancy_checks: 0,
-            occupancy_violations: 0,
-            qp_dumps_written: 0,
-            qp_dumps_skipped: 0,
-            stages: Default::default(),
-            controller_step: Default::default(),
-            sumo_step: Default::default(),
-            sim_time_s: 0.0,
-            wall_time_s: 0.0,
-            sumo_launch_s: 0.0,
-            planning_wall_s: 0.0,
-            real_time_factor: 0.0,
-            vehicles: vec![],
-            cycles_over_budget: 0,
-            flow: None,
+            ..Summary::default()
         };
         let svg = probabilities_svg(&summary, &plans, 1);
         // Two panels × two p bars, and one legend entry for the figure.
