@@ -116,14 +116,15 @@ impl Preferred {
         let floor: Vec<f64> = (0..pb.nv).map(|i| pb.slack_prepared(i, x, w).min(0.0)).collect();
         let slack_ok = |i: usize, x: &[f64], w: &Work| pb.slack_prepared(i, x, w) >= floor[i];
         // Position of each vehicle in `order` (vehicles missing from it: after everyone, never
-        // asked to yield) and, for yields, each vehicle's trajectories most preferred first.
+        // asked to yield) and each vehicle's trajectories, most preferred first (largest `p0`,
+        // then `s`, then the tie-break, then the index).
         let mut pos = vec![usize::MAX; pb.nv];
         for (r, &i) in order.iter().enumerate() {
             if i < pb.nv {
                 pos[i] = pos[i].min(r);
             }
         }
-        if rules.yields {
+        {
             self.order_of.resize_with(pb.nv, Vec::new);
             for i in 0..pb.nv {
                 let lo = pb.off[i];
@@ -145,11 +146,7 @@ impl Preferred {
                 }
                 let here = eff(x, i);
                 self.cand.clear();
-                self.cand.extend(0..k);
-                let tie = |n: usize| rules.tiebreak.and_then(|t| t.get(i)).and_then(|r| r.get(n)).copied().unwrap_or(0.0);
-                self.cand.sort_by(|&a, &b| {
-                    pb.p0[lo + b].total_cmp(&pb.p0[lo + a]).then(pb.s[lo + b].total_cmp(&pb.s[lo + a])).then(tie(b).total_cmp(&tie(a))).then(a.cmp(&b))
-                });
+                self.cand.extend_from_slice(&self.order_of[i]);
                 self.row.clear();
                 self.row.extend_from_slice(&x[lo..hi]);
                 let mut tries = 0;
