@@ -83,7 +83,24 @@ pub(super) enum Outcome {
     /// polygon side.
     Infeasible { polygon: bool, iterations: u32 },
     /// Gave up (iteration cap or numerical trouble).
-    GaveUp(&'static str),
+    GaveUp(GiveUp),
+}
+
+/// Why the active-set solver gave up (the refinement then falls back to Clarabel).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum GiveUp {
+    /// The iteration cap was reached.
+    IterationCap,
+    /// A step was not finite.
+    NonFiniteStep,
+    /// A multiplier of the working set lost its sign (dual feasibility).
+    LostDualFeasibility,
+    /// The working set had no constraint left to drop.
+    NothingToDrop,
+    /// The working set became singular (dependent constraints).
+    SingularWorkingSet,
+    /// Infeasible only with the inscribed polygons (the round constraints might hold).
+    InscribedPolygonsOnly,
 }
 
 fn side_normal(k: usize) -> (f64, f64) {
@@ -313,7 +330,7 @@ pub(super) fn solve(z0: &[f64], m: &[f64], nv: usize, b: &Bounds, key: Key, ap: 
         loop {
             iters += 1;
             if iters > max_iter {
-                return Outcome::GaveUp("active-set iteration cap");
+                return Outcome::GaveUp(GiveUp::IterationCap);
             }
             let swp: Vec<f64> = work.iter().map(|a| dot_sparse(&a.g, &p.c)).collect();
             // r = S⁻¹ s_Wp; the Schur complement of p is spp − |L⁻¹ s_Wp|²
@@ -345,7 +362,7 @@ pub(super) fn solve(z0: &[f64], m: &[f64], nv: usize, b: &Bounds, key: Key, ap: 
                 if t_f <= t_d { (t_f, true) } else { (t_d, false) }
             };
             if !t.is_finite() {
-                return Outcome::GaveUp("non-finite step");
+                return Outcome::GaveUp(GiveUp::NonFiniteStep);
             }
             for (a, rj) in work.iter_mut().zip(&r) {
                 a.mu -= t * rj;
@@ -369,7 +386,7 @@ pub(super) fn solve(z0: &[f64], m: &[f64], nv: usize, b: &Bounds, key: Key, ap: 
                 let mu = backward(&l, &forward(&l, &rhs));
                 let mmax = mu.iter().fold(0.0f64, |a, v| a.max(v.abs()));
                 if mu.iter().any(|v| !v.is_finite() || *v < -1e-9 * mmax) {
-                    return Outcome::GaveUp("lost dual feasibility");
+                    return Outcome::GaveUp(GiveUp::LostDualFeasibility);
                 }
                 for (a, v) in work.iter_mut().zip(mu) {
                     a.mu = v.max(0.0);
@@ -379,7 +396,7 @@ pub(super) fn solve(z0: &[f64], m: &[f64], nv: usize, b: &Bounds, key: Key, ap: 
             }
             // drop constraint `d` from W
             let Some(d) = drop else {
-                return Outcome::GaveUp("no constraint to drop");
+                return Outcome::GaveUp(GiveUp::NothingToDrop);
             };
             work.remove(d);
             s.remove(d);
@@ -388,7 +405,7 @@ pub(super) fn solve(z0: &[f64], m: &[f64], nv: usize, b: &Bounds, key: Key, ap: 
             }
             l = match factor(&s) {
                 Some(l) => l,
-                None => return Outcome::GaveUp("singular working set"),
+                None => return Outcome::GaveUp(GiveUp::SingularWorkingSet),
             };
             recompute(&mut z, &work, Some(&p));
         }

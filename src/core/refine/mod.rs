@@ -851,7 +851,7 @@ impl Refiner {
             // the inscribed polygons are a restriction: confirm with circumscribed ones
             outcome = match active::solve(&z0, m, st.nv, bounds, key, 1.0, cap) {
                 o @ active::Outcome::Infeasible { .. } => o,
-                _ => active::Outcome::GaveUp("infeasible only with the inscribed polygons"),
+                _ => active::Outcome::GaveUp(active::GiveUp::InscribedPolygonsOnly),
             };
         }
         match outcome {
@@ -874,7 +874,7 @@ impl Refiner {
                 Cheap::Infeasible
             }
             active::Outcome::GaveUp(why) => {
-                if why == "active-set iteration cap" {
+                if why == active::GiveUp::IterationCap {
                     stats.active_cap += 1;
                 } else {
                     stats.active_dependent += 1;
