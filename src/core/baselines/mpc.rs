@@ -248,20 +248,7 @@ pub fn plan_speed(s0: f64, v0: f64, a_prev: f64, vmax: f64, accel: f64, decel: f
     let a = CscMatrix::new_from_triplets(row, nvar, ai, aj, av);
     let cones = [SupportedConeT::ZeroConeT(n_eq), SupportedConeT::NonnegativeConeT(row - n_eq)];
     let settings = DefaultSettings { verbose: false, max_iter: 200, ..DefaultSettings::default() };
-    let brake = || {
-        let mut positions = Vec::with_capacity(h);
-        let mut speeds = Vec::with_capacity(h);
-        let (mut s, mut v) = (s0, v0);
-        for _ in 0..h {
-            let v1 = (v - decel * dt).max(0.0);
-            let ds = 0.5 * (v + v1) * dt;
-            s += ds;
-            v = v1;
-            positions.push(s);
-            speeds.push(ds / dt);
-        }
-        SpeedPlan { positions, speeds, max_slack: 0.0, failed: true }
-    };
+    let brake = || brake_plan(s0, v0, decel, dt, h);
     let Ok(mut solver) = DefaultSolver::new(&p, &q, &a, &b, &cones, settings) else { return brake() };
     solver.solve();
     match solver.solution.status {

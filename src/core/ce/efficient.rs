@@ -124,16 +124,14 @@ impl Preferred {
                 pos[i] = pos[i].min(r);
             }
         }
-        {
-            self.order_of.resize_with(pb.nv, Vec::new);
-            for i in 0..pb.nv {
-                let lo = pb.off[i];
-                let tie = |n: usize| rules.tiebreak.and_then(|t| t.get(i)).and_then(|r| r.get(n)).copied().unwrap_or(0.0);
-                let o = &mut self.order_of[i];
-                o.clear();
-                o.extend(0..pb.off[i + 1] - lo);
-                o.sort_by(|&a, &b| pb.p0[lo + b].total_cmp(&pb.p0[lo + a]).then(pb.s[lo + b].total_cmp(&pb.s[lo + a])).then(tie(b).total_cmp(&tie(a))).then(a.cmp(&b)));
-            }
+        self.order_of.resize_with(pb.nv, Vec::new);
+        for i in 0..pb.nv {
+            let lo = pb.off[i];
+            let tie = |n: usize| rules.tiebreak.and_then(|t| t.get(i)).and_then(|r| r.get(n)).copied().unwrap_or(0.0);
+            let o = &mut self.order_of[i];
+            o.clear();
+            o.extend(0..pb.off[i + 1] - lo);
+            o.sort_by(|&a, &b| pb.p0[lo + b].total_cmp(&pb.p0[lo + a]).then(pb.s[lo + b].total_cmp(&pb.s[lo + a])).then(tie(b).total_cmp(&tie(a))).then(a.cmp(&b)));
         }
         let pos = &pos;
         for _ in 0..MAX_PASSES {
@@ -162,8 +160,7 @@ impl Preferred {
                     if rules.yields && tries < MAX_YIELD_TRIES && pb.objective_prepared(w) > cap {
                         tries += 1;
                         // The move adds risk: let the vehicles after `i` in the order that share
-                        // a risk point with it yield (each to its least-risk vertex given the
-                        // others, the most preferred among equals), first in order first.
+                        // a risk point with it yield ([`yield_vertex`]), first in order first.
                         self.later.clear();
                         self.later.extend(neighbours(pb, i).filter(|&j| pos[j] > pos[i]));
                         self.later.sort_by_key(|&j| pos[j]);
@@ -174,38 +171,7 @@ impl Preferred {
                             }
                             let (jlo, jhi) = (pb.off[j], pb.off[j + 1]);
                             self.yielded.push((j, x[jlo..jhi].to_vec()));
-                            // The most preferred vertex that brings the risk within the limit and
-                            // keeps its CE constraint (early exit); else the most preferred within
-                            // `eps` of its least risk whose CE constraint holds; else the least-risk one.
-                            self.f_of.clear();
-                            let mut pick = None;
-                            for &m in &self.order_of[j] {
-                                pb.set_pure(x, j, m);
-                                pb.update_vehicle(j, x, w);
-                                let f = pb.objective_prepared(w);
-                                self.f_of.push(f);
-                                if f <= cap_yield && slack_ok(j, x, w) {
-                                    pick = Some(m);
-                                    break;
-                                }
-                            }
-                            let f_min = self.f_of.iter().copied().fold(f64::INFINITY, f64::min);
-                            for (r, &m) in self.order_of[j].iter().enumerate().filter(|_| pick.is_none()) {
-                                if self.f_of[r] <= f_min + pb.eps {
-                                    pb.set_pure(x, j, m);
-                                    pb.update_vehicle(j, x, w);
-                                    if slack_ok(j, x, w) {
-                                        pick = Some(m);
-                                        break;
-                                    }
-                                }
-                            }
-                            let m = pick.unwrap_or_else(|| {
-                                let r = (0..self.f_of.len()).min_by(|&a, &b| self.f_of[a].total_cmp(&self.f_of[b])).unwrap_or(0);
-                                self.order_of[j][r]
-                            });
-                            pb.set_pure(x, j, m);
-                            pb.update_vehicle(j, x, w);
+                            yield_vertex(pb, j, &self.order_of[j], cap_yield, &slack_ok, x, w, &mut self.f_of);
                         }
                     }
                     let limit = if self.yielded.is_empty() { cap } else { cap_yield };
@@ -244,6 +210,39 @@ impl Preferred {
             row.copy_from_slice(&x[pb.off[i]..pb.off[i + 1]]);
         }
         Ok(rep)
+    }
+}
+
+/// Put yielder `j` (`x` and `w` prepared) on the vertex it yields to: the first in `pref` (its
+/// trajectories, most preferred first) that brings the objective within `cap` and keeps its CE
+/// constraint (early exit); else the most preferred within `eps` of its least risk whose CE
+/// constraint holds; else its least-risk vertex. `f_of` is scratch storage.
+#[allow(clippy::too_many_arguments)]
+fn yield_vertex(pb: &Problem, j: usize, pref: &[usize], cap: f64, slack_ok: &impl Fn(usize, &[f64], &Work) -> bool, x: &mut [f64], w: &mut Work, f_of: &mut Vec<f64>) {
+    let put = |m: usize, x: &mut [f64], w: &mut Work| {
+        pb.set_pure(x, j, m);
+        pb.update_vehicle(j, x, w);
+    };
+    f_of.clear();
+    for &m in pref {
+        put(m, x, w);
+        let f = pb.objective_prepared(w);
+        f_of.push(f);
+        if f <= cap && slack_ok(j, x, w) {
+            return;
+        }
+    }
+    let f_min = f_of.iter().copied().fold(f64::INFINITY, f64::min);
+    for (r, &m) in pref.iter().enumerate() {
+        if f_of[r] <= f_min + pb.eps {
+            put(m, x, w);
+            if slack_ok(j, x, w) {
+                return;
+            }
+        }
+    }
+    if let Some(r) = (0..f_of.len()).min_by(|&a, &b| f_of[a].total_cmp(&f_of[b])) {
+        put(pref[r], x, w);
     }
 }
 
