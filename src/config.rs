@@ -169,7 +169,7 @@ pub enum Profile {
     /// The paper exactly: every beyond-the-paper switch is set to the paper's reading whatever the
     /// file says — `planner.motion = "paper"` (one cell per step, Bézier refinement),
     /// `planner.safety_layer = false` (independent sampling), `planner.recommendation =
-    /// "least-risk"`, `planner.commit_box`, `planner.kinematic_filter`, `planner.ce_warm_start`
+    /// "least-risk"`, `planner.commit_box`, `planner.clear_box`, `planner.even_runs`, `planner.kinematic_filter`, `planner.ce_warm_start`
     /// off, and `controller.guard = false` (no last-line guard, no deadlock breaker). The grid,
     /// horizon, preferences and the scenario itself stay as written.
     Paper,
@@ -438,6 +438,8 @@ impl Scenario {
             p.safety_layer = false;
             p.recommendation = crate::core::settings::Recommendation::LeastRisk;
             p.commit_box = false;
+            p.clear_box = false;
+            p.even_runs = false;
             p.kinematic_filter = false;
             p.ce_warm_start = false;
             self.controller.guard = false;

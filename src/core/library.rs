@@ -214,6 +214,35 @@ impl TrajectoryLibrary {
 
     /// Iterate over the trajectories.
     pub fn iter(&self) -> impl Iterator<Item = &[u32]> + '_ { self.idx.chunks_exact(self.horizon.max(1)) }
+
+    /// Continue every trajectory by `extra` points (beyond the paper, `planner.clear_box`): one
+    /// whose last point `p` lies in `from..clear` (the vehicle's body would stand in the junction
+    /// box there) advances one index per point until it reaches `clear` (never past `last`) and
+    /// stays there; every other one stays at its last point. The horizon grows by `extra`; the
+    /// number of trajectories and their first `horizon()` points do not change.
+    pub fn extend_through(&mut self, extra: usize, from: u32, clear: u32, last: u32) {
+        let n = self.horizon;
+        if extra == 0 || n == 0 {
+            return;
+        }
+        let k = self.len();
+        let m = n + extra;
+        self.idx.resize(k * m, 0);
+        // Back to front, so that no trajectory is overwritten before it is moved.
+        for t in (0..k).rev() {
+            self.idx.copy_within(t * n..(t + 1) * n, t * m);
+            let p = self.idx[t * m + n - 1];
+            let through = (from..clear).contains(&p);
+            let mut q = p;
+            for x in &mut self.idx[t * m + n..(t + 1) * m] {
+                if through && q < clear.min(last) {
+                    q += 1;
+                }
+                *x = q;
+            }
+        }
+        self.horizon = m;
+    }
 }
 
 /// Comfort, efficiency, cost and MNL probabilities of a library (see the module doc).
@@ -356,5 +385,29 @@ mod tests {
         floor_probabilities(&mut p, 1e-4);
         assert!(p.iter().all(|&x| x >= 1e-4 - 1e-15));
         assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn extend_through_carries_only_box_enders_out_of_the_box() {
+        // From index 3, 4 points: the box is entered at 5 and left (body clear) at 7.
+        let mut lib = TrajectoryLibrary::generate(3, 20, 2, 4).unwrap();
+        let before: Vec<Vec<u32>> = lib.iter().map(<[u32]>::to_vec).collect();
+        lib.extend_through(3, 5, 7, 20);
+        assert_eq!(lib.horizon(), 7);
+        assert_eq!(lib.len(), before.len());
+        for (old, new) in before.iter().zip(lib.iter()) {
+            assert_eq!(&new[..4], &old[..]);
+            let p = old[3];
+            let tail: Vec<u32> = new[4..].to_vec();
+            match p {
+                5 => assert_eq!(tail, vec![6, 7, 7]),
+                6 => assert_eq!(tail, vec![7, 7, 7]),
+                _ => assert_eq!(tail, vec![p; 3], "ends at {p}: stays"),
+            }
+        }
+        // The path's end caps the run-through.
+        let mut lib = TrajectoryLibrary::generate(4, 6, 2, 2).unwrap();
+        lib.extend_through(3, 5, 9, 6);
+        assert!(lib.iter().any(|t| t == [4, 5, 6, 6, 6]));
     }
 }

@@ -94,6 +94,22 @@ impl Reference {
     /// where the vehicle *is* instead of pulling it back to the middles (which cost up to half a
     /// cell per cycle). The last anchor, where a hold would begin, stays at the middle.
     pub fn of_grid_with_lead(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64, keep_lead: bool) -> Reference {
+        Self::anchored(path_indices, mid, s0, step, last, v_leave, keep_lead, false)
+    }
+
+    /// [`Reference::of_grid_with_lead`] with `keep_lead`, but anchored only where a stretch of
+    /// moves ends (a move followed by a stay, or the last moves) instead of at every cell's middle
+    /// at its step, so each stretch, with the stays before it, is driven at one speed: on a turn,
+    /// where the route clips some cells for a few centimetres and crosses others diagonally, the
+    /// middles are unevenly spaced along the route and "one cell per step" through them is a
+    /// brake-and-go (`planner.even_runs`). On a straight path a trajectory without stays before
+    /// its moves has the same reference; a stay before a run becomes part of its slow-down.
+    pub fn of_grid_even_runs(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64) -> Reference {
+        Self::anchored(path_indices, mid, s0, step, last, v_leave, true, true)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn anchored(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64, keep_lead: bool, even_runs: bool) -> Reference {
         let mut anchors = vec![(0.0, s0)];
         let mut pos = s0;
         let lead = match path_indices.first() {
@@ -101,8 +117,12 @@ impl Reference {
             _ => 0.0,
         };
         let last_move = (1..path_indices.len()).rev().find(|&k| path_indices[k] != path_indices[k - 1]);
+        let moves = |k: usize| k < path_indices.len() && path_indices[k] != path_indices[k - 1];
         for k in 1..path_indices.len() {
-            if path_indices[k] != path_indices[k - 1] {
+            // With even runs, a move is anchored only where a stretch ends (the next step stays,
+            // or the trajectory ends) and before the last move (where the lead is given back).
+            let inner = moves(k + 1) && Some(k + 1) != last_move;
+            if moves(k) && !(even_runs && inner) {
                 let extra = if Some(k) == last_move { 0.0 } else { lead };
                 pos = pos.max(mid(path_indices[k] as usize) + extra);
                 anchors.push((k as f64 * step, pos));
@@ -356,6 +376,33 @@ mod tests {
             let (s, _, _) = m.at(0.6 * k as f64);
             assert!((s - mid(k)).abs() < 0.06, "step {k}: {s} vs {}", mid(k));
         }
+    }
+
+    #[test]
+    fn even_runs_keep_a_straight_reference_and_smooth_a_turn() {
+        let straight = |j: usize| 0.15 + 0.3 * j as f64;
+        for traj in [&[0u32, 1, 2, 3, 4, 5][..], &[0, 1, 1, 2, 3, 3], &[0, 1, 2, 2, 2, 3], &[2, 3, 4, 4, 4, 4]] {
+            let a = Reference::of_grid_with_lead(traj, straight, 0.2 + 0.3 * traj[0] as f64, 0.3, 20, 1.0, true);
+            let b = Reference::of_grid_even_runs(traj, straight, 0.2 + 0.3 * traj[0] as f64, 0.3, 20, 1.0);
+            for k in 0..=50 {
+                let t = 0.03 * k as f64;
+                assert!((a.at(t) - b.at(t)).abs() < 1e-9, "{traj:?} at {t}: {} vs {}", a.at(t), b.at(t));
+            }
+        }
+        // A turn: cells 2 and 3 are clipped (a few centimetres of route each).
+        let bounds = [0.0, 0.3, 0.6, 0.65, 0.7, 1.0, 1.3, 1.6];
+        let turn = |j: usize| 0.5 * (bounds[j] + bounds[j + 1]);
+        let traj = [0u32, 1, 2, 3, 4, 5, 6, 6];
+        let per_cell = Reference::of_grid_with_lead(&traj, turn, turn(0), 0.3, 20, 1.0, true);
+        let even = Reference::of_grid_even_runs(&traj, turn, turn(0), 0.3, 20, 1.0);
+        let speeds = |r: &Reference| (1..=6).map(|k| (r.at(0.3 * k as f64) - r.at(0.3 * (k - 1) as f64)) / 0.3).collect::<Vec<_>>();
+        let (v1, v2) = (speeds(&per_cell), speeds(&even));
+        // Per cell: it crawls through the clipped cells (1/6 of a cell per step); even: one speed
+        // up to the last move (anchored on its own, where a lead would be given back).
+        assert!(v1.iter().copied().fold(f64::INFINITY, f64::min) < 0.2, "{v1:?}");
+        assert!(v2[..5].windows(2).all(|w| (w[0] - w[1]).abs() < 1e-9), "{v2:?}");
+        assert!(v2.iter().all(|&v| v > 0.6), "{v2:?}");
+        assert!((even.at(1.8) - turn(6)).abs() < 1e-12 && (per_cell.at(1.8) - turn(6)).abs() < 1e-12);
     }
 
     #[test]

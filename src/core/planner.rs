@@ -490,11 +490,10 @@ impl Planner {
     /// sampled trajectory shifted by the grid steps elapsed, re-anchored at `l` and extended by
     /// advancing one cell per step; `None` when it is not committed (no previous plan, neither in
     /// the box now nor entering it at the next step by that plan).
-    fn committed_trajectory(&self, id: &VehicleId, now: Seconds, path: &GridPath, l: usize) -> Option<Vec<u32>> {
+    fn committed_trajectory(&self, id: &VehicleId, now: Seconds, path: &GridPath, l: usize, n: usize) -> Option<Vec<u32>> {
         let (t0, prev) = self.previous.get(id)?;
-        let n = self.settings.horizon_steps as usize;
         let shift = self.steps_since(*t0, now);
-        if prev.len() != n || shift >= n {
+        if shift >= prev.len().min(n) {
             return None;
         }
         let last = path.len().checked_sub(1)? as i64;
@@ -586,6 +585,9 @@ impl Planner {
             let vp = &out[i];
             let (Some(path), Some(l)) = (vp.path.as_ref(), vp.l) else { continue };
             self.libs[j].regenerate(l, path.len() - 1, m, n).map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })?;
+        }
+        if self.settings.clear_box && self.settings.motion == MotionModel::Body {
+            self.extend_through_box(snapshot, &out, &planned);
         }
         let fixed = if self.settings.commit_box { self.select_committed(snapshot, &out, &planned) } else { Vec::new() };
         self.last_committed.clear();
@@ -719,7 +721,7 @@ impl Planner {
             // Progress over the horizon (sum of path indices): among equally preferred
             // trajectories, the one that moves first.
             let progress: Vec<Vec<f64>> = if yields { (0..planned.len()).map(|j| self.libs[j].iter().map(|tr| tr.iter().map(|&x| x as f64).sum()).collect()).collect() } else { Vec::new() };
-            let rules = MoveRules { yields, tiebreak: yields.then_some(&progress[..]) };
+            let rules = MoveRules { yields, tiebreak: yields.then_some(&progress[..]), yield_risk: self.settings.yield_risk };
             if let Ok(r) = self.preferred.more_preferred_with(&instance, &mut p, &order, &rules) {
                 ce.preference_moves = r.moves;
                 ce.preference_yields = r.yields;
@@ -879,7 +881,11 @@ impl Planner {
             let tol = 0.5 * END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
 
             for tr in lib.iter() {
-                let r = Reference::of_grid_with_lead(tr, mid, start.s, step, last, lim.v_max, true);
+                let r = if self.settings.even_runs {
+                    Reference::of_grid_even_runs(tr, mid, start.s, step, last, lim.v_max)
+                } else {
+                    Reference::of_grid_with_lead(tr, mid, start.s, step, last, lim.v_max, true)
+                };
                 motions.push(track_to_a_middle(start, &r, step, steps, &lim, tol, next_mid));
             }
             match self.prev_motion.get(&v.id) {
@@ -928,6 +934,33 @@ impl Planner {
         }
     }
 
+    /// `clear_box` (see [`PlannerSettings::clear_box`]): continue every planned vehicle's library
+    /// by as many points as the longest run through the box needs (one horizon for all
+    /// vehicles), so that a trajectory that would end with the body in the junction box goes on
+    /// through it at one cell per step instead of being dropped by the no-rest-in-the-box rule of
+    /// [`Self::body_options`].
+    fn extend_through_box(&mut self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize]) {
+        let tol = END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
+        let spans: Vec<Option<(u32, u32, u32)>> = planned
+            .iter()
+            .map(|&i| {
+                let path = out[i].path.as_ref()?;
+                let half = 0.5 * snapshot.vehicles[i].limits.length_m.0 - tol;
+                let in_box: Vec<usize> = (0..path.len()).filter(|&ix| self.in_box(path.cells()[ix])).collect();
+                let (box_in, box_out) = (path.exact_range(*in_box.first()?).0 .0, path.exact_range(*in_box.last()?).1 .0);
+                let from = (0..path.len()).find(|&ix| path.middle(ix) + half > box_in)?;
+                let last = path.len() - 1;
+                let clear = (from..path.len()).find(|&ix| path.middle(ix) - half >= box_out).unwrap_or(last);
+                Some((from as u32, clear as u32, last as u32))
+            })
+            .collect();
+        let extra = spans.iter().flatten().map(|&(from, clear, _)| (clear - from) as usize).max().unwrap_or(0);
+        for (j, span) in spans.into_iter().enumerate() {
+            let (from, clear, last) = span.unwrap_or((u32::MAX, u32::MAX, u32::MAX));
+            self.libs[j].extend_through(extra, from, clear, last);
+        }
+    }
+
     /// The right-of-way rank of each planned vehicle ([`crate::core::priority`]: front in the
     /// box, then further past / closer to its box entry, then the smaller id), 0 first. The box
     /// entry is where its grid path's first box cell begins.
@@ -959,7 +992,7 @@ impl Planner {
         for (j, &i) in planned.iter().enumerate() {
             let vp = &out[i];
             let (Some(path), Some(l)) = (vp.path.as_ref(), vp.l) else { continue };
-            let Some(traj) = self.committed_trajectory(&vp.id, snapshot.time, path, l) else { continue };
+            let Some(traj) = self.committed_trajectory(&vp.id, snapshot.time, path, l, self.libs[j].horizon()) else { continue };
             // Only a trajectory of the library (the shift can leave it, e.g. after the guard
             // held the vehicle): then the vehicle is not committed this cycle.
             if self.libs[j].iter().any(|t| t == traj.as_slice()) {

@@ -5,6 +5,8 @@
 use super::units::{Meters, MetersPerSecond, MetersPerSecond2, Seconds};
 use serde::{Deserialize, Serialize};
 
+pub use super::ce::efficient::YieldRisk;
+
 /// A settings value that failed validation: the field (dotted path) and why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{field}: {reason}")]
@@ -119,6 +121,23 @@ pub struct PlannerSettings {
     /// only trajectory, and the other vehicles' libraries drop the trajectories that would meet
     /// its cells (same cell and step, or swept across approaches), unless none would be left.
     pub commit_box: bool,
+    /// Run through the box (beyond the paper; off by default, on in the lab-scale files;
+    /// `motion = "body"` only): every
+    /// library trajectory that would end with the vehicle's body in the junction box is
+    /// continued one cell per step until the body has left the box, every other one holds its
+    /// last cell, so that all libraries of a cycle share one horizon of `horizon_steps` plus the
+    /// longest run through the box. Without it a vehicle may enter the box only on a trajectory
+    /// that clears it within `horizon_steps`, so it slows down on approach whenever the box
+    /// exit is beyond its horizon. Alg. 1's branching (and the library size) is unchanged.
+    pub clear_box: bool,
+    /// Even runs (beyond the paper; off by default, on in the lab-scale files; `motion =
+    /// "body"` only): each stretch of a trajectory up to where it pauses (a move followed by a
+    /// stay), stays before it included, is driven at one speed to the middle of its last cell,
+    /// instead of through every cell's middle at its step. On a turn the route clips some cells
+    /// for a few centimetres and crosses others diagonally, so the middles are unevenly spaced
+    /// and "one cell per step" through them brakes and accelerates inside the box; on a straight
+    /// path without stays the two readings are the same.
+    pub even_runs: bool,
     /// Warm-start the CE solver from the previous cycle (on/off): each vehicle's previous
     /// recommendation, shifted by the grid steps elapsed, is carried over to the trajectories of
     /// its new library that continue the old ones; the solver uses it as one more candidate
@@ -145,6 +164,11 @@ pub struct PlannerSettings {
     /// yielding), `preferred` (the same without yields) or `least-risk` (the paper's)
     /// ([`Recommendation`]).
     pub recommendation: Recommendation,
+    /// How `recommendation = "right-of-way"` judges the risk of a move with yields: `whole`
+    /// (default: the whole objective may exceed the solver's by at most `epsilon` per vehicle)
+    /// or `above-floor` (the objective without the terms of eq. (11)'s floor, each at most
+    /// `|I| epsilon`, must stay within the solver's) ([`YieldRisk`]).
+    pub yield_risk: YieldRisk,
     /// Work budget of the CE solver per planning cycle, in solver evaluations (one candidate
     /// point of its pure-profile search; an interior-point iteration counts as several,
     /// `core::ce::ipm_iteration_cost`); deterministic, never wall-clock. When it runs out the
@@ -167,6 +191,8 @@ impl Default for PlannerSettings {
             planning_period_s: Seconds(0.2),
             safety_layer: true,
             commit_box: false,
+            clear_box: false,
+            even_runs: false,
             ce_warm_start: false,
             kinematic_filter: false,
             kinematic_slack_m: Meters(0.0),
@@ -174,6 +200,7 @@ impl Default for PlannerSettings {
             motion: MotionModel::Body,
             max_jerk_mps3: 10.0,
             recommendation: Recommendation::RightOfWay,
+            yield_risk: YieldRisk::Whole,
             ce_budget: DEFAULT_CE_BUDGET,
         }
     }

@@ -78,6 +78,22 @@ pub struct MoveRules<'a> {
     /// first; e.g. the progress along the path over the horizon, so that among equally long
     /// trajectories the one that moves first is taken).
     pub tiebreak: Option<&'a [Vec<f64>]>,
+    /// How a move with yields is judged ([`YieldRisk`]).
+    pub yield_risk: YieldRisk,
+}
+
+/// How [`Preferred::more_preferred_with`] judges the risk of a move with yields. Yields end on
+/// floored vertices, where eq. (11)'s floor leaves `eps` on every trajectory a vehicle is not
+/// recommended; the solver's mixed point can undercut that floor's risk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum YieldRisk {
+    /// The whole objective may exceed the solver's by at most `eps` per vehicle.
+    #[default]
+    Whole,
+    /// The objective without the floor's terms ([`Problem::objective_above_floor`]) must stay
+    /// within the solver's whole objective; each dropped term is at most `|I| eps`.
+    AboveFloor,
 }
 
 impl Preferred {
@@ -107,9 +123,14 @@ impl Preferred {
         let total_eff = |x: &[f64]| (0..pb.nv).map(|i| eff(x, i)).sum::<f64>();
         let f0 = pb.objective_prepared(w);
         let cap = f0 + OBJ_TOL * f0.abs().max(1e-300);
-        // Yields end on floored vertices, whose risk is that of the floor's mass (`eps` on each
-        // trajectory): the total may rise by at most `eps` per vehicle over the stage.
-        let cap_yield = cap + pb.eps * pb.nv as f64;
+        // Yields end on floored vertices, where eq. (11)'s floor leaves `eps` on every
+        // trajectory a vehicle is not recommended ([`YieldRisk`]): `yield_risk(w)` is the risk
+        // a move with yields is judged by, `cap_yield` its limit.
+        let (cap_yield, above_floor) = match rules.yield_risk {
+            YieldRisk::Whole => (cap + pb.eps * pb.nv as f64, false),
+            YieldRisk::AboveFloor => (cap, true),
+        };
+        let yield_risk = |w: &Work| if above_floor { pb.objective_above_floor(w) } else { pb.objective_prepared(w) };
         let mut rep = PreferenceReport { utility_before: total_eff(x), objective_before: f0, ..Default::default() };
         // A vehicle's slack may be slightly negative on input (the solver accepts -SLACK_TOL):
         // a move must then not lower it further.
@@ -166,16 +187,15 @@ impl Preferred {
                         self.later.sort_by_key(|&j| pos[j]);
                         self.later.dedup();
                         for &j in &self.later {
-                            if pb.objective_prepared(w) <= cap {
+                            if yield_risk(w) <= cap {
                                 break;
                             }
                             let (jlo, jhi) = (pb.off[j], pb.off[j + 1]);
                             self.yielded.push((j, x[jlo..jhi].to_vec()));
-                            yield_vertex(pb, j, &self.order_of[j], cap_yield, &slack_ok, x, w, &mut self.f_of);
+                            yield_vertex(pb, j, &self.order_of[j], cap_yield, &yield_risk, &slack_ok, x, w, &mut self.f_of);
                         }
                     }
-                    let limit = if self.yielded.is_empty() { cap } else { cap_yield };
-                    let ok = pb.objective_prepared(w) <= limit
+                    let ok = if self.yielded.is_empty() { pb.objective_prepared(w) <= cap } else { yield_risk(w) <= cap_yield }
                         && slack_ok(i, x, w)
                         && neighbours(pb, i).all(|j| slack_ok(j, x, w))
                         && self.yielded.iter().all(|(j, _)| slack_ok(*j, x, w) && neighbours(pb, *j).all(|q| slack_ok(q, x, w)));
@@ -200,7 +220,8 @@ impl Preferred {
         // Final check on a fresh evaluation (no drift of the incremental one).
         pb.prepare(x, w);
         let f1 = pb.objective_prepared(w);
-        if f1 > if rep.yields > 0 { cap_yield } else { cap } || (0..pb.nv).any(|i| !slack_ok(i, x, w)) {
+        let over = if rep.yields > 0 { yield_risk(w) > cap_yield } else { f1 > cap };
+        if over || (0..pb.nv).any(|i| !slack_ok(i, x, w)) {
             // Never hand back something worse than the input: keep the solver's point.
             return Ok(PreferenceReport { moves: 0, yields: 0, utility_after: rep.utility_before, objective_after: f0, ..rep });
         }
@@ -214,11 +235,11 @@ impl Preferred {
 }
 
 /// Put yielder `j` (`x` and `w` prepared) on the vertex it yields to: the first in `pref` (its
-/// trajectories, most preferred first) that brings the objective within `cap` and keeps its CE
-/// constraint (early exit); else the most preferred within `eps` of its least risk whose CE
-/// constraint holds; else its least-risk vertex. `f_of` is scratch storage.
+/// trajectories, most preferred first) that brings the risk (`risk`, [`YieldRisk`]) within
+/// `cap` and keeps its CE constraint (early exit); else the most preferred within `eps` of its
+/// least risk whose CE constraint holds; else its least-risk vertex. `f_of` is scratch storage.
 #[allow(clippy::too_many_arguments)]
-fn yield_vertex(pb: &Problem, j: usize, pref: &[usize], cap: f64, slack_ok: &impl Fn(usize, &[f64], &Work) -> bool, x: &mut [f64], w: &mut Work, f_of: &mut Vec<f64>) {
+fn yield_vertex(pb: &Problem, j: usize, pref: &[usize], cap: f64, risk: &impl Fn(&Work) -> f64, slack_ok: &impl Fn(usize, &[f64], &Work) -> bool, x: &mut [f64], w: &mut Work, f_of: &mut Vec<f64>) {
     let put = |m: usize, x: &mut [f64], w: &mut Work| {
         pb.set_pure(x, j, m);
         pb.update_vehicle(j, x, w);
@@ -226,7 +247,7 @@ fn yield_vertex(pb: &Problem, j: usize, pref: &[usize], cap: f64, slack_ok: &imp
     f_of.clear();
     for &m in pref {
         put(m, x, w);
-        let f = pb.objective_prepared(w);
+        let f = risk(w);
         f_of.push(f);
         if f <= cap && slack_ok(j, x, w) {
             return;
@@ -313,7 +334,7 @@ mod tests {
         let i = inst(vec![veh("a", &[0.6, 0.4], &[5.0, 3.0]), veh("b", &[0.6, 0.4], &[5.0, 4.9])], vec![rp]);
         let mut p = vec![vec![1e-4, 1.0 - 1e-4], vec![1.0 - 1e-4, 1e-4]];
         let (f0, sl0) = objective(&i, &p);
-        let rules = MoveRules { yields: true, tiebreak: None };
+        let rules = MoveRules { yields: true, ..MoveRules::default() };
         let r = Preferred::default().more_preferred_with(&i, &mut p, &[0, 1], &rules).unwrap();
         let (f1, sl) = objective(&i, &p);
         assert_eq!((r.moves, r.yields), (1, 1), "{r:?}");
@@ -341,12 +362,52 @@ mod tests {
         let mut p = vec![vec![1e-4, 1.0 - 1e-4], vec![1.0 - 1e-4, 1e-4]];
         let before = p.clone();
         let (_, sl0) = objective(&i, &p);
-        let r = Preferred::default().more_preferred_with(&i, &mut p, &[0, 1], &MoveRules { yields: true, tiebreak: None }).unwrap();
+        let r = Preferred::default().more_preferred_with(&i, &mut p, &[0, 1], &MoveRules { yields: true, ..MoveRules::default() }).unwrap();
         let (_, sl) = objective(&i, &p);
         assert!(sl.iter().zip(&sl0).all(|(&g, &g0)| g >= g0.min(0.0)), "{sl:?} vs {sl0:?}");
         if r.yields == 0 {
             assert_eq!(p, before);
         }
+    }
+
+    #[test]
+    fn above_floor_takes_a_yield_whose_only_risk_is_the_floor() {
+        // b has 12 trajectories, 11 of them through the risk point (d = 3 > d_tor: yielding is
+        // in its interest). Yielding to its slow one leaves eps on each of the 11: a floor risk of
+        // about 11 eps, more than the `eps` per vehicle that `whole` allows.
+        let rp = CeRiskPoint {
+            cell: [0, 0, 1],
+            members: vec![CeMember { vehicle: 0, trajectories: vec![0], d: 3 }, CeMember { vehicle: 1, trajectories: (0..11).collect(), d: 3 }],
+        };
+        let mut s_b = vec![5.0; 12];
+        s_b[11] = 4.9;
+        let i = inst(vec![veh("a", &[0.6, 0.4], &[5.0, 3.0]), veh("b", &[1.0 / 12.0; 12], &s_b)], vec![rp]);
+        let start = || {
+            let mut b = vec![1e-4; 12];
+            b[0] = 1.0 - 11e-4;
+            vec![vec![1e-4, 1.0 - 1e-4], b]
+        };
+        let (f0, _) = objective(&i, &start());
+        let whole = MoveRules { yields: true, ..MoveRules::default() };
+        let mut p = start();
+        let r = Preferred::default().more_preferred_with(&i, &mut p, &[0, 1], &whole).unwrap();
+        assert_eq!(r.yields, 0, "whole: {r:?}");
+        assert_eq!(p, start());
+        let floor = MoveRules { yields: true, yield_risk: YieldRisk::AboveFloor, ..MoveRules::default() };
+        let mut p = start();
+        let r = Preferred::default().more_preferred_with(&i, &mut p, &[0, 1], &floor).unwrap();
+        assert_eq!((r.moves, r.yields), (1, 1), "above-floor: {r:?}");
+        assert_eq!(p[0][0], 1.0 - 1e-4, "a goes first: {p:?}");
+        assert_eq!(p[1][11], 1.0 - 11e-4, "b yields: {p:?}");
+        let (f1, sl) = objective(&i, &p);
+        assert!(sl.iter().all(|&g| g >= 0.0), "CE holds: {sl:?}");
+        // The whole objective is the floor's: at most |I| eps above the solver's.
+        assert!(f1 > f0 + 2e-4 && f1 <= f0 + 11e-4 + 1e-12, "{f1} vs {f0}");
+        let mut pb = Problem::default();
+        pb.compile_from(&i).unwrap();
+        let mut w = Work::default();
+        pb.prepare(&p.iter().flatten().copied().collect::<Vec<_>>(), &mut w);
+        assert_eq!(pb.objective_above_floor(&w), 0.0);
     }
 
     #[test]

@@ -341,6 +341,26 @@ impl Problem {
         w.prod.iter().sum()
     }
 
+    /// The objective without the floor's terms (after [`Problem::prepare`]): the sum of `p^m`
+    /// over the risk points none of whose members is at its floor (member sum at most
+    /// `mem_c + |I| eps`, `|I|` the member's trajectories, fewer than all of its vehicle's).
+    /// A dropped term is at most `|I| eps` (its other factors are at most 1): the risk that eq.
+    /// (11)'s floor leaves on trajectories the vehicle is not recommended.
+    pub fn objective_above_floor(&self, w: &Work) -> f64 {
+        let mut f = 0.0;
+        for m in 0..self.n_rp() {
+            let floored = self.rp_members(m).any(|e| {
+                let i = self.mem_vehicle[e];
+                let len = self.mem_tr_start[e + 1] - self.mem_tr_start[e];
+                len < self.off[i + 1] - self.off[i] && w.psum[e] <= (self.mem_c[e] + len as f64 * self.eps) * (1.0 + 1e-9)
+            });
+            if !floored {
+                f += w.prod[m];
+            }
+        }
+        f
+    }
+
     /// Objective at `x`.
     pub fn objective(&self, x: &[f64], w: &mut Work) -> f64 {
         self.prepare(x, w);
