@@ -90,19 +90,18 @@ impl BodyRaster {
         let n = self.len() as i64;
         let i0 = ((lo / self.ds).floor() as i64 - self.first).clamp(0, n - 1);
         let i1 = (((hi.max(lo) / self.ds).ceil() as i64 - 1 - self.first).clamp(0, n - 1)).max(i0);
+        // Neighbouring samples cover nearly the same cells: keep the few distinct ones as they
+        // come (a linear check over a handful), then sort those, instead of sorting every
+        // sample's cells.
         for i in i0..=i1 {
             let i = i as usize;
-            out.extend_from_slice(&self.cells[self.start[i] as usize..self.start[i + 1] as usize]);
-        }
-        out[from..].sort_unstable();
-        let mut w = from;
-        for r in from..out.len() {
-            if w == from || out[w - 1] != out[r] {
-                out[w] = out[r];
-                w += 1;
+            for &c in &self.cells[self.start[i] as usize..self.start[i + 1] as usize] {
+                if !out[from..].contains(&c) {
+                    out.push(c);
+                }
             }
         }
-        out.truncate(w);
+        out[from..].sort_unstable();
     }
 }
 
