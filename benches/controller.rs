@@ -8,54 +8,23 @@
 //! After criterion's report, a table of per-step medians (all steps, steps with and without a
 //! planning cycle). Run: `cargo bench --bench controller`.
 
+#[path = "../tests/support/mod.rs"]
+mod support;
+
 use ceim::config::Scenario;
-use ceim::core::ids::VehicleId;
-use ceim::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Radians, Seconds};
+use ceim::sumo::net::Network;
 use ceim::sumo::cosim::{Controller, StepOutput};
-use ceim::sumo::inputs::route_edges;
-use ceim::sumo::net::{point_at, Network};
 use ceim::sumo::run::WallClock;
-use ceim::traci::{StepResult, VehicleState};
 use criterion::Criterion;
 use std::hint::black_box;
 use std::path::Path;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-fn steps(scenario: &Scenario, net: &Network, n: usize) -> Vec<StepResult> {
-    let dt = scenario.sumo.step_length_s.0;
-    let mut out = Vec::with_capacity(n);
-    for k in 0..n {
-        let t = dt * (k + 1) as f64;
-        let mut res = StepResult { time: Seconds(t), min_expected: scenario.vehicles.len() as i32, ..Default::default() };
-        for v in &scenario.vehicles {
-            let (from, to) = route_edges(v);
-            let lp = net.lane_path(&from, v.lane, &to).unwrap();
-            let len = scenario.limits(v).length_m.0;
-            // Centre `start_offset_m` before the box edge, where the incoming lane ends.
-            let start = lp.junction_entry().0 - v.start_offset_m.0;
-            let front = (start + 0.5 * len + 0.5 * (t - dt)).min(lp.length().0);
-            let (p, heading) = point_at(&lp.polyline, Meters(front));
-            let lane = lp.lane_start.iter().rposition(|s| s.0 <= front).unwrap_or(0);
-            let mut s = VehicleState::new(VehicleId::new(&v.id));
-            s.position = Some(p);
-            s.speed = Some(MetersPerSecond(0.5));
-            s.angle = Some(Radians(std::f64::consts::FRAC_PI_2 - heading));
-            s.lane_id = Some(Arc::from(lp.lanes[lane].as_str()));
-            s.lane_position = Some(Meters(front - lp.lane_start[lane].0));
-            s.acceleration = Some(MetersPerSecond2(0.0));
-            res.vehicles.push(s);
-        }
-        out.push(res);
-    }
-    out
-}
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let scenario = Scenario::load(&root.join("scenarios/paper/four-vehicle-1.toml")).unwrap();
     let net = Network::load(&scenario.sumo.net).unwrap();
-    let seq = steps(&scenario, &net, 120);
+    let seq = support::replayed_steps(&scenario, &net, 120, |v| v.start_offset_m.0);
     let clock = WallClock::new();
 
     let mut c = Criterion::default()

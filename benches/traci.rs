@@ -7,10 +7,8 @@
 //! Prints criterion's estimate and, per N, the median of 1000 individually timed steps for each
 //! client and their ratio.
 
-use ceim::core::ids::VehicleId;
-use ceim::core::units::{MetersPerSecond, Seconds};
 use ceim::sumo::launch::{find_sumo, LaunchOptions, Sumo};
-use ceim::traci::VehVar;
+use ceim::traci::{VehVar, VehicleId};
 use criterion::Criterion;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -76,15 +74,15 @@ impl Loop {
     #[inline]
     fn step(&mut self) {
         for id in &self.ids {
-            self.sumo.client.set_speed(id, MetersPerSecond(0.0));
+            self.sumo.client.set_speed(id, 0.0);
         }
-        let r = self.sumo.client.step(Seconds::ZERO).unwrap_or_else(|e| panic!("{e}"));
+        let r = self.sumo.client.step(0.0).unwrap_or_else(|e| panic!("{e}"));
         for id in &r.departed {
             self.sumo.client.set_speed_mode(id, 32);
             self.ids.push(id.clone());
         }
         assert!(r.command_errors.is_empty(), "{:?}", r.command_errors);
-        assert_eq!(r.vehicles.len(), self.ids.len(), "t={} departed={:?} arrived={:?} min_expected={}", r.time.0, r.departed, r.arrived, r.min_expected);
+        assert_eq!(r.vehicles.len(), self.ids.len(), "t={} departed={:?} arrived={:?} min_expected={}", r.time, r.departed, r.arrived, r.min_expected);
         std::hint::black_box(&r);
     }
 }

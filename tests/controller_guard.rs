@@ -4,52 +4,20 @@
 //! their bodies meet at the centre. The guard must act, and before the two bodies first overlap
 //! one of them must have been commanded to stop; the commands are deterministic.
 
-use ceim::config::Scenario;
-use ceim::core::ids::VehicleId;
-use ceim::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Radians, Seconds};
-use ceim::sumo::cosim::{Command, Controller, StepOutput};
-use ceim::sumo::inputs::route_edges;
-use ceim::sumo::net::{point_at, Network};
-use ceim::sumo::run::WallClock;
-use ceim::traci::{StepResult, VehicleState};
-use std::path::Path;
-use std::sync::Arc;
+mod support;
 
-fn steps(scenario: &Scenario, net: &Network, n: usize) -> Vec<StepResult> {
-    let dt = scenario.sumo.step_length_s.0;
-    (0..n)
-        .map(|k| {
-            let t = dt * (k + 1) as f64;
-            let mut res = StepResult { time: Seconds(t), min_expected: scenario.vehicles.len() as i32, ..Default::default() };
-            for v in &scenario.vehicles {
-                let (from, to) = route_edges(v);
-                let lp = net.lane_path(&from, v.lane, &to).unwrap();
-                let len = scenario.limits(v).length_m.0;
-                // Both 0.6 m before the box at t = 0: straight crossings meet at the centre.
-                let start = lp.junction_entry().0 - 0.6;
-                let front = (start + 0.5 * len + 0.5 * (t - dt)).min(lp.length().0);
-                let (p, heading) = point_at(&lp.polyline, Meters(front));
-                let lane = lp.lane_start.iter().rposition(|s| s.0 <= front).unwrap_or(0);
-                let mut s = VehicleState::new(VehicleId::new(&v.id));
-                s.position = Some(p);
-                s.speed = Some(MetersPerSecond(0.5));
-                s.angle = Some(Radians(std::f64::consts::FRAC_PI_2 - heading));
-                s.lane_id = Some(Arc::from(lp.lanes[lane].as_str()));
-                s.lane_position = Some(Meters(front - lp.lane_start[lane].0));
-                s.acceleration = Some(MetersPerSecond2(0.0));
-                res.vehicles.push(s);
-            }
-            res
-        })
-        .collect()
-}
+use ceim::config::Scenario;
+use ceim::sumo::net::Network;
+use ceim::sumo::cosim::{Command, Controller, StepOutput};
+use ceim::sumo::run::WallClock;
+use std::path::Path;
 
 /// Runs the replay; returns (per step: vehicles commanded to stop), the first overlap, interventions.
 fn replay() -> (Vec<Vec<String>>, Option<(usize, String, String)>, u64) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let scenario = Scenario::load(&root.join("scenarios/paper/two-vehicle.toml")).unwrap();
     let net = Network::load(&scenario.sumo.net).unwrap();
-    let seq = steps(&scenario, &net, 160);
+    let seq = support::replayed_steps(&scenario, &net, 160, |_| 0.6);
     let mut ctl = Controller::new(&scenario, &net, 1).unwrap();
     let mut out = StepOutput::default();
     let mut stops = Vec::new();

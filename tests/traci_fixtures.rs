@@ -321,7 +321,7 @@ fn the_client_step_decoder_reads_the_real_step_replies() {
     let mut r = proto::Reader::new(&rep[4..]);
     d.read_step(&mut r, &mut res).unwrap();
     assert_eq!(r.remaining(), 0);
-    assert_eq!(res.time.0, 0.05);
+    assert_eq!(res.time, 0.05);
     let dep: Vec<&str> = res.departed.iter().map(|v| v.as_str()).collect();
     assert_eq!(dep, ["minor", "major"]);
     assert_eq!(res.min_expected, 3);
@@ -331,7 +331,7 @@ fn the_client_step_decoder_reads_the_real_step_replies() {
     let mut r = proto::Reader::new(&rep[4..]);
     d.read_step(&mut r, &mut res).unwrap();
     assert_eq!(r.remaining(), 0);
-    let long = res.vehicle(&ceim::core::ids::VehicleId::new(long_id())).expect("long-id vehicle");
+    let long = res.vehicle(&ceim::traci::VehicleId::new(long_id())).expect("long-id vehicle");
     assert_eq!(long.road_id.as_deref(), Some("east_in"));
     assert!(long.position.is_some() && long.speed.is_some() && long.lane_index == Some(0));
 }

@@ -195,7 +195,7 @@ fn huge_declared_counts_do_not_allocate_or_panic() {
 
 mod step_decoder {
     use super::*;
-    use ceim::core::ids::VehicleId;
+    use ceim::traci::VehicleId;
     use ceim::traci::{StepDecoder, StepResult};
 
     #[derive(Debug, Clone)]
@@ -292,7 +292,7 @@ mod step_decoder {
             let mut r = Reader::new(&body);
             d.read_step(&mut r, &mut res).unwrap();
             prop_assert_eq!(r.remaining(), 0);
-            prop_assert_eq!(res.time.0, time);
+            prop_assert_eq!(res.time, time);
             prop_assert_eq!(res.min_expected, min_expected);
             let dep: Vec<VehicleId> = departed.iter().map(VehicleId::new).collect();
             prop_assert_eq!(&res.departed, &dep);
@@ -301,13 +301,13 @@ mod step_decoder {
             for (s, v) in res.vehicles.iter().zip(&vehs) {
                 prop_assert_eq!(s.id.as_str(), v.id.as_str());
                 let p = s.position.unwrap();
-                prop_assert_eq!((p.x.0, p.y.0), v.pos);
-                prop_assert_eq!(s.speed.unwrap().0, v.speed);
-                prop_assert_eq!(s.angle.unwrap().0, v.angle.to_radians());
+                prop_assert_eq!((p.x, p.y), v.pos);
+                prop_assert_eq!(s.speed.unwrap(), v.speed);
+                prop_assert_eq!(s.angle.unwrap(), v.angle.to_radians());
                 prop_assert_eq!(s.lane_id.as_deref(), Some(v.lane.as_str()));
-                prop_assert_eq!(s.lane_position.unwrap().0, v.lane_pos);
+                prop_assert_eq!(s.lane_position.unwrap(), v.lane_pos);
                 prop_assert_eq!(s.road_id.as_deref(), Some(v.road.as_str()));
-                prop_assert_eq!(s.acceleration.unwrap().0, v.accel);
+                prop_assert_eq!(s.acceleration.unwrap(), v.accel);
                 prop_assert_eq!(s.route_index, Some(v.route_index));
                 prop_assert_eq!(s.lane_index, Some(v.lane_index));
             }

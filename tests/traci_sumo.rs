@@ -2,8 +2,7 @@
 
 mod traci_support;
 
-use ceim::core::ids::VehicleId;
-use ceim::core::units::{MetersPerSecond, Seconds};
+use ceim::traci::VehicleId;
 use ceim::sumo::launch::{LaunchError, LaunchOptions, Sumo};
 use ceim::traci::{TraciError, VehVar};
 use std::time::{Duration, Instant};
@@ -32,10 +31,10 @@ fn version_and_stepping_until_the_scenario_ends() {
     let mut arrived = Vec::new();
     let mut steps = 0;
     loop {
-        let r = sumo.client.step(Seconds::ZERO).unwrap();
+        let r = sumo.client.step(0.0).unwrap();
         steps += 1;
-        assert!((r.time.0 - t_prev - 0.05).abs() < 1e-9, "time {} after {}", r.time.0, t_prev);
-        t_prev = r.time.0;
+        assert!((r.time - t_prev - 0.05).abs() < 1e-9, "time {} after {}", r.time, t_prev);
+        t_prev = r.time;
         departed.extend(r.departed.iter().cloned());
         arrived.extend(r.arrived.iter().cloned());
         // every vehicle in the network is reported, each once
@@ -43,7 +42,7 @@ fn version_and_stepping_until_the_scenario_ends() {
         let mut polled = sumo.client.vehicle_ids().unwrap();
         ids.sort();
         polled.sort();
-        assert_eq!(ids, polled, "at t={}", r.time.0);
+        assert_eq!(ids, polled, "at t={}", r.time);
         if r.min_expected == 0 {
             break;
         }
@@ -63,20 +62,20 @@ fn step_to_target_time() {
     let dir = scratch("target");
     let routes = lab_routes(&dir, &four_straight());
     let mut sumo = launch_lab(&dir, &routes, &[]);
-    let r = sumo.client.step(Seconds(1.0)).unwrap();
-    assert!((r.time.0 - 1.0).abs() < 1e-9);
+    let r = sumo.client.step(1.0).unwrap();
+    assert!((r.time - 1.0).abs() < 1e-9);
     // a multi-step step reports every departure of the interval
     assert_eq!(r.departed.len(), 4, "{:?}", r.departed);
     // queued commands before a multi-step target still get their replies
     let n0 = VehicleId::new("n0");
-    sumo.client.set_speed(&n0, MetersPerSecond(0.5));
-    sumo.client.set_speed(&VehicleId::new("nobody"), MetersPerSecond(0.5));
-    let r = sumo.client.step(Seconds(1.5)).unwrap();
-    assert!((r.time.0 - 1.5).abs() < 1e-9);
+    sumo.client.set_speed(&n0, 0.5);
+    sumo.client.set_speed(&VehicleId::new("nobody"), 0.5);
+    let r = sumo.client.step(1.5).unwrap();
+    assert!((r.time - 1.5).abs() < 1e-9);
     assert_eq!(r.command_errors.len(), 1, "{:?}", r.command_errors);
     assert_eq!(r.command_errors[0].object, "nobody");
-    assert!((sumo.client.sim_time().unwrap().0 - 1.5).abs() < 1e-9);
-    assert!((sumo.client.delta_t().unwrap().0 - 0.05).abs() < 1e-12);
+    assert!((sumo.client.sim_time().unwrap() - 1.5).abs() < 1e-9);
+    assert!((sumo.client.delta_t().unwrap() - 0.05).abs() < 1e-12);
     sumo.close().unwrap();
 }
 
@@ -88,7 +87,7 @@ fn subscribed_values_equal_polled_values() {
     sumo.client.set_auto_subscribe(&VehVar::ALL);
     let mut checked = 0;
     for _ in 0..120 {
-        let r = sumo.client.step(Seconds::ZERO).unwrap();
+        let r = sumo.client.step(0.0).unwrap();
         for v in &r.vehicles {
             let c = &mut sumo.client;
             assert_eq!(v.position.unwrap(), c.vehicle_position(&v.id).unwrap());
@@ -106,8 +105,8 @@ fn subscribed_values_equal_polled_values() {
     // the route and vehicle geometry getters
     let id = VehicleId::new("w0");
     assert_eq!(sumo.client.vehicle_route(&id).unwrap(), vec!["west_in", "north_out"]);
-    assert_eq!(sumo.client.vehicle_length(&id).unwrap().0, 0.3);
-    assert_eq!(sumo.client.vehicle_width(&id).unwrap().0, 0.15);
+    assert_eq!(sumo.client.vehicle_length(&id).unwrap(), 0.3);
+    assert_eq!(sumo.client.vehicle_width(&id).unwrap(), 0.15);
     sumo.close().unwrap();
 }
 
@@ -117,27 +116,27 @@ fn set_speed_takes_effect_next_step() {
     let routes = lab_routes(&dir, &four_straight());
     let mut sumo = launch_lab(&dir, &routes, &[]);
     let n0 = VehicleId::new("n0");
-    let first = sumo.client.step(Seconds::ZERO).unwrap();
+    let first = sumo.client.step(0.0).unwrap();
     assert_eq!(first.departed, vec![n0.clone()]);
     sumo.client.subscribe_vehicle(&n0, &[VehVar::Speed, VehVar::Position]).unwrap();
     // speed mode 32: no acceleration limits, the set speed is reached in one step
     sumo.client.set_speed_mode(&n0, 32);
-    sumo.client.set_speed(&n0, MetersPerSecond(0.37));
+    sumo.client.set_speed(&n0, 0.37);
     assert_eq!(sumo.client.queued_len(), 2);
-    let r = sumo.client.step(Seconds::ZERO).unwrap();
+    let r = sumo.client.step(0.0).unwrap();
     assert!(r.command_errors.is_empty(), "{:?}", r.command_errors);
     let v = r.vehicles.iter().find(|v| v.id == n0).unwrap();
-    assert!((v.speed.unwrap().0 - 0.37).abs() < 1e-9, "speed {:?}", v.speed);
+    assert!((v.speed.unwrap() - 0.37).abs() < 1e-9, "speed {:?}", v.speed);
     assert_eq!(sumo.client.vehicle_speed_mode(&n0).unwrap(), 32);
     // slowDown and a negative speed (back to SUMO's model) are accepted too
-    sumo.client.slow_down(&n0, MetersPerSecond(0.1), Seconds(0.2));
-    sumo.client.set_max_speed(&n0, MetersPerSecond(0.8));
-    sumo.client.set_accel(&n0, ceim::core::units::MetersPerSecond2(1.5));
-    sumo.client.set_decel(&n0, ceim::core::units::MetersPerSecond2(2.5));
+    sumo.client.slow_down(&n0, 0.1, 0.2);
+    sumo.client.set_max_speed(&n0, 0.8);
+    sumo.client.set_accel(&n0, 1.5);
+    sumo.client.set_decel(&n0, 2.5);
     sumo.client.set_lane_change_mode(&n0, 0);
-    let r = sumo.client.step(Seconds::ZERO).unwrap();
+    let r = sumo.client.step(0.0).unwrap();
     assert!(r.command_errors.is_empty(), "{:?}", r.command_errors);
-    assert_eq!(sumo.client.vehicle_max_speed(&n0).unwrap().0, 0.8);
+    assert_eq!(sumo.client.vehicle_max_speed(&n0).unwrap(), 0.8);
     sumo.close().unwrap();
 }
 
@@ -157,10 +156,10 @@ fn forced_collision_at_the_priority_junction_is_reported() {
     let mut colliding = Vec::new();
     let mut collisions = Vec::new();
     for _ in 0..200 {
-        let r = sumo.client.step(Seconds::ZERO).unwrap();
+        let r = sumo.client.step(0.0).unwrap();
         for id in &r.departed {
             sumo.client.set_speed_mode(id, 32);
-            sumo.client.set_speed(id, MetersPerSecond(1.0));
+            sumo.client.set_speed(id, 1.0);
         }
         if !r.colliding.is_empty() {
             colliding = r.colliding.clone();
@@ -194,8 +193,8 @@ fn without_speed_mode_32_sumo_yields_and_nothing_collides() {
     );
     let mut sumo = launch_lab(&dir, &routes, &[]);
     for _ in 0..400 {
-        let r = sumo.client.step(Seconds::ZERO).unwrap();
-        assert!(r.colliding.is_empty(), "collision at t={}", r.time.0);
+        let r = sumo.client.step(0.0).unwrap();
+        assert!(r.colliding.is_empty(), "collision at t={}", r.time);
         if r.min_expected == 0 {
             break;
         }
@@ -215,7 +214,7 @@ fn a_vehicle_that_left_gives_the_recoverable_error() {
     let n0 = VehicleId::new("n0");
     let mut gone = false;
     for _ in 0..400 {
-        let r = sumo.client.step(Seconds::ZERO).unwrap();
+        let r = sumo.client.step(0.0).unwrap();
         if r.arrived.contains(&n0) {
             gone = true;
             break;
@@ -228,15 +227,15 @@ fn a_vehicle_that_left_gives_the_recoverable_error() {
     // a queued set command for it fails alone; the step and the others go through
     let present = sumo.client.vehicle_ids().unwrap();
     assert!(!present.is_empty() && !present.contains(&n0));
-    sumo.client.set_speed(&n0, MetersPerSecond(0.5));
-    sumo.client.set_speed(&present[0], MetersPerSecond(0.5));
-    let r = sumo.client.step(Seconds::ZERO).unwrap();
+    sumo.client.set_speed(&n0, 0.5);
+    sumo.client.set_speed(&present[0], 0.5);
+    let r = sumo.client.step(0.0).unwrap();
     assert_eq!(r.command_errors.len(), 1, "{:?}", r.command_errors);
     assert!(r.command_errors[0].is_vehicle_not_known());
     assert_eq!(r.command_errors[0].object, "n0");
     assert!(r.command_errors[0].clone().into_error().is_recoverable());
     // the run goes on
-    sumo.client.step(Seconds::ZERO).unwrap();
+    sumo.client.step(0.0).unwrap();
     sumo.close().unwrap();
 }
 
@@ -246,12 +245,12 @@ fn sumo_killed_mid_run_gives_a_clear_error_without_hanging() {
     let routes = lab_routes(&dir, &four_straight());
     let mut sumo = launch_lab(&dir, &routes, &[]);
     for _ in 0..5 {
-        sumo.client.step(Seconds::ZERO).unwrap();
+        sumo.client.step(0.0).unwrap();
     }
     sumo.process.kill();
     assert!(!sumo.process.is_running());
     let t0 = Instant::now();
-    let e = sumo.client.step(Seconds::ZERO).unwrap_err();
+    let e = sumo.client.step(0.0).unwrap_err();
     assert!(t0.elapsed() < Duration::from_secs(5), "took {:?}", t0.elapsed());
     assert!(matches!(e, TraciError::Closed(_) | TraciError::Io { .. }), "{e:?}");
     assert!(!e.is_recoverable());
@@ -289,10 +288,10 @@ fn lane_geometry_of_the_route() {
     let c = &mut sumo.client;
     let shape = c.lane_shape("north_in_0").unwrap();
     assert_eq!(shape.len(), 2);
-    assert!((shape[0].x.0 + 0.15).abs() < 1e-9 && (shape[0].y.0 - 3.3).abs() < 1e-9, "{shape:?}");
-    assert!((shape[1].y.0 - 0.3).abs() < 1e-9, "stop line at the box edge: {shape:?}");
-    assert!((c.lane_length("north_in_0").unwrap().0 - 3.0).abs() < 1e-9);
-    assert!((c.lane_width("north_in_0").unwrap().0 - 0.3).abs() < 1e-9);
+    assert!((shape[0].x + 0.15).abs() < 1e-9 && (shape[0].y - 3.3).abs() < 1e-9, "{shape:?}");
+    assert!((shape[1].y - 0.3).abs() < 1e-9, "stop line at the box edge: {shape:?}");
+    assert!((c.lane_length("north_in_0").unwrap() - 3.0).abs() < 1e-9);
+    assert!((c.lane_width("north_in_0").unwrap() - 0.3).abs() < 1e-9);
     let links = c.lane_links("north_in_0").unwrap();
     let mut dirs: Vec<&str> = links.iter().map(|l| l.direction.as_str()).collect();
     dirs.sort();
@@ -317,13 +316,13 @@ fn vehicles_really_cross_the_junction_box_on_internal_lanes() {
     sumo.client.set_auto_subscribe(&VehVar::ALL);
     let mut seen_internal = std::collections::HashSet::new();
     for _ in 0..400 {
-        let r = sumo.client.step(Seconds::ZERO).unwrap();
+        let r = sumo.client.step(0.0).unwrap();
         for v in &r.vehicles {
             let lane = v.lane_id.as_deref().unwrap();
             if lane.starts_with(":C_") {
                 let p = v.position.unwrap();
                 // the front bumper is inside the 0.6 m box (or just leaving it)
-                assert!(p.x.0.abs() <= 0.3 + 1e-6 && p.y.0.abs() <= 0.3 + 1e-6, "{} at {p:?} on {lane}", v.id);
+                assert!(p.x.abs() <= 0.3 + 1e-6 && p.y.abs() <= 0.3 + 1e-6, "{} at {p:?} on {lane}", v.id);
                 seen_internal.insert(v.id.clone());
             }
         }
@@ -381,8 +380,8 @@ fn every_movement(net: &std::path::Path, vtype: &str, name: &str, gap: f64) {
     let mut arrived = 0;
     let mut internal = std::collections::HashSet::new();
     for _ in 0..4000 {
-        let r = sumo.client.step(Seconds::ZERO).unwrap();
-        assert!(r.colliding.is_empty(), "collision {:?} at t={}", r.colliding, r.time.0);
+        let r = sumo.client.step(0.0).unwrap();
+        assert!(r.colliding.is_empty(), "collision {:?} at t={}", r.colliding, r.time);
         arrived += r.arrived.len();
         for v in &r.vehicles {
             if v.lane_id.as_deref().is_some_and(|l| l.starts_with(":C_")) {
@@ -404,13 +403,13 @@ fn a_hung_sumo_times_out_instead_of_blocking() {
     let dir = scratch("hung");
     let routes = lab_routes(&dir, &four_straight());
     let mut sumo = launch_lab(&dir, &routes, &[]);
-    sumo.client.step(Seconds::ZERO).unwrap();
+    sumo.client.step(0.0).unwrap();
     sumo.client.set_timeout(Duration::from_millis(500)).unwrap();
     let pid = sumo.process.pid().to_string();
     let stopped = std::process::Command::new("kill").args(["-STOP", &pid]).status().unwrap();
     assert!(stopped.success());
     let t0 = Instant::now();
-    let e = sumo.client.step(Seconds::ZERO).unwrap_err();
+    let e = sumo.client.step(0.0).unwrap_err();
     let waited = t0.elapsed();
     let _ = std::process::Command::new("kill").args(["-CONT", &pid]).status();
     assert!(matches!(e, TraciError::Timeout(_)), "{e:?}");
@@ -441,17 +440,17 @@ fn rear_end_gap(extra: &[&str], name: &str) -> f64 {
     let mut sumo = launch_net(&lab_net(), &dir, &routes, extra);
     let (a, b) = (VehicleId::new("a"), VehicleId::new("b"));
     for _ in 0..200 {
-        let r = sumo.client.step(Seconds::ZERO).unwrap();
+        let r = sumo.client.step(0.0).unwrap();
         if r.departed.contains(&b) {
             // the follower ignores its leader and catches up
             sumo.client.set_speed_mode(&a, 32);
-            sumo.client.set_speed(&a, MetersPerSecond(0.5));
+            sumo.client.set_speed(&a, 0.5);
             sumo.client.set_speed_mode(&b, 32);
-            sumo.client.set_speed(&b, MetersPerSecond(1.0));
+            sumo.client.set_speed(&b, 1.0);
         }
         if !r.colliding.is_empty() {
-            let pa = sumo.client.vehicle_lane_position(&a).unwrap().0;
-            let pb = sumo.client.vehicle_lane_position(&b).unwrap().0;
+            let pa = sumo.client.vehicle_lane_position(&a).unwrap();
+            let pb = sumo.client.vehicle_lane_position(&b).unwrap();
             return pa - 0.3 - pb;
         }
     }

@@ -41,7 +41,6 @@ use crate::sumo::inputs::route_edges;
 use crate::sumo::method::MethodId;
 use crate::sumo::net::{polyline_length, LanePath, NetError, Network};
 use crate::supervise::{Actuation, Phase, Supervised, Supervisor};
-use crate::traci::client::sumo_angle_to_heading;
 use crate::traci::StepResult;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
@@ -222,7 +221,8 @@ pub struct Controller {
     /// The supervisor's view of the same vehicles (same index).
     sup: Vec<Supervised>,
     supervisor: Supervisor,
-    index: HashMap<VehicleId, usize>,
+    /// Vehicle id → index; keyed by the id string, so TraCI's ids look it up as they are.
+    index: HashMap<Arc<str>, usize>,
     zone: Meters,
     period: Seconds,
     sumo_step: Seconds,
@@ -262,7 +262,7 @@ impl Controller {
         let mut index = HashMap::new();
         for v in &scenario.vehicles {
             let (t, s) = Self::track(scenario, net, v)?;
-            index.insert(s.id.clone(), vehicles.len());
+            index.insert(s.id.0.clone(), vehicles.len());
             vehicles.push(t);
             sup.push(s);
         }
@@ -309,7 +309,7 @@ impl Controller {
 
     /// The route polyline of a vehicle (world frame), as handed to the planner.
     pub fn route_of(&self, id: &VehicleId) -> Option<&Arc<RoutePolyline>> {
-        self.index.get(id).map(|&i| &self.sup[i].route)
+        self.index.get(id.as_str()).map(|&i| &self.sup[i].route)
     }
 
     /// The planner settings.
@@ -335,7 +335,7 @@ impl Controller {
         self.actuations.clear();
         // TraCI's time after a step is the start of the next one; SUMO labels the states it
         // reached (fcd, tripinfo, collisions) with the step's own time. Use SUMO's label.
-        let now = Seconds((res.time.0 - self.sumo_step.0).max(0.0));
+        let now = Seconds((res.time - self.sumo_step.0).max(0.0));
         self.observe(res, now);
         self.measure(now);
         if now.0 + 1e-9 >= self.next_plan.0 {
@@ -371,23 +371,23 @@ impl Controller {
     /// (hand-backs) follow each observation.
     fn observe(&mut self, res: &StepResult, now: Seconds) {
         for id in &res.arrived {
-            if let Some(&i) = self.index.get(id) {
+            if let Some(&i) = self.index.get(id.as_str()) {
                 self.supervisor.arrived(&mut self.sup[i], now);
             }
         }
         for s in &res.vehicles {
-            let Some(&i) = self.index.get(&s.id) else { continue };
+            let Some(&i) = self.index.get(s.id.as_str()) else { continue };
             let (v, sv) = (&mut self.vehicles[i], &mut self.sup[i]);
             let (Some(front), Some(angle)) = (s.position, s.angle) else { continue };
             let heading = sumo_angle_to_heading(angle);
             let half = sv.limits.length_m.0 * 0.5;
-            v.centre = Point2::new(front.x.0 - half * heading.0.cos(), front.y.0 - half * heading.0.sin());
+            v.centre = Point2::new(front.x - half * heading.0.cos(), front.y - half * heading.0.sin());
             v.heading = heading;
-            sv.speed = s.speed.unwrap_or(sv.speed);
-            v.accel = s.acceleration.unwrap_or(MetersPerSecond2::ZERO);
+            sv.speed = s.speed.map_or(sv.speed, MetersPerSecond);
+            v.accel = MetersPerSecond2(s.acceleration.unwrap_or(0.0));
             let lane_k = s.lane_id.as_deref().and_then(|l| v.path.lanes.iter().position(|p| p == l));
             sv.along = match (lane_k, s.lane_position) {
-                (Some(k), Some(pos)) => Meters((v.path.lane_start[k].0 + pos.0 * v.scale[k] - half).max(0.0)),
+                (Some(k), Some(pos)) => Meters((v.path.lane_start[k].0 + pos * v.scale[k] - half).max(0.0)),
                 _ => sv.route.project(v.centre),
             };
             if sv.phase == Phase::Absent {
@@ -475,9 +475,9 @@ impl Controller {
             samples.push(d.0);
         }
         let index = &self.index;
-        self.supervisor.apply_plan(&mut self.sup, |id| index.get(id).copied(), &plan, &schedules, now, &mut self.actuations);
+        self.supervisor.apply_plan(&mut self.sup, |id| index.get(id.as_str()).copied(), &plan, &schedules, now, &mut self.actuations);
         for vp in &plan.vehicles {
-            let Some(&i) = self.index.get(&vp.id) else { continue };
+            let Some(&i) = self.index.get(vp.id.as_str()) else { continue };
             out.plan_rows.push(plan_row(self.seed, &plan, vp, self.sup[i].along));
         }
         out.plan = Some(plan);
@@ -610,4 +610,16 @@ mod tests {
         assert_eq!(SPEED_MODE_IM & 8, 0, "no yielding to approaching foes");
         assert_eq!(SPEED_MODE_IM & 32, 32, "disregard foes inside the junction");
     }
+}
+
+/// Converts SUMO's navigational angle (radians, clockwise from north, as TraCI reports it) to the
+/// planner's math heading (counter-clockwise from east, in (-π, π]).
+pub fn sumo_angle_to_heading(angle: f64) -> Radians {
+    let h = std::f64::consts::FRAC_PI_2 - angle;
+    Radians(h.sin().atan2(h.cos()))
+}
+
+/// The TraCI id of a planner vehicle id (the same shared string, no copy).
+pub fn traci_id(id: &VehicleId) -> crate::traci::VehicleId {
+    crate::traci::VehicleId(id.0.clone())
 }

@@ -13,7 +13,7 @@ use crate::core::units::Seconds;
 use crate::report::metrics::{parse_collisions, parse_tripinfo};
 use crate::report::qp_dumps::DumpWriter;
 use crate::report::output::{CsvLog, OutputError, RunStatus, Stat, StageStats, Summary, VehicleSummary, Versions};
-use crate::sumo::cosim::{Command, Controller, StepOutput};
+use crate::sumo::cosim::{traci_id, Command, Controller, StepOutput};
 use crate::sumo::inputs::{prepare, SumoFiles};
 use crate::sumo::launch::{LaunchOptions, Sumo};
 use crate::sumo::net::Network;
@@ -207,7 +207,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
             break;
         }
         let t_step = Instant::now();
-        let res: StepResult = match sumo.client.step(Seconds(0.0)) {
+        let res: StepResult = match sumo.client.step(0.0) {
             Ok(r) => r,
             Err(e) => {
                 let err = sumo.annotate(e);
@@ -217,16 +217,16 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         };
         step_times.push(t_step.elapsed().as_secs_f64());
         let t_ctrl = Instant::now();
-        last_time = res.time.0;
-        summary.sim_time_s = res.time.0;
+        last_time = res.time;
+        summary.sim_time_s = res.time;
         if let Err(e) = ctl.on_step(&res, &clock, &mut out) {
-            loop_result = Err(fail(RunStatus::PlannerError, format!("at t = {:.2} s: {e}", res.time.0)));
+            loop_result = Err(fail(RunStatus::PlannerError, format!("at t = {:.2} s: {e}", res.time)));
             break;
         }
         for c in &out.commands {
             match c {
-                Command::SpeedMode(id, m) => sumo.client.set_speed_mode(id, *m),
-                Command::Speed(id, v) => sumo.client.set_speed(id, *v),
+                Command::SpeedMode(id, m) => sumo.client.set_speed_mode(&traci_id(id), *m),
+                Command::Speed(id, v) => sumo.client.set_speed(&traci_id(id), v.0),
             }
         }
         let logged = (|| -> Result<(), OutputError> {
@@ -252,7 +252,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
             break;
         }
         if let Some(plan) = &out.plan {
-            if let Err(e) = dumps.record(res.time, plan) {
+            if let Err(e) = dumps.record(Seconds(res.time), plan) {
                 loop_result = Err(fail(RunStatus::SetupError, e));
                 break;
             }
@@ -261,7 +261,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
         if res.min_expected <= 0 {
             break;
         }
-        if res.time.0 >= scenario.sumo.max_sim_time_s.0 {
+        if res.time >= scenario.sumo.max_sim_time_s.0 {
             loop_result = Err(fail(
                 RunStatus::Timeout,
                 format!("sumo.max_sim_time_s = {} s passed with {} vehicles not arrived", scenario.sumo.max_sim_time_s.0, res.min_expected),
