@@ -7,6 +7,8 @@ use crate::core::settings::{
     Approach, CrossroadGeometry, InvalidSetting, PlannerSettings, Preference, Turn, VehicleLimits,
 };
 use crate::core::units::{Meters, MetersPerSecond, Seconds};
+pub use crate::sumo::method::MajorRoad;
+use crate::sumo::method::MethodId;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -43,18 +45,6 @@ pub struct SumoSettings {
     /// minor road yields, and the signal programs of `sumo-tls-*` serve the major road's
     /// approaches first (`sumo-nets/README.md`). Planner methods ignore it.
     pub major_road: MajorRoad,
-}
-
-/// Which road of the crossroad is the major one for SUMO's own junction control.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub enum MajorRoad {
-    /// East and west have priority (`sumo-nets/<scale>/crossroad.net.xml`).
-    #[default]
-    #[serde(rename = "east-west")]
-    EastWest,
-    /// North and south have priority (`crossroad-major_ns*.net.xml`).
-    #[serde(rename = "north-south")]
-    NorthSouth,
 }
 
 impl Default for SumoSettings {
@@ -514,9 +504,9 @@ impl Scenario {
     }
 
     /// The planner settings `method` runs with: `[planner]`, with `[fcfs]`'s overrides for `fcfs`.
-    pub fn method_settings(&self, method: &str) -> PlannerSettings {
+    pub fn method_settings(&self, method: MethodId) -> PlannerSettings {
         let mut s = self.planner.clone();
-        if method == "fcfs" {
+        if method == MethodId::Fcfs {
             s.step_s = self.fcfs.step_s.unwrap_or(s.step_s);
             s.planning_period_s = self.fcfs.planning_period_s.unwrap_or(s.planning_period_s);
             s.horizon_steps = self.fcfs.horizon_steps.unwrap_or(s.horizon_steps);
@@ -534,7 +524,7 @@ impl Scenario {
         }
         self.geometry.validate("geometry")?;
         self.planner.validate("planner")?;
-        self.method_settings("fcfs").validate("fcfs")?;
+        self.method_settings(MethodId::Fcfs).validate("fcfs")?;
         if !(self.sumo.step_length_s.0 > 0.0 && self.sumo.step_length_s.0 <= 1.0) {
             return Err(InvalidSetting::new("sumo.step_length_s", "must be in (0, 1]"));
         }

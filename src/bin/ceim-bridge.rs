@@ -7,8 +7,6 @@ use ceim::bridge::run::{run, RunOptions};
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Duration;
 
 /// Drive lab cars (rosbridge, JSON over WebSocket) with the ceim planner.
@@ -54,9 +52,8 @@ fn real_main() -> Result<ExitCode> {
     if let Some(d) = args.duration {
         anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be > 0 seconds");
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    let s2 = stop.clone();
-    ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst)).map_err(|e| anyhow!("installing the Ctrl-C handler: {e}"))?;
+    // First Ctrl-C: stop every car and exit; second: exit now.
+    let stop = ceim::sumo::launch::interrupt_flag(None)?;
     eprintln!("ceim-bridge: {} cars, rosbridge {}", cfg.cars.len(), cfg.rosbridge_url);
     let opts = RunOptions {
         record_dir: args.record,

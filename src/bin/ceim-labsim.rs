@@ -1,14 +1,13 @@
 //! `ceim-labsim`: the simulated lab (rosbridge-protocol server with kinematic-bicycle cars) for
 //! trying `ceim-bridge` without cars. See `docs/bridge.md`.
 
-use anyhow::{anyhow, Result};
+use anyhow::Result;
 use ceim::bridge::config::LabConfig;
 use ceim::bridge::labsim::LabSim;
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 /// Simulated lab: serves rosbridge on 127.0.0.1 and moves the config's cars.
@@ -42,9 +41,8 @@ fn real_main() -> Result<()> {
     if let Some(p) = args.port {
         cfg.sim.port = p;
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    let s2 = stop.clone();
-    ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst)).map_err(|e| anyhow!("installing the Ctrl-C handler: {e}"))?;
+    // First Ctrl-C: report and exit; second: exit now.
+    let stop = ceim::sumo::launch::interrupt_flag(None)?;
     let mut sim = LabSim::start(&cfg)?;
     eprintln!("ceim-labsim: {} cars, serving {}", cfg.cars.len(), sim.url());
     let mut reported = 0;

@@ -255,7 +255,7 @@ impl Controller {
     /// A controller running `method`: a planner method, or a `sumo-*` method (no planner: the
     /// vehicles stay under SUMO's default speed mode).
     pub fn with_method(scenario: &Scenario, net: &Network, seed: u64, method: MethodId) -> Result<Controller, CosimError> {
-        let settings = scenario.method_settings(method.name());
+        let settings = scenario.method_settings(method);
         let method_id = method;
         let method = if method.is_sumo() { None } else { Some(baselines::build(method.name(), settings.clone(), scenario.geometry.clone(), seed)?) };
         let (mut vehicles, mut sup) = (Vec::new(), Vec::new());

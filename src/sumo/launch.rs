@@ -147,8 +147,33 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// The Ctrl-C handler could not be installed (one per process).
+#[derive(Debug, thiserror::Error)]
+#[error("installing the Ctrl-C handler: {0}")]
+pub struct InterruptError(#[from] ctrlc::Error);
+
+/// The one Ctrl-C handling of every binary (also SIGTERM and SIGHUP: the `ctrlc` crate's
+/// `termination` feature): the first sets the returned flag (the running work stops at its next
+/// check and writes what it has; `message` is printed), the second kills every SUMO of the
+/// process ([`kill_all`]; none in the bridge and the simulated lab) and exits with 130.
+pub fn interrupt_flag(message: Option<&'static str>) -> Result<Arc<std::sync::atomic::AtomicBool>, InterruptError> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let interrupt = Arc::new(AtomicBool::new(false));
+    let flag = interrupt.clone();
+    ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            kill_all();
+            std::process::exit(130);
+        }
+        if let Some(m) = message {
+            eprintln!("\n{m}");
+        }
+    })?;
+    Ok(interrupt)
+}
+
 /// Kills every SUMO started by this process that is still running. Safe to call from a Ctrl-C
-/// handler thread (e.g. `ctrlc::set_handler(|| { ceim::sumo::launch::kill_all(); exit(130) })`).
+/// handler thread ([`interrupt_flag`] does, on the second Ctrl-C).
 /// Returns how many processes were killed.
 pub fn kill_all() -> usize {
     let mut reg = lock(&REGISTRY);

@@ -2,11 +2,26 @@
 //! (the IM plans, the supervisor executes) and SUMO's own junction control on the net variants
 //! of `scripts/build-net-variants` (no IM at all). One typed id, so that `--help` lists them
 //! (clap `ValueEnum`) and no code compares method names as strings.
+//!
+//! `MajorRoad` is here too (re-exported as `config::MajorRoad`): this module imports nothing of
+//! the crate, so `config` can use the method id without a cycle.
 
-use crate::config::MajorRoad;
+use serde::{Deserialize, Serialize};
+
+/// Which road of the crossroad is the major one for SUMO's own junction control.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum MajorRoad {
+    /// East and west have priority (`sumo-nets/<scale>/crossroad.net.xml`).
+    #[default]
+    #[serde(rename = "east-west")]
+    EastWest,
+    /// North and south have priority (`crossroad-major_ns*.net.xml`).
+    #[serde(rename = "north-south")]
+    NorthSouth,
+}
 
 /// A method id; [`MethodId::name`] is its name in files and on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum MethodId {
     /// Correlated equilibrium (ours).

@@ -188,7 +188,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     });
     // First Ctrl-C: start no new run, stop the running ones (they write no row; --resume redoes
     // them); second: kill every SUMO now and exit.
-    let interrupt = crate::interrupt_flag(Some("ceim batch: interrupted; finishing (Ctrl-C again to kill SUMO now)"));
+    let interrupt = ceim::sumo::launch::interrupt_flag(Some("ceim batch: interrupted; finishing (Ctrl-C again to kill SUMO now)"))?;
     let opts = BatchOptions {
         scenario: a.scenario,
         runs: a.runs,

@@ -47,7 +47,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     if a.jobs == 0 {
         anyhow::bail!("--jobs must be >= 1");
     }
-    let interrupt = crate::interrupt_flag(None);
+    let interrupt = ceim::sumo::launch::interrupt_flag(None)?;
     let command = std::iter::once("ceim".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let opts = CompareOptions { scenarios: a.scenarios, methods, seeds: a.seeds, out: a.out.clone(), jobs: a.jobs, command, interrupt: Some(interrupt.clone()), guard: a.no_guard.then_some(false) };
     let rows = compare(&opts).with_context(|| format!("comparison into {}", a.out.display()))?;

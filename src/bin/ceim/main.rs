@@ -106,26 +106,6 @@ fn sumo_info() -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The subcommands' Ctrl-C handling (also SIGTERM and SIGHUP: the `ctrlc` crate's `termination`
-/// feature): the first sets the returned flag (the running work stops at its next check and
-/// writes what it has; `message` is printed), the second kills every SUMO of the process and
-/// exits with 130.
-pub fn interrupt_flag(message: Option<&'static str>) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
-    use std::sync::atomic::{AtomicBool, Ordering};
-    let interrupt = std::sync::Arc::new(AtomicBool::new(false));
-    let flag = interrupt.clone();
-    let _ = ctrlc::set_handler(move || {
-        if flag.swap(true, Ordering::SeqCst) {
-            ceim::sumo::launch::kill_all();
-            std::process::exit(130);
-        }
-        if let Some(m) = message {
-            eprintln!("\n{m}");
-        }
-    });
-    interrupt
-}
-
 /// The methods of `ceim run` / `ceim batch` `--method` (clap lists them in `--help` and rejects
 /// others before anything runs): the library's typed method id.
 pub use ceim::sumo::method::MethodId as Method;

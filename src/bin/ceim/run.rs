@@ -51,7 +51,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let scenario = ceim::config::Scenario::load(&a.scenario)?;
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.scenario));
     // First Ctrl-C: stop after the current step and write the summary; second: kill SUMO now.
-    let interrupt = crate::interrupt_flag(None);
+    let interrupt = ceim::sumo::launch::interrupt_flag(None)?;
     let opts = RunOptions { scenario: a.scenario, method: a.method, seed: a.seed, out: out.clone(), gui: a.gui, gui_delay_ms: a.delay, interrupt: Some(interrupt), guard: a.no_guard.then_some(false) };
     let s = run_once(&opts).with_context(|| format!("writing results into {}", out.display()))?;
     if !a.no_plots && out.join("vehicles.csv").exists() && !s.vehicles.is_empty() {
