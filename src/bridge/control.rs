@@ -349,6 +349,7 @@ impl StopCause {
     }
 }
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// What the watchdog looks at for one car at one control tick.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SafetyInputs {

@@ -6,6 +6,7 @@ use crate::config::FlowSpec;
 use crate::report::metrics::TripInfo;
 use serde::{Deserialize, Serialize};
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// The metrics of one flow run (in `summary.json` as `flow`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FlowMetrics {

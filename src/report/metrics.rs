@@ -150,45 +150,47 @@ pub fn parse_fcd(path: &Path) -> Result<Vec<FcdRecord>, OutputParseError> {
     Ok(out)
 }
 
-/// Read SUMO's collision output (`--collision-output`).
-pub fn parse_collisions(path: &Path) -> Result<Vec<CollisionEvent>, OutputParseError> {
+/// Every element named `name` of an output file, read by `read`.
+fn elements<T>(path: &Path, name: &str, mut read: impl FnMut(&BytesStart) -> Result<T, String>) -> Result<Vec<T>, OutputParseError> {
     let mut out = Vec::new();
     for_each_element(path, |e| {
-        if AsRef::<str>::as_ref(&e.name()) == "collision" {
-            out.push(CollisionEvent {
-                time_s: num(e, "time", "<collision>")?,
-                kind: attr(e, "type").unwrap_or_default(),
-                collider: attr(e, "collider").unwrap_or_default(),
-                victim: attr(e, "victim").unwrap_or_default(),
-                lane: attr(e, "lane").unwrap_or_default(),
-            });
+        if AsRef::<str>::as_ref(&e.name()) == name {
+            out.push(read(e)?);
         }
         Ok(())
     })?;
     Ok(out)
 }
 
+/// Read SUMO's collision output (`--collision-output`).
+pub fn parse_collisions(path: &Path) -> Result<Vec<CollisionEvent>, OutputParseError> {
+    elements(path, "collision", |e| {
+        Ok(CollisionEvent {
+            time_s: num(e, "time", "<collision>")?,
+            kind: attr(e, "type").unwrap_or_default(),
+            collider: attr(e, "collider").unwrap_or_default(),
+            victim: attr(e, "victim").unwrap_or_default(),
+            lane: attr(e, "lane").unwrap_or_default(),
+        })
+    })
+}
+
 /// Read SUMO's tripinfo output (`--tripinfo-output`).
 pub fn parse_tripinfo(path: &Path) -> Result<Vec<TripInfo>, OutputParseError> {
-    let mut out = Vec::new();
-    for_each_element(path, |e| {
-        if AsRef::<str>::as_ref(&e.name()) == "tripinfo" {
-            let id = attr(e, "id").ok_or("<tripinfo> without id")?;
-            let what = format!("tripinfo {id}");
-            out.push(TripInfo {
-                depart_s: num(e, "depart", &what)?,
-                arrival_s: num(e, "arrival", &what)?,
-                route_length_m: num(e, "routeLength", &what)?,
-                waiting_count: num(e, "waitingCount", &what)? as u32,
-                waiting_time_s: num(e, "waitingTime", &what)?,
-                time_loss_s: attr(e, "timeLoss").and_then(|a| a.parse().ok()).unwrap_or(0.0),
-                depart_delay_s: attr(e, "departDelay").and_then(|a| a.parse().ok()).unwrap_or(0.0),
-                id,
-            });
-        }
-        Ok(())
-    })?;
-    Ok(out)
+    elements(path, "tripinfo", |e| {
+        let id = attr(e, "id").ok_or("<tripinfo> without id")?;
+        let what = format!("tripinfo {id}");
+        Ok(TripInfo {
+            depart_s: num(e, "depart", &what)?,
+            arrival_s: num(e, "arrival", &what)?,
+            route_length_m: num(e, "routeLength", &what)?,
+            waiting_count: num(e, "waitingCount", &what)? as u32,
+            waiting_time_s: num(e, "waitingTime", &what)?,
+            time_loss_s: attr(e, "timeLoss").and_then(|a| a.parse().ok()).unwrap_or(0.0),
+            depart_delay_s: attr(e, "departDelay").and_then(|a| a.parse().ok()).unwrap_or(0.0),
+            id,
+        })
+    })
 }
 
 /// A vehicle's centre from SUMO's front bumper position, navigational angle (degrees, 0 = north,

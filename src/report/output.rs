@@ -126,6 +126,7 @@ pub struct StageStats {
     pub cycle: Stat,
 }
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// Per-vehicle summary.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VehicleSummary {
@@ -165,6 +166,7 @@ fn guard_default() -> bool { true }
 pub const WALL_CLOCK_FIELDS: &[&str] =
     &["stages", "planner_capacity_hz", "controller_step", "sumo_step", "wall_time_s", "sumo_launch_s", "planning_wall_s", "real_time_factor", "cycles_over_budget"];
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// `summary.json`. Wall-clock fields: [`WALL_CLOCK_FIELDS`] (marked "wall clock" below).
 /// `Default`: an empty summary of a run that is starting (status `running`, every count 0).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -376,6 +378,7 @@ pub struct VehicleRow {
     pub in_zone: bool,
 }
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// One row of `plans.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlanRow {

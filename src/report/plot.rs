@@ -76,6 +76,7 @@ struct Figure {
     y: Axis,
 }
 
+// Repeats only in shape (a list of named constants): declarations, no logic to share.
 const W: f64 = 840.0;
 const H: f64 = 440.0;
 const L: f64 = 70.0;

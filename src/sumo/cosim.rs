@@ -60,6 +60,7 @@ pub const SPEED_MODE_IM: i32 = 1 + 2 + 4 + 32;
 /// SUMO's default speed mode, restored at hand-back.
 pub const SPEED_MODE_SUMO: i32 = 31;
 
+// Repeats only in shape (variants wrapping the errors of other modules, like the other error enums): declarations, no logic to share.
 /// Why the controller could not be set up or run.
 #[derive(Debug, thiserror::Error)]
 pub enum CosimError {
@@ -127,6 +128,7 @@ struct Tracked {
     max_jerk: f64,
 }
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// Wall time per planning cycle and stage, seconds.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StageSamples {
@@ -600,18 +602,6 @@ fn plan_row(seed: u64, plan: &Plan, vp: &VehiclePlan, along: Meters) -> PlanRow 
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn im_speed_mode_ignores_junction_keeps_following() {
-        assert_eq!(SPEED_MODE_IM & 1, 1, "safe speed to the leader");
-        assert_eq!(SPEED_MODE_IM & 8, 0, "no yielding to approaching foes");
-        assert_eq!(SPEED_MODE_IM & 32, 32, "disregard foes inside the junction");
-    }
-}
-
 /// Converts SUMO's navigational angle (radians, clockwise from north, as TraCI reports it) to the
 /// planner's math heading (counter-clockwise from east, in (-π, π]).
 pub fn sumo_angle_to_heading(angle: f64) -> Radians {
@@ -622,4 +612,16 @@ pub fn sumo_angle_to_heading(angle: f64) -> Radians {
 /// The TraCI id of a planner vehicle id (the same shared string, no copy).
 pub fn traci_id(id: &VehicleId) -> crate::traci::VehicleId {
     crate::traci::VehicleId(id.0.clone())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn im_speed_mode_ignores_junction_keeps_following() {
+        assert_eq!(SPEED_MODE_IM & 1, 1, "safe speed to the leader");
+        assert_eq!(SPEED_MODE_IM & 8, 0, "no yielding to approaching foes");
+        assert_eq!(SPEED_MODE_IM & 32, 32, "disregard foes inside the junction");
+    }
 }

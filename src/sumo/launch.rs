@@ -101,6 +101,7 @@ pub enum LaunchError {
     },
 }
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// What to launch.
 #[derive(Debug, Clone)]
 pub struct LaunchOptions {

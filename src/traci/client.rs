@@ -346,6 +346,8 @@ impl Client {
     }
 
     // ---- queued vehicle set commands ------------------------------------------------------------
+    // One method per TraCI variable: the setters repeat in shape by design (each names its
+    // variable and unit in the public API).
 
     fn queue_double(&mut self, id: &VehicleId, var: u8, v: f64) {
         proto::encode_set_double(&mut self.out, c::CMD_SET_VEHICLE_VARIABLE, var, id.as_str(), v);

@@ -7,6 +7,7 @@ use super::error::TraciError;
 use super::proto::Value;
 use super::types::{Collision, LaneLink, Position, VehicleId};
 
+// One method per TraCI variable: the methods repeat in shape by design (each names its variable and unit in the public API).
 impl Client {
     fn veh(&mut self, var: u8, id: &VehicleId) -> Result<Value, TraciError> {
         self.get(c::CMD_GET_VEHICLE_VARIABLE, var, id.as_str())

@@ -21,14 +21,7 @@ impl Bridge<'_> {
             c.last_cmd_speed = cmd.speed.0;
             c.cmd_pose_count = c.pose_count;
             if let Some(r) = self.rec.as_mut() {
-                let _ = r.commands.write_record([
-                    format!("{t:.4}"),
-                    c.cfg.id.clone(),
-                    format!("{:.4}", cmd.speed.0),
-                    format!("{:.4}", cmd.steer.0),
-                    mode.to_string(),
-                    cause.to_string(),
-                ]);
+                let _ = r.commands.write_record(csv_row(t, &c.cfg.id, &[cmd.speed.0, cmd.steer.0], &[mode, cause]));
                 let _ = r.bag.write(&topic, stamp_ns(stamp), &BagMsg::Drive(&msg));
             }
         }
@@ -203,15 +196,7 @@ impl Bridge<'_> {
             car.still_since = t;
         }
         if let Some(r) = self.rec.as_mut() {
-            let _ = r.poses.write_record([
-                format!("{t:.4}"),
-                car.cfg.id.clone(),
-                format!("{:.4}", pos.x.0),
-                format!("{:.4}", pos.y.0),
-                format!("{:.4}", heading.0),
-                format!("{:.4}", speed.0),
-                format!("{:.4}", along.0),
-            ]);
+            let _ = r.poses.write_record(csv_row(t, &car.cfg.id, &[pos.x.0, pos.y.0, heading.0, speed.0, along.0], &[]));
         }
     }
 }

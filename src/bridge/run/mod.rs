@@ -40,7 +40,7 @@ mod record;
 
 pub use record::{bag_topics, BAG_DIR};
 use plans::{PlanOutcome, PlanRequest, PlanWorker};
-use record::Recorder;
+use record::{csv_row, Recorder};
 
 use super::bag::{BagMsg, BagWriter};
 use super::clock::{RosClock, Stamper};
@@ -301,6 +301,7 @@ struct CarRt {
     still_along: Meters,
 }
 
+// Repeats only in shape (a list of named constants): declarations, no logic to share.
 /// Distance before the route's end over which cruising slows to a stop.
 const SLOW_ZONE: Meters = Meters(0.3);
 /// A car this close to its route's end has arrived.

@@ -60,3 +60,12 @@ impl Recorder {
         self.bag.flush().map_err(|e| e.to_string())
     }
 }
+
+/// One row of `poses.csv` / `commands.csv`: the time and the car, then `values` to 4 decimals,
+/// then `tail` as it is.
+pub(super) fn csv_row(t: f64, car: &str, values: &[f64], tail: &[&str]) -> Vec<String> {
+    let mut row = vec![format!("{t:.4}"), car.to_string()];
+    row.extend(values.iter().map(|v| format!("{v:.4}")));
+    row.extend(tail.iter().map(|s| s.to_string()));
+    row
+}

@@ -61,6 +61,7 @@ pub const BATCH_JSON: &str = "batch.json";
 /// with different `--seed`s.
 pub const MAX_RUNS: u64 = 10_000_000;
 
+// Repeats only in shape (variants wrapping the errors of other modules, like the other error enums): declarations, no logic to share.
 /// Why a batch or merge could not proceed.
 #[derive(Debug, thiserror::Error)]
 pub enum BatchError {

@@ -17,6 +17,7 @@ pub struct VehicleRecord {
     pub brakes: Option<u32>,
 }
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// One row of `runs.csv`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunRecord {

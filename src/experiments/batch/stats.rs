@@ -50,6 +50,7 @@ impl Histogram {
     }
 }
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// Counts over a folder's rows, for the summary.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BatchStats {

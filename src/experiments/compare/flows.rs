@@ -8,6 +8,7 @@ use crate::report::output::Summary;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// One flow run (a row of `flows.csv`). The wall-clock columns are
 /// [`FlowRow::WALL_CLOCK_COLUMNS`]; every other one depends only on (scenario, method, seed).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// One run of `ceim compare` (a row of `compare.csv`; the column order is the contract). Every
 /// column depends only on (scenario, method, seed, guard) but the wall-clock ones,
 /// [`CompareRow::WALL_CLOCK_COLUMNS`] (see `docs/reproducibility.md`).
@@ -105,6 +106,7 @@ impl MeanStd {
     }
 }
 
+// Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
 /// One method of one scenario, over its seeds.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MethodSummary {

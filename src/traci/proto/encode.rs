@@ -46,6 +46,15 @@ pub(super) fn start_cmd(out: &mut Vec<u8>, id: u8) -> usize {
     start
 }
 
+/// Appends a command `[id][var][object id][typed value]`: a set command, or a get's response.
+fn put_var_command(out: &mut Vec<u8>, id: u8, var: u8, object: &str, value: &Value) {
+    let s = start_cmd(out, id);
+    out.push(var);
+    put_str(out, object);
+    value.encode(out);
+    finish_cmd(out, s);
+}
+
 /// Finishes a command begun at `start`, choosing the short or long length form.
 #[inline]
 pub(super) fn finish_cmd(out: &mut Vec<u8>, start: usize) {
@@ -126,13 +135,7 @@ impl Command {
                 }
                 finish_cmd(out, s);
             }
-            Command::Set { cmd, var, id, value } => {
-                let s = start_cmd(out, *cmd);
-                out.push(*var);
-                put_str(out, id);
-                value.encode(out);
-                finish_cmd(out, s);
-            }
+            Command::Set { cmd, var, id, value } => put_var_command(out, *cmd, *var, id, value),
             Command::Subscribe { cmd, begin, end, id, vars } => {
                 encode_subscribe(out, *cmd, *begin, *end, id, vars)
             }
@@ -197,23 +200,13 @@ pub fn encode_get(out: &mut Vec<u8>, cmd: u8, var: u8, id: &str) {
 /// Appends a set-variable command with a double value.
 #[inline]
 pub fn encode_set_double(out: &mut Vec<u8>, cmd: u8, var: u8, id: &str, v: f64) {
-    let s = start_cmd(out, cmd);
-    out.push(var);
-    put_str(out, id);
-    out.push(c::TYPE_DOUBLE);
-    put_f64(out, v);
-    finish_cmd(out, s);
+    put_var_command(out, cmd, var, id, &Value::Double(v));
 }
 
 /// Appends a set-variable command with an int value.
 #[inline]
 pub fn encode_set_int(out: &mut Vec<u8>, cmd: u8, var: u8, id: &str, v: i32) {
-    let s = start_cmd(out, cmd);
-    out.push(var);
-    put_str(out, id);
-    out.push(c::TYPE_INTEGER);
-    put_i32(out, v);
-    finish_cmd(out, s);
+    put_var_command(out, cmd, var, id, &Value::Int(v));
 }
 
 /// Appends a set-variable command with a compound of two doubles (slowDown, setAcceleration).
@@ -284,13 +277,7 @@ pub fn encode_reply(out: &mut Vec<u8>, reply: &Reply) {
             put_str(out, identifier);
             finish_cmd(out, s);
         }
-        Payload::Get { response, var, id, value } => {
-            let s = start_cmd(out, *response);
-            out.push(*var);
-            put_str(out, id);
-            value.encode(out);
-            finish_cmd(out, s);
-        }
+        Payload::Get { response, var, id, value } => put_var_command(out, *response, *var, id, value),
         Payload::Subscriptions(subs) => {
             if reply.status.command == c::CMD_SIMSTEP {
                 put_len(out, subs.len());
