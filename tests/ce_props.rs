@@ -70,3 +70,19 @@ proptest! {
         prop_assert!(a.objective <= b.objective + opt.skip_gap * a.objective_at_p0 + 1e-12, "{} vs {}", a.objective, b.objective);
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+    /// The vertex certificate (`certify_nodes`) skips the interior-point phase only at a global
+    /// minimum: the objective never exceeds the one of a solve without it (beyond rounding), and
+    /// a certified solve is `optimal`.
+    #[test]
+    fn vertex_certificate_loses_nothing(n in 2usize..6, k in 2usize..14, metres in any::<bool>(), seed in 0u64..10_000) {
+        let inst = generate(&GenParams { vehicles: n, trajectories: k, regime: if metres { Regime::Metres } else { Regime::Cells }, seed });
+        let a = CeSolver::new(CeOptions::default()).unwrap().solve(&inst, None).unwrap();
+        let b = CeSolver::new(CeOptions { certify_nodes: 0, ..CeOptions::default() }).unwrap().solve(&inst, None).unwrap();
+        check(&inst, &a);
+        check(&inst, &b);
+        prop_assert!(a.objective <= b.objective + 1e-11 * b.objective.abs(), "{} vs {}", a.objective, b.objective);
+    }
+}

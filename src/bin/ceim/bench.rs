@@ -58,6 +58,17 @@ pub struct Args {
     /// Largest vehicle count of the dense section.
     #[arg(long, default_value_t = 32)]
     dense_max_vehicles: usize,
+    /// Only these vehicle counts (comma-separated, e.g. `4` or `4,16`) in the `stages` and
+    /// `dense` sections (all when absent).
+    #[arg(long, value_delimiter = ',')]
+    vehicles: Option<Vec<usize>>,
+    /// Only these trajectory counts (comma-separated: 13, 89 in `stages`; 13, 34, 89 in `dense`).
+    #[arg(long, value_delimiter = ',')]
+    trajectories: Option<Vec<usize>>,
+    /// Write the last CE instance of each `stages` configuration into this folder
+    /// (`stages_n{N}_k{K}.json`, `ce-instance/1`; e.g. for `ceim solve-ce` or a profiler).
+    #[arg(long)]
+    write_stages: Option<PathBuf>,
     /// Clock of the timings: `wall` (elapsed time) or `cpu` (this thread's CPU time, less
     /// sensitive to other processes on a shared machine).
     #[arg(long, default_value = "wall")]
@@ -173,10 +184,22 @@ fn more(n: usize, start: &Instant, args: &Args) -> bool {
     n < args.min_runs || (start.elapsed().as_secs_f64() < args.budget_s && n < 5000)
 }
 
+/// The configuration of `n` vehicles with `k` trajectories is selected by `--vehicles` and
+/// `--trajectories`.
+fn selected(args: &Args, n: usize, k: usize) -> bool {
+    args.vehicles.as_ref().is_none_or(|v| v.contains(&n)) && args.trajectories.as_ref().is_none_or(|v| v.contains(&k))
+}
+
 fn stages(args: &Args, rows: &mut Vec<Row>) -> Result<()> {
     let geometry = CrossroadGeometry::default();
+    if let Some(dir) = &args.write_stages {
+        std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
+    }
     for &(horizon, k) in &[(6u32, 13usize), (10, 89)] {
         for &n in &[2usize, 4, 8, 16] {
+            if !selected(args, n, k) {
+                continue;
+            }
             let settings = PlannerSettings { m: 2, horizon_steps: horizon, ..PlannerSettings::default() };
             let snap = Snapshot::synthetic(&geometry, &settings, n)?;
             let mut planner = Planner::new(settings, geometry.clone())?.with_seed(1);
@@ -198,6 +221,10 @@ fn stages(args: &Args, rows: &mut Vec<Row>) -> Result<()> {
             ];
             for (stage, f) in stages {
                 rows.push(row(stage, n, k, plans.iter().map(|p| f(p) * 1e3).collect()));
+            }
+            if let (Some(dir), Some(inst)) = (&args.write_stages, planner.last_instance()) {
+                let path = dir.join(format!("stages_n{n}_k{k}.json"));
+                std::fs::write(&path, serde_json::to_string(inst)?).with_context(|| format!("{}", path.display()))?;
             }
         }
     }
@@ -226,6 +253,9 @@ fn dense(args: &Args, rows: &mut Vec<Row>) -> Result<()> {
     let mut solver = CeSolver::new(CeOptions::default())?;
     let clock = BenchClock::new(&args.clock)?;
     for (name, n, k, params) in dense_cases(args.dense_max_vehicles) {
+        if !selected(args, n, k) {
+            continue;
+        }
         let inst = generate(&params);
         if let Some(dir) = &args.write_dense {
             let path = dir.join(format!("{name}.json"));

@@ -80,6 +80,7 @@
 //! objectives on instances with many vehicles (Ipopt stops at the first local optimum). The
 //! problem statement itself is the format document's, unchanged.
 
+pub mod bound;
 pub mod efficient;
 pub mod gen;
 pub mod ipm;

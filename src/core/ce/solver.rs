@@ -1,5 +1,6 @@
 //! The CE solver: pure-profile search, interior-point polish, verification and fallback.
 
+use super::bound::{Certificate, VertexBound};
 use super::ipm::{Ipm, IpmOptions};
 use super::problem::{CeError, Problem, Work};
 use super::pure::PureSearch;
@@ -50,6 +51,13 @@ pub struct CeOptions {
     /// [`Problem::objective_lower_bound`]): the remaining risk is then negligible. Dimensionless;
     /// 0 disables the skip.
     pub skip_gap: f64,
+    /// Node limit of the vertex certificate ([`VertexBound::certify`]): when the floor bound
+    /// does not certify the pure-profile result, a branch and bound over the vertices of the
+    /// product of simplices checks that none lies below it (the objective's minimum without the
+    /// CE constraints sits at such a vertex); if none does, the result is a global minimum and
+    /// the interior-point phase is skipped. Each node counts one evaluation against
+    /// [`CeOptions::work_budget`]. 0 disables the certificate.
+    pub certify_nodes: u64,
     /// Work budget of one solve, in evaluations (anytime mode; `u64::MAX`: none): one
     /// evaluation is one candidate point of the pure-profile search, one interior-point
     /// iteration counts [`ipm_iteration_cost`] evaluations. Deterministic (never wall-clock):
@@ -70,7 +78,7 @@ pub fn ipm_iteration_cost(dim: usize, nv: usize) -> u64 {
 
 impl Default for CeOptions {
     fn default() -> Self {
-        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 160, polish_max_iter: 60, ipm_iteration_budget: usize::MAX, extra_polish: 3, line_candidates: 3, skip_gap: 1e-3, work_budget: u64::MAX }
+        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 160, polish_max_iter: 60, ipm_iteration_budget: usize::MAX, extra_polish: 3, line_candidates: 3, skip_gap: 1e-3, certify_nodes: 4096, work_budget: u64::MAX }
     }
 }
 
@@ -99,6 +107,7 @@ struct Scratch {
     ipm_left: usize,
     work: Work,
     pure: PureSearch,
+    vertex: VertexBound,
     ipm: Ipm,
     slack: Vec<f64>,
     best: Vec<f64>,
@@ -313,9 +322,20 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, allot: u64, s
         // Best of the pure-profile phase (vertex and partial vertex moves).
         let local_best = pure_best.min(line_best);
 
-        // 2. Interior-point method from p0 and from the pure-profile result.
-        let certified = local_best - pb.objective_lower_bound() <= opt.skip_gap * f0;
-        if opt.use_ipm && n <= opt.ipm_max_dim && !certified {
+        // 2. Interior-point method from p0 and from the pure-profile result, unless the pure
+        //    result is certified: near the floor bound, or (branch and bound) no vertex of the
+        //    simplices lies below it, so that it is a global minimum.
+        let mut certified = local_best - pb.objective_lower_bound() <= opt.skip_gap * f0;
+        let run_ipm = opt.use_ipm && n <= opt.ipm_max_dim && sc.ipm_left > 0;
+        let mut bound_used: u64 = 0;
+        if run_ipm && !certified && local_best.is_finite() && opt.certify_nodes > 0 {
+            let limit = opt.certify_nodes.min(allot.saturating_sub(sc.pure.evaluations));
+            let cert = sc.vertex.certify(pb, local_best - 1e-12 * local_best.abs(), limit);
+            bound_used = sc.vertex.nodes;
+            iterations += bound_used;
+            certified = cert == Certificate::Proved;
+        }
+        if run_ipm && !certified {
             // From p0 with the configured initial barrier parameter (plus Ipopt's 0.1 if that
             // differs: they may reach different local optima), then a capped polish from the pure
             // result.
@@ -341,7 +361,7 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, allot: u64, s
                 if sc.ipm_left == 0 || (*kind == EXTRA && !polish_gained) {
                     break;
                 }
-                let left = allot.saturating_sub(sc.pure.evaluations + ipm_used) / ipm_cost;
+                let left = allot.saturating_sub(sc.pure.evaluations + bound_used + ipm_used) / ipm_cost;
                 if left == 0 {
                     exhausted = true;
                     break;
@@ -395,7 +415,7 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, allot: u64, s
             sc.cur.clear();
             sc.cur.extend_from_slice(&sc.best);
             let before = sc.pure.evaluations;
-            sc.pure.limit = allot.saturating_sub(ipm_used);
+            sc.pure.limit = allot.saturating_sub(bound_used + ipm_used);
             let f = sc.pure.descend(pb, &mut sc.cur, &orders[0], 0);
             iterations += sc.pure.evaluations - before;
             exhausted |= sc.pure.spent();
@@ -411,7 +431,7 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, allot: u64, s
         }
 
         let improved = best_f < f0;
-        let used = sc.pure.evaluations + ipm_used;
+        let used = sc.pure.evaluations + bound_used + ipm_used;
         CoreOut { improved, optimal: improved && (best_is_kkt || local_best <= best_f) && !exhausted, iterations, used, exhausted }
 }
 
