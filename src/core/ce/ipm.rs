@@ -95,7 +95,7 @@ pub struct Ipm {
 }
 
 /// Dot product with independent accumulators (lets the compiler vectorise).
-#[inline]
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
@@ -116,7 +116,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `y += a x` (lengths equal).
-#[inline]
+#[inline(always)]
 fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
     for (yv, &xv) in y.iter_mut().zip(x) {
         *yv += a * xv;
@@ -126,6 +126,7 @@ fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
 /// In-place Cholesky of the row-major `n x n` matrix `a` (lower triangle used and overwritten).
 /// Left-looking by columns; the rows below the diagonal are done four at a time, sharing the
 /// loads of row `j` (each row's dot product accumulates exactly as [`dot`] does).
+#[inline(always)]
 fn cholesky(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let (head, tail) = a.split_at_mut((j + 1) * n);
@@ -157,7 +158,7 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
 }
 
 /// Four dot products with the same `x`, each accumulated exactly as [`dot`] does.
-#[inline]
+#[inline(always)]
 fn dot4(x: &[f64], a: &[f64], b: &[f64], c: &[f64], e: &[f64]) -> [f64; 4] {
     let m = x.len();
     let full = m - m % 8;
@@ -187,12 +188,14 @@ fn dot4(x: &[f64], a: &[f64], b: &[f64], c: &[f64], e: &[f64]) -> [f64; 4] {
 }
 
 /// Solve `L L^T v = b` in place with the factor of [`cholesky`].
+#[inline(always)]
 fn chol_solve(l: &[f64], n: usize, b: &mut [f64]) {
     fwd_solve(l, n, b, 0);
     bwd_solve(l, n, b);
 }
 
 /// Forward substitution `L w = b` in place; `b[..start]` must be zero (skipped).
+#[inline(always)]
 fn fwd_solve(l: &[f64], n: usize, b: &mut [f64], start: usize) {
     for i in start..n {
         let s = b[i] - dot(&l[i * n + start..i * n + i], &b[start..i]);
@@ -201,6 +204,7 @@ fn fwd_solve(l: &[f64], n: usize, b: &mut [f64], start: usize) {
 }
 
 /// Backward substitution `L^T v = w` in place.
+#[inline(always)]
 fn bwd_solve(l: &[f64], n: usize, b: &mut [f64]) {
     for i in (0..n).rev() {
         let bi = b[i] / l[i * n + i];
@@ -220,13 +224,35 @@ impl Ipm {
 
     /// Run from `start` (on the simplex, `>= eps`). `on_iterate(x)` is called with every
     /// accepted iterate (the caller keeps the best verified one).
-    pub fn run(
-        &mut self,
-        pb: &Problem,
-        start: &[f64],
-        opt: &IpmOptions,
-        mut on_iterate: impl FnMut(&[f64]),
-    ) -> IpmOutcome {
+    ///
+    /// On x86-64 CPUs with AVX2 the same code runs compiled for AVX2 (four lanes instead of
+    /// SSE2's two in the dense kernels: the reduced matrix, its Cholesky factorisation and the
+    /// solves). Only the vector width changes: no fused multiply-add is enabled and Rust does not
+    /// reassociate, so every operation and its rounding are the same and the iterates are
+    /// bit-identical on either path.
+    #[allow(unsafe_code)] // audited: the AVX2 path is called only after the CPU check
+    pub fn run(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, on_iterate: impl FnMut(&[f64])) -> IpmOutcome {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { self.run_avx2(pb, start, opt, on_iterate) };
+        }
+        self.run_impl(pb, start, opt, on_iterate)
+    }
+
+    /// [`Ipm::run`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)] // audited: see `run`
+    unsafe fn run_avx2(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, on_iterate: impl FnMut(&[f64])) -> IpmOutcome {
+        self.run_impl(pb, start, opt, on_iterate)
+    }
+
+    #[inline(always)]
+    fn run_impl(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, mut on_iterate: impl FnMut(&[f64])) -> IpmOutcome {
         let n = pb.dim();
         let nv = pb.nv;
         let eps = pb.eps;
@@ -492,12 +518,15 @@ impl Ipm {
             let factored = loop {
                 self.fac.copy_from_slice(&self.kz);
                 if delta > 0.0 {
-                    // Z^T (delta I) Z: delta (I + 1 1^T) on each vehicle's block.
-                    for p in 0..nz {
-                        for q in 0..=p {
-                            if self.last[p] == self.last[q] {
-                                self.fac[p * nz + q] += delta * if p == q { 2.0 } else { 1.0 };
+                    // Z^T (delta I) Z: delta (I + 1 1^T) on each vehicle's block (the reduced
+                    // columns off[i] - i .. off[i+1] - 1 - i), nothing outside the blocks.
+                    for i in 0..nv {
+                        let (b0, b1) = (pb.off[i] - i, pb.off[i + 1] - 1 - i);
+                        for p in b0..b1 {
+                            for q in b0..p {
+                                self.fac[p * nz + q] += delta;
                             }
+                            self.fac[p * nz + p] += delta * 2.0;
                         }
                     }
                 }
@@ -663,5 +692,32 @@ impl Ipm {
             }
         }
         IpmOutcome { converged, iterations: it }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::ce::gen::{generate, GenParams, Regime};
+
+    /// The AVX2 build of the method (taken by `run` where the CPU has it) and the portable one
+    /// give bit-identical iterates.
+    #[test]
+    fn vector_paths_are_bit_identical() {
+        for (vehicles, trajectories, seed) in [(8, 13, 1), (16, 34, 2), (6, 89, 3)] {
+            let inst = generate(&GenParams { vehicles, trajectories, regime: Regime::Metres, seed });
+            let mut full = Problem::default();
+            full.compile_from(&inst).unwrap();
+            let (pb, _) = full.reduce(&full.components()[0]);
+            let opt = IpmOptions::default();
+            let (mut a, mut b) = (Ipm::default(), Ipm::default());
+            let (mut xa, mut xb) = (Vec::new(), Vec::new());
+            let oa = a.run(&pb, &pb.p0, &opt, |x| xa.extend_from_slice(x));
+            let ob = b.run_impl(&pb, &pb.p0, &opt, |x| xb.extend_from_slice(x));
+            assert!(oa.iterations > 3, "{oa:?}");
+            assert_eq!(oa, ob);
+            assert_eq!(xa.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), xb.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+            assert_eq!(format!("{:?}", a.trace), format!("{:?}", b.trace));
+        }
     }
 }

@@ -32,6 +32,13 @@
 //!    its floor), it is kept and the interior-point phase is skipped. This is the usual case for
 //!    the planner's own instances (the pure result leaves ~1e-3 of the risk at `p0`, the rest is
 //!    floor mass), where the IPM cost ~90% of the solve.
+//!    Otherwise, the **vertex certificate** ([`bound`], `CeOptions::certify_nodes`): without
+//!    the CE constraints the objective (affine in each vehicle's row) is minimised at a vertex
+//!    of the product of floored simplices, so if a branch and bound over those vertices finds
+//!    none below the pure result, that result is a global minimum and the interior-point phase
+//!    is skipped too. On the planner's small instances (2-4 vehicles x 13) this takes ~2-20
+//!    nodes and removes the interior-point runs that used to be ~70 % of the CE stage; on the
+//!    dense instances it is refuted after one dive (one node per vehicle).
 //! 3. **Primal-dual interior-point method** ([`ipm`]) with the exact Hessian, inertia correction
 //!    by regularised Cholesky, fraction-to-the-boundary rule and an l1-merit line search, from
 //!    `p0`, from the pure-profile result and, if that polish improved on the pure phase (binding
@@ -68,7 +75,8 @@
 //! Cholesky (`nz^3 / 6`) plus `nv nz^2 / 2` for the CE term (`nz = dim - nv`). Polishes from
 //! pure-profile starts stop once the barrier parameter is at most `ipm::STOP_MU` (1e-5) while
 //! their objective is still 1 % above the incumbent (the last barrier stages move it by well
-//! under 1 %, so such a run cannot win). It is dense, so it is
+//! under 1 %, so such a run cannot win). On x86-64 CPUs with AVX2 the method runs compiled for
+//! AVX2 (runtime check; no fused multiply-add, so bit-identical to the portable path). It is dense, so it is
 //! skipped above `CeOptions::ipm_max_dim` (160) reduced variables.
 //!
 //! At every line-search trial point the CE slacks `t` are set to their merit-optimal value
