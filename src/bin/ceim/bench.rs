@@ -1,5 +1,8 @@
-//! `ceim bench [--json] [--only SECTIONS] [--write-dense DIR] [--clock wall|cpu]`: three sections
-//! (`--clock cpu` times with this thread's CPU time instead of the wall clock).
+//! `ceim bench [--json] [--only SECTIONS] [--write-dense DIR] [--write-stages DIR] [--clock wall|cpu]
+//! [--vehicles N,..] [--trajectories K,..]`: three sections (`--clock cpu` times with this thread's
+//! CPU time instead of the wall clock; `--vehicles` and `--trajectories` keep only those
+//! configurations of `stages` and `dense`, e.g. the 4-vehicle cycle of issue 14 or one instance to
+//! profile).
 //!
 //! * `stages`: medians and 95th/99th percentiles of the planner's stages (library, risk map, CE
 //!   solve, sampling, whole cycle) on synthetic crossroad snapshots (`Snapshot::synthetic`:
@@ -385,6 +388,9 @@ pub fn run(args: Args) -> Result<ExitCode> {
     }
     if sections.contains(&"dense") {
         dense(&args, &mut rows)?;
+    }
+    if rows.is_empty() && (args.vehicles.is_some() || args.trajectories.is_some()) && !sections.contains(&"road") {
+        anyhow::bail!("--vehicles/--trajectories select no configuration (stages: 2, 4, 8, 16 vehicles x 13, 89; dense: 8, 16, 32 x 13, 34, 89)");
     }
     if sections.contains(&"road") {
         road(&args, &mut rows)?;
