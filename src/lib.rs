@@ -1,7 +1,7 @@
 //! ceim: a correlated-equilibrium intersection manager (Wang, Yi, Hong) co-simulated with SUMO.
 //!
 //! See `ARCHITECTURE.md` for the module map and data flow.
-#![deny(unsafe_code)] // audited exceptions: `sumo::launch::die_with_parent` (prctl in pre_exec), `sumo::launch::bound_socket` (bind without listen)
+#![deny(unsafe_code)] // audited exceptions: `sumo::launch::die_with_parent` (prctl in pre_exec), `sumo::launch::bound_socket` (bind without listen), `core::ce::ipm::Ipm::run` / `run_avx2` (AVX2 path behind a runtime CPU check)
 
 // The planner (pure): SUMO and the lab enter through the adapters below, never here.
 pub mod core;
