@@ -4,7 +4,7 @@
 
 use ceim::core::corridor::{Corridor, GridFrame, WaitPolicy};
 use ceim::core::ids::Cell;
-use ceim::core::refine::{RefineOptions, RefineStatus, Refinement, Refiner, Relaxation, StartState};
+use ceim::core::refine::{POLYGON_SIDES, RefineOptions, RefineStatus, Refinement, Refiner, Relaxation, StartState};
 use ceim::core::settings::{PlannerSettings, VehicleLimits};
 use ceim::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 use proptest::prelude::*;
@@ -122,7 +122,20 @@ proptest! {
             // up to the 1e-6 tightening of its bounds, which near-infeasible cases (huge
             // multipliers) can turn into a few 0.1 % of cost
             prop_assert!(a.jerk_cost >= c.jerk_cost * (1.0 - 1e-2) - 1e-6, "{} < {}", a.jerk_cost, c.jerk_cost);
-            prop_assert!(a.jerk_cost <= c.jerk_cost * 1.05 + 1e-6, "{} vs {} ({:?})", a.jerk_cost, c.jerk_cost, a.status);
+            // ... and the polygons contain the discs shrunk by cos(pi / sides), so Clarabel on
+            // those limits is no better than the active set. Near the limits the gap between the
+            // two discs can cost more than a few per cent (a braking start at road scale: 6.6 %).
+            let k = (std::f64::consts::PI / POLYGON_SIDES as f64).cos();
+            let inner = VehicleLimits {
+                max_speed_mps: MetersPerSecond(limits.max_speed_mps.0 * k),
+                max_accel_mps2: MetersPerSecond2(limits.max_accel_mps2.0 * k),
+                max_decel_mps2: MetersPerSecond2(limits.max_decel_mps2.0 * k),
+                ..limits
+            };
+            let ci = clar.refine(&corridor, &start, &inner).unwrap();
+            if let (RefineStatus::Optimal { .. }, true) = (&ci.status, ci.relaxed == a.relaxed) {
+                prop_assert!(a.jerk_cost <= ci.jerk_cost * (1.0 + 1e-2) + 1e-6, "{} vs {} inside, {} outside ({:?})", a.jerk_cost, ci.jerk_cost, c.jerk_cost, a.status);
+            }
         }
         // the fast chain must not give up where Clarabel succeeds with the configured end
         if matches!(c.status, RefineStatus::Optimal { .. }) {

@@ -79,6 +79,7 @@ pub mod trajectory;
 
 use self::bezier::{elevate, falling, jerk_hessian};
 pub use self::trajectory::{BezierPiece, KinState, ProfileError, RefinedTrajectory, ReferencePoint};
+pub use self::active::POLYGON_SIDES;
 use super::corridor::{Corridor, Rect, SegmentKind};
 use super::settings::{InvalidSetting, PlannerSettings, VehicleLimits};
 use super::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
