@@ -3,7 +3,7 @@
 //! iteration, so FCFS and NE really allocate/solve instead of driving a commitment). Prints a
 //! table of medians after criterion's report. Run: `cargo bench --bench baselines`.
 
-use ceim::core::baselines::build;
+use ceim::core::baselines::{build, PlannerMethod};
 use ceim::core::planner::{Snapshot, StageClock};
 use ceim::core::settings::{CrossroadGeometry, PlannerSettings};
 use ceim::core::units::Seconds;
@@ -16,7 +16,7 @@ impl StageClock for Clock {
     fn now(&self) -> Seconds { Seconds(self.0.elapsed().as_secs_f64()) }
 }
 
-const METHODS: [&str; 4] = ["fcfs", "ne", "mpc", "ce"];
+const METHODS: [(&str, PlannerMethod); 4] = [("fcfs", PlannerMethod::Fcfs), ("ne", PlannerMethod::Ne), ("mpc", PlannerMethod::Mpc), ("ce", PlannerMethod::Ce)];
 const FLEETS: [usize; 3] = [2, 4, 8];
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -29,19 +29,19 @@ fn main() {
     let settings = PlannerSettings::default();
     let mut c = Criterion::default().configure_from_args().measurement_time(Duration::from_secs(2)).warm_up_time(Duration::from_millis(300)).sample_size(20);
     let mut table = Vec::new();
-    for m in METHODS {
+    for (m, pm) in METHODS {
         let mut g = c.benchmark_group(format!("baseline_{m}"));
         for n in FLEETS {
             let snap = Snapshot::synthetic(&geom, &settings, n).unwrap();
             g.bench_with_input(BenchmarkId::from_parameter(n), &snap, |b, s| {
                 b.iter(|| {
-                    let mut meth = build(m, settings.clone(), geom.clone(), 1).unwrap();
+                    let mut meth = build(pm, settings.clone(), geom.clone(), 1).unwrap();
                     black_box(meth.step(s, &Clock(Instant::now())).unwrap())
                 })
             });
             let mut xs = Vec::new();
             for _ in 0..30 {
-                let mut meth = build(m, settings.clone(), geom.clone(), 1).unwrap();
+                let mut meth = build(pm, settings.clone(), geom.clone(), 1).unwrap();
                 let t = Instant::now();
                 black_box(meth.step(&snap, &Clock(Instant::now())).unwrap());
                 xs.push(t.elapsed().as_secs_f64());

@@ -402,6 +402,77 @@ fn warm_row(prev: &Recommended, shift: usize, lib: &TrajectoryLibrary, p0: &[f64
 /// The checks every planner (CE and the baselines) makes before building its grid: the settings
 /// and geometry validate, the largest library (`m`-bonacci of `N`) fits [`MAX_LIBRARY`], and the
 /// floor `epsilon` leaves room for a distribution over it.
+/// Stage 6 for one vehicle (`motion = "paper"`): its safety corridor from its real position
+/// and the minimum-jerk refinement from its real state into `vp` (or the error why not).
+pub(crate) fn refine_vehicle(refiner: &mut Refiner, frame: &GridFrame, step: Seconds, v: &VehicleState, vp: &mut VehiclePlan) {
+    let start = StartState::from_speed_heading(v.position, v.speed, v.heading, v.accel);
+    let refined = Corridor::build(&vp.trajectory, frame, step, v.position)
+        .map_err(|e| e.to_string())
+        .and_then(|c| refiner.refine(&c, &start, &v.limits).map_err(|e| e.to_string()));
+    match refined {
+        Ok(r) => vp.refinement = Some(r),
+        Err(e) => vp.refine_error = Some(e),
+    }
+}
+
+/// Check one vehicle of a snapshot: finite numbers and valid limits (one clear error naming it).
+fn check_vehicle(v: &VehicleState) -> Result<(), PlannerError> {
+    let bad = |reason: &str| Err(PlannerError::BadVehicle { id: v.id.clone(), reason: reason.to_string() });
+    if !(v.position.x.is_finite() && v.position.y.is_finite()) {
+        return bad("position is not finite");
+    }
+    if !v.along.is_finite() {
+        return bad("along-route distance is not finite");
+    }
+    if !(v.speed.is_finite() && v.heading.is_finite() && v.accel.is_finite()) {
+        return bad("speed, heading or acceleration is not finite");
+    }
+    if !(v.preference.alpha.is_finite() && v.preference.beta.is_finite()) {
+        return bad("preference alpha/beta is not finite");
+    }
+    v.limits.validate("limits").map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })
+}
+
+/// Check every vehicle of a snapshot ([`check_vehicle`]) and that no id repeats; the set of ids.
+/// The opening of every planning cycle (the CE planner's and the grid baselines').
+pub(crate) fn checked_ids(snapshot: &Snapshot) -> Result<HashSet<&VehicleId>, PlannerError> {
+    let mut seen = HashSet::with_capacity(snapshot.vehicles.len());
+    for v in &snapshot.vehicles {
+        check_vehicle(v)?;
+        if !seen.insert(&v.id) {
+            return Err(PlannerError::BadVehicle { id: v.id.clone(), reason: "duplicate id in snapshot".into() });
+        }
+    }
+    Ok(seen)
+}
+
+/// Place a vehicle on its grid path (or say why it has none): sets `vp.status`, `vp.l` and
+/// `vp.path`; the path index when the vehicle is in the grid.
+pub(crate) fn place_on_path(vp: &mut VehiclePlan, path: Result<Arc<GridPath>, GridError>, along: Meters) -> Option<usize> {
+    match path {
+        Err(e) => {
+            vp.status = VehicleStatus::NoPath(e.to_string());
+            None
+        }
+        Ok(path) => {
+            let l = match path.project(along) {
+                Projection::Before => {
+                    vp.status = VehicleStatus::NotYetInGrid;
+                    None
+                }
+                Projection::After => {
+                    vp.status = VehicleStatus::LeftGrid;
+                    None
+                }
+                Projection::At(l) => Some(l),
+            };
+            vp.l = l;
+            vp.path = Some(path);
+            l
+        }
+    }
+}
+
 pub fn validate_inputs(settings: &PlannerSettings, geometry: &CrossroadGeometry) -> Result<(), PlannerError> {
     settings.validate("planner")?;
     geometry.validate("geometry")?;
@@ -524,33 +595,10 @@ impl Planner {
         path
     }
 
-    fn check_vehicle(v: &VehicleState) -> Result<(), PlannerError> {
-        let bad = |reason: &str| Err(PlannerError::BadVehicle { id: v.id.clone(), reason: reason.to_string() });
-        if !(v.position.x.is_finite() && v.position.y.is_finite()) {
-            return bad("position is not finite");
-        }
-        if !v.along.is_finite() {
-            return bad("along-route distance is not finite");
-        }
-        if !(v.speed.is_finite() && v.heading.is_finite() && v.accel.is_finite()) {
-            return bad("speed, heading or acceleration is not finite");
-        }
-        if !(v.preference.alpha.is_finite() && v.preference.beta.is_finite()) {
-            return bad("preference alpha/beta is not finite");
-        }
-        v.limits.validate("limits").map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })
-    }
-
     /// One planning cycle (see the module doc).
     pub fn step(&mut self, snapshot: &Snapshot, clock: &dyn StageClock) -> Result<Plan, PlannerError> {
         let t_start = clock.now();
-        let mut seen = HashSet::with_capacity(snapshot.vehicles.len());
-        for v in &snapshot.vehicles {
-            Self::check_vehicle(v)?;
-            if !seen.insert(&v.id) {
-                return Err(PlannerError::BadVehicle { id: v.id.clone(), reason: "duplicate id in snapshot".into() });
-            }
-        }
+        let seen = checked_ids(snapshot)?;
         self.paths.retain(|id, _| seen.contains(id));
 
         // 1–2. Paths, projections, libraries, preferences.
@@ -559,19 +607,9 @@ impl Planner {
         let mut planned: Vec<usize> = Vec::new(); // indices into snapshot / out
         for v in &snapshot.vehicles {
             let mut vp = VehiclePlan::empty(v.id.clone());
-            match self.path_for(v) {
-                Err(e) => vp.status = VehicleStatus::NoPath(e.to_string()),
-                Ok(path) => {
-                    match path.project(v.along) {
-                        Projection::Before => vp.status = VehicleStatus::NotYetInGrid,
-                        Projection::After => vp.status = VehicleStatus::LeftGrid,
-                        Projection::At(l) => {
-                            vp.l = Some(l);
-                            planned.push(out.len());
-                        }
-                    }
-                    vp.path = Some(path);
-                }
+            let path = self.path_for(v);
+            if place_on_path(&mut vp, path, v.along).is_some() {
+                planned.push(out.len());
             }
             out.push(vp);
         }
@@ -793,14 +831,7 @@ impl Planner {
         for &i in planned.iter().filter(|_| !body) {
             let v = &snapshot.vehicles[i];
             let vp = &mut out[i];
-            let start = StartState::from_speed_heading(v.position, v.speed, v.heading, v.accel);
-            let refined = Corridor::build(&vp.trajectory, &self.frame, self.settings.step_s, v.position)
-                .map_err(|e| e.to_string())
-                .and_then(|c| self.refiner.refine(&c, &start, &v.limits).map_err(|e| e.to_string()));
-            match refined {
-                Ok(r) => vp.refinement = Some(r),
-                Err(e) => vp.refine_error = Some(e),
-            }
+            refine_vehicle(&mut self.refiner, &self.frame, self.settings.step_s, v, vp);
         }
         let t_refine = clock.now();
         if self.settings.ce_warm_start {

@@ -259,7 +259,10 @@ impl Controller {
     pub fn with_method(scenario: &Scenario, net: &Network, seed: u64, method: MethodId) -> Result<Controller, CosimError> {
         let settings = scenario.method_settings(method);
         let method_id = method;
-        let method = if method.is_sumo() { None } else { Some(baselines::build(method.name(), settings.clone(), scenario.geometry.clone(), seed)?) };
+        let method = match planner_of(method) {
+            Some(m) => Some(baselines::build(m, settings.clone(), scenario.geometry.clone(), seed)?),
+            None => None,
+        };
         let (mut vehicles, mut sup) = (Vec::new(), Vec::new());
         let mut index = HashMap::new();
         for v in &scenario.vehicles {
@@ -612,6 +615,18 @@ pub fn sumo_angle_to_heading(angle: f64) -> Radians {
 /// The TraCI id of a planner vehicle id (the same shared string, no copy).
 pub fn traci_id(id: &VehicleId) -> crate::traci::VehicleId {
     crate::traci::VehicleId(id.0.clone())
+}
+
+/// The planner method a method id runs (`None` for SUMO's own junction control).
+fn planner_of(method: MethodId) -> Option<baselines::PlannerMethod> {
+    use baselines::PlannerMethod as P;
+    match method {
+        MethodId::Ce => Some(P::Ce),
+        MethodId::Fcfs => Some(P::Fcfs),
+        MethodId::Ne => Some(P::Ne),
+        MethodId::Mpc => Some(P::Mpc),
+        _ => None,
+    }
 }
 
 #[cfg(test)]

@@ -20,19 +20,19 @@ pub mod fcfs;
 pub mod mpc;
 pub mod ne;
 
-use super::corridor::{Corridor, GridFrame};
+use super::corridor::GridFrame;
 use super::geometry::RoutePolyline;
-use super::refine::{RefineOptions, Refiner, StartState};
+use super::refine::{RefineOptions, Refiner};
 use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
 use super::motion::{track, track_to_a_middle, AlongMotion, AlongStart, MotionLimits, Reference};
 use super::occupancy::END_TOLERANCE_CELLS;
 use super::library::{preferences_into, Preferences, TrajectoryLibrary};
-use super::planner::{CeReport, Plan, Planner, PlannerError, Snapshot, StageClock, StageTimings, VehiclePlan, VehicleState, VehicleStatus};
+use super::planner::{checked_ids, place_on_path, refine_vehicle, CeReport, Plan, Planner, PlannerError, Snapshot, StageClock, StageTimings, VehiclePlan, VehicleState, VehicleStatus};
 use super::sample::{Choice, SafetyReport, SampleKind, SampleVehicle};
-use super::settings::{CrossroadGeometry, InvalidSetting, PlannerSettings};
+use super::settings::{CrossroadGeometry, PlannerSettings};
 use super::units::{MetersPerSecond, Seconds};
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::sync::Arc;
 
 /// An explicit speed schedule for one vehicle: `speeds[k]` is the commanded along-route speed
@@ -97,19 +97,27 @@ impl Method for Planner {
     }
 }
 
-/// The names `ceim run --method` accepts for planner-driven methods.
-pub const PLANNER_METHODS: &[&str] = &["ce", "fcfs", "ne", "mpc"];
+/// The planner methods (the IM's and the grid baselines); SUMO's own junction control is not
+/// one (it runs no planner).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlannerMethod {
+    /// The CE intersection manager ([`Planner`]).
+    Ce,
+    /// First come, first served reservation ([`fcfs::Fcfs`]).
+    Fcfs,
+    /// Nash equilibrium by iterated best response ([`ne::NashPlanner`]).
+    Ne,
+    /// Observed right of way + speed QP ([`mpc::Mpc`]).
+    Mpc,
+}
 
-/// Build the planner-driven method `name` (`ce`, `fcfs`, `ne`, `mpc`) with `seed`.
-pub fn build(name: &str, settings: PlannerSettings, geometry: CrossroadGeometry, seed: u64) -> Result<Box<dyn Method + Send>, PlannerError> {
-    Ok(match name {
-        "ce" => Box::new(Planner::new(settings, geometry)?.with_seed(seed)),
-        "fcfs" => Box::new(fcfs::Fcfs::new(settings, geometry)?),
-        "ne" => Box::new(ne::NashPlanner::new(settings, geometry)?),
-        "mpc" => Box::new(mpc::Mpc::new(settings, geometry, mpc::MpcSettings::default())?),
-        other => {
-            return Err(InvalidSetting::new("method", format!("unknown planner method {other:?} (known: {})", PLANNER_METHODS.join(", "))).into())
-        }
+/// Build a planner method.
+pub fn build(method: PlannerMethod, settings: PlannerSettings, geometry: CrossroadGeometry, seed: u64) -> Result<Box<dyn Method + Send>, PlannerError> {
+    Ok(match method {
+        PlannerMethod::Ce => Box::new(Planner::new(settings, geometry)?.with_seed(seed)),
+        PlannerMethod::Fcfs => Box::new(fcfs::Fcfs::new(settings, geometry)?),
+        PlannerMethod::Ne => Box::new(ne::NashPlanner::new(settings, geometry)?),
+        PlannerMethod::Mpc => Box::new(mpc::Mpc::new(settings, geometry, mpc::MpcSettings::default())?),
     })
 }
 
@@ -203,43 +211,27 @@ impl GridStage {
     /// library and preferences. Returns the plan entries (one per snapshot vehicle, not yet
     /// filled with a trajectory) and the planned vehicles.
     pub fn prepare(&mut self, snapshot: &Snapshot) -> Result<(Vec<VehiclePlan>, Vec<Prepared>), PlannerError> {
-        let mut seen = HashSet::with_capacity(snapshot.vehicles.len());
-        for v in &snapshot.vehicles {
-            check_vehicle(v)?;
-            if !seen.insert(&v.id) {
-                return Err(PlannerError::BadVehicle { id: v.id.clone(), reason: "duplicate id in snapshot".into() });
-            }
-        }
+        let seen = checked_ids(snapshot)?;
         self.paths.retain(|id, _| seen.contains(id));
         let (m, n) = (self.settings.m, self.settings.horizon_steps);
         let mut out = Vec::with_capacity(snapshot.vehicles.len());
         let mut planned = Vec::new();
         for (i, v) in snapshot.vehicles.iter().enumerate() {
             let mut vp = VehiclePlan::empty(v.id.clone());
-            match self.path_for(v) {
-                Err(e) => vp.status = VehicleStatus::NoPath(e.to_string()),
-                Ok(path) => {
-                    match path.project(v.along) {
-                        Projection::Before => vp.status = VehicleStatus::NotYetInGrid,
-                        Projection::After => vp.status = VehicleStatus::LeftGrid,
-                        Projection::At(l) => {
-                            vp.l = Some(l);
-                            let bad = |e: &dyn std::fmt::Display| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() };
-                            let lib = TrajectoryLibrary::generate(l, path.len() - 1, m, n).map_err(|e| bad(&e))?;
-                            let mut prefs = Preferences::default();
-                            preferences_into(&lib, v.preference, self.settings.efficiency_unit, self.settings.cell_size_m, self.settings.epsilon, &mut prefs)
-                                .map_err(|e| bad(&e))?;
-                            let pc = path.cells();
-                            let cells = lib.flat().iter().map(|&ix| pc[ix as usize]).collect();
-                            let offsets = lib.flat().iter().map(|&ix| ix - l as u32).collect();
-                            vp.library_size = lib.len();
-                            vp.p0 = prefs.p0.clone();
-                            vp.s = prefs.efficiency.clone();
-                            planned.push(Prepared { index: i, path: path.clone(), l, lib, prefs, cells, offsets });
-                        }
-                    }
-                    vp.path = Some(path);
-                }
+            let path = self.path_for(v);
+            if let (Some(l), Some(path)) = (place_on_path(&mut vp, path, v.along), vp.path.clone()) {
+                let bad = |e: &dyn std::fmt::Display| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() };
+                let lib = TrajectoryLibrary::generate(l, path.len() - 1, m, n).map_err(|e| bad(&e))?;
+                let mut prefs = Preferences::default();
+                preferences_into(&lib, v.preference, self.settings.efficiency_unit, self.settings.cell_size_m, self.settings.epsilon, &mut prefs)
+                    .map_err(|e| bad(&e))?;
+                let pc = path.cells();
+                let cells = lib.flat().iter().map(|&ix| pc[ix as usize]).collect();
+                let offsets = lib.flat().iter().map(|&ix| ix - l as u32).collect();
+                vp.library_size = lib.len();
+                vp.p0 = prefs.p0.clone();
+                vp.s = prefs.efficiency.clone();
+                planned.push(Prepared { index: i, path, l, lib, prefs, cells, offsets });
             }
             out.push(vp);
         }
@@ -362,30 +354,9 @@ impl GridStage {
         for pv in planned {
             let v = &snapshot.vehicles[pv.index];
             let vp = &mut out[pv.index];
-            let start = StartState::from_speed_heading(v.position, v.speed, v.heading, v.accel);
-            let refined = Corridor::build(&vp.trajectory, &self.frame, self.settings.step_s, v.position)
-                .map_err(|e| e.to_string())
-                .and_then(|c| self.refiner.refine(&c, &start, &v.limits).map_err(|e| e.to_string()));
-            match refined {
-                Ok(r) => vp.refinement = Some(r),
-                Err(e) => vp.refine_error = Some(e),
-            }
+            refine_vehicle(&mut self.refiner, &self.frame, self.settings.step_s, v, vp);
         }
     }
-}
-
-fn check_vehicle(v: &VehicleState) -> Result<(), PlannerError> {
-    let bad = |reason: &str| Err(PlannerError::BadVehicle { id: v.id.clone(), reason: reason.to_string() });
-    if !(v.position.x.is_finite() && v.position.y.is_finite() && v.along.is_finite()) {
-        return bad("position or along-route distance is not finite");
-    }
-    if !(v.speed.is_finite() && v.heading.is_finite() && v.accel.is_finite()) {
-        return bad("speed, heading or acceleration is not finite");
-    }
-    if !(v.preference.alpha.is_finite() && v.preference.beta.is_finite()) {
-        return bad("preference alpha/beta is not finite");
-    }
-    v.limits.validate("limits").map_err(|e| PlannerError::BadVehicle { id: v.id.clone(), reason: e.to_string() })
 }
 
 /// Fill a plan entry with the chosen trajectory (library index or hold) of a prepared vehicle;

@@ -233,18 +233,7 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, allot: u64, s
             }
             let order = &orders[pi.saturating_sub(2) % orders.len()];
             let f = sc.pure.descend(pb, &mut sc.cur, order, 0);
-            if opt.extra_polish > 0 && !pool.iter().any(|(_, p)| p == &sc.cur) {
-                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
-                    pool.push((fv, sc.cur.clone()));
-                }
-            }
-            if f < pure_best {
-                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
-                    pure_best = fv;
-                    pure_x.clear();
-                    pure_x.extend_from_slice(&sc.cur);
-                }
-            }
+            keep_descended(pb, &sc.cur, f, opt.extra_polish > 0, &mut sc.work, &mut sc.slack, &mut pool, &mut pure_best, &mut pure_x);
         }
         for (oi, order) in orders.iter().enumerate() {
             // Start A: from p0, vehicles move one by one to vertices.
@@ -267,18 +256,7 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, allot: u64, s
                 }
             }
             let f = sc.pure.descend(pb, &mut sc.cur, order, 0);
-            if opt.extra_polish > 0 && !pool.iter().any(|(_, p)| p == &sc.cur) {
-                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
-                    pool.push((fv, sc.cur.clone()));
-                }
-            }
-            if f < pure_best {
-                if let Some(fv) = verify(pb, &sc.cur, &mut sc.work, &mut sc.slack) {
-                    pure_best = fv;
-                    pure_x.clear();
-                    pure_x.extend_from_slice(&sc.cur);
-                }
-            }
+            keep_descended(pb, &sc.cur, f, opt.extra_polish > 0, &mut sc.work, &mut sc.slack, &mut pool, &mut pure_best, &mut pure_x);
         }
         if !pure_x.is_empty() && opt.pair_budget > 0 {
             sc.cur.clear();
@@ -446,6 +424,25 @@ pub struct CeSolver {
 
 /// Verify a candidate: simplex and floor to [`SIMPLEX_TOL`], slacks `>= -SLACK_TOL`.
 /// Returns the objective if it passes.
+/// A descended pure point `cur` (objective `f` by the search): into the polish pool when
+/// polishing (verified, once), and the pure incumbent `pure_best` / `pure_x` when it is better
+/// and verifies.
+#[allow(clippy::too_many_arguments)]
+fn keep_descended(pb: &Problem, cur: &[f64], f: f64, polish: bool, work: &mut Work, slack: &mut Vec<f64>, pool: &mut Vec<(f64, Vec<f64>)>, pure_best: &mut f64, pure_x: &mut Vec<f64>) {
+    if polish && !pool.iter().any(|(_, p)| p == cur) {
+        if let Some(fv) = verify(pb, cur, work, slack) {
+            pool.push((fv, cur.to_vec()));
+        }
+    }
+    if f < *pure_best {
+        if let Some(fv) = verify(pb, cur, work, slack) {
+            *pure_best = fv;
+            pure_x.clear();
+            pure_x.extend_from_slice(cur);
+        }
+    }
+}
+
 fn verify(pb: &Problem, x: &[f64], w: &mut Work, slack: &mut Vec<f64>) -> Option<f64> {
     for i in 0..pb.nv {
         let row = &x[pb.off[i]..pb.off[i + 1]];
