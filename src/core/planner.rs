@@ -554,6 +554,14 @@ impl Planner {
         p.x.0.abs() < h && p.y.0.abs() < h
     }
 
+    /// A path's junction-box cells (first and last path index) and where the box begins and
+    /// ends along the route (exact cell transitions); `None` if the path has no box cell.
+    fn box_span(&self, path: &GridPath) -> Option<((usize, usize), (f64, f64))> {
+        let b0 = (0..path.len()).find(|&ix| self.in_box(path.cells()[ix]))?;
+        let b1 = (0..path.len()).rfind(|&ix| self.in_box(path.cells()[ix]))?;
+        Some(((b0, b1), (path.exact_range(b0).0 .0, path.exact_range(b1).1 .0)))
+    }
+
     /// Whole grid steps from `then` to `now` (rounded; 0 if `now` is earlier).
     fn steps_since(&self, then: Seconds, now: Seconds) -> usize { ((now.0 - then.0) / self.settings.step_s.0).round().max(0.0) as usize }
 
@@ -896,12 +904,7 @@ impl Planner {
             let mid = |ix: usize| path.middle(ix);
             let last = path.len().saturating_sub(1);
             let steps = n.saturating_sub(1);
-            let in_box: Vec<usize> = (0..path.len()).filter(|&ix| self.in_box(path.cells()[ix])).collect();
-            let box_ix = match (in_box.first(), in_box.last()) {
-                (Some(&b0), Some(&b1)) => Some((b0, b1)),
-                _ => None,
-            };
-            let box_range = box_ix.map(|(b0, b1)| (path.exact_range(b0).0 .0, path.exact_range(b1).1 .0));
+            let (box_ix, box_range) = self.box_span(path).unzip();
             // The first cell middle at or after `x`, unless it is in the junction box: a vehicle
             // that cannot stop where its option holds goes on to the next middle, never into the
             // box (there it would stand in the crossing vehicles' way or drive through unasked; it
@@ -977,8 +980,7 @@ impl Planner {
             .map(|&i| {
                 let path = out[i].path.as_ref()?;
                 let half = 0.5 * snapshot.vehicles[i].limits.length_m.0 - tol;
-                let in_box: Vec<usize> = (0..path.len()).filter(|&ix| self.in_box(path.cells()[ix])).collect();
-                let (box_in, box_out) = (path.exact_range(*in_box.first()?).0 .0, path.exact_range(*in_box.last()?).1 .0);
+                let (_, (box_in, box_out)) = self.box_span(path)?;
                 let from = (0..path.len()).find(|&ix| path.middle(ix) + half > box_in)?;
                 let last = path.len() - 1;
                 let clear = (from..path.len()).find(|&ix| path.middle(ix) - half >= box_out).unwrap_or(last);
