@@ -155,6 +155,8 @@ impl Preferred {
             o.sort_by(|&a, &b| pb.p0[lo + b].total_cmp(&pb.p0[lo + a]).then(pb.s[lo + b].total_cmp(&pb.s[lo + a])).then(tie(b).total_cmp(&tie(a))).then(a.cmp(&b)));
         }
         let pos = &pos;
+        // Some move was judged by `yield_risk` (the final check must judge the same way).
+        let mut judged_with_yields = false;
         for _ in 0..MAX_PASSES {
             let mut moved = false;
             for &i in order.iter().filter(|&&i| i < pb.nv) {
@@ -178,8 +180,12 @@ impl Preferred {
                     pb.set_pure(x, i, n);
                     pb.update_vehicle(i, x, w);
                     self.yielded.clear();
+                    // Judged as a move with yields: its added risk is the later vehicles' to
+                    // take, by yielding now or (above the floor) by being at their floor already.
+                    let mut with_yields = false;
                     if rules.yields && tries < MAX_YIELD_TRIES && pb.objective_prepared(w) > cap {
                         tries += 1;
+                        with_yields = above_floor;
                         // The move adds risk: let the vehicles after `i` in the order that share
                         // a risk point with it yield ([`yield_vertex`]), first in order first.
                         self.later.clear();
@@ -191,15 +197,17 @@ impl Preferred {
                                 break;
                             }
                             let (jlo, jhi) = (pb.off[j], pb.off[j + 1]);
+                            with_yields = true;
                             self.yielded.push((j, x[jlo..jhi].to_vec()));
                             yield_vertex(pb, j, &self.order_of[j], cap_yield, &yield_risk, &slack_ok, x, w, &mut self.f_of);
                         }
                     }
-                    let ok = if self.yielded.is_empty() { pb.objective_prepared(w) <= cap } else { yield_risk(w) <= cap_yield }
+                    let ok = if with_yields { yield_risk(w) <= cap_yield } else { pb.objective_prepared(w) <= cap }
                         && slack_ok(i, x, w)
                         && neighbours(pb, i).all(|j| slack_ok(j, x, w))
                         && self.yielded.iter().all(|(j, _)| slack_ok(*j, x, w) && neighbours(pb, *j).all(|q| slack_ok(q, x, w)));
                     if ok {
+                        judged_with_yields |= with_yields;
                         rep.moves += 1;
                         rep.yields += self.yielded.len();
                         moved = true;
@@ -220,7 +228,7 @@ impl Preferred {
         // Final check on a fresh evaluation (no drift of the incremental one).
         pb.prepare(x, w);
         let f1 = pb.objective_prepared(w);
-        let over = if rep.yields > 0 { yield_risk(w) > cap_yield } else { f1 > cap };
+        let over = if judged_with_yields { yield_risk(w) > cap_yield } else { f1 > cap };
         if over || (0..pb.nv).any(|i| !slack_ok(i, x, w)) {
             // Never hand back something worse than the input: keep the solver's point.
             return Ok(PreferenceReport { moves: 0, yields: 0, utility_after: rep.utility_before, objective_after: f0, ..rep });
@@ -408,6 +416,34 @@ mod tests {
         let mut w = Work::default();
         pb.prepare(&p.iter().flatten().copied().collect::<Vec<_>>(), &mut w);
         assert_eq!(pb.objective_above_floor(&w), 0.0);
+    }
+
+    #[test]
+    fn above_floor_takes_a_move_whose_later_vehicle_is_at_its_floor_already() {
+        // The solver's least-risk point has both vehicles off the shared cell: a on its slow
+        // trajectory, b on its trajectory 1 (eps left on 0, the one through the cell). a going
+        // fast adds only terms in which b is at its floor, so nobody needs to yield; the move was
+        // refused (judged by the whole objective because no yield was pushed) on
+        // `var-lab-11-2`, where the nearer car then crawled behind the farther one.
+        let rp = CeRiskPoint {
+            cell: [0, 0, 1],
+            members: vec![CeMember { vehicle: 0, trajectories: vec![0], d: 3 }, CeMember { vehicle: 1, trajectories: vec![0], d: 5 }],
+        };
+        let i = inst(vec![veh("a", &[0.6, 0.4], &[5.0, 3.0]), veh("b", &[0.7, 0.3], &[5.0, 4.0])], vec![rp]);
+        let start = || vec![vec![1e-4, 1.0 - 1e-4], vec![1e-4, 1.0 - 1e-4]];
+        let floor = MoveRules { yields: true, yield_risk: YieldRisk::AboveFloor, ..MoveRules::default() };
+        let mut p = start();
+        let r = Preferred::default().more_preferred_with(&i, &mut p, &[0, 1], &floor).unwrap();
+        assert_eq!((r.moves, r.yields), (1, 0), "above-floor: {r:?}");
+        assert_eq!(p[0][0], 1.0 - 1e-4, "a goes first: {p:?}");
+        assert_eq!(p[1], start()[1], "b stays off the cell: {p:?}");
+        let (_, sl) = objective(&i, &p);
+        assert!(sl.iter().all(|&g| g >= 0.0), "CE holds: {sl:?}");
+        // `whole` takes it too (b "yields" to where it is; the risk rises by about eps).
+        let whole = MoveRules { yields: true, ..MoveRules::default() };
+        let mut q = start();
+        let r = Preferred::default().more_preferred_with(&i, &mut q, &[0, 1], &whole).unwrap();
+        assert_eq!((r.moves, q), (1, p), "whole: {r:?}");
     }
 
     #[test]
