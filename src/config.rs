@@ -159,7 +159,7 @@ pub enum Profile {
     /// The paper exactly: every beyond-the-paper switch is set to the paper's reading whatever the
     /// file says — `planner.motion = "paper"` (one cell per step, Bézier refinement),
     /// `planner.safety_layer = false` (independent sampling), `planner.recommendation =
-    /// "least-risk"`, `planner.commit_box`, `planner.clear_box`, `planner.even_runs`, `planner.kinematic_filter`, `planner.ce_warm_start`
+    /// "least-risk"`, `planner.commit_box`, `planner.clear_box`, `planner.even_runs`, `planner.arc_moves`, `planner.kinematic_filter`, `planner.ce_warm_start`
     /// off, and `controller.guard = false` (no last-line guard, no deadlock breaker). The grid,
     /// horizon, preferences and the scenario itself stay as written.
     Paper,
@@ -430,6 +430,7 @@ impl Scenario {
             p.commit_box = false;
             p.clear_box = false;
             p.even_runs = false;
+            p.arc_moves = false;
             p.kinematic_filter = false;
             p.ce_warm_start = false;
             self.controller.guard = false;

@@ -71,6 +71,19 @@ pub enum Tail {
     Continue(f64),
 }
 
+/// How a grid trajectory becomes a [`Reference`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RefShape {
+    /// A vehicle ahead of its current cell's middle keeps that lead ([`Reference::of_grid_with_lead`]).
+    pub keep_lead: bool,
+    /// Anchored only where a stretch of moves ends ([`Reference::of_grid_even_runs`]).
+    pub even_runs: bool,
+    /// `Some(v)`: a move takes its along-route length at `v` (m/s; at most one step), a stay a
+    /// whole step (`planner.arc_moves`, with `v` the grid speed `cell / step`); `None`: every
+    /// grid point is one step.
+    pub move_speed: Option<f64>,
+}
+
 /// A piecewise-linear reference through `(time, position)` anchors (times from now, s).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reference {
@@ -94,7 +107,7 @@ impl Reference {
     /// where the vehicle *is* instead of pulling it back to the middles (which cost up to half a
     /// cell per cycle). The last anchor, where a hold would begin, stays at the middle.
     pub fn of_grid_with_lead(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64, keep_lead: bool) -> Reference {
-        Self::anchored(path_indices, mid, s0, step, last, v_leave, keep_lead, false)
+        Self::anchored(path_indices, mid, s0, step, last, v_leave, RefShape { keep_lead, even_runs: false, move_speed: None })
     }
 
     /// [`Reference::of_grid_with_lead`] with `keep_lead`, but anchored only where a stretch of
@@ -105,11 +118,17 @@ impl Reference {
     /// brake-and-go (`planner.even_runs`). On a straight path a trajectory without stays before
     /// its moves has the same reference; a stay before a run becomes part of its slow-down.
     pub fn of_grid_even_runs(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64) -> Reference {
-        Self::anchored(path_indices, mid, s0, step, last, v_leave, true, true)
+        Self::anchored(path_indices, mid, s0, step, last, v_leave, RefShape { keep_lead: true, even_runs: true, move_speed: None })
+    }
+
+    /// The reference of a grid trajectory in the given [`RefShape`] (the others are its cases).
+    pub fn of_grid_shaped(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64, shape: RefShape) -> Reference {
+        Self::anchored(path_indices, mid, s0, step, last, v_leave, shape)
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn anchored(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64, keep_lead: bool, even_runs: bool) -> Reference {
+    fn anchored(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64, shape: RefShape) -> Reference {
+        let RefShape { keep_lead, even_runs, move_speed } = shape;
         let mut anchors = vec![(0.0, s0)];
         let mut pos = s0;
         let lead = match path_indices.first() {
@@ -118,14 +137,25 @@ impl Reference {
         };
         let last_move = (1..path_indices.len()).rev().find(|&k| path_indices[k] != path_indices[k - 1]);
         let moves = |k: usize| k < path_indices.len() && path_indices[k] != path_indices[k - 1];
+        // Time of grid point `k`: `k` steps, or with a move speed, a whole step per stay and the
+        // along-route length at that speed (at most a step) per move.
+        let mut t = 0.0;
         for k in 1..path_indices.len() {
+            t = match move_speed {
+                Some(v) if moves(k) && v > 0.0 => {
+                    let len = (mid(path_indices[k] as usize) - mid(path_indices[k - 1] as usize)).max(0.0);
+                    t + (len / v).min(step)
+                }
+                Some(_) => t + step,
+                None => k as f64 * step,
+            };
             // With even runs, a move is anchored only where a stretch ends (the next step stays,
             // or the trajectory ends) and before the last move (where the lead is given back).
             let inner = moves(k + 1) && Some(k + 1) != last_move;
             if moves(k) && !(even_runs && inner) {
                 let extra = if Some(k) == last_move { 0.0 } else { lead };
                 pos = pos.max(mid(path_indices[k] as usize) + extra);
-                anchors.push((k as f64 * step, pos));
+                anchors.push((t, pos));
             }
         }
         let end = path_indices.last().copied().unwrap_or(0) as usize;
@@ -403,6 +433,36 @@ mod tests {
         assert!(v2[..5].windows(2).all(|w| (w[0] - w[1]).abs() < 1e-9), "{v2:?}");
         assert!(v2.iter().all(|&v| v > 0.6), "{v2:?}");
         assert!((even.at(1.8) - turn(6)).abs() < 1e-12 && (per_cell.at(1.8) - turn(6)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn arc_moves_keep_a_straight_reference_and_take_a_turn_at_the_grid_speed() {
+        let straight = |j: usize| 0.15 + 0.3 * j as f64;
+        let arc = |keep_lead, even_runs| RefShape { keep_lead, even_runs, move_speed: Some(1.0) };
+        for traj in [&[0u32, 1, 2, 3, 4, 5][..], &[0, 1, 1, 2, 3, 3], &[0, 0, 1, 2, 2, 3], &[2, 3, 4, 4, 4, 4]] {
+            for even in [false, true] {
+                let s0 = 0.2 + 0.3 * traj[0] as f64;
+                let a = Reference::of_grid_shaped(traj, straight, s0, 0.3, 20, 1.0, RefShape { move_speed: None, ..arc(true, even) });
+                let b = Reference::of_grid_shaped(traj, straight, s0, 0.3, 20, 1.0, arc(true, even));
+                assert_eq!(a.tail, b.tail);
+                assert!(a.anchors.len() == b.anchors.len() && a.anchors.iter().zip(&b.anchors).all(|(x, y)| (x.0 - y.0).abs() < 1e-9 && x.1 == y.1), "{traj:?}, even runs {even}: {a:?} vs {b:?}");
+            }
+        }
+        // A turn: cells 2 and 3 are clipped (5 cm of route each), cell 4 is 30 cm.
+        let bounds = [0.0, 0.3, 0.6, 0.65, 0.7, 1.0, 1.3, 1.6];
+        let turn = |j: usize| 0.5 * (bounds[j] + bounds[j + 1]);
+        let traj = [0u32, 1, 2, 3, 4, 5, 6, 6];
+        let grid = Reference::of_grid_even_runs(&traj, turn, turn(0), 0.3, 20, 1.0);
+        let fast = Reference::of_grid_shaped(&traj, turn, turn(0), 0.3, 20, 1.0, arc(true, true));
+        // Every move at 1 m/s: cell 6's middle (1.3 m from cell 0's) at 1.3 s, not 1.8 s.
+        let (t_end, p_end) = *fast.anchors.last().unwrap();
+        assert!((p_end - turn(6)).abs() < 1e-12 && (t_end - (turn(6) - turn(0))).abs() < 1e-9, "{fast:?}");
+        assert!((grid.anchors.last().unwrap().0 - 1.8).abs() < 1e-9, "{grid:?}");
+        let v = (fast.at(1.0) - fast.at(0.5)) / 0.5;
+        assert!((v - 1.0).abs() < 1e-9, "{v}");
+        // A stay keeps its whole step: 0,0,1,... arrives at cell 1 a step later.
+        let stay = Reference::of_grid_shaped(&[0, 0, 1, 2], turn, turn(0), 0.3, 20, 1.0, arc(true, false));
+        assert!((stay.anchors[1].0 - 0.6).abs() < 1e-9 && (stay.anchors[2].0 - 0.6 - 0.175).abs() < 1e-9, "{stay:?}");
     }
 
     #[test]

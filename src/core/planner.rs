@@ -26,7 +26,7 @@ use super::ce::{CeInstance, CeOptions, CeSolution, CeSolver, CeStatus, CeVehicle
 use super::corridor::{Corridor, GridFrame};
 use super::feasibility::{filter_library, AlongState, FilterOutcome, Kinematics};
 use super::refine::{RefineOptions, Refinement, Refiner, StartState};
-use super::motion::{track_to_a_middle, AlongMotion, AlongStart, MotionLimits, Reference};
+use super::motion::{track_to_a_middle, AlongMotion, AlongStart, MotionLimits, RefShape, Reference};
 use super::occupancy::{BodyRaster, Footprints, END_TOLERANCE_CELLS};
 use super::risk::LibraryFootprints;
 use super::settings::{MotionModel, Recommendation};
@@ -913,13 +913,13 @@ impl Planner {
             let motions = &mut self.motions[j];
             motions.clear();
             let tol = 0.5 * END_TOLERANCE_CELLS * self.settings.cell_size_m.0;
-
+            let shape = RefShape {
+                keep_lead: true,
+                even_runs: self.settings.even_runs,
+                move_speed: self.settings.arc_moves.then_some(self.settings.cell_size_m.0 / step),
+            };
             for tr in lib.iter() {
-                let r = if self.settings.even_runs {
-                    Reference::of_grid_even_runs(tr, mid, start.s, step, last, lim.v_max)
-                } else {
-                    Reference::of_grid_with_lead(tr, mid, start.s, step, last, lim.v_max, true)
-                };
+                let r = Reference::of_grid_shaped(tr, mid, start.s, step, last, lim.v_max, shape);
                 motions.push(track_to_a_middle(start, &r, step, steps, &lim, tol, next_mid));
             }
             match self.prev_motion.get(&v.id) {

@@ -138,6 +138,15 @@ pub struct PlannerSettings {
     /// and "one cell per step" through them brakes and accelerates inside the box; on a straight
     /// path without stays the two readings are the same.
     pub even_runs: bool,
+    /// Moves at the grid speed along the route (beyond the paper; off by default, on in the
+    /// lab-scale four-vehicle files; `motion = "body"` only): a move from one path cell to the
+    /// next takes the time its along-route length needs at the grid speed `cell_size_m /
+    /// step_s` (at most one step), a stay a whole step. On a straight path every move is one
+    /// cell long, so nothing changes; on a turn the route between two cell middles is shorter
+    /// (clipped corners, diagonal crossings: a lab left turn crosses 8 cells in about 1.9 m), and
+    /// one step per cell drove turning vehicles at 0.8–0.95 of `v_max` all the way from where
+    /// their horizon first reached the turn.
+    pub arc_moves: bool,
     /// Warm-start the CE solver from the previous cycle (on/off): each vehicle's previous
     /// recommendation, shifted by the grid steps elapsed, is carried over to the trajectories of
     /// its new library that continue the old ones; the solver uses it as one more candidate
@@ -193,6 +202,7 @@ impl Default for PlannerSettings {
             commit_box: false,
             clear_box: false,
             even_runs: false,
+            arc_moves: false,
             ce_warm_start: false,
             kinematic_filter: false,
             kinematic_slack_m: Meters(0.0),
