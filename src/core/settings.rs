@@ -138,14 +138,14 @@ pub struct PlannerSettings {
     /// and "one cell per step" through them brakes and accelerates inside the box; on a straight
     /// path without stays the two readings are the same.
     pub even_runs: bool,
-    /// Moves at the grid speed along the route (beyond the paper; off by default, on in the
-    /// lab-scale four-vehicle files; `motion = "body"` only): a move from one path cell to the
+    /// Moves at the grid speed along the route (beyond the paper; off by default and in every
+    /// scenario file, measured in `docs/paper-comparison.md` and `docs/robustness.md`;
+    /// `motion = "body"` only): a move from one path cell to the
     /// next takes the time its along-route length needs at the grid speed `cell_size_m /
     /// step_s` (at most one step), a stay a whole step. On a straight path every move is one
     /// cell long, so nothing changes; on a turn the route between two cell middles is shorter
-    /// (clipped corners, diagonal crossings: a lab left turn crosses 8 cells in about 1.9 m), and
-    /// one step per cell drove turning vehicles at 0.8–0.95 of `v_max` all the way from where
-    /// their horizon first reached the turn.
+    /// (clipped corners, diagonal crossings), and one step per cell drives a turning vehicle
+    /// below `v_max` from where its horizon first reaches the turn.
     pub arc_moves: bool,
     /// Warm-start the CE solver from the previous cycle (on/off): each vehicle's previous
     /// recommendation, shifted by the grid steps elapsed, is carried over to the trajectories of
