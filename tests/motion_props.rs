@@ -9,7 +9,7 @@ use ceim::core::motion::{track, AlongStart, MotionLimits, Reference};
 use proptest::prelude::*;
 
 fn limits(road: bool) -> MotionLimits {
-    if road { MotionLimits { v_max: 10.0, a_max: 2.6, d_max: 4.5, j_max: 10.0 } } else { MotionLimits { v_max: 1.0, a_max: 1.0, d_max: 2.0, j_max: 10.0 } }
+    if road { MotionLimits { v_max: 10.0, a_max: 2.6, d_max: 4.5, j_max: 10.0, cap: None } } else { MotionLimits { v_max: 1.0, a_max: 1.0, d_max: 2.0, j_max: 10.0, cap: None } }
 }
 
 proptest! {

@@ -43,6 +43,20 @@ pub struct RoutePolyline {
     points: Vec<Point2>,
     /// Cumulative arc length at each point, metres; `cum[0] = 0`.
     cum: Vec<f64>,
+    /// A speed limit on one stretch of the route (the junction: SUMO's internal lane speed).
+    speed_limit: Option<SpeedLimit>,
+}
+
+/// A speed limit on a stretch of a route, as the vehicle's *front* bumper sees it (SUMO applies
+/// the limit of the lane the front is on).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedLimit {
+    /// Where the stretch begins, along the route, metres.
+    pub from: Meters,
+    /// Where it ends, metres.
+    pub to: Meters,
+    /// The limit, metres per second.
+    pub speed: f64,
 }
 
 impl RoutePolyline {
@@ -68,8 +82,17 @@ impl RoutePolyline {
             acc += w[0].dist(w[1]).0;
             cum.push(acc);
         }
-        Ok(RoutePolyline { points: pts, cum })
+        Ok(RoutePolyline { points: pts, cum, speed_limit: None })
     }
+
+    /// The same route with a speed limit on `[from, to]` (front-bumper distances along it).
+    pub fn with_speed_limit(mut self, limit: SpeedLimit) -> RoutePolyline {
+        self.speed_limit = Some(limit);
+        self
+    }
+
+    /// Its speed limit, if it has one.
+    pub fn speed_limit(&self) -> Option<SpeedLimit> { self.speed_limit }
 
     /// The vertices.
     pub fn points(&self) -> &[Point2] { &self.points }

@@ -26,6 +26,7 @@
 //! result need not pass the reference exactly: the occupancy is computed from the motion, not from
 //! the grid points, so a lag is checked like everything else.
 
+use super::geometry::RoutePolyline;
 use super::settings::VehicleLimits;
 
 /// Sub-steps of one grid step.
@@ -42,12 +43,24 @@ pub struct MotionLimits {
     pub d_max: f64,
     /// Maximal jerk (absolute), m/s³.
     pub j_max: f64,
+    /// A lower speed limit on a stretch of the route, `(from, to, v)`: centre positions along it
+    /// (m) and the limit (m/s); the motion is at most `v` there and brakes for it in time (SUMO's
+    /// turn speed through the junction, [`crate::core::geometry::SpeedLimit`]).
+    pub cap: Option<(f64, f64, f64)>,
 }
 
 impl MotionLimits {
     /// The limits of a vehicle with the planner's jerk limit.
     pub fn of(l: &VehicleLimits, max_jerk: f64) -> MotionLimits {
-        MotionLimits { v_max: l.max_speed_mps.0, a_max: l.max_accel_mps2.0, d_max: l.max_decel_mps2.0, j_max: max_jerk }
+        MotionLimits { v_max: l.max_speed_mps.0, a_max: l.max_accel_mps2.0, d_max: l.max_decel_mps2.0, j_max: max_jerk, cap: None }
+    }
+
+    /// [`MotionLimits::of`] with the route's speed limit ([`RoutePolyline::speed_limit`], front
+    /// bumper positions) turned into centre positions.
+    pub fn of_route(l: &VehicleLimits, route: &RoutePolyline, max_jerk: f64) -> MotionLimits {
+        let half = 0.5 * l.length_m.0;
+        let cap = route.speed_limit().filter(|c| c.speed < l.max_speed_mps.0).map(|c| (c.from.0 - half, c.to.0 - half, c.speed));
+        MotionLimits { cap, ..Self::of(l, max_jerk) }
     }
 }
 
@@ -311,11 +324,17 @@ pub fn track(start: AlongStart, r: &Reference, step: f64, steps: usize, lim: &Mo
         }
         let t = i as f64 * h;
         let mut v_d = ((r.at(t + tau) - s) / tau).clamp(0.0, vmax);
+        // Distance covered while the deceleration ramps in: about v·a/j.
+        let ramp = v * (dmax / jmax);
         if let Some(p) = hold {
             let gap = (p - s).max(0.0);
-            // Distance covered while the deceleration ramps in: about v·a/j.
-            let ramp = v * (dmax / jmax);
             v_d = v_d.min((2.0 * d_plan * (gap - ramp).max(0.0)).sqrt());
+        }
+        if let Some((c0, c1, vc)) = lim.cap {
+            if s < c1 {
+                let gap = (c0 - s - ramp).max(0.0);
+                v_d = v_d.min((vc * vc + 2.0 * d_plan * gap).sqrt());
+            }
         }
         let a_d = ((v_d - v) / tau_v).clamp(-dmax, amax);
         let mut j = ((a_d - a) / h).clamp(-jmax, jmax);
@@ -378,7 +397,7 @@ pub fn track_to_a_middle(start: AlongStart, r: &Reference, step: f64, steps: usi
 mod tests {
     use super::*;
 
-    fn lab() -> MotionLimits { MotionLimits { v_max: 1.0, a_max: 1.0, d_max: 2.0, j_max: 10.0 } }
+    fn lab() -> MotionLimits { MotionLimits { v_max: 1.0, a_max: 1.0, d_max: 2.0, j_max: 10.0, cap: None } }
 
     fn check_limits(m: &AlongMotion, lim: &MotionLimits) {
         for w in m.s.windows(2) {
@@ -494,6 +513,26 @@ mod tests {
         let m = track(AlongStart { s: 0.2, v: 1.0, a: 0.5 }, &r, 0.6, 5, &lab());
         check_limits(&m, &lab());
         assert!(*m.v.last().unwrap() < 1e-6);
+    }
+
+    #[test]
+    fn a_speed_cap_is_kept_on_its_stretch_and_braked_for_in_time() {
+        // Road scale: 13.9 m/s, a turn at 7.4 m/s from 40 m to 52 m (centre positions).
+        let lim = MotionLimits { v_max: 13.9, a_max: 2.6, d_max: 4.5, j_max: 10.0, cap: Some((40.0, 52.0, 7.4)) };
+        let mid = |j: usize| 2.5 + 5.0 * j as f64;
+        let traj: Vec<u32> = (0..=24).collect();
+        let r = Reference::of_grid(&traj, mid, 2.5, 0.36, 24, 13.9);
+        let m = track(AlongStart { s: 2.5, v: 13.9, a: 0.0 }, &r, 0.36, 24, &lim);
+        check_limits(&m, &lim);
+        let on = m.s.iter().zip(&m.v).filter(|(s, _)| (40.0..52.0).contains(*s)).map(|(_, v)| *v).collect::<Vec<_>>();
+        assert!(!on.is_empty() && on.iter().all(|&v| v <= 7.4 + 0.05), "{on:?}");
+        // It brakes before the stretch (at half the deceleration: 31 m from 13.9 to 7.4 m/s), not
+        // earlier than it needs, and drives on after it.
+        assert!(m.s.iter().zip(&m.v).all(|(s, v)| *s > 5.0 || *v > 13.0), "braked too early");
+        assert!(m.s.last().unwrap() > &52.0 && m.v.last().unwrap() > &7.4);
+        // Without the cap the same motion keeps its speed through the stretch.
+        let free = track(AlongStart { s: 2.5, v: 13.9, a: 0.0 }, &r, 0.36, 24, &MotionLimits { cap: None, ..lim });
+        assert!(free.s.iter().zip(&free.v).any(|(s, v)| (40.0..52.0).contains(s) && *v > 13.0));
     }
 
     #[test]

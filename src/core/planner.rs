@@ -897,7 +897,7 @@ impl Planner {
             let (Some(path), Some(_l)) = (out[i].path.as_ref(), out[i].l) else { continue };
             let lib = &self.libs[j];
             let n = lib.horizon();
-            let lim = MotionLimits::of(&v.limits, self.settings.max_jerk_mps3);
+            let lim = MotionLimits::of_route(&v.limits, &v.route, self.settings.max_jerk_mps3);
             let start = AlongStart { s: v.along.0, v: v.speed.0, a: v.accel.0 };
             // Exact cell transitions (the sampled `along_range` is off by up to 1/16 cell, enough
             // for a car held at a "middle" to reach into the next cell).

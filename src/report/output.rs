@@ -127,6 +127,17 @@ pub struct StageStats {
 }
 
 // Repeats only in shape (a list of typed fields, one per column or option, like the other row and summary types): declarations, no logic to share.
+/// One executed body outside the cells the IM checked (`RunSummary::occupancy_examples`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OccupancyExample {
+    /// Simulation time, s.
+    pub time_s: f64,
+    /// The vehicle.
+    pub vehicle: String,
+    /// The grid cell `[x, y]`.
+    pub cell: [i32; 2],
+}
+
 /// Per-vehicle summary.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VehicleSummary {
@@ -253,6 +264,10 @@ pub struct Summary {
     /// Of those, the ones whose body covered a cell outside them (0: the plan is the motion).
     #[serde(default)]
     pub occupancy_violations: u64,
+    /// The first (at most 5) of them: simulation time (s), vehicle, and the grid cell `[x, y]`
+    /// its body covered outside the checked cells.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub occupancy_examples: Vec<OccupancyExample>,
     /// Failed refinement QPs written to `qp-dumps/` (see `crate::report::qp_dumps`).
     #[serde(default)]
     pub qp_dumps_written: u64,

@@ -28,7 +28,7 @@
 use crate::config::{Scenario, VehicleSpec};
 use crate::core::baselines::{self, Method};
 use crate::core::corridor::GridFrame;
-use crate::core::geometry::RoutePolyline;
+use crate::core::geometry::{RoutePolyline, SpeedLimit};
 use crate::core::ids::{Cell, VehicleId};
 use crate::core::occupancy::BodyRaster;
 use crate::core::planner::{Plan, PlannerError, Snapshot, StageClock, VehiclePlan, VehicleState, VehicleStatus};
@@ -295,8 +295,14 @@ impl Controller {
     fn track(scenario: &Scenario, net: &Network, v: &VehicleSpec) -> Result<(Tracked, Supervised), CosimError> {
         let (from, to) = route_edges(v);
         let path = net.lane_path(&from, v.lane, &to)?;
-        let route = RoutePolyline::new(path.polyline.clone()).map_err(|e| CosimError::Route { vehicle: v.id.clone(), reason: e.to_string() })?;
         let limits = scenario.limits(v);
+        let mut route = RoutePolyline::new(path.polyline.clone()).map_err(|e| CosimError::Route { vehicle: v.id.clone(), reason: e.to_string() })?;
+        // SUMO's turn speed through the junction (netconvert lowers internal lanes' limits for
+        // their curvature): the planner's motions respect it, so the vehicle is not held back
+        // behind its plan (`core::motion`, `MotionLimits::cap`).
+        if let Some(speed) = net.junction_speed(&path).filter(|&v| v < limits.max_speed_mps.0) {
+            route = route.with_speed_limit(SpeedLimit { from: path.junction_entry(), to: path.junction_exit(), speed });
+        }
         let sup = Supervised::new(v.vehicle_id(), v.approach, v.turn, limits, Arc::new(route), (path.junction_entry(), path.junction_exit()));
         let tracked = Tracked {
             preference: v.preference(),

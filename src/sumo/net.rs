@@ -38,6 +38,9 @@ pub struct Lane {
     pub width: Meters,
     /// Centre-line polyline in network coordinates.
     pub shape: Vec<Point2>,
+    /// Speed limit, in metres per second (SUMO's `speed`; on internal lanes netconvert lowers it
+    /// for the turn's curvature); infinite when the file gives none.
+    pub speed: f64,
 }
 
 /// A lane-to-lane connection (`<connection>` element).
@@ -199,7 +202,11 @@ impl Network {
                             .and_then(|s| parse_shape(&s))
                             .filter(|s| s.len() >= 2)
                             .ok_or_else(|| format!("lane {id}: missing or bad shape"))?;
-                        net.lanes.insert(id.clone(), Lane { id, length, width, shape });
+                        let speed = match attr(&e, "speed") {
+                            Some(v) => v.parse::<f64>().ok().filter(|v| *v > 0.0).ok_or_else(|| format!("lane {id}: speed is not a positive number"))?,
+                            None => f64::INFINITY,
+                        };
+                        net.lanes.insert(id.clone(), Lane { id, length, width, shape, speed });
                     }
                     "connection" => {
                         let get = |n: &str| attr(&e, n).ok_or_else(|| format!("<connection> without {n}"));
@@ -335,6 +342,15 @@ impl LanePath {
     pub fn length(&self) -> Meters { polyline_length(&self.polyline) }
 }
 
+impl Network {
+    /// The lowest speed limit of `path`'s internal (junction) lanes, in metres per second
+    /// (`None`: the path has none, or they give no limit).
+    pub fn junction_speed(&self, path: &LanePath) -> Option<f64> {
+        let inner = path.lanes.get(1..path.lanes.len().saturating_sub(1))?;
+        inner.iter().filter_map(|id| self.lanes.get(id)).map(|l| l.speed).filter(|v| v.is_finite()).min_by(f64::total_cmp)
+    }
+}
+
 /// The point at distance `s` along a polyline (clamped to its ends) and the heading there
 /// (radians, counter-clockwise from east).
 pub fn point_at(p: &[Point2], s: Meters) -> (Point2, f64) {
@@ -402,6 +418,8 @@ mod tests {
         let (pt, h) = point_at(&p.polyline, Meters(1.0));
         assert!((pt.y.0 - 2.30).abs() < 1e-9 && (h + std::f64::consts::FRAC_PI_2).abs() < 1e-9);
         assert!((project(&p.polyline, Point2::new(-0.1, 2.3)).0 - 1.0).abs() < 1e-9);
+        // The turn's speed: the lowest of the internal lanes' (the approach's 13.89 is not one).
+        assert_eq!(net.junction_speed(&p), Some(2.29));
     }
 
     #[test]
