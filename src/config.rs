@@ -414,9 +414,69 @@ impl Scenario {
     /// Parse TOML text (no validation, but every number must be finite; the profile applied). The error is one line naming the
     /// field.
     pub fn parse(text: &str) -> Result<Scenario, String> {
+        let table = text.parse::<toml::Table>().ok();
+        let given = |k: &str| table.as_ref().is_none_or(|t| t.contains_key(k));
+        let (planner_given, fcfs_given) = (given("planner"), given("fcfs"));
         let mut s = Self::parse_raw(text)?;
+        if !planner_given && s.profile == Profile::Ceim {
+            s.planner = s.scale_planner();
+            if !fcfs_given {
+                s.fcfs = s.scale_fcfs();
+            }
+        }
         s.apply_profile();
         Ok(s)
+    }
+
+    /// ceim's planner for a file without `[planner]` (README "Where ceim differs", "A file
+    /// without `[planner]`"): cells as wide as a lane, the grid step `cell / v_max` (one cell per
+    /// step is the top speed of the slowest vehicle type), replanning once per step, a horizon
+    /// that covers stopping from top speed at the planner's braking (half the deceleration) plus
+    /// the box and a car (8 to 12 points), and the run-through settings of the scenario files
+    /// (`clear_box`, `even_runs`, `yield_risk = "above-floor"`).
+    pub fn scale_planner(&self) -> PlannerSettings {
+        let g = &self.geometry;
+        let cell = g.lane_width_m.0;
+        let lims = || self.vtypes.values();
+        let v = lims().map(|l| l.max_speed_mps.0).fold(f64::INFINITY, f64::min);
+        let d = lims().map(|l| l.max_decel_mps2.0).fold(f64::INFINITY, f64::min);
+        let len = lims().map(|l| l.length_m.0).fold(0.0, f64::max);
+        let d_ok = PlannerSettings::default();
+        if !(cell > 0.0 && v.is_finite() && v > 0.0 && d.is_finite() && d > 0.0) {
+            return d_ok;
+        }
+        let step = cell / v;
+        let need = v * v / d + 2.0 * g.lanes_per_direction as f64 * cell + len;
+        let n = ((need / cell).ceil() as u32 + 1).clamp(8, 12);
+        PlannerSettings {
+            cell_size_m: Meters(cell),
+            step_s: Seconds(step),
+            planning_period_s: Seconds(step),
+            horizon_steps: n,
+            clear_box: true,
+            even_runs: true,
+            yield_risk: crate::core::ce::efficient::YieldRisk::AboveFloor,
+            ..d_ok
+        }
+    }
+
+    /// `fcfs`'s own grid for a file without `[planner]` and `[fcfs]`: the planner's, unless a
+    /// vehicle at rest cannot reach the next cell middle within `m + 1` of its steps at its
+    /// acceleration (then its requests from rest are never reachable and it waits for good: the
+    /// road files give it 1 s for this reason); then a step in which it reaches it within two
+    /// (the road files' 1 s at road scale), 6 points.
+    pub fn scale_fcfs(&self) -> FcfsSettings {
+        let a = self.vtypes.values().map(|l| l.max_accel_mps2.0).fold(f64::INFINITY, f64::min);
+        let p = &self.planner;
+        if !(a.is_finite() && a > 0.0) {
+            return FcfsSettings::default();
+        }
+        let from_rest = (2.0 * p.cell_size_m.0 / a).sqrt();
+        if from_rest / (p.m as f64 + 1.0) <= p.step_s.0 {
+            return FcfsSettings::default();
+        }
+        let step = Seconds((from_rest / 2.0 * 20.0).ceil() / 20.0);
+        FcfsSettings { step_s: Some(step), planning_period_s: Some(step), horizon_steps: Some(6) }
     }
 
     /// Set every beyond-the-paper switch to the paper's reading if `profile = "paper"`
@@ -613,5 +673,28 @@ mod tests {
     #[test]
     fn defaults_validate() {
         Scenario::default().validate().unwrap();
+    }
+
+    #[test]
+    fn a_file_without_planner_gets_the_scale_planner() {
+        // Lab scale (the default lab car, 0.3 m lanes): the lab files' grid.
+        let lab = Scenario::parse("name = 'lab'\n[geometry]\nlane_width_m = 0.3\n").unwrap();
+        let p = &lab.planner;
+        assert!((p.step_s.0 - 0.3).abs() < 1e-12 && p.planning_period_s == p.step_s && p.cell_size_m.0 == 0.3, "{p:?}");
+        assert_eq!((p.horizon_steps, p.clear_box, p.even_runs, p.yield_risk), (8, true, true, crate::core::ce::efficient::YieldRisk::AboveFloor));
+        assert_eq!(lab.fcfs, FcfsSettings::default(), "fcfs on the planner's grid at lab scale");
+        lab.validate().unwrap();
+        // Road scale: 5 m cells at 13.89 m/s, 12 points; fcfs on its 1 s grid as in the road files.
+        let road = "name = 'road'\n[geometry]\nlane_width_m = 5.0\narm_length_m = 100.0\ncontrol_zone_m = 60.0\n[vtypes.car]\nlength_m = 5.0\nwidth_m = 1.8\nmax_speed_mps = 13.89\nmax_accel_mps2 = 2.6\nmax_decel_mps2 = 4.5\n";
+        let r = Scenario::parse(road).unwrap();
+        assert!((r.planner.step_s.0 - 5.0 / 13.89).abs() < 1e-12 && r.planner.horizon_steps == 12, "{:?}", r.planner);
+        assert_eq!((r.fcfs.step_s, r.fcfs.horizon_steps), (Some(Seconds(1.0)), Some(6)));
+        r.validate().unwrap();
+        // A file with `[planner]` keeps the defaults for what it leaves out; the paper profile
+        // keeps the paper's.
+        let given = Scenario::parse(&format!("{road}[planner]\nm = 2\n")).unwrap();
+        assert_eq!(given.planner, PlannerSettings::default());
+        let paper = Scenario::parse(&format!("profile = 'paper'\n{road}")).unwrap();
+        assert_eq!((paper.planner.step_s, paper.planner.horizon_steps), (Seconds(0.6), 6));
     }
 }
