@@ -312,7 +312,7 @@ impl GridStage {
     /// goes on to the next cell middle outside the box).
     pub fn body_motion(&self, v: &VehicleState, path: &GridPath, indices: &[u32]) -> AlongMotion {
         let step = self.settings.step_s.0;
-        let lim = MotionLimits::of_route(&v.limits, &v.route, self.settings.max_jerk_mps3);
+        let lim = MotionLimits::of(&v.limits, self.settings.max_jerk_mps3);
         let start = AlongStart { s: v.along.0, v: v.speed.0, a: v.accel.0 };
         let mid = |ix: usize| path.middle(ix);
         let last = path.len().saturating_sub(1);
@@ -326,7 +326,7 @@ impl GridStage {
 
     /// The motion of `v` tracking reference `r` (`core::motion::track`) for `steps` grid steps.
     pub fn motion_of_reference(&self, v: &VehicleState, r: &Reference, steps: usize) -> AlongMotion {
-        let lim = MotionLimits::of_route(&v.limits, &v.route, self.settings.max_jerk_mps3);
+        let lim = MotionLimits::of(&v.limits, self.settings.max_jerk_mps3);
         let start = AlongStart { s: v.along.0, v: v.speed.0, a: v.accel.0 };
         track(start, r, self.settings.step_s.0, steps, &lim)
     }
