@@ -90,6 +90,7 @@ pub struct Ipm {
     jdx: Vec<f64>,
     bt: Vec<f64>,
     nzl: Vec<usize>,
+    kd: Vec<f64>,
     /// Per iteration of the last run: (mu, KKT error, step length, regularisation, objective).
     pub trace: Vec<[f64; 5]>,
 }
@@ -438,13 +439,19 @@ impl Ipm {
                 }
                 self.jd[c] = acc * self.st[c];
             }
-            for gi in 0..n {
-                let hrow = &self.kmat[gi * n..(gi + 1) * n];
-                let mut acc = self.rhs[gi];
-                for i in 0..nv {
-                    acc -= hrow[pb.off[i + 1] - 1] * self.dxp[i];
+            // H dx_p by the rows of the last entries (H is symmetric, both triangles filled):
+            // contiguous, the same operations in the same order per entry as a loop over
+            // `H[gi][last_i]`, and the (usual) exact-zero row residuals are skipped.
+            self.bz.copy_from_slice(&self.rhs[..n]);
+            for i in 0..nv {
+                let d = self.dxp[i];
+                if d != 0.0 {
+                    let la = pb.off[i + 1] - 1;
+                    let hrow = &self.kmat[la * n..(la + 1) * n];
+                    for (bz, &h) in self.bz.iter_mut().zip(hrow) {
+                        *bz -= h * d;
+                    }
                 }
-                self.bz[gi] = acc;
             }
             for c in 0..nv {
                 let s = self.jd[c];
@@ -564,15 +571,24 @@ impl Ipm {
                 self.jd[c] = v * self.st[c];
             }
             // Simplex multipliers: (K + delta I) dx - b = A^T dy, averaged over each block.
+            // Row by row of J (contiguous; per entry the same operations in the same order as
+            // a loop over the column `J[.][a]`).
+            self.kd.resize(n, 0.0);
+            for a in 0..n {
+                self.kd[a] = delta * self.dx[a] - self.rhs[a] + dot(&self.kmat[a * n..(a + 1) * n], &self.dx);
+            }
+            for c in 0..nv {
+                let s = self.jd[c];
+                let row = &self.jac[c * n..(c + 1) * n];
+                for (k, &j) in self.kd.iter_mut().zip(row) {
+                    *k += j * s;
+                }
+            }
             for i in 0..nv {
                 let (lo, hi) = (pb.off[i], pb.off[i + 1]);
                 let mut acc = 0.0;
                 for a in lo..hi {
-                    let mut kd = delta * self.dx[a] - self.rhs[a] + dot(&self.kmat[a * n..(a + 1) * n], &self.dx);
-                    for c in 0..nv {
-                        kd += self.jac[c * n + a] * self.jd[c];
-                    }
-                    acc += kd;
+                    acc += self.kd[a];
                 }
                 self.dy[i] = acc / (hi - lo) as f64;
             }
