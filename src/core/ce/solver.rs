@@ -43,6 +43,15 @@ pub struct CeOptions {
     /// (other basins than the best pure profile's; the binding regime needs them on large
     /// instances).
     pub extra_polish: usize,
+    /// The extra polishes ([`CeOptions::extra_polish`]) start from `a p0 + (1 - a) x` for a
+    /// pure-profile local minimum `x` and this `a` in `[0, 1)`, not from `x` itself: a pure
+    /// profile sits on the floor of every trajectory but one, the worst start for an
+    /// interior-point method (the first barrier stages spend their iterations pulling it off the
+    /// boundary, and from there it tends to slide back into the pure profile's own basin), while
+    /// a small step towards the preferences `p0` keeps the basin's orientation and starts
+    /// interior. On `metres_n16_k34` this reaches 16.679 (against 16.716 from the pure profiles
+    /// and Ipopt's 16.701). 0: the pure profiles themselves (the solver before this option).
+    pub polish_mix: f64,
     /// Partial vertex moves after the pure-profile search: per vehicle, this many best vertices
     /// are tried as directions ([`PureSearch::line_descend`]); 0 disables them.
     pub line_candidates: usize,
@@ -78,7 +87,7 @@ pub fn ipm_iteration_cost(dim: usize, nv: usize) -> u64 {
 
 impl Default for CeOptions {
     fn default() -> Self {
-        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 160, polish_max_iter: 60, ipm_iteration_budget: usize::MAX, extra_polish: 3, line_candidates: 3, skip_gap: 1e-3, certify_nodes: 4096, work_budget: u64::MAX }
+        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 160, polish_max_iter: 60, ipm_iteration_budget: usize::MAX, extra_polish: 3, polish_mix: 0.1, line_candidates: 3, skip_gap: 1e-3, certify_nodes: 4096, work_budget: u64::MAX }
     }
 }
 
@@ -92,6 +101,9 @@ impl CeOptions {
         }
         if self.work_budget == 0 {
             return Err(CeError::Option { option: "work_budget", reason: "0, expected at least 1 evaluation (u64::MAX: no budget)".into() });
+        }
+        if !(self.polish_mix >= 0.0 && self.polish_mix < 1.0) {
+            return Err(CeError::Option { option: "polish_mix", reason: format!("{}, expected in [0, 1)", self.polish_mix) });
         }
         if !(self.ipm.mu0 > 0.0 && self.ipm.mu0.is_finite()) {
             return Err(CeError::Option { option: "ipm.mu0", reason: format!("{}, expected > 0", self.ipm.mu0) });
@@ -332,7 +344,11 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, allot: u64, s
             }
             pool.sort_by(|a, b| a.0.total_cmp(&b.0));
             for (_, p) in pool.iter().filter(|(_, p)| p != &pure_x).take(opt.extra_polish) {
-                starts.push((p.clone(), opt.ipm.mu0, opt.polish_max_iter, EXTRA));
+                // Part of the way back to p0 (`CeOptions::polish_mix`): on the simplex, above
+                // the floor, interior.
+                let a = opt.polish_mix;
+                let st: Vec<f64> = if a > 0.0 { p.iter().zip(&pb.p0).map(|(&x, &z)| a * z + (1.0 - a) * x).collect() } else { p.clone() };
+                starts.push((st, opt.ipm.mu0, opt.polish_max_iter, EXTRA));
             }
             let mut polish_gained = false;
             for (st, mu0, max_iter, kind) in starts.iter() {
@@ -596,5 +612,40 @@ impl CeSolver {
             iterations,
             solve_seconds: 0.0,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::ce::gen::{generate, GenParams, Regime};
+
+    /// `ceim bench --only dense`'s instance `metres_n{n}_k{k}` (as in docs/ce-solver.md).
+    fn dense(n: usize, k: usize) -> CeInstance {
+        generate(&GenParams { vehicles: n, trajectories: k, regime: Regime::Metres, seed: 1000 + n as u64 * 10 + k as u64 })
+    }
+
+    fn objective(inst: &CeInstance, opt: CeOptions) -> f64 {
+        CeSolver::new(opt).unwrap().solve(inst, None).unwrap().objective
+    }
+
+    /// `metres_n16_k34`: Ipopt from `p0` reaches 16.700568; the extra polishes from the pure
+    /// profiles themselves stopped at 16.716490 (0.10 % worse), from starts mixed with `p0`
+    /// (`CeOptions::polish_mix`) they reach 16.679.
+    #[test]
+    fn mixed_polish_starts_beat_ipopt_on_metres_n16_k34() {
+        let inst = dense(16, 34);
+        let ipopt = 16.700568;
+        let mixed = objective(&inst, CeOptions::default());
+        assert!(mixed <= ipopt, "{mixed} > Ipopt's {ipopt}");
+        let pure = objective(&inst, CeOptions { polish_mix: 0.0, ..CeOptions::default() });
+        assert!(pure > ipopt, "pure-profile polishes alone now reach {pure}: the test no longer shows what polish_mix adds");
+    }
+
+    #[test]
+    fn polish_mix_outside_unit_interval_is_an_option_error() {
+        for a in [-0.1, 1.0, f64::NAN] {
+            assert!(CeSolver::new(CeOptions { polish_mix: a, ..CeOptions::default() }).is_err(), "{a}");
+        }
     }
 }
