@@ -32,6 +32,13 @@ pub struct IpmOptions {
     /// this value (the caller's incumbent plus a margin: from there a run gains well under 1 %,
     /// so it cannot beat the incumbent). `f64::INFINITY`: never.
     pub stop_above: f64,
+    /// Weight of the CE constraints' own-entropy curvature in the Newton matrix (see
+    /// [`Problem::hessian_lagrangian_weighted`]): 1 is the exact Hessian of the Lagrangian, 0
+    /// leaves out its only negative-definite part (`-lambda_i / q` on the diagonal, from the
+    /// reverse-convex entropy term), so the matrix needs little or no inertia correction and
+    /// the steps are longer. The KKT conditions, the merit function and the stopping test are
+    /// the same either way: only the Newton direction changes.
+    pub own_curvature: f64,
 }
 
 /// Barrier parameter from which [`IpmOptions::stop_above`] applies (the last barrier stages,
@@ -40,7 +47,7 @@ pub const STOP_MU: f64 = 1e-5;
 
 impl Default for IpmOptions {
     fn default() -> Self {
-        Self { max_iter: 150, tol: 1e-9, mu0: 0.1, slack_reset: true, bound_push: 0.0, stop_above: f64::INFINITY }
+        Self { max_iter: 150, tol: 1e-9, mu0: 0.1, slack_reset: true, bound_push: 0.0, stop_above: f64::INFINITY, own_curvature: 1.0 }
     }
 }
 
@@ -392,7 +399,7 @@ impl Ipm {
             // K = W + Sigma_x + J^T Sigma_t J is never formed in full: H = W + Sigma_x is (the
             // exact Hessian plus the bound term), and the rank-nv CE term enters only the reduced
             // matrix, as (J Z)^T Sigma_t (J Z) (a product of nv-long rows, O(nz^2 nv)).
-            pb.hessian_lagrangian(&self.x, 1.0, &self.lam, &self.w, &mut self.kmat);
+            pb.hessian_lagrangian_weighted(&self.x, 1.0, &self.lam, opt.own_curvature, &self.w, &mut self.kmat);
             for gi in 0..n {
                 self.kmat[gi * n + gi] += self.z[gi] / (self.x[gi] - eps);
             }
@@ -715,6 +722,31 @@ impl Ipm {
 mod tests {
     use super::*;
     use crate::core::ce::gen::{generate, GenParams, Regime};
+
+    /// From `p0` on `metres_n32_k13` (`ceim bench --only dense`), the Newton matrix without the
+    /// CE constraints' own-entropy curvature (`own_curvature` 0) converges in fewer iterations
+    /// than the exact Hessian, to a lower local optimum (40 iterations to 51.201 against 63 to
+    /// 51.679 when this was written).
+    #[test]
+    fn convex_part_newton_matrix_converges_faster_from_p0() {
+        let inst = generate(&GenParams { vehicles: 32, trajectories: 13, regime: Regime::Metres, seed: 1000 + 320 + 13 });
+        let mut full = Problem::default();
+        full.compile_from(&inst).unwrap();
+        let comps = full.components();
+        assert_eq!(comps.len(), 1);
+        let (pb, _) = full.reduce(&comps[0]);
+        let mut w = Work::default();
+        let mut run = |own_curvature: f64| {
+            let mut ipm = Ipm::default();
+            let out = ipm.run(&pb, &pb.p0, &IpmOptions { own_curvature, ..IpmOptions::default() }, |_| {});
+            (out, pb.objective(ipm.x(), &mut w))
+        };
+        let (exact, f_exact) = run(1.0);
+        let (convex, f_convex) = run(0.0);
+        assert!(exact.converged && convex.converged, "{exact:?} {convex:?}");
+        assert!(convex.iterations * 5 <= exact.iterations * 4, "{convex:?} against {exact:?}");
+        assert!(f_convex <= f_exact + 1e-9, "{f_convex} > {f_exact}");
+    }
 
     /// The AVX2 build of the method (taken by `run` where the CPU has it) and the portable one
     /// give bit-identical iterates.

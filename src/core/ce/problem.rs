@@ -469,11 +469,21 @@ impl Problem {
     /// Dense Hessian of `L = wf * f - sum_i lambda_i g_i`, column-major `dim x dim`
     /// (symmetric, both triangles filled), after `prepare`.
     pub fn hessian_lagrangian(&self, x: &[f64], wf: f64, lambda: &[f64], w: &Work, h: &mut [f64]) {
+        self.hessian_lagrangian_weighted(x, wf, lambda, 1.0, w, h);
+    }
+
+    /// [`Problem::hessian_lagrangian`] with the CE constraints' own-entropy curvature
+    /// (`-lambda_i / q` on the diagonal: the reverse-convex part, the only negative-definite
+    /// block of `W`) weighted by `own_curvature` (1: the exact Hessian; 0: without it, the
+    /// convex-part Hessian that `IpmOptions::own_curvature` selects).
+    pub fn hessian_lagrangian_weighted(&self, x: &[f64], wf: f64, lambda: &[f64], own_curvature: f64, w: &Work, h: &mut [f64]) {
         let n = self.dim();
         h.iter_mut().for_each(|v| *v = 0.0);
-        for i in 0..self.nv {
-            for g in self.off[i]..self.off[i + 1] {
-                h[g * n + g] -= lambda[i] / x[g].max(f64::MIN_POSITIVE);
+        if own_curvature != 0.0 {
+            for i in 0..self.nv {
+                for g in self.off[i]..self.off[i + 1] {
+                    h[g * n + g] -= own_curvature * lambda[i] / x[g].max(f64::MIN_POSITIVE);
+                }
             }
         }
         for m in 0..self.n_rp() {

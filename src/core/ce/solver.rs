@@ -52,6 +52,13 @@ pub struct CeOptions {
     /// interior. On `metres_n16_k34` this reaches 16.679 (against 16.716 from the pure profiles
     /// and Ipopt's 16.701). 0: the pure profiles themselves (the solver before this option).
     pub polish_mix: f64,
+    /// [`IpmOptions::own_curvature`] of the interior-point runs from `p0` (the polishes use
+    /// `ipm.own_curvature`, by default the exact Hessian). Default 0: the Newton matrix without
+    /// the CE constraints' reverse-convex entropy curvature, which from `p0` takes about a third
+    /// fewer iterations (63 -> 40 on `metres_n32_k13`, 56 -> 37 on `metres_n16_k34`) and on the
+    /// dense instances reaches the same or a lower local optimum; 1: the exact Hessian (the
+    /// solver before this option).
+    pub p0_own_curvature: f64,
     /// Partial vertex moves after the pure-profile search: per vehicle, this many best vertices
     /// are tried as directions ([`PureSearch::line_descend`]); 0 disables them.
     pub line_candidates: usize,
@@ -87,7 +94,7 @@ pub fn ipm_iteration_cost(dim: usize, nv: usize) -> u64 {
 
 impl Default for CeOptions {
     fn default() -> Self {
-        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 160, polish_max_iter: 60, ipm_iteration_budget: usize::MAX, extra_polish: 3, polish_mix: 0.1, line_candidates: 3, skip_gap: 1e-3, certify_nodes: 4096, work_budget: u64::MAX }
+        Self { random_orders: 2, pair_budget: 400, use_ipm: true, ipm: IpmOptions::default(), ipm_max_dim: 160, polish_max_iter: 60, ipm_iteration_budget: usize::MAX, extra_polish: 3, polish_mix: 0.1, p0_own_curvature: 0.0, line_candidates: 3, skip_gap: 1e-3, certify_nodes: 4096, work_budget: u64::MAX }
     }
 }
 
@@ -104,6 +111,11 @@ impl CeOptions {
         }
         if !(self.polish_mix >= 0.0 && self.polish_mix < 1.0) {
             return Err(CeError::Option { option: "polish_mix", reason: format!("{}, expected in [0, 1)", self.polish_mix) });
+        }
+        for (option, c) in [("p0_own_curvature", self.p0_own_curvature), ("ipm.own_curvature", self.ipm.own_curvature)] {
+            if !(0.0..=1.0).contains(&c) {
+                return Err(CeError::Option { option, reason: format!("{c}, expected in [0, 1]") });
+            }
         }
         if !(self.ipm.mu0 > 0.0 && self.ipm.mu0.is_finite()) {
             return Err(CeError::Option { option: "ipm.mu0", reason: format!("{}, expected > 0", self.ipm.mu0) });
@@ -362,6 +374,9 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, allot: u64, s
                 }
                 let mut iopt = opt.ipm;
                 iopt.mu0 = *mu0;
+                if *kind == FROM_P0 {
+                    iopt.own_curvature = opt.p0_own_curvature;
+                }
                 iopt.max_iter = (*max_iter).min(sc.ipm_left).min(usize::try_from(left).unwrap_or(usize::MAX));
                 // A polish that is still 1 % above the incumbent in the last barrier stages cannot
                 // win (they move the objective by well under 1 %): stop it there.
@@ -643,9 +658,27 @@ mod tests {
     }
 
     #[test]
-    fn polish_mix_outside_unit_interval_is_an_option_error() {
+    fn polish_mix_and_curvatures_outside_their_range_are_option_errors() {
         for a in [-0.1, 1.0, f64::NAN] {
             assert!(CeSolver::new(CeOptions { polish_mix: a, ..CeOptions::default() }).is_err(), "{a}");
         }
+        for c in [-0.1, 1.5, f64::NAN] {
+            assert!(CeSolver::new(CeOptions { p0_own_curvature: c, ..CeOptions::default() }).is_err(), "{c}");
+            let ipm = IpmOptions { own_curvature: c, ..IpmOptions::default() };
+            assert!(CeSolver::new(CeOptions { ipm, ..CeOptions::default() }).is_err(), "{c}");
+        }
+    }
+
+    /// `metres_n32_k13`: the run from `p0` with the convex-part Newton matrix
+    /// (`p0_own_curvature` 0) keeps the solve's objective at or below the exact-Hessian one's
+    /// (50.267416 with both when this was written; Ipopt 53.452861) with fewer iterations.
+    #[test]
+    fn convex_part_p0_run_keeps_metres_n32_k13() {
+        let inst = dense(32, 13);
+        let solve = |c: f64| CeSolver::new(CeOptions { p0_own_curvature: c, ..CeOptions::default() }).unwrap().solve(&inst, None).unwrap();
+        let (convex, exact) = (solve(0.0), solve(1.0));
+        assert!(convex.objective <= exact.objective * (1.0 + 1e-9), "{} > {}", convex.objective, exact.objective);
+        assert!(convex.objective <= 53.452861, "{} above Ipopt's", convex.objective);
+        assert!(convex.iterations < exact.iterations, "{} >= {}", convex.iterations, exact.iterations);
     }
 }
