@@ -44,7 +44,18 @@
 //!    `p0`, from the pure-profile result and, if that polish improved on the pure phase (binding
 //!    regime), from the next-best distinct pure-profile local minima (`CeOptions::extra_polish`,
 //!    default 3): other basins, which the binding regime needs on 16-vehicle instances (e.g. `metres_n16_k13`: 23.458 against Ipopt's 23.468; the best
-//!    basin alone gave 24.107).
+//!    basin alone gave 24.107). The extra polishes start part of the way back to `p0`,
+//!    `a p0 + (1 - a) x` with `a = CeOptions::polish_mix` (0.1) for the pure local minimum `x`:
+//!    a pure profile sits on the floor of all trajectories but one, the worst start for an
+//!    interior-point method; the mixed start is interior and keeps the basin's orientation
+//!    (`metres_n16_k34`: 16.679 against 16.716 from the pure profiles and Ipopt's 16.701;
+//!    `metres_n16_k89`: 9.157 against 9.307). The run from `p0` uses the Newton matrix
+//!    without the CE constraints' own-entropy curvature (`CeOptions::p0_own_curvature` 0, see
+//!    `IpmOptions::own_curvature`): the KKT conditions, merit and stopping test are the same,
+//!    only the direction changes, and it converges in about a third fewer iterations
+//!    (`metres_n32_k13`: 40 instead of 63, to 51.20 instead of 51.68). The polishes keep the
+//!    exact Hessian: with the convex part they are faster too, but miss the basins above
+//!    (`metres_n16_k34` stays at 16.716).
 //! 4. **Verification**: simplex and floor to 1e-9, CE slack >= -1e-7; otherwise fall back to the
 //!    best verified point, at worst `p0` (status `fallback_p0`).
 //!
@@ -78,6 +89,21 @@
 //! under 1 %, so such a run cannot win). On x86-64 CPUs with AVX2 the method runs compiled for
 //! AVX2 (runtime check; no fused multiply-add, so bit-identical to the portable path). It is dense, so it is
 //! skipped above `CeOptions::ipm_max_dim` (160) reduced variables.
+//!
+//! Where the time goes on the largest dense instance the IPM runs on (`metres_n32_k13`, one
+//! component of 32 vehicles reduced to 134 variables, nz = 102; measured with timers and `perf`
+//! when `p0_own_curvature` was added): the pure-profile phase (about 2000 evaluations) ~10 ms,
+//! the vertex certificate is refuted after 32 nodes (~0.1 ms), and the five interior-point runs
+//! (from `p0`, the polish, three extra polishes; ~230 iterations, ~0.2 ms each) the rest. Per
+//! iteration: the Cholesky factorisations (about 1.4 per iteration with the inertia
+//! correction) ~30 %, forming the reduced matrix (mostly the CE term) ~23 %, objective, slacks,
+//! gradient and Jacobian ~17 %, the Hessian ~9 %, the solves and steps ~6 %, the line search
+//! ~5 %. The dense kernels run at a few GFlop/s already, so what remains is the number of
+//! iterations and runs: stopping a run early by comparing it with the incumbent at the same
+//! barrier parameter (racing, at mu <= 3e-3 with margins of 0.5-5 %), or by a duality-gap
+//! estimate, was measured on the dense table and a sweep of generated instances: both would
+//! have stopped runs that went on to win (by up to 15 %; a run's objective can still drop by
+//! 20 times its complementarity gap), so neither is done.
 //!
 //! At every line-search trial point the CE slacks `t` are set to their merit-optimal value
 //! `t = g(x)` (where `g > 0`), so the linearisation error of the curved CE constraints does not
