@@ -330,14 +330,21 @@ impl Ipm {
         let mut it = 0usize;
         self.trace.clear();
         let mut converged = false;
+        // `self.w` and `self.gt` hold the accepted trial point's terms and slacks after a step
+        // (the line search's last evaluation): the same numbers a fresh evaluation gives.
+        let mut w_at_x = false;
         while it < opt.max_iter {
-            pb.prepare(&self.x, &mut self.w);
+            if w_at_x {
+                std::mem::swap(&mut self.g, &mut self.gt);
+            } else {
+                pb.prepare(&self.x, &mut self.w);
+                for i in 0..nv {
+                    self.g[i] = pb.slack_prepared(i, &self.x, &self.w);
+                }
+            }
             let f = pb.objective_prepared(&self.w);
             if mu <= STOP_MU && f > opt.stop_above {
                 break;
-            }
-            for i in 0..nv {
-                self.g[i] = pb.slack_prepared(i, &self.x, &self.w);
             }
             pb.grad_objective(&self.w, &mut self.grad);
             pb.jacobian(&self.x, &self.w, &mut self.jac);
@@ -689,6 +696,7 @@ impl Ipm {
             }
             std::mem::swap(&mut self.x, &mut self.xt);
             std::mem::swap(&mut self.t, &mut self.tt);
+            w_at_x = true;
             for c in 0..nv {
                 self.y[c] += alpha * self.dy[c];
                 self.lam[c] = (self.lam[c] + ad * self.dl[c]).max(1e-300);
