@@ -520,17 +520,56 @@ impl Ipm {
                     }
                     q0 += hi - 1 - lo;
                 }
+            }
+            // The CE term, four rows at a time: row `p` gets `v_p (J Z)_c[first..=p]` for every
+            // vehicle `c` in turn (the same operations in the same order per entry as row by
+            // row), the four rows sharing the loads of `(J Z)_c` on their common columns.
+            let mut p0 = 0usize;
+            while p0 < nz {
+                let pe = (p0 + 4).min(nz);
                 for c in 0..nv {
                     let first = self.nzl[c];
-                    if first > p {
+                    if first >= pe {
                         continue;
                     }
-                    let bc = &self.bt[c * nz..c * nz + p + 1];
-                    let v = bc[p] * self.st[c];
-                    if v != 0.0 {
-                        axpy(&mut kzp[first..], v, &bc[first..]);
+                    let bc = &self.bt[c * nz..(c + 1) * nz];
+                    let s = self.st[c];
+                    if pe == p0 + 4 && first <= p0 {
+                        let v = [bc[p0] * s, bc[p0 + 1] * s, bc[p0 + 2] * s, bc[p0 + 3] * s];
+                        if v.iter().all(|&x| x != 0.0) {
+                            let (r0, rest) = self.kz[p0 * nz..(p0 + 4) * nz].split_at_mut(nz);
+                            let (r1, rest) = rest.split_at_mut(nz);
+                            let (r2, r3) = rest.split_at_mut(nz);
+                            for ((((a, b), c2), d), &x) in r0[first..=p0]
+                                .iter_mut()
+                                .zip(&mut r1[first..=p0])
+                                .zip(&mut r2[first..=p0])
+                                .zip(&mut r3[first..=p0])
+                                .zip(&bc[first..=p0])
+                            {
+                                *a += v[0] * x;
+                                *b += v[1] * x;
+                                *c2 += v[2] * x;
+                                *d += v[3] * x;
+                            }
+                            // Each row's columns past p0 (up to its diagonal).
+                            r1[p0 + 1] += v[1] * bc[p0 + 1];
+                            r2[p0 + 1] += v[2] * bc[p0 + 1];
+                            r2[p0 + 2] += v[2] * bc[p0 + 2];
+                            r3[p0 + 1] += v[3] * bc[p0 + 1];
+                            r3[p0 + 2] += v[3] * bc[p0 + 2];
+                            r3[p0 + 3] += v[3] * bc[p0 + 3];
+                            continue;
+                        }
+                    }
+                    for p in p0.max(first)..pe {
+                        let v = bc[p] * s;
+                        if v != 0.0 {
+                            axpy(&mut self.kz[p * nz + first..p * nz + p + 1], v, &bc[first..=p]);
+                        }
                     }
                 }
+                p0 = pe;
             }
             // Ipopt's rule, except that delta = 0 is skipped while the last step needed a shift
             // (the reverse-convex CE terms make W indefinite at almost every iterate).
