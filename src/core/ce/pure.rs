@@ -20,8 +20,10 @@ pub struct PureSearch {
     work: Work,
     /// CE slacks at the current point.
     slack: Vec<f64>,
-    /// Objective at the current point.
+    /// Objective at the current point, valid unless `f_stale` (a move marks it stale; it is
+    /// summed when read, so a move that is undone right away costs no objective sum).
     f: f64,
+    f_stale: bool,
     /// `nb_start[i]..nb_start[i+1]` index `nb`: vehicle `i` and the vehicles sharing a risk
     /// point with it (whose slacks a move of `i` changes).
     nb_start: Vec<usize>,
@@ -50,12 +52,14 @@ impl PureSearch {
     pub fn check(&mut self, pb: &Problem, x: &[f64]) -> (bool, f64) {
         self.evaluations += 1;
         self.load(pb, x);
-        (self.feasible(pb, x), self.f)
+        let ok = self.feasible(pb, x);
+        (ok, self.f(pb))
     }
 
     /// Full evaluation at `x`.
     fn load(&mut self, pb: &Problem, x: &[f64]) {
         self.f = pb.eval(x, &mut self.work, &mut self.slack);
+        self.f_stale = false;
         self.dirty.clear();
         self.dirty.resize(pb.nv, false);
         self.dirty_list.clear();
@@ -106,7 +110,17 @@ impl PureSearch {
                 self.dirty_list.push(j);
             }
         }
-        self.f = pb.objective_prepared(&self.work);
+        self.f_stale = true;
+    }
+
+    /// Objective at the current point.
+    #[inline]
+    fn f(&mut self, pb: &Problem) -> f64 {
+        if self.f_stale {
+            self.f = pb.objective_prepared(&self.work);
+            self.f_stale = false;
+        }
+        self.f
     }
 
     /// All slacks of the current point `x` `>= -FEAS_TOL`?
@@ -127,7 +141,8 @@ impl PureSearch {
     fn check_moved(&mut self, pb: &Problem, x: &[f64], i: usize) -> (bool, f64) {
         self.evaluations += 1;
         self.moved(pb, x, i);
-        (self.feasible(pb, x), self.f)
+        let ok = self.feasible(pb, x);
+        (ok, self.f(pb))
     }
 
     /// Objective changes of putting vehicle `i` on each of its vertices (after `prepare`
@@ -279,8 +294,8 @@ impl PureSearch {
                 if let Some((t, n)) = best {
                     self.set_line(pb, x, i, n, t, big);
                     self.evaluations += 1;
-                    if self.feasible(pb, x) && self.f < f - 1e-15 {
-                        f = self.f;
+                    if self.feasible(pb, x) && self.f(pb) < f - 1e-15 {
+                        f = self.f(pb);
                     } else {
                         x[lo..hi].copy_from_slice(&self.x_try);
                         self.moved(pb, x, i);
@@ -327,7 +342,7 @@ impl PureSearch {
     fn single_move_any(&mut self, pb: &Problem, x: &mut [f64], i: usize, f: &mut f64, from_current: bool) -> bool {
         self.vertex_deltas(pb, i);
         let thr = -1e-13 * f.abs().max(1e-12);
-        let accept = if from_current { self.f } else { *f };
+        let accept = if from_current { self.f(pb) } else { *f };
         self.cand.clear();
         self.cand.extend((0..self.delta.len()).filter(|&n| self.delta[n] < thr));
         let delta = std::mem::take(&mut self.delta);
@@ -382,7 +397,8 @@ impl PureSearch {
                         self.moved(pb, x, i);
                         let mut fj = *f;
                         if self.single_move_any(pb, x, j, &mut fj, true) {
-                            let (ok, fnew) = (self.feasible(pb, x), self.f);
+                            let ok = self.feasible(pb, x);
+                            let fnew = self.f(pb);
                             self.evaluations += 1;
                             if ok && fnew < *f - 1e-15 {
                                 *f = fnew;
