@@ -230,8 +230,8 @@ impl Ipm {
         &self.x
     }
 
-    /// Run from `start` (on the simplex, `>= eps`). `on_iterate(x)` is called with every
-    /// accepted iterate (the caller keeps the best verified one).
+    /// Run from `start` (on the simplex, `>= eps`). `on_iterate(x, f)` is called with every
+    /// accepted iterate and its objective (the caller keeps the best verified one).
     ///
     /// On x86-64 CPUs with AVX2 the same code runs compiled for AVX2 (four lanes instead of
     /// SSE2's two in the dense kernels: the reduced matrix, its Cholesky factorisation and the
@@ -239,7 +239,7 @@ impl Ipm {
     /// reassociate, so every operation and its rounding are the same and the iterates are
     /// bit-identical on either path.
     #[allow(unsafe_code)] // audited: the AVX2 path is called only after the CPU check
-    pub fn run(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, on_iterate: impl FnMut(&[f64])) -> IpmOutcome {
+    pub fn run(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, on_iterate: impl FnMut(&[f64], f64)) -> IpmOutcome {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
@@ -255,12 +255,12 @@ impl Ipm {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[allow(unsafe_code)] // audited: see `run`
-    unsafe fn run_avx2(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, on_iterate: impl FnMut(&[f64])) -> IpmOutcome {
+    unsafe fn run_avx2(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, on_iterate: impl FnMut(&[f64], f64)) -> IpmOutcome {
         self.run_impl(pb, start, opt, on_iterate)
     }
 
     #[inline(always)]
-    fn run_impl(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, mut on_iterate: impl FnMut(&[f64])) -> IpmOutcome {
+    fn run_impl(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, mut on_iterate: impl FnMut(&[f64], f64)) -> IpmOutcome {
         let n = pb.dim();
         let nv = pb.nv;
         let eps = pb.eps;
@@ -326,7 +326,7 @@ impl Ipm {
             }
             self.y[i] = s / (hi - lo) as f64;
         }
-        on_iterate(&self.x);
+        on_iterate(&self.x, pb.objective_prepared(&self.w));
         let mut it = 0usize;
         self.trace.clear();
         let mut converged = false;
@@ -749,7 +749,7 @@ impl Ipm {
                 let tc = self.t[c];
                 self.lam[c] = self.lam[c].clamp(mu / (1e10 * tc), 1e10 * mu / tc);
             }
-            on_iterate(&self.x);
+            on_iterate(&self.x, pb.objective_prepared(&self.w));
             // Stall test: at a small barrier parameter, stop when ten iterations gained less
             // than 1e-4 relative in the objective (tiny steps near a degenerate local optimum).
             let nt = self.trace.len();
@@ -785,7 +785,7 @@ mod tests {
         let mut w = Work::default();
         let mut run = |own_curvature: f64| {
             let mut ipm = Ipm::default();
-            let out = ipm.run(&pb, &pb.p0, &IpmOptions { own_curvature, ..IpmOptions::default() }, |_| {});
+            let out = ipm.run(&pb, &pb.p0, &IpmOptions { own_curvature, ..IpmOptions::default() }, |_, _| {});
             (out, pb.objective(ipm.x(), &mut w))
         };
         let (exact, f_exact) = run(1.0);
@@ -807,8 +807,8 @@ mod tests {
             let opt = IpmOptions::default();
             let (mut a, mut b) = (Ipm::default(), Ipm::default());
             let (mut xa, mut xb) = (Vec::new(), Vec::new());
-            let oa = a.run(&pb, &pb.p0, &opt, |x| xa.extend_from_slice(x));
-            let ob = b.run_impl(&pb, &pb.p0, &opt, |x| xb.extend_from_slice(x));
+            let oa = a.run(&pb, &pb.p0, &opt, |x, _| xa.extend_from_slice(x));
+            let ob = b.run_impl(&pb, &pb.p0, &opt, |x, _| xb.extend_from_slice(x));
             assert!(oa.iterations > 3, "{oa:?}");
             assert_eq!(oa, ob);
             assert_eq!(xa.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), xb.iter().map(|v| v.to_bits()).collect::<Vec<_>>());

@@ -388,7 +388,12 @@ fn solve_core(opt: &CeOptions, pb: &Problem, warm: Option<&[f64]>, allot: u64, s
                 let work = &mut sc.work;
                 let slack = &mut sc.slack;
                 let mut tmp = vec![0.0; n];
-                let out = sc.ipm.run(pb, st, &iopt, |x| {
+                let out = sc.ipm.run(pb, st, &iopt, |x, fx| {
+                    // Projecting moves the point by ~1e-16: an iterate whose objective is above
+                    // the run's best by more than 1e-9 relative cannot become it.
+                    if fx > cand_f + 1e-9 * cand_f.abs() {
+                        return;
+                    }
                     tmp.copy_from_slice(x);
                     project(pb, &mut tmp);
                     if let Some(f) = verify(pb, &tmp, work, slack) {
