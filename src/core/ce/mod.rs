@@ -94,11 +94,15 @@
 //! component of 32 vehicles reduced to 134 variables, nz = 102; measured with timers and `perf`
 //! when `p0_own_curvature` was added): the pure-profile phase (about 2000 evaluations) ~10 ms,
 //! the vertex certificate is refuted after 32 nodes (~0.1 ms), and the five interior-point runs
-//! (from `p0`, the polish, three extra polishes; ~230 iterations, ~0.2 ms each) the rest. Per
+//! (from `p0`, the polish, three extra polishes; ~240 iterations, ~0.18 ms each) the rest. Per
 //! iteration: the Cholesky factorisations (about 1.4 per iteration with the inertia
 //! correction) ~30 %, forming the reduced matrix (mostly the CE term) ~23 %, objective, slacks,
 //! gradient and Jacobian ~17 %, the Hessian ~9 %, the solves and steps ~6 %, the line search
-//! ~5 %. The dense kernels run at a few GFlop/s already, so what remains is the number of
+//! ~5 %. Since then: the accepted trial point's terms are reused at the next iteration, the
+//! CE term is added four rows at a time, the iterates that cannot be a run's best are not
+//! verified, and the pure search sums its objective only when it reads it (all bit-identical);
+//! about 65 -> 55 ms CPU on that instance with the convex-part run from `p0`. The dense kernels
+//! run at a few GFlop/s already, so what remains is the number of
 //! iterations and runs: stopping a run early by comparing it with the incumbent at the same
 //! barrier parameter (racing, at mu <= 3e-3 with margins of 0.5-5 %), or by a duality-gap
 //! estimate, was measured on the dense table and a sweep of generated instances: both would
