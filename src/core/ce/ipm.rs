@@ -32,6 +32,13 @@ pub struct IpmOptions {
     /// this value (the caller's incumbent plus a margin: from there a run gains well under 1 %,
     /// so it cannot beat the incumbent). `f64::INFINITY`: never.
     pub stop_above: f64,
+    /// Weight of the CE constraints' own-entropy curvature in the Newton matrix (see
+    /// [`Problem::hessian_lagrangian_weighted`]): 1 is the exact Hessian of the Lagrangian, 0
+    /// leaves out its only negative-definite part (`-lambda_i / q` on the diagonal, from the
+    /// reverse-convex entropy term), so the matrix needs little or no inertia correction and
+    /// the steps are longer. The KKT conditions, the merit function and the stopping test are
+    /// the same either way: only the Newton direction changes.
+    pub own_curvature: f64,
 }
 
 /// Barrier parameter from which [`IpmOptions::stop_above`] applies (the last barrier stages,
@@ -40,7 +47,7 @@ pub const STOP_MU: f64 = 1e-5;
 
 impl Default for IpmOptions {
     fn default() -> Self {
-        Self { max_iter: 150, tol: 1e-9, mu0: 0.1, slack_reset: true, bound_push: 0.0, stop_above: f64::INFINITY }
+        Self { max_iter: 150, tol: 1e-9, mu0: 0.1, slack_reset: true, bound_push: 0.0, stop_above: f64::INFINITY, own_curvature: 1.0 }
     }
 }
 
@@ -90,6 +97,7 @@ pub struct Ipm {
     jdx: Vec<f64>,
     bt: Vec<f64>,
     nzl: Vec<usize>,
+    kd: Vec<f64>,
     /// Per iteration of the last run: (mu, KKT error, step length, regularisation, objective).
     pub trace: Vec<[f64; 5]>,
 }
@@ -222,8 +230,8 @@ impl Ipm {
         &self.x
     }
 
-    /// Run from `start` (on the simplex, `>= eps`). `on_iterate(x)` is called with every
-    /// accepted iterate (the caller keeps the best verified one).
+    /// Run from `start` (on the simplex, `>= eps`). `on_iterate(x, f)` is called with every
+    /// accepted iterate and its objective (the caller keeps the best verified one).
     ///
     /// On x86-64 CPUs with AVX2 the same code runs compiled for AVX2 (four lanes instead of
     /// SSE2's two in the dense kernels: the reduced matrix, its Cholesky factorisation and the
@@ -231,7 +239,7 @@ impl Ipm {
     /// reassociate, so every operation and its rounding are the same and the iterates are
     /// bit-identical on either path.
     #[allow(unsafe_code)] // audited: the AVX2 path is called only after the CPU check
-    pub fn run(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, on_iterate: impl FnMut(&[f64])) -> IpmOutcome {
+    pub fn run(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, on_iterate: impl FnMut(&[f64], f64)) -> IpmOutcome {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
@@ -247,12 +255,12 @@ impl Ipm {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[allow(unsafe_code)] // audited: see `run`
-    unsafe fn run_avx2(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, on_iterate: impl FnMut(&[f64])) -> IpmOutcome {
+    unsafe fn run_avx2(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, on_iterate: impl FnMut(&[f64], f64)) -> IpmOutcome {
         self.run_impl(pb, start, opt, on_iterate)
     }
 
     #[inline(always)]
-    fn run_impl(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, mut on_iterate: impl FnMut(&[f64])) -> IpmOutcome {
+    fn run_impl(&mut self, pb: &Problem, start: &[f64], opt: &IpmOptions, mut on_iterate: impl FnMut(&[f64], f64)) -> IpmOutcome {
         let n = pb.dim();
         let nv = pb.nv;
         let eps = pb.eps;
@@ -318,18 +326,25 @@ impl Ipm {
             }
             self.y[i] = s / (hi - lo) as f64;
         }
-        on_iterate(&self.x);
+        on_iterate(&self.x, pb.objective_prepared(&self.w));
         let mut it = 0usize;
         self.trace.clear();
         let mut converged = false;
+        // `self.w` and `self.gt` hold the accepted trial point's terms and slacks after a step
+        // (the line search's last evaluation): the same numbers a fresh evaluation gives.
+        let mut w_at_x = false;
         while it < opt.max_iter {
-            pb.prepare(&self.x, &mut self.w);
+            if w_at_x {
+                std::mem::swap(&mut self.g, &mut self.gt);
+            } else {
+                pb.prepare(&self.x, &mut self.w);
+                for i in 0..nv {
+                    self.g[i] = pb.slack_prepared(i, &self.x, &self.w);
+                }
+            }
             let f = pb.objective_prepared(&self.w);
             if mu <= STOP_MU && f > opt.stop_above {
                 break;
-            }
-            for i in 0..nv {
-                self.g[i] = pb.slack_prepared(i, &self.x, &self.w);
             }
             pb.grad_objective(&self.w, &mut self.grad);
             pb.jacobian(&self.x, &self.w, &mut self.jac);
@@ -391,7 +406,7 @@ impl Ipm {
             // K = W + Sigma_x + J^T Sigma_t J is never formed in full: H = W + Sigma_x is (the
             // exact Hessian plus the bound term), and the rank-nv CE term enters only the reduced
             // matrix, as (J Z)^T Sigma_t (J Z) (a product of nv-long rows, O(nz^2 nv)).
-            pb.hessian_lagrangian(&self.x, 1.0, &self.lam, &self.w, &mut self.kmat);
+            pb.hessian_lagrangian_weighted(&self.x, 1.0, &self.lam, opt.own_curvature, &self.w, &mut self.kmat);
             for gi in 0..n {
                 self.kmat[gi * n + gi] += self.z[gi] / (self.x[gi] - eps);
             }
@@ -438,13 +453,19 @@ impl Ipm {
                 }
                 self.jd[c] = acc * self.st[c];
             }
-            for gi in 0..n {
-                let hrow = &self.kmat[gi * n..(gi + 1) * n];
-                let mut acc = self.rhs[gi];
-                for i in 0..nv {
-                    acc -= hrow[pb.off[i + 1] - 1] * self.dxp[i];
+            // H dx_p by the rows of the last entries (H is symmetric, both triangles filled):
+            // contiguous, the same operations in the same order per entry as a loop over
+            // `H[gi][last_i]`, and the (usual) exact-zero row residuals are skipped.
+            self.bz.copy_from_slice(&self.rhs[..n]);
+            for i in 0..nv {
+                let d = self.dxp[i];
+                if d != 0.0 {
+                    let la = pb.off[i + 1] - 1;
+                    let hrow = &self.kmat[la * n..(la + 1) * n];
+                    for (bz, &h) in self.bz.iter_mut().zip(hrow) {
+                        *bz -= h * d;
+                    }
                 }
-                self.bz[gi] = acc;
             }
             for c in 0..nv {
                 let s = self.jd[c];
@@ -499,17 +520,56 @@ impl Ipm {
                     }
                     q0 += hi - 1 - lo;
                 }
+            }
+            // The CE term, four rows at a time: row `p` gets `v_p (J Z)_c[first..=p]` for every
+            // vehicle `c` in turn (the same operations in the same order per entry as row by
+            // row), the four rows sharing the loads of `(J Z)_c` on their common columns.
+            let mut p0 = 0usize;
+            while p0 < nz {
+                let pe = (p0 + 4).min(nz);
                 for c in 0..nv {
                     let first = self.nzl[c];
-                    if first > p {
+                    if first >= pe {
                         continue;
                     }
-                    let bc = &self.bt[c * nz..c * nz + p + 1];
-                    let v = bc[p] * self.st[c];
-                    if v != 0.0 {
-                        axpy(&mut kzp[first..], v, &bc[first..]);
+                    let bc = &self.bt[c * nz..(c + 1) * nz];
+                    let s = self.st[c];
+                    if pe == p0 + 4 && first <= p0 {
+                        let v = [bc[p0] * s, bc[p0 + 1] * s, bc[p0 + 2] * s, bc[p0 + 3] * s];
+                        if v.iter().all(|&x| x != 0.0) {
+                            let (r0, rest) = self.kz[p0 * nz..(p0 + 4) * nz].split_at_mut(nz);
+                            let (r1, rest) = rest.split_at_mut(nz);
+                            let (r2, r3) = rest.split_at_mut(nz);
+                            for ((((a, b), c2), d), &x) in r0[first..=p0]
+                                .iter_mut()
+                                .zip(&mut r1[first..=p0])
+                                .zip(&mut r2[first..=p0])
+                                .zip(&mut r3[first..=p0])
+                                .zip(&bc[first..=p0])
+                            {
+                                *a += v[0] * x;
+                                *b += v[1] * x;
+                                *c2 += v[2] * x;
+                                *d += v[3] * x;
+                            }
+                            // Each row's columns past p0 (up to its diagonal).
+                            r1[p0 + 1] += v[1] * bc[p0 + 1];
+                            r2[p0 + 1] += v[2] * bc[p0 + 1];
+                            r2[p0 + 2] += v[2] * bc[p0 + 2];
+                            r3[p0 + 1] += v[3] * bc[p0 + 1];
+                            r3[p0 + 2] += v[3] * bc[p0 + 2];
+                            r3[p0 + 3] += v[3] * bc[p0 + 3];
+                            continue;
+                        }
+                    }
+                    for p in p0.max(first)..pe {
+                        let v = bc[p] * s;
+                        if v != 0.0 {
+                            axpy(&mut self.kz[p * nz + first..p * nz + p + 1], v, &bc[first..=p]);
+                        }
                     }
                 }
+                p0 = pe;
             }
             // Ipopt's rule, except that delta = 0 is skipped while the last step needed a shift
             // (the reverse-convex CE terms make W indefinite at almost every iterate).
@@ -564,15 +624,24 @@ impl Ipm {
                 self.jd[c] = v * self.st[c];
             }
             // Simplex multipliers: (K + delta I) dx - b = A^T dy, averaged over each block.
+            // Row by row of J (contiguous; per entry the same operations in the same order as
+            // a loop over the column `J[.][a]`).
+            self.kd.resize(n, 0.0);
+            for a in 0..n {
+                self.kd[a] = delta * self.dx[a] - self.rhs[a] + dot(&self.kmat[a * n..(a + 1) * n], &self.dx);
+            }
+            for c in 0..nv {
+                let s = self.jd[c];
+                let row = &self.jac[c * n..(c + 1) * n];
+                for (k, &j) in self.kd.iter_mut().zip(row) {
+                    *k += j * s;
+                }
+            }
             for i in 0..nv {
                 let (lo, hi) = (pb.off[i], pb.off[i + 1]);
                 let mut acc = 0.0;
                 for a in lo..hi {
-                    let mut kd = delta * self.dx[a] - self.rhs[a] + dot(&self.kmat[a * n..(a + 1) * n], &self.dx);
-                    for c in 0..nv {
-                        kd += self.jac[c * n + a] * self.jd[c];
-                    }
-                    acc += kd;
+                    acc += self.kd[a];
                 }
                 self.dy[i] = acc / (hi - lo) as f64;
             }
@@ -666,6 +735,7 @@ impl Ipm {
             }
             std::mem::swap(&mut self.x, &mut self.xt);
             std::mem::swap(&mut self.t, &mut self.tt);
+            w_at_x = true;
             for c in 0..nv {
                 self.y[c] += alpha * self.dy[c];
                 self.lam[c] = (self.lam[c] + ad * self.dl[c]).max(1e-300);
@@ -679,7 +749,7 @@ impl Ipm {
                 let tc = self.t[c];
                 self.lam[c] = self.lam[c].clamp(mu / (1e10 * tc), 1e10 * mu / tc);
             }
-            on_iterate(&self.x);
+            on_iterate(&self.x, pb.objective_prepared(&self.w));
             // Stall test: at a small barrier parameter, stop when ten iterations gained less
             // than 1e-4 relative in the objective (tiny steps near a degenerate local optimum).
             let nt = self.trace.len();
@@ -700,6 +770,31 @@ mod tests {
     use super::*;
     use crate::core::ce::gen::{generate, GenParams, Regime};
 
+    /// From `p0` on `metres_n32_k13` (`ceim bench --only dense`), the Newton matrix without the
+    /// CE constraints' own-entropy curvature (`own_curvature` 0) converges in fewer iterations
+    /// than the exact Hessian, to a lower local optimum (40 iterations to 51.201 against 63 to
+    /// 51.679 when this was written).
+    #[test]
+    fn convex_part_newton_matrix_converges_faster_from_p0() {
+        let inst = generate(&GenParams { vehicles: 32, trajectories: 13, regime: Regime::Metres, seed: 1000 + 320 + 13 });
+        let mut full = Problem::default();
+        full.compile_from(&inst).unwrap();
+        let comps = full.components();
+        assert_eq!(comps.len(), 1);
+        let (pb, _) = full.reduce(&comps[0]);
+        let mut w = Work::default();
+        let mut run = |own_curvature: f64| {
+            let mut ipm = Ipm::default();
+            let out = ipm.run(&pb, &pb.p0, &IpmOptions { own_curvature, ..IpmOptions::default() }, |_, _| {});
+            (out, pb.objective(ipm.x(), &mut w))
+        };
+        let (exact, f_exact) = run(1.0);
+        let (convex, f_convex) = run(0.0);
+        assert!(exact.converged && convex.converged, "{exact:?} {convex:?}");
+        assert!(convex.iterations * 5 <= exact.iterations * 4, "{convex:?} against {exact:?}");
+        assert!(f_convex <= f_exact + 1e-9, "{f_convex} > {f_exact}");
+    }
+
     /// The AVX2 build of the method (taken by `run` where the CPU has it) and the portable one
     /// give bit-identical iterates.
     #[test]
@@ -712,8 +807,8 @@ mod tests {
             let opt = IpmOptions::default();
             let (mut a, mut b) = (Ipm::default(), Ipm::default());
             let (mut xa, mut xb) = (Vec::new(), Vec::new());
-            let oa = a.run(&pb, &pb.p0, &opt, |x| xa.extend_from_slice(x));
-            let ob = b.run_impl(&pb, &pb.p0, &opt, |x| xb.extend_from_slice(x));
+            let oa = a.run(&pb, &pb.p0, &opt, |x, _| xa.extend_from_slice(x));
+            let ob = b.run_impl(&pb, &pb.p0, &opt, |x, _| xb.extend_from_slice(x));
             assert!(oa.iterations > 3, "{oa:?}");
             assert_eq!(oa, ob);
             assert_eq!(xa.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), xb.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
