@@ -417,7 +417,7 @@ impl Scenario {
         let table = text.parse::<toml::Table>().ok();
         let given = |k: &str| table.as_ref().is_none_or(|t| t.contains_key(k));
         let (planner_given, fcfs_given) = (given("planner"), given("fcfs"));
-        let mut s = Self::parse_raw(text)?;
+        let mut s = Self::parse_raw(text, table)?;
         if !planner_given && s.profile == Profile::Ceim {
             s.planner = s.scale_planner();
             if !fcfs_given {
@@ -441,9 +441,9 @@ impl Scenario {
         let v = lims().map(|l| l.max_speed_mps.0).fold(f64::INFINITY, f64::min);
         let d = lims().map(|l| l.max_decel_mps2.0).fold(f64::INFINITY, f64::min);
         let len = lims().map(|l| l.length_m.0).fold(0.0, f64::max);
-        let d_ok = PlannerSettings::default();
+        let paper = PlannerSettings::default();
         if !(cell > 0.0 && v.is_finite() && v > 0.0 && d.is_finite() && d > 0.0) {
-            return d_ok;
+            return paper;
         }
         let step = cell / v;
         let need = v * v / d + 2.0 * g.lanes_per_direction as f64 * cell + len;
@@ -456,7 +456,7 @@ impl Scenario {
             clear_box: true,
             even_runs: true,
             yield_risk: crate::core::ce::efficient::YieldRisk::AboveFloor,
-            ..d_ok
+            ..paper
         }
     }
 
@@ -497,8 +497,9 @@ impl Scenario {
         }
     }
 
-    fn parse_raw(text: &str) -> Result<Scenario, String> {
-        if let Ok(table) = text.parse::<toml::Table>() {
+    /// `table`: `text` parsed as a TOML table, if it parses (for the finite-number check).
+    fn parse_raw(text: &str, table: Option<toml::Table>) -> Result<Scenario, String> {
+        if let Some(table) = table {
             if let Some((field, x)) = non_finite(&toml::Value::Table(table), "") {
                 return Err(format!("{field}: must be a finite number, not {x}"));
             }

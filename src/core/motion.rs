@@ -26,8 +26,9 @@
 //! result need not pass the reference exactly: the occupancy is computed from the motion, not from
 //! the grid points, so a lag is checked like everything else.
 
-use super::geometry::RoutePolyline;
+use super::geometry::{RoutePolyline, SpeedLimit};
 use super::settings::VehicleLimits;
+use super::units::Meters;
 
 /// Sub-steps of one grid step.
 pub const SUBSTEPS: usize = 12;
@@ -43,10 +44,9 @@ pub struct MotionLimits {
     pub d_max: f64,
     /// Maximal jerk (absolute), m/s³.
     pub j_max: f64,
-    /// A lower speed limit on a stretch of the route, `(from, to, v)`: centre positions along it
-    /// (m) and the limit (m/s); the motion is at most `v` there and brakes for it in time (SUMO's
-    /// turn speed through the junction, [`crate::core::geometry::SpeedLimit`]).
-    pub cap: Option<(f64, f64, f64)>,
+    /// A lower speed limit on a stretch of the route, in *centre* positions along it (SUMO's turn
+    /// speed through the junction): the motion keeps it there and brakes for it in time.
+    pub cap: Option<SpeedLimit>,
 }
 
 impl MotionLimits {
@@ -59,7 +59,7 @@ impl MotionLimits {
     /// bumper positions) turned into centre positions.
     pub fn of_route(l: &VehicleLimits, route: &RoutePolyline, max_jerk: f64) -> MotionLimits {
         let half = 0.5 * l.length_m.0;
-        let cap = route.speed_limit().filter(|c| c.speed < l.max_speed_mps.0).map(|c| (c.from.0 - half, c.to.0 - half, c.speed));
+        let cap = route.speed_limit().filter(|c| c.speed < l.max_speed_mps.0).map(|c| SpeedLimit { from: c.from - Meters(half), to: c.to - Meters(half), ..c });
         MotionLimits { cap, ..Self::of(l, max_jerk) }
     }
 }
@@ -120,7 +120,7 @@ impl Reference {
     /// where the vehicle *is* instead of pulling it back to the middles (which cost up to half a
     /// cell per cycle). The last anchor, where a hold would begin, stays at the middle.
     pub fn of_grid_with_lead(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64, keep_lead: bool) -> Reference {
-        Self::anchored(path_indices, mid, s0, step, last, v_leave, RefShape { keep_lead, even_runs: false, move_speed: None })
+        Self::of_grid_shaped(path_indices, mid, s0, step, last, v_leave, RefShape { keep_lead, even_runs: false, move_speed: None })
     }
 
     /// [`Reference::of_grid_with_lead`] with `keep_lead`, but anchored only where a stretch of
@@ -131,16 +131,12 @@ impl Reference {
     /// brake-and-go (`planner.even_runs`). On a straight path a trajectory without stays before
     /// its moves has the same reference; a stay before a run becomes part of its slow-down.
     pub fn of_grid_even_runs(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64) -> Reference {
-        Self::anchored(path_indices, mid, s0, step, last, v_leave, RefShape { keep_lead: true, even_runs: true, move_speed: None })
+        Self::of_grid_shaped(path_indices, mid, s0, step, last, v_leave, RefShape { keep_lead: true, even_runs: true, move_speed: None })
     }
 
-    /// The reference of a grid trajectory in the given [`RefShape`] (the others are its cases).
+    /// The reference of a grid trajectory in the given [`RefShape`] (the constructors above are
+    /// its cases).
     pub fn of_grid_shaped(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64, shape: RefShape) -> Reference {
-        Self::anchored(path_indices, mid, s0, step, last, v_leave, shape)
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn anchored(path_indices: &[u32], mid: impl Fn(usize) -> f64, s0: f64, step: f64, last: usize, v_leave: f64, shape: RefShape) -> Reference {
         let RefShape { keep_lead, even_runs, move_speed } = shape;
         let mut anchors = vec![(0.0, s0)];
         let mut pos = s0;
@@ -330,10 +326,10 @@ pub fn track(start: AlongStart, r: &Reference, step: f64, steps: usize, lim: &Mo
             let gap = (p - s).max(0.0);
             v_d = v_d.min((2.0 * d_plan * (gap - ramp).max(0.0)).sqrt());
         }
-        if let Some((c0, c1, vc)) = lim.cap {
-            if s < c1 {
-                let gap = (c0 - s - ramp).max(0.0);
-                v_d = v_d.min((vc * vc + 2.0 * d_plan * gap).sqrt());
+        if let Some(c) = lim.cap {
+            if s < c.to.0 {
+                let gap = (c.from.0 - s - ramp).max(0.0);
+                v_d = v_d.min((c.speed * c.speed + 2.0 * d_plan * gap).sqrt());
             }
         }
         let a_d = ((v_d - v) / tau_v).clamp(-dmax, amax);
@@ -518,7 +514,7 @@ mod tests {
     #[test]
     fn a_speed_cap_is_kept_on_its_stretch_and_braked_for_in_time() {
         // Road scale: 13.9 m/s, a turn at 7.4 m/s from 40 m to 52 m (centre positions).
-        let lim = MotionLimits { v_max: 13.9, a_max: 2.6, d_max: 4.5, j_max: 10.0, cap: Some((40.0, 52.0, 7.4)) };
+        let lim = MotionLimits { v_max: 13.9, a_max: 2.6, d_max: 4.5, j_max: 10.0, cap: Some(SpeedLimit { from: Meters(40.0), to: Meters(52.0), speed: 7.4 }) };
         let mid = |j: usize| 2.5 + 5.0 * j as f64;
         let traj: Vec<u32> = (0..=24).collect();
         let r = Reference::of_grid(&traj, mid, 2.5, 0.36, 24, 13.9);

@@ -36,7 +36,7 @@ use crate::core::refine::RefineStatus;
 use crate::core::settings::{Approach, PlannerSettings, Preference, Turn};
 use crate::core::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 use crate::report::metrics::{in_zone, Body, BrakeCounter, MinDistance, OverlapDetector};
-use crate::report::output::{join_f64, PlanRow, VehicleRow};
+use crate::report::output::{join_f64, OccupancyExample, PlanRow, VehicleRow};
 use crate::sumo::inputs::route_edges;
 use crate::sumo::method::MethodId;
 use crate::sumo::net::{polyline_length, LanePath, NetError, Network};
@@ -168,8 +168,8 @@ pub struct ControllerStats {
     pub occupancy_checks: u64,
     /// See `occupancy_checks`.
     pub occupancy_violations: u64,
-    /// First few occupancy violations: (time, vehicle, cell outside the checked footprint).
-    pub occupancy_examples: Vec<(f64, String, (i32, i32))>,
+    /// First few occupancy violations (time, vehicle, cell outside the checked footprint).
+    pub occupancy_examples: Vec<OccupancyExample>,
     /// Largest |jerk| of a controlled vehicle's executed motion (SUMO's accelerations, finite
     /// differences over one SUMO step), m/s³.
     pub max_jerk_mps3: f64,
@@ -530,7 +530,7 @@ impl Controller {
             if let Some(c) = cells.iter().find(|c| !allowed(c)) {
                 st.occupancy_violations += 1;
                 if st.occupancy_examples.len() < 5 {
-                    st.occupancy_examples.push((now.0, s.id.to_string(), (c.x, c.y)));
+                    st.occupancy_examples.push(OccupancyExample { time_s: now.0, vehicle: s.id.to_string(), cell: [c.x, c.y] });
                 }
             }
         }

@@ -307,7 +307,7 @@ fn run_inner(opts: &RunOptions, summary: &mut Summary) -> Result<(), Failure> {
     summary.max_jerk_mps3 = st.max_jerk_mps3;
     summary.occupancy_checks = st.occupancy_checks;
     summary.occupancy_violations = st.occupancy_violations;
-    summary.occupancy_examples = st.occupancy_examples.iter().map(|(t, id, (x, y))| crate::report::output::OccupancyExample { time_s: *t, vehicle: id.clone(), cell: [*x, *y] }).collect();
+    summary.occupancy_examples = st.occupancy_examples.clone();
     summary.qp_dumps_written = dumps.written;
     summary.qp_dumps_skipped = dumps.skipped;
     summary.cycles_over_budget = st.cycles_over_budget;
