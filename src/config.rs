@@ -493,6 +493,7 @@ impl Scenario {
             p.arc_moves = false;
             p.kinematic_filter = false;
             p.ce_warm_start = false;
+            p.service_order = crate::core::settings::ServiceOrder::Nearest;
             self.controller.guard = false;
         }
     }

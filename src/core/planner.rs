@@ -29,14 +29,14 @@ use super::refine::{RefineOptions, Refinement, Refiner, StartState};
 use super::motion::{track_to_a_middle, AlongMotion, AlongStart, MotionLimits, RefShape, Reference};
 use super::occupancy::{BodyRaster, Footprints, END_TOLERANCE_CELLS};
 use super::risk::LibraryFootprints;
-use super::settings::{MotionModel, Recommendation};
+use super::settings::{MotionModel, Recommendation, ServiceOrder};
 use super::ce::efficient::{MoveRules, Preferred};
 use super::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
 use super::grid::{Grid, GridError, GridPath, Projection};
 use super::ids::{Cell, VehicleId};
 use super::library::{library_size_bound, preferences_into, Preferences, TrajectoryLibrary, MAX_LIBRARY};
 use super::risk::{LibraryCells, RiskMap};
-use super::priority::{priority_order, PriorityKey};
+use super::priority::{earliest_arrival, precedence_order, priority_order, PriorityKey};
 use super::sample::{cycle_rng, sample_profile, SafetyReport, SampleKind, SampleVehicle};
 use super::settings::{Approach, CrossroadGeometry, EfficiencyUnit, InvalidSetting, PlannerSettings, Preference, Turn, VehicleLimits};
 use super::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
@@ -1010,11 +1010,59 @@ impl Planner {
                 PriorityKey::new(&v.id, v.along, v.limits.length_m, entry)
             })
             .collect();
+        let nearest = priority_order(&keys);
+        let order = match self.settings.service_order {
+            ServiceOrder::Nearest => nearest,
+            ServiceOrder::ConflictArrival => {
+                let mut pos = vec![0usize; nearest.len()];
+                for (r, &j) in nearest.iter().enumerate() {
+                    pos[j] = r;
+                }
+                let first = self.conflict_precedence(snapshot, out, planned, &pos);
+                let in_box = |j: usize| keys[j].in_box();
+                let mut o = precedence_order(&nearest, |a, b| match (in_box(a), in_box(b)) {
+                    (true, false) => Some(true),
+                    (false, true) => Some(false),
+                    _ => first[a][b],
+                });
+                o.sort_by_key(|&j| !in_box(j)); // stable: in the box first, whatever the cycles
+                o
+            }
+        };
         let mut ranks = vec![0u32; keys.len()];
-        for (r, j) in priority_order(&keys).into_iter().enumerate() {
+        for (r, j) in order.into_iter().enumerate() {
             ranks[j] = r as u32;
         }
         ranks
+    }
+
+    /// `first[a][b]` for [`ServiceOrder::ConflictArrival`]: `Some(true)` if the grid paths of
+    /// planned vehicles `a` and `b` share a box cell and `a`'s front can reach its first shared
+    /// cell sooner ([`earliest_arrival`]; ties: the smaller `nearest` position), `None` if they
+    /// share no box cell.
+    fn conflict_precedence(&self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize], nearest: &[usize]) -> Vec<Vec<Option<bool>>> {
+        let n = planned.len();
+        let cells: Vec<&[Cell]> = planned.iter().map(|&i| out[i].path.as_ref().map_or(&[][..], |p| p.cells())).collect();
+        // When vehicle `j`'s front can reach the entry of its path cell `k`.
+        let arrival = |j: usize, k: usize| {
+            let i = planned[j];
+            let v = &snapshot.vehicles[i];
+            let Some(path) = out[i].path.as_ref() else { return f64::INFINITY };
+            let d = path.along_range(k).0 .0 - (v.along.0 + 0.5 * v.limits.length_m.0);
+            earliest_arrival(d, v.speed.0, v.limits.max_accel_mps2.0, v.limits.max_speed_mps.0)
+        };
+        let mut first = vec![vec![None; n]; n];
+        for a in 0..n {
+            for b in a + 1..n {
+                let shared = |x: usize, y: usize| cells[x].iter().position(|&c| self.in_box(c) && cells[y].contains(&c));
+                let (Some(ka), Some(kb)) = (shared(a, b), shared(b, a)) else { continue };
+                let (ta, tb) = (arrival(a, ka), arrival(b, kb));
+                let a_first = ta < tb || (ta == tb && nearest[a] < nearest[b]);
+                first[a][b] = Some(a_first);
+                first[b][a] = Some(!a_first);
+            }
+        }
+        first
     }
 
     /// `commit_box` (see [`PlannerSettings::commit_box`]), first half: restrict each committed

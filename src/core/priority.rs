@@ -51,6 +51,45 @@ pub fn priority_order(keys: &[PriorityKey<'_>]) -> Vec<usize> {
     order
 }
 
+/// The least time for a vehicle at `v0` (m/s) to cover `d` metres at acceleration `a` up to
+/// `v_max` (no braking): the earliest it can be there. 0 for `d <= 0`; infinite for a vehicle
+/// that cannot move (`a <= 0` and `v0 <= 0`, or `v_max <= 0`).
+pub fn earliest_arrival(d: f64, v0: f64, a: f64, v_max: f64) -> f64 {
+    if d <= 0.0 {
+        return 0.0;
+    }
+    let v0 = v0.clamp(0.0, v_max.max(0.0));
+    if v_max <= 0.0 || (a <= 0.0 && v0 <= 0.0) {
+        return f64::INFINITY;
+    }
+    if a <= 0.0 {
+        return d / v0;
+    }
+    let t1 = (v_max - v0) / a;
+    let d1 = v0 * t1 + 0.5 * a * t1 * t1;
+    if d <= d1 { (-v0 + (v0 * v0 + 2.0 * a * d).sqrt()) / a } else { t1 + (d - d1) / v_max }
+}
+
+/// The conflict-arrival service order ([`crate::core::settings::ServiceOrder::ConflictArrival`]):
+/// indices `0..n` such that, where possible, `a` comes before `b` whenever `first(a, b)` is
+/// `Some(true)` (the two conflict and `a` is first there; `first(b, a)` must then be
+/// `Some(false)`); `None` means no conflict. Greedy: the next vehicle is the first in `nearest`
+/// (a permutation of `0..n`, e.g. [`priority_order`]) that no remaining vehicle goes before; if
+/// every remaining vehicle has such a predecessor (a cycle), the first remaining in `nearest`.
+pub fn precedence_order(nearest: &[usize], first: impl Fn(usize, usize) -> Option<bool>) -> Vec<usize> {
+    let n = nearest.len();
+    let mut done = vec![false; n];
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        let free = |a: usize| (0..n).all(|b| b == a || done[b] || first(b, a) != Some(true));
+        let pick = nearest.iter().copied().find(|&a| !done[a] && free(a)).or_else(|| nearest.iter().copied().find(|&a| !done[a]));
+        let Some(pick) = pick else { break };
+        done[pick] = true;
+        out.push(pick);
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -73,6 +112,39 @@ mod tests {
         let ka2 = PriorityKey::new(&a, Meters(2.0), Meters(0.3), entry);
         assert!(has_priority(&ka2, &kc) && !has_priority(&kc, &ka2));
         assert_eq!(priority_order(&[kc, ka, kb]), vec![2, 1, 0]);
+    }
+
+    #[test]
+    fn earliest_arrival_accelerates_then_cruises() {
+        assert_eq!(earliest_arrival(-1.0, 0.5, 1.0, 1.0), 0.0);
+        // From rest at 1 m/s² to 1 m/s: 0.5 m in 1 s, then 1 m/s.
+        assert!((earliest_arrival(0.5, 0.0, 1.0, 1.0) - 1.0).abs() < 1e-12);
+        assert!((earliest_arrival(2.5, 0.0, 1.0, 1.0) - 3.0).abs() < 1e-12);
+        // Within the acceleration phase: 0.5 a t² + v0 t = d.
+        assert!((earliest_arrival(0.3, 0.5, 1.0, 1.0) - (-0.5 + (0.25f64 + 0.6).sqrt())).abs() < 1e-12);
+        assert_eq!(earliest_arrival(1.0, 0.0, 0.0, 1.0), f64::INFINITY);
+        assert!((earliest_arrival(1.0, 2.0, 0.0, 2.0) - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn precedence_order_serves_the_first_at_each_conflict() {
+        // Nearest order 0, 1, 2, 3; vehicle 2 reaches its conflict with 1 first (the regression
+        // of random-lab-21: the nearer car's conflict cell is its second box cell).
+        let first = |a: usize, b: usize| match (a, b) {
+            (2, 1) => Some(true),
+            (1, 2) => Some(false),
+            _ => None,
+        };
+        assert_eq!(precedence_order(&[0, 1, 2, 3], first), vec![0, 2, 1, 3]);
+        // A cycle 0 < 1 < 2 < 0: the nearest order breaks it.
+        let cyc = |a: usize, b: usize| match (a, b) {
+            (0, 1) | (1, 2) | (2, 0) => Some(true),
+            (1, 0) | (2, 1) | (0, 2) => Some(false),
+            _ => None,
+        };
+        assert_eq!(precedence_order(&[1, 0, 2], cyc), vec![1, 2, 0]);
+        // No conflicts: the nearest order.
+        assert_eq!(precedence_order(&[3, 1, 2, 0], |_, _| None), vec![3, 1, 2, 0]);
     }
 
     #[test]

@@ -89,6 +89,24 @@ pub enum Recommendation {
     /// whatever its efficiency (vehicles without a risk point keep `p0`).
     LeastRisk,
 }
+/// The order in which the IM serves vehicles beyond the paper (`planner.service_order`): the
+/// order of `recommendation = "right-of-way"` (who moves to its preferred trajectory first, who
+/// yields) and of the safety layer's resolution. The paper has no order (its profile leaves both
+/// stages out).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ServiceOrder {
+    /// The guards' right-of-way order ([`crate::core::priority`]): in the box first, then the
+    /// front nearest to its box entry.
+    Nearest,
+    /// Default: first come, first served at each conflict ([`crate::core::priority::precedence_order`]):
+    /// of two vehicles whose paths share a box cell, the one whose front can reach the first
+    /// shared cell sooner (from its speed at full acceleration up to its top speed) goes first;
+    /// vehicles in the box first; where the pairwise rule is cyclic, the nearest order breaks it.
+    #[default]
+    ConflictArrival,
+}
+
 /// Default of [`PlannerSettings::ce_budget`], in CE solver evaluations.
 pub const DEFAULT_CE_BUDGET: u64 = 1500;
 
@@ -178,6 +196,10 @@ pub struct PlannerSettings {
     /// or `above-floor` (the objective without the terms of eq. (11)'s floor, each at most
     /// `|I| epsilon`, must stay within the solver's) ([`YieldRisk`]).
     pub yield_risk: YieldRisk,
+    /// The order in which vehicles are served by `recommendation = "right-of-way"` and the
+    /// safety layer: `conflict-arrival` (default: first to reach a shared box cell first) or
+    /// `nearest` (nearest to the box first) ([`ServiceOrder`]).
+    pub service_order: ServiceOrder,
     /// Work budget of the CE solver per planning cycle, in solver evaluations (one candidate
     /// point of its pure-profile search; an interior-point iteration counts as several,
     /// `core::ce::ipm_iteration_cost`); deterministic, never wall-clock. When it runs out the
@@ -211,6 +233,7 @@ impl Default for PlannerSettings {
             max_jerk_mps3: 10.0,
             recommendation: Recommendation::RightOfWay,
             yield_risk: YieldRisk::Whole,
+            service_order: ServiceOrder::ConflictArrival,
             ce_budget: DEFAULT_CE_BUDGET,
         }
     }

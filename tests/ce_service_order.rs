@@ -1,0 +1,35 @@
+//! `planner.service_order` (issue 14), on the real SUMO with the controller's guard off: served
+//! first come, first served at each conflict (`conflict-arrival`, the default), `ce` crosses
+//! `tests/fixtures/scenarios/ce-conflict-arrival.toml` safely by its own plan and no slower than
+//! `fcfs`; served nearest-first (`nearest`, the order before) the same vehicles are slower than
+//! `fcfs` — the regression: the nearer car's conflict cell was its second box cell, the farther
+//! car got there first, yielded anyway and waited 2 s at its stop line (9.10 s against 6.55 s).
+
+#[path = "closed_loop_support/mod.rs"]
+mod closed_loop_support;
+
+use ceim::report::output::{RunStatus, Summary};
+use ceim::sumo::run::{run, RunOptions};
+use closed_loop_support::{root, tmp_dir};
+
+fn run_unguarded(scenario: &str, method: &str) -> Summary {
+    let out = tmp_dir(&format!("service-order-{method}-{}", scenario.replace('/', "-")));
+    let opts = RunOptions { scenario: root().join(scenario), method: method.parse().expect("method"), seed: Some(1), out: out.clone(), gui: false, gui_delay_ms: None, interrupt: None, guard: Some(false) };
+    let s = run(&opts).unwrap_or_else(|e| panic!("{scenario} {method}: {e}"));
+    let _ = std::fs::remove_dir_all(&out);
+    assert_eq!(s.status, RunStatus::Ok, "{scenario} {method}: {:?}", s.message);
+    assert_eq!((s.collisions, s.overlaps), (0, 0), "{scenario} {method}: collisions / overlaps");
+    assert!(s.vehicles.iter().all(|v| v.arrived), "{scenario} {method}: not every vehicle arrived");
+    s
+}
+
+#[test]
+fn conflict_arrival_serves_the_first_at_the_shared_cell() {
+    let fcfs = run_unguarded("tests/fixtures/scenarios/ce-conflict-arrival.toml", "fcfs").t_total_s.expect("fcfs t_total");
+    let ce = run_unguarded("tests/fixtures/scenarios/ce-conflict-arrival.toml", "ce");
+    let ce_t = ce.t_total_s.expect("ce t_total");
+    assert!(ce_t <= fcfs + 1e-9, "conflict-arrival: ce {ce_t} s against fcfs {fcfs} s");
+    assert_eq!(ce.occupancy_violations, 0, "ce bodies outside their checked cells");
+    let nearest = run_unguarded("tests/fixtures/scenarios/ce-conflict-arrival-nearest.toml", "ce").t_total_s.expect("nearest t_total");
+    assert!(nearest > fcfs + 1.0, "nearest-first: ce {nearest} s, expected the regression (> fcfs {fcfs} s + 1 s)");
+}
