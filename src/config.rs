@@ -494,6 +494,7 @@ impl Scenario {
             p.kinematic_filter = false;
             p.ce_warm_start = false;
             p.service_order = crate::core::settings::ServiceOrder::Nearest;
+            p.risk_form = crate::core::settings::RiskForm::Product;
             self.controller.guard = false;
         }
     }

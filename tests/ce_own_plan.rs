@@ -1,9 +1,13 @@
-//! `planner.service_order` (issue 14), on the real SUMO with the controller's guard off: served
+//! `planner.service_order` and `planner.risk_form` (issue 14), on the real SUMO with the
+//! controller's guard off, each against the setting before it.
+//!
+//! Service order: served
 //! first come, first served at each conflict (`conflict-arrival`, the default), `ce` crosses
 //! `tests/fixtures/scenarios/ce-conflict-arrival.toml` safely by its own plan and no slower than
 //! `fcfs`; served nearest-first (`nearest`, the order before) the same vehicles are slower than
 //! `fcfs` — the regression: the nearer car's conflict cell was its second box cell, the farther
-//! car got there first, yielded anyway and waited 2 s at its stop line (9.10 s against 6.55 s).
+//! car got there first, yielded anyway and waited 2 s at its stop line (9.10 s against 6.55 s
+//! with the product form; 6.85 s with the pairwise form, against 6.40 s served by arrival).
 
 #[path = "closed_loop_support/mod.rs"]
 mod closed_loop_support;
@@ -31,5 +35,20 @@ fn conflict_arrival_serves_the_first_at_the_shared_cell() {
     assert!(ce_t <= fcfs + 1e-9, "conflict-arrival: ce {ce_t} s against fcfs {fcfs} s");
     assert_eq!(ce.occupancy_violations, 0, "ce bodies outside their checked cells");
     let nearest = run_unguarded("tests/fixtures/scenarios/ce-conflict-arrival-nearest.toml", "ce").t_total_s.expect("nearest t_total");
-    assert!(nearest > fcfs + 1.0, "nearest-first: ce {nearest} s, expected the regression (> fcfs {fcfs} s + 1 s)");
+    // Found with the product form: 9.10 s; with the pairwise form nearest-first is 6.85 s.
+    assert!(nearest > fcfs && nearest > ce_t + 0.3, "nearest-first: ce {nearest} s, expected the regression (> fcfs {fcfs} s and > {ce_t} s + 0.3 s)");
+}
+
+/// `risk_form = "pairwise"` (the default): the likely meeting of two cars in a cell that a third
+/// car can also reach is priced as the two cars' meeting; with the paper's product form it was
+/// nearly free, the CE recommended it and the safety layer had to hold a car for 3 s.
+#[test]
+fn pairwise_risk_prices_a_meeting_that_a_third_car_could_join() {
+    let fcfs = run_unguarded("tests/fixtures/scenarios/ce-pairwise-risk.toml", "fcfs").t_total_s.expect("fcfs t_total");
+    let ce = run_unguarded("tests/fixtures/scenarios/ce-pairwise-risk.toml", "ce");
+    let ce_t = ce.t_total_s.expect("ce t_total");
+    assert!(ce_t <= fcfs + 1e-9, "pairwise: ce {ce_t} s against fcfs {fcfs} s");
+    assert_eq!(ce.occupancy_violations, 0, "ce bodies outside their checked cells");
+    let product = run_unguarded("tests/fixtures/scenarios/ce-pairwise-risk-product.toml", "ce").t_total_s.expect("product t_total");
+    assert!(product > fcfs + 1.0, "product form: ce {product} s, expected the regression (> fcfs {fcfs} s + 1 s)");
 }
