@@ -19,8 +19,9 @@
 //!    order) from its own `p`, the other vehicles fixed — rejection sampling from the product of
 //!    the conflicting vehicles' distributions conditioned on a conflict-free profile;
 //! 2. if conflicts remain, the vehicles are settled one at a time in right-of-way order
-//!    ([`SampleVehicle::rank`]; the planner gives the order of `core::priority`: in the junction
-//!    box first, then the one closer to — or further past — its box entry, then the smaller id):
+//!    ([`SampleVehicle::rank`]; the planner gives its service order, `planner.service_order`: in
+//!    the junction box first, then first come, first served at each shared box cell, or the one
+//!    closer to — or further past — its box entry, then the smaller id):
 //!    a vehicle keeps its draw when it conflicts with no vehicle settled before it, else takes its
 //!    most probable library trajectory that conflicts with none of them (`Override`), else holds
 //!    its current cell for the whole horizon (`Hold`, a trajectory outside the library, flagged);

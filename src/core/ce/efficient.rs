@@ -8,8 +8,8 @@
 //! nobody around.
 //!
 //! [`more_preferred`] is a second, lexicographic stage: starting from the solver's
-//! recommendation it moves vehicles, one at a time in the given order (the right-of-way order:
-//! the vehicle nearest to the box first), to the floored vertex `1 - (k-1) eps` of the trajectory
+//! recommendation it moves vehicles, one at a time in the given order (the planner's service
+//! order, `planner.service_order`), to the floored vertex `1 - (k-1) eps` of the trajectory
 //! it prefers most (largest `p0`, i.e. largest MNL utility `V_n` of eq. 5: with the paper's
 //! `alpha = 0, beta = 1` the fastest; among equal `p0` the larger `s`) that keeps
 //! - the objective no larger than the solver's (the risk is never worse), and
