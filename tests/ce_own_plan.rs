@@ -1,5 +1,5 @@
 //! `planner.service_order` and `planner.risk_form` (issue 14), on the real SUMO with the
-//! controller's guard off, each against the setting before it.
+//! controller's guard off, each against the other setting.
 //!
 //! Service order: served
 //! first come, first served at each conflict (`conflict-arrival`, the default), `ce` crosses
@@ -7,7 +7,7 @@
 //! `fcfs`; served nearest-first (`nearest`, the order before) the same vehicles are slower than
 //! `fcfs` — the regression: the nearer car's conflict cell was its second box cell, the farther
 //! car got there first, yielded anyway and waited 2 s at its stop line (9.10 s against 6.55 s
-//! with the product form; 6.85 s with the pairwise form, against 6.40 s served by arrival).
+//! with the product form, the default, as when it was found).
 
 #[path = "closed_loop_support/mod.rs"]
 mod closed_loop_support;
@@ -35,11 +35,10 @@ fn conflict_arrival_serves_the_first_at_the_shared_cell() {
     assert!(ce_t <= fcfs + 1e-9, "conflict-arrival: ce {ce_t} s against fcfs {fcfs} s");
     assert_eq!(ce.occupancy_violations, 0, "ce bodies outside their checked cells");
     let nearest = run_unguarded("tests/fixtures/scenarios/ce-conflict-arrival-nearest.toml", "ce").t_total_s.expect("nearest t_total");
-    // Found with the product form: 9.10 s; with the pairwise form nearest-first is 6.85 s.
-    assert!(nearest > fcfs && nearest > ce_t + 0.3, "nearest-first: ce {nearest} s, expected the regression (> fcfs {fcfs} s and > {ce_t} s + 0.3 s)");
+    assert!(nearest > fcfs + 1.0, "nearest-first: ce {nearest} s, expected the regression (> fcfs {fcfs} s + 1 s)");
 }
 
-/// `risk_form = "pairwise"` (the default): the likely meeting of two cars in a cell that a third
+/// `risk_form = "pairwise"` (a switch; the default is the paper's product): the likely meeting of two cars in a cell that a third
 /// car can also reach is priced as the two cars' meeting; with the paper's product form it was
 /// nearly free, the CE recommended it and the safety layer had to hold a car for 3 s.
 #[test]

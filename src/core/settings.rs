@@ -44,13 +44,14 @@ pub enum EfficiencyUnit {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RiskForm {
-    /// The paper's eq. (8): one risk point, probability = product over all its members. A cell
-    /// that a third vehicle can also reach counts two vehicles' likely meeting times the third's
-    /// (small) probability of being there too: the likely meeting is nearly free.
-    Product,
-    /// Default (beyond the paper): one risk point per pair of members (product of two), so that
-    /// three-way cells are not understated (README "Where ceim differs": "Pairwise risk").
+    /// The paper's eq. (8) (default): one risk point, probability = product over all its
+    /// members. A cell that a third vehicle can also reach counts two vehicles' likely meeting
+    /// times the third's (small) probability of being there too: the likely meeting is nearly
+    /// free.
     #[default]
+    Product,
+    /// Beyond the paper: one risk point per pair of members (product of two), so that three-way
+    /// cells are not understated (README "Where ceim differs": "Pairwise risk").
     Pairwise,
 }
 
@@ -130,8 +131,8 @@ pub struct PlannerSettings {
     pub epsilon: f64,
     /// Unit of the efficiency term `s_n` of eq. (10).
     pub efficiency_unit: EfficiencyUnit,
-    /// Risk-point form for cells shared by three or more vehicles: `pairwise` (default, one risk
-    /// point per pair) or `product` (the paper's eq. 8) ([`RiskForm`]).
+    /// Risk-point form for cells shared by three or more vehicles: `product` (default, the
+    /// paper's eq. 8) or `pairwise` (one risk point per pair) ([`RiskForm`]).
     pub risk_form: RiskForm,
     /// Time between two planning cycles (receding horizon), in seconds (paper: ≈ 0.2, 5 Hz).
     pub planning_period_s: Seconds,
@@ -221,7 +222,7 @@ impl Default for PlannerSettings {
             step_s: Seconds(0.6),
             epsilon: 1e-4,
             efficiency_unit: EfficiencyUnit::Cells,
-            risk_form: RiskForm::Pairwise,
+            risk_form: RiskForm::Product,
             planning_period_s: Seconds(0.2),
             safety_layer: true,
             commit_box: false,
