@@ -159,8 +159,10 @@ pub enum Profile {
     /// The paper exactly: every beyond-the-paper switch is set to the paper's reading whatever the
     /// file says — `planner.motion = "paper"` (one cell per step, Bézier refinement),
     /// `planner.safety_layer = false` (independent sampling), `planner.recommendation =
-    /// "least-risk"`, `planner.commit_box`, `planner.clear_box`, `planner.even_runs`, `planner.arc_moves`, `planner.kinematic_filter`, `planner.ce_warm_start`
-    /// off, and `controller.guard = false` (no last-line guard, no deadlock breaker). The grid,
+    /// "least-risk"`, `planner.commit_box`, `planner.clear_box`, `planner.even_runs`,
+    /// `planner.arc_moves`, `planner.kinematic_filter`, `planner.ce_warm_start` off,
+    /// `planner.floor_draws` on, `planner.risk_form = "product"`, `planner.service_order =
+    /// "nearest"`, and `controller.guard = false` (no last-line guard, no deadlock breaker). The grid,
     /// horizon, preferences and the scenario itself stay as written.
     Paper,
 }
@@ -493,6 +495,7 @@ impl Scenario {
             p.arc_moves = false;
             p.kinematic_filter = false;
             p.ce_warm_start = false;
+            p.floor_draws = true;
             p.service_order = crate::core::settings::ServiceOrder::Nearest;
             p.risk_form = crate::core::settings::RiskForm::Product;
             self.controller.guard = false;

@@ -5,7 +5,7 @@
 mod support;
 use support::{root, tmp_dir};
 use ceim::experiments::batch::{read_dir, RunRecord};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 fn ceim(args: &[&str]) -> String {

@@ -4,7 +4,6 @@
 mod support;
 use support::{root};
 use ceim::experiments::batch::read_dir;
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 

@@ -1,4 +1,4 @@
-//! `planner.service_order` and `planner.risk_form` (issue 14), on the real SUMO with the
+//! `planner.service_order`, `planner.risk_form` and `planner.floor_draws` (issue 14), on the real SUMO with the
 //! controller's guard off, each against the other setting.
 //!
 //! Service order: served
@@ -16,9 +16,11 @@ use ceim::report::output::{RunStatus, Summary};
 use ceim::sumo::run::{run, RunOptions};
 use closed_loop_support::{root, tmp_dir};
 
-fn run_unguarded(scenario: &str, method: &str) -> Summary {
-    let out = tmp_dir(&format!("service-order-{method}-{}", scenario.replace('/', "-")));
-    let opts = RunOptions { scenario: root().join(scenario), method: method.parse().expect("method"), seed: Some(1), out: out.clone(), gui: false, gui_delay_ms: None, interrupt: None, guard: Some(false) };
+fn run_unguarded(scenario: &str, method: &str) -> Summary { run_seed(scenario, method, 1) }
+
+fn run_seed(scenario: &str, method: &str, seed: u64) -> Summary {
+    let out = tmp_dir(&format!("own-plan-{method}-{seed}-{}", scenario.replace('/', "-")));
+    let opts = RunOptions { scenario: root().join(scenario), method: method.parse().expect("method"), seed: Some(seed), out: out.clone(), gui: false, gui_delay_ms: None, interrupt: None, guard: Some(false) };
     let s = run(&opts).unwrap_or_else(|e| panic!("{scenario} {method}: {e}"));
     let _ = std::fs::remove_dir_all(&out);
     assert_eq!(s.status, RunStatus::Ok, "{scenario} {method}: {:?}", s.message);
@@ -50,4 +52,19 @@ fn pairwise_risk_prices_a_meeting_that_a_third_car_could_join() {
     assert_eq!(ce.occupancy_violations, 0, "ce bodies outside their checked cells");
     let product = run_unguarded("tests/fixtures/scenarios/ce-pairwise-risk-product.toml", "ce").t_total_s.expect("product t_total");
     assert!(product > fcfs + 1.0, "product form: ce {product} s, expected the regression (> fcfs {fcfs} s + 1 s)");
+}
+
+/// `floor_draws = false` (the default): the vehicles draw from the recommended trajectories
+/// only, and the safety layer settles what they cannot resolve deterministically, so the same
+/// scenario gives the same plan whatever the seed; with floor draws the redraws search the
+/// library at random and paper four-vehicle-3 takes 6.35 to 6.75 s depending on the seed.
+#[test]
+fn without_floor_draws_the_plan_does_not_depend_on_the_seed() {
+    let t = |sc: &str, seed| run_seed(sc, "ce", seed).t_total_s.expect("t_total");
+    let (a, b) = (t("scenarios/paper/four-vehicle-3.toml", 1), t("scenarios/paper/four-vehicle-3.toml", 3));
+    assert_eq!(a, b, "floor_draws = false: seed 1 {a} s, seed 3 {b} s");
+    let fcfs = run_unguarded("scenarios/paper/four-vehicle-3.toml", "fcfs").t_total_s.expect("fcfs t_total");
+    assert!(a <= fcfs + 1e-9, "ce {a} s against fcfs {fcfs} s");
+    let (c, d) = (t("tests/fixtures/scenarios/ce-floor-draws.toml", 1), t("tests/fixtures/scenarios/ce-floor-draws.toml", 3));
+    assert!(c != d, "floor_draws = true: seeds 1 and 3 gave {c} and {d} s (expected them to differ)");
 }

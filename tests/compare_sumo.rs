@@ -9,7 +9,6 @@ use support::{root};
 use ceim::experiments::compare::runner::{compare, CompareOptions};
 use ceim::experiments::compare::CompareRow;
 use ceim::sumo::method::MethodId;
-use std::path::PathBuf;
 
 fn opts(name: &str, scenarios: &[&str], methods: &[&str], seeds: u32, jobs: usize) -> CompareOptions {
     let out = std::env::temp_dir().join(format!("ceim-compare-{name}-{}", std::process::id()));

@@ -5,7 +5,7 @@ use ceim::core::grid::Grid;
 use ceim::core::ids::{Cell, VehicleId};
 use ceim::core::library::TrajectoryLibrary;
 use ceim::core::planner::{Plan, Planner, PlannerError, Snapshot, StageClock, VehicleState, VehicleStatus};
-use ceim::core::sample::{cycle_rng, find_conflicts, sample_profile, SampleKind, SampleVehicle};
+use ceim::core::sample::{cycle_rng, find_conflicts, sample_profile, Choice, SampleKind, SampleVehicle};
 use ceim::core::settings::{Approach, CrossroadGeometry, MotionModel, PlannerSettings, Preference, Turn, VehicleLimits};
 use ceim::core::units::{Meters, MetersPerSecond, Point2, Seconds};
 use rand::RngExt;
@@ -94,7 +94,7 @@ fn lib_for(approach: Approach, offset_cells: f64, m: u32, n: u32) -> Lib {
 fn views(libs: &[Lib]) -> Vec<SampleVehicle<'_>> {
     libs.iter()
         .enumerate()
-        .map(|(k, l)| SampleVehicle { approach: l.approach, p: &l.p, cells: &l.cells, offsets: &l.offsets, horizon: l.n, rank: k as u32, foot: None })
+        .map(|(k, l)| SampleVehicle { approach: l.approach, p: &l.p, cells: &l.cells, offsets: &l.offsets, horizon: l.n, rank: k as u32, foot: None, prefer: None })
         .collect()
 }
 
@@ -400,4 +400,38 @@ fn body_plans_leave_no_footprint_conflicts() {
             }
         }
     }
+}
+
+#[test]
+fn the_safety_layer_overrides_to_the_most_preferred_free_trajectory() {
+    // The crossing of the first test, each recommendation on its fastest trajectory alone (as
+    // the planner draws with `floor_draws = false`): the redraws cannot resolve the conflict,
+    // the second vehicle is settled onto a free trajectory. Among those (all at p = 0) it takes
+    // the one its `prefer` ranks highest; without `prefer`, the first in library order.
+    let mut libs = [lib_for(Approach::West, 1.5, 2, 6), lib_for(Approach::South, 2.5, 2, 6)];
+    for l in libs.iter_mut() {
+        l.p.iter_mut().for_each(|x| *x = 0.0);
+        l.p[0] = 1.0;
+    }
+    let k = libs[1].p.len();
+    let free: Vec<usize> = {
+        let vs = views(&libs);
+        (0..k)
+            .filter(|&t| {
+                let c = [Choice { trajectory: Some(0), kind: SampleKind::Sampled }, Choice { trajectory: Some(t), kind: SampleKind::Sampled }];
+                find_conflicts(&vs, &c).is_empty()
+            })
+            .collect()
+    };
+    assert!(free.len() >= 2, "the constructed case needs several free trajectories ({free:?})");
+    assert!(!free.contains(&0), "the fastest trajectories must conflict");
+    let prefer: Vec<f64> = (0..k).map(|t| t as f64).collect();
+    let mut vs = views(&libs);
+    let plain = sample_profile(&vs, &mut cycle_rng(1, 0), true);
+    assert_eq!(plain.choices[1].trajectory, Some(free[0]));
+    vs[1].prefer = Some(&prefer);
+    let out = sample_profile(&vs, &mut cycle_rng(1, 0), true);
+    assert_eq!(out.choices[0].trajectory, Some(0));
+    assert_eq!((out.choices[1].trajectory, out.choices[1].kind), (Some(*free.last().unwrap()), SampleKind::Override));
+    assert_eq!(out.safety.final_conflicts, 0);
 }

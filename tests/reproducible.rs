@@ -7,7 +7,7 @@ mod support;
 use support::{root, tmp_dir};
 use ceim::report::output::WALL_CLOCK_FIELDS;
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 /// Runs `ceim` twice with the same arguments (plus `extra[k]` for run `k`) at the same time.

@@ -8,7 +8,6 @@ use support::{root};
 use ceim::report::output::{RunStatus, Summary};
 use ceim::sumo::run::{run, RunOptions};
 use std::collections::HashMap;
-use std::path::PathBuf;
 
 fn scenario(major: &str) -> String {
     let net = root().join("sumo-nets/lab/crossroad.net.xml");

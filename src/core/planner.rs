@@ -356,6 +356,8 @@ pub struct Planner {
     foot: Vec<Footprints>,
     /// Each vehicle's executed motion of the last cycle (cycle time, motion): its fallback.
     prev_motion: HashMap<VehicleId, (Seconds, AlongMotion)>,
+    /// Scratch: the recommendation without its floor (`floor_draws = false`), one row per vehicle.
+    draw_p: Vec<Vec<f64>>,
     /// The preferred-recommendation stage's storage (`recommendation = "preferred"`).
     preferred: Preferred,
 }
@@ -517,6 +519,7 @@ impl Planner {
             recommended: HashMap::new(),
             rasters: Vec::new(),
             motions: Vec::new(),
+            draw_p: Vec::new(),
             foot: Vec::new(),
             prev_motion: HashMap::new(),
             preferred: Preferred::default(),
@@ -777,17 +780,23 @@ impl Planner {
         let t_ce = clock.now();
 
         // 5. Sampling and safety layer (resolving in the guards' right-of-way order).
+        // Without floor draws (`floor_draws = false`), the draws are from the recommended
+        // trajectories only: the floor's mass is left out.
+        if !self.settings.floor_draws {
+            recommended_only(&p, self.settings.epsilon, &mut self.draw_p);
+        }
         let sv: Vec<SampleVehicle<'_>> = planned
             .iter()
             .enumerate()
             .map(|(j, &i)| SampleVehicle {
                 approach: snapshot.vehicles[i].approach,
-                p: &p[j],
+                p: if self.settings.floor_draws { &p[j] } else { &self.draw_p[j] },
                 cells: &self.cells[j],
                 offsets: &self.offsets[j],
                 horizon: self.libs[j].horizon(),
                 rank: ranks[j],
                 foot: if body { Some(&self.foot[j]) } else { None },
+                prefer: Some(&self.prefs[j].p0[..]),
             })
             .collect();
         let mut rng = cycle_rng(self.seed, self.cycle);
@@ -1119,6 +1128,22 @@ fn solution_fits(sol: &CeSolution, inst: &CeInstance) -> bool {
 }
 
 /// `sum_m prod_{i in I_m} p^{i,m}` (eq. 8) at `p`, for the fallback report.
+/// `p` without eq. (11)'s floor, into `out` (one row per vehicle): entries at most 1.5 `eps` are
+/// set to 0 where some entry of the row is above that (a row all at the floor is kept); the
+/// draw renormalises ([`draw_index`](super::sample::draw_index) scales by the row's sum).
+fn recommended_only(p: &[Vec<f64>], eps: f64, out: &mut Vec<Vec<f64>>) {
+    let floor = 1.5 * eps;
+    out.resize_with(p.len(), Vec::new);
+    for (row, o) in p.iter().zip(out.iter_mut()) {
+        o.clear();
+        if row.iter().any(|&x| x > floor) {
+            o.extend(row.iter().map(|&x| if x > floor { x } else { 0.0 }));
+        } else {
+            o.extend_from_slice(row);
+        }
+    }
+}
+
 fn objective_at(inst: &CeInstance, p: &[Vec<f64>]) -> f64 {
     inst.risk_points
         .iter()

@@ -23,7 +23,8 @@
 //!    the junction box first, then first come, first served at each shared box cell, or the one
 //!    closer to — or further past — its box entry, then the smaller id):
 //!    a vehicle keeps its draw when it conflicts with no vehicle settled before it, else takes its
-//!    most probable library trajectory that conflicts with none of them (`Override`), else holds
+//!    most probable library trajectory that conflicts with none of them (`Override`; among equally
+//!    probable ones the most preferred, [`SampleVehicle::prefer`]), else holds
 //!    its current cell for the whole horizon (`Hold`, a trajectory outside the library, flagged);
 //! 3. a hold can block a vehicle settled earlier (its trajectory runs through the holder's cell):
 //!    that vehicle then takes its most probable trajectory free of every other vehicle, or holds
@@ -74,6 +75,9 @@ pub struct SampleVehicle<'a> {
     /// a cell at some step `t ≥ 1` ([`ConflictKind::Body`]), for every pair of vehicles, and the
     /// cell/swept rules above are not used.
     pub foot: Option<&'a Footprints>,
+    /// Tie-break among equally probable trajectories in the deterministic resolution (larger
+    /// first; e.g. the vehicle's own preference `p0`); `None`: the library order.
+    pub prefer: Option<&'a [f64]>,
 }
 
 /// How a vehicle's trajectory was chosen.
@@ -260,7 +264,8 @@ pub fn find_conflicts(vs: &[SampleVehicle<'_>], choices: &[Choice]) -> Vec<Confl
 fn best_free(vs: &[SampleVehicle<'_>], choices: &[Choice], y: usize, against: impl Fn(usize) -> bool) -> Choice {
     let v = &vs[y];
     let mut order: Vec<usize> = (0..v.p.len()).collect();
-    order.sort_by(|&i, &j| v.p[j].total_cmp(&v.p[i]).then(i.cmp(&j)));
+    let pr = |k: usize| v.prefer.and_then(|x| x.get(k)).copied().unwrap_or(0.0);
+    order.sort_by(|&i, &j| v.p[j].total_cmp(&v.p[i]).then(pr(j).total_cmp(&pr(i))).then(i.cmp(&j)));
     let free = |k: usize| {
         let c = Choice { trajectory: Some(k), kind: SampleKind::Override };
         (0..vs.len()).all(|j| j == y || !against(j) || pair_conflict(v, c, &vs[j], choices[j], (y, j)).is_none())

@@ -175,6 +175,16 @@ pub struct PlannerSettings {
     /// (only if it passes its feasibility check) and its pure rounding as the first start of
     /// its pure search (kept on ties). Off by default: measured without gain (docs/flows.md).
     pub ce_warm_start: bool,
+    /// Whether a vehicle's draw may land on a trajectory that the recommendation holds at eq.
+    /// (11)'s floor `epsilon` (on/off). On: the paper's sampling from `p` as it is (with 34 lab /
+    /// 233 road trajectories, `k·epsilon` = 0.3 % / 2.3 % per vehicle and cycle of a trajectory
+    /// the IM did not recommend), and the safety layer's redraws search the whole library at
+    /// random. Off (default, beyond the paper): draws and redraws are from the recommended
+    /// trajectories only (those above the floor; `p` renormalised over them), and a conflict
+    /// they cannot resolve is settled in the service order, each vehicle taking its most
+    /// probable, then most preferred (`p0`) conflict-free trajectory: the same recommendation
+    /// gives the same plan whatever the seed.
+    pub floor_draws: bool,
     /// Kinematic feasibility filter (beyond the paper; off by default): before preferences,
     /// risk and CE, each vehicle's library keeps only the trajectories whose cell sequence admits
     /// a 1-D motion along its route from its current along-route position and speed within the
@@ -230,6 +240,7 @@ impl Default for PlannerSettings {
             even_runs: false,
             arc_moves: false,
             ce_warm_start: false,
+            floor_draws: false,
             kinematic_filter: false,
             kinematic_slack_m: Meters(0.0),
             bezier_degree: 5,
