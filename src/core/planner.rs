@@ -1163,6 +1163,21 @@ mod tests {
     fn uniform(k: usize) -> Vec<f64> { vec![1.0 / k as f64; k] }
 
     #[test]
+    fn recommended_only_drops_the_floor_and_keeps_a_row_all_at_it() {
+        let eps = 1e-4;
+        let p = vec![vec![1.0 - 3.0 * eps, eps, eps, eps], vec![0.5 - eps, 0.5 - eps, eps, eps], vec![0.25; 4]];
+        let mut out = Vec::new();
+        recommended_only(&p, eps, &mut out);
+        assert_eq!(out[0], vec![1.0 - 3.0 * eps, 0.0, 0.0, 0.0]);
+        assert_eq!(out[1], vec![0.5 - eps, 0.5 - eps, 0.0, 0.0]);
+        assert_eq!(out[2], p[2]);
+        // A row at the floor everywhere (cannot happen for a sum of 1 unless k eps = 1) is kept.
+        recommended_only(&[vec![eps; 3]], eps, &mut out);
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0], vec![eps; 3]);
+    }
+
+    #[test]
     fn warm_row_carries_the_mass_to_the_continuing_trajectories() {
         let old = TrajectoryLibrary::generate(0, 20, 2, 6).unwrap();
         let fastest = old.iter().position(|t| t == [0, 1, 2, 3, 4, 5]).unwrap();
