@@ -29,29 +29,31 @@ fn run_seed(scenario: &str, method: &str, seed: u64) -> Summary {
     s
 }
 
-#[test]
-fn conflict_arrival_serves_the_first_at_the_shared_cell() {
-    let fcfs = run_unguarded("tests/fixtures/scenarios/ce-conflict-arrival.toml", "fcfs").t_total_s.expect("fcfs t_total");
-    let ce = run_unguarded("tests/fixtures/scenarios/ce-conflict-arrival.toml", "ce");
+/// `fixed` (the setting that fixes the regression) must run `ce` no slower than `fcfs` on it,
+/// safely by its own plan; `before` (the same vehicles with the other setting) must show the
+/// regression: more than 1 s slower than `fcfs`.
+fn fixed_against_before(fixed: &str, before: &str, what: &str) {
+    let fcfs = run_unguarded(fixed, "fcfs").t_total_s.expect("fcfs t_total");
+    let ce = run_unguarded(fixed, "ce");
     let ce_t = ce.t_total_s.expect("ce t_total");
-    assert!(ce_t <= fcfs + 1e-9, "conflict-arrival: ce {ce_t} s against fcfs {fcfs} s");
-    assert_eq!(ce.occupancy_violations, 0, "ce bodies outside their checked cells");
-    let nearest = run_unguarded("tests/fixtures/scenarios/ce-conflict-arrival-nearest.toml", "ce").t_total_s.expect("nearest t_total");
-    assert!(nearest > fcfs + 1.0, "nearest-first: ce {nearest} s, expected the regression (> fcfs {fcfs} s + 1 s)");
+    assert!(ce_t <= fcfs + 1e-9, "{what}: ce {ce_t} s against fcfs {fcfs} s");
+    assert_eq!(ce.occupancy_violations, 0, "{what}: ce bodies outside their checked cells");
+    let old = run_unguarded(before, "ce").t_total_s.expect("t_total before");
+    assert!(old > fcfs + 1.0, "{what}, other setting: ce {old} s, expected the regression (> fcfs {fcfs} s + 1 s)");
 }
 
-/// `risk_form = "pairwise"` (a switch; the default is the paper's product): the likely meeting of two cars in a cell that a third
-/// car can also reach is priced as the two cars' meeting; with the paper's product form it was
-/// nearly free, the CE recommended it and the safety layer had to hold a car for 3 s.
+#[test]
+fn conflict_arrival_serves_the_first_at_the_shared_cell() {
+    fixed_against_before("tests/fixtures/scenarios/ce-conflict-arrival.toml", "tests/fixtures/scenarios/ce-conflict-arrival-nearest.toml", "conflict-arrival");
+}
+
+/// `risk_form = "pairwise"` (a switch; the default is the paper's product): the likely meeting
+/// of two cars in a cell that a third car can also reach is priced as the two cars' meeting;
+/// with the paper's product form it was nearly free, the CE recommended it and the safety layer
+/// had to hold a car for 3 s.
 #[test]
 fn pairwise_risk_prices_a_meeting_that_a_third_car_could_join() {
-    let fcfs = run_unguarded("tests/fixtures/scenarios/ce-pairwise-risk.toml", "fcfs").t_total_s.expect("fcfs t_total");
-    let ce = run_unguarded("tests/fixtures/scenarios/ce-pairwise-risk.toml", "ce");
-    let ce_t = ce.t_total_s.expect("ce t_total");
-    assert!(ce_t <= fcfs + 1e-9, "pairwise: ce {ce_t} s against fcfs {fcfs} s");
-    assert_eq!(ce.occupancy_violations, 0, "ce bodies outside their checked cells");
-    let product = run_unguarded("tests/fixtures/scenarios/ce-pairwise-risk-product.toml", "ce").t_total_s.expect("product t_total");
-    assert!(product > fcfs + 1.0, "product form: ce {product} s, expected the regression (> fcfs {fcfs} s + 1 s)");
+    fixed_against_before("tests/fixtures/scenarios/ce-pairwise-risk.toml", "tests/fixtures/scenarios/ce-pairwise-risk-product.toml", "pairwise");
 }
 
 /// `floor_draws = false` (the default): the vehicles draw from the recommended trajectories
