@@ -779,7 +779,7 @@ impl Planner {
         }
         let t_ce = clock.now();
 
-        // 5. Sampling and safety layer (resolving in the guards' right-of-way order).
+        // 5. Sampling and safety layer (resolving in the service order, `ranks`).
         // Without floor draws (`floor_draws = false`), the draws are from the recommended
         // trajectories only: the floor's mass is left out.
         if !self.settings.floor_draws {
@@ -1003,8 +1003,10 @@ impl Planner {
         }
     }
 
-    /// The right-of-way rank of each planned vehicle ([`crate::core::priority`]: front in the
-    /// box, then further past / closer to its box entry, then the smaller id), 0 first. The box
+    /// The service-order rank of each planned vehicle (`planner.service_order`), 0 first: the
+    /// right-of-way order of [`crate::core::priority`] (front in the box, then further past /
+    /// closer to its box entry, then the smaller id) or, by default, that order refined pair by
+    /// pair by who reaches a shared box cell first ([`Planner::conflict_precedence`]). The box
     /// entry is where its grid path's first box cell begins.
     fn ranks(&self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize]) -> Vec<u32> {
         let keys: Vec<PriorityKey<'_>> = planned
@@ -1023,11 +1025,11 @@ impl Planner {
         let order = match self.settings.service_order {
             ServiceOrder::Nearest => nearest,
             ServiceOrder::ConflictArrival => {
-                let mut pos = vec![0usize; nearest.len()];
+                let mut rank_of = vec![0usize; nearest.len()];
                 for (r, &j) in nearest.iter().enumerate() {
-                    pos[j] = r;
+                    rank_of[j] = r;
                 }
-                let first = self.conflict_precedence(snapshot, out, planned, &pos);
+                let first = self.conflict_precedence(snapshot, out, planned, &rank_of);
                 let in_box = |j: usize| keys[j].in_box();
                 let mut o = precedence_order(&nearest, |a, b| match (in_box(a), in_box(b)) {
                     (true, false) => Some(true),
@@ -1047,9 +1049,9 @@ impl Planner {
 
     /// `first[a][b]` for [`ServiceOrder::ConflictArrival`]: `Some(true)` if the grid paths of
     /// planned vehicles `a` and `b` share a box cell and `a`'s front can reach its first shared
-    /// cell sooner ([`earliest_arrival`]; ties: the smaller `nearest` position), `None` if they
-    /// share no box cell.
-    fn conflict_precedence(&self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize], nearest: &[usize]) -> Vec<Vec<Option<bool>>> {
+    /// cell sooner ([`earliest_arrival`]; ties: the smaller `rank_of`, the position in the
+    /// nearest order), `None` if they share no box cell.
+    fn conflict_precedence(&self, snapshot: &Snapshot, out: &[VehiclePlan], planned: &[usize], rank_of: &[usize]) -> Vec<Vec<Option<bool>>> {
         let n = planned.len();
         let cells: Vec<&[Cell]> = planned.iter().map(|&i| out[i].path.as_ref().map_or(&[][..], |p| p.cells())).collect();
         // When vehicle `j`'s front can reach the entry of its path cell `k`.
@@ -1060,13 +1062,14 @@ impl Planner {
             let d = path.along_range(k).0 .0 - (v.along.0 + 0.5 * v.limits.length_m.0);
             earliest_arrival(d, v.speed.0, v.limits.max_accel_mps2.0, v.limits.max_speed_mps.0)
         };
+        // The first box cell of `x`'s path that is on `y`'s path (index on `x`'s path).
+        let shared = |x: usize, y: usize| cells[x].iter().position(|&c| self.in_box(c) && cells[y].contains(&c));
         let mut first = vec![vec![None; n]; n];
         for a in 0..n {
             for b in a + 1..n {
-                let shared = |x: usize, y: usize| cells[x].iter().position(|&c| self.in_box(c) && cells[y].contains(&c));
                 let (Some(ka), Some(kb)) = (shared(a, b), shared(b, a)) else { continue };
                 let (ta, tb) = (arrival(a, ka), arrival(b, kb));
-                let a_first = ta < tb || (ta == tb && nearest[a] < nearest[b]);
+                let a_first = ta < tb || (ta == tb && rank_of[a] < rank_of[b]);
                 first[a][b] = Some(a_first);
                 first[b][a] = Some(!a_first);
             }
@@ -1127,7 +1130,6 @@ fn solution_fits(sol: &CeSolution, inst: &CeInstance) -> bool {
         && sol.p.iter().zip(&inst.vehicles).all(|(p, v)| p.len() == v.p0.len() && p.iter().all(|x| x.is_finite()))
 }
 
-/// `sum_m prod_{i in I_m} p^{i,m}` (eq. 8) at `p`, for the fallback report.
 /// `p` without eq. (11)'s floor, into `out` (one row per vehicle): entries at most 1.5 `eps` are
 /// set to 0 where some entry of the row is above that (a row all at the floor is kept); the
 /// draw renormalises ([`draw_index`](super::sample::draw_index) scales by the row's sum).
@@ -1144,6 +1146,7 @@ fn recommended_only(p: &[Vec<f64>], eps: f64, out: &mut Vec<Vec<f64>>) {
     }
 }
 
+/// `sum_m prod_{i in I_m} p^{i,m}` (eq. 8) at `p`, for the fallback report.
 fn objective_at(inst: &CeInstance, p: &[Vec<f64>]) -> f64 {
     inst.risk_points
         .iter()

@@ -291,6 +291,12 @@ mod tests {
         CeInstance { format: "ce-instance/1".into(), epsilon: 1e-4, d_tor: 2, vehicles, risk_points }
     }
 
+    /// One risk point at cell `[0, 0, 1]` shared by vehicle 0's trajectory 0 (at grid distance
+    /// `da`) and vehicle 1's trajectories `b` (at `db`).
+    fn shared_cell(da: u32, b: Vec<usize>, db: u32) -> CeRiskPoint {
+        CeRiskPoint { cell: [0, 0, 1], members: vec![CeMember { vehicle: 0, trajectories: vec![0], d: da }, CeMember { vehicle: 1, trajectories: b, d: db }] }
+    }
+
     fn objective(inst: &CeInstance, p: &[Vec<f64>]) -> (f64, Vec<f64>) {
         let mut pb = Problem::default();
         pb.compile_from(inst).unwrap();
@@ -314,10 +320,7 @@ mod tests {
     #[test]
     fn risk_never_rises_and_the_first_in_order_goes_first() {
         // Two vehicles whose fast trajectories (0) share a cell; both start at p0.
-        let rp = CeRiskPoint {
-            cell: [0, 0, 1],
-            members: vec![CeMember { vehicle: 0, trajectories: vec![0], d: 1 }, CeMember { vehicle: 1, trajectories: vec![0], d: 1 }],
-        };
+        let rp = shared_cell(1, vec![0], 1);
         let i = inst(vec![veh("a", &[0.6, 0.4], &[5.0, 3.0]), veh("b", &[0.6, 0.4], &[5.0, 3.0])], vec![rp]);
         // A least-risk recommendation: b goes first, a yields.
         let mut p = vec![vec![1e-4, 1.0 - 1e-4], vec![1.0 - 1e-4, 1e-4]];
@@ -334,10 +337,7 @@ mod tests {
     #[test]
     fn with_yields_the_first_in_order_goes_first_and_the_risk_stays_at_the_floor() {
         // As above, but the later vehicle may yield: a takes the fast trajectory, b the slow one.
-        let rp = CeRiskPoint {
-            cell: [0, 0, 1],
-            members: vec![CeMember { vehicle: 0, trajectories: vec![0], d: 1 }, CeMember { vehicle: 1, trajectories: vec![0], d: 1 }],
-        };
+        let rp = shared_cell(1, vec![0], 1);
         // b loses little by yielding (s 5.0 vs 4.9), so yielding to a sure conflict is in its interest.
         let i = inst(vec![veh("a", &[0.6, 0.4], &[5.0, 3.0]), veh("b", &[0.6, 0.4], &[5.0, 4.9])], vec![rp]);
         let mut p = vec![vec![1e-4, 1.0 - 1e-4], vec![1.0 - 1e-4, 1e-4]];
@@ -362,10 +362,7 @@ mod tests {
     fn a_yield_that_breaks_the_yielders_ce_constraint_is_not_taken() {
         // b's slow trajectory is far worse for it (s = -50) than the small risk it would avoid:
         // it would deviate, so a's move with b yielding is not a CE and nothing moves.
-        let rp = CeRiskPoint {
-            cell: [0, 0, 1],
-            members: vec![CeMember { vehicle: 0, trajectories: vec![0], d: 1 }, CeMember { vehicle: 1, trajectories: vec![0], d: 1 }],
-        };
+        let rp = shared_cell(1, vec![0], 1);
         let i = inst(vec![veh("a", &[0.6, 0.4], &[5.0, 3.0]), veh("b", &[0.999, 0.001], &[5.0, -50.0])], vec![rp]);
         let mut p = vec![vec![1e-4, 1.0 - 1e-4], vec![1.0 - 1e-4, 1e-4]];
         let before = p.clone();
@@ -383,10 +380,7 @@ mod tests {
         // b has 12 trajectories, 11 of them through the risk point (d = 3 > d_tor: yielding is
         // in its interest). Yielding to its slow one leaves eps on each of the 11: a floor risk of
         // about 11 eps, more than the `eps` per vehicle that `whole` allows.
-        let rp = CeRiskPoint {
-            cell: [0, 0, 1],
-            members: vec![CeMember { vehicle: 0, trajectories: vec![0], d: 3 }, CeMember { vehicle: 1, trajectories: (0..11).collect(), d: 3 }],
-        };
+        let rp = shared_cell(3, (0..11).collect(), 3);
         let mut s_b = vec![5.0; 12];
         s_b[11] = 4.9;
         let i = inst(vec![veh("a", &[0.6, 0.4], &[5.0, 3.0]), veh("b", &[1.0 / 12.0; 12], &s_b)], vec![rp]);
@@ -425,10 +419,7 @@ mod tests {
         // fast adds only terms in which b is at its floor, so nobody needs to yield; the move was
         // refused (judged by the whole objective because no yield was pushed) on
         // `var-lab-11-2`, where the nearer car then crawled behind the farther one.
-        let rp = CeRiskPoint {
-            cell: [0, 0, 1],
-            members: vec![CeMember { vehicle: 0, trajectories: vec![0], d: 3 }, CeMember { vehicle: 1, trajectories: vec![0], d: 5 }],
-        };
+        let rp = shared_cell(3, vec![0], 5);
         let i = inst(vec![veh("a", &[0.6, 0.4], &[5.0, 3.0]), veh("b", &[0.7, 0.3], &[5.0, 4.0])], vec![rp]);
         let start = || vec![vec![1e-4, 1.0 - 1e-4], vec![1e-4, 1.0 - 1e-4]];
         let floor = MoveRules { yields: true, yield_risk: YieldRisk::AboveFloor, ..MoveRules::default() };
