@@ -38,6 +38,7 @@
 //! vehicle keep a conflict-free trajectory unless a vehicle stands in its way.
 
 use super::ids::Cell;
+use super::motion::AlongMotion;
 use super::occupancy::{share_a_cell, Footprints};
 use super::settings::Approach;
 use rand::{RngExt, SeedableRng};
@@ -78,6 +79,41 @@ pub struct SampleVehicle<'a> {
     /// Tie-break among equally probable trajectories in the deterministic resolution (larger
     /// first; e.g. the vehicle's own preference `p0`); `None`: the library order.
     pub prefer: Option<&'a [f64]>,
+    /// Car following on a shared lane (`planner.following = "headway"`, with `foot`): where two
+    /// vehicles' routes coincide, their motions are judged by the gap between their bodies
+    /// instead of by the cells their steps sweep ([`Following`]); `None`: the cells.
+    pub following: Option<Following<'a>>,
+}
+
+/// One vehicle's car-following view for the safety layer (`planner.following = "headway"`).
+///
+/// Two vehicles whose routes start on the same lane drive one behind the other, in one
+/// along-route coordinate, up to where the routes part. There the cell rule is blind to time
+/// inside a step: a step's footprint is the whole range its body sweeps, so a leader's rear
+/// leaving a cell early in a step and its follower's front entering it late in the same step
+/// "share" the cell, and a follower one cell behind its leader at the same speed conflicts with
+/// it, as does a follower braking behind a leader at full speed. On the shared stretch the rule
+/// is instead the one SUMO's car following keeps (Krauss, the vType's `minGap` and `tau`): at
+/// every motion sample the bumper gap `g` must cover `min_gap + v_f·headway + (v_f² − v_l²)/(2·b)`
+/// (`v_f`, `b`: the follower's speed and deceleration, `v_l` the leader's), less the deficit the
+/// pair already has now, so the plan is one the simulator's car following executes as planned.
+/// Once the follower's front has passed the end of the shared stretch (where the routes part),
+/// the cells judge the step.
+#[derive(Debug, Clone, Copy)]
+pub struct Following<'a> {
+    /// The motion of each option, in the order of the footprint rows (library, then fallback).
+    pub motions: &'a [AlongMotion],
+    /// Per vehicle of the sample (by index): the along-route distance from the route start up to
+    /// which its route and this one coincide, in metres (0: no shared stretch).
+    pub shared: &'a [f64],
+    /// Half the body length, in metres.
+    pub half_length: f64,
+    /// Smallest bumper gap to a leader, in metres (SUMO's `minGap`).
+    pub min_gap: f64,
+    /// Time headway to a leader, in seconds (SUMO's `tau`).
+    pub headway: f64,
+    /// Deceleration the follower brakes with, in m/s² (> 0).
+    pub decel: f64,
 }
 
 /// How a vehicle's trajectory was chosen.
@@ -113,6 +149,9 @@ pub enum ConflictKind {
     Swept,
     /// The two bodies cover a common cell during the same step (`motion = "body"`).
     Body,
+    /// A follower closer to its leader on their shared lane than car following allows
+    /// ([`Following`]).
+    Following,
 }
 
 /// A conflict of a joint sample.
@@ -208,7 +247,21 @@ pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>,
         // leader is one). Across approaches every shared cell is.
         let same = va.approach == vb.approach;
         let (a0, b0) = (fa.get(ka, 0), fb.get(kb, 0));
+        let queue = match (va.following, vb.following) {
+            (Some(qa), Some(qb)) if same => FollowPair::new(&qa, ka, &qb, kb, ib),
+            _ => None,
+        };
         for t in 1..n {
+            if let Some(q) = &queue {
+                match q.step(t, n) {
+                    StepJudge::Clear => continue,
+                    StepJudge::TooClose => {
+                        let cell = fb.get(kb, t).first().or(fa.get(ka, t).first()).copied().unwrap_or(Cell::new(0, 0));
+                        return Some(Conflict { a: ia, b: ib, t, cell, kind: ConflictKind::Following, d: (off(va, ca, t), off(vb, cb, t)) });
+                    }
+                    StepJudge::Cells => {}
+                }
+            }
             let (ra, rb) = (fa.get(ka, t), fb.get(kb, t));
             let hit = if same {
                 ra.iter().copied().find(|c| rb.binary_search(c).is_ok() && !(a0.binary_search(c).is_ok() && b0.binary_search(c).is_ok()))
@@ -243,6 +296,67 @@ pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>,
         }
     }
     None
+}
+
+/// The car-following judgement of one pair of options ([`Following`]).
+struct FollowPair<'a> {
+    lead: &'a AlongMotion,
+    follow: &'a AlongMotion,
+    /// End of the shared stretch, m.
+    shared: f64,
+    /// Half lengths of the leader and the follower, m.
+    halves: (f64, f64),
+    min_gap: f64,
+    headway: f64,
+    decel: f64,
+    /// The shortfall the pair has now (≥ 0), m.
+    deficit0: f64,
+}
+
+/// What car following says about one grid step of a pair.
+enum StepJudge {
+    /// Both on the shared stretch, far enough apart.
+    Clear,
+    /// Both on the shared stretch, too close.
+    TooClose,
+    /// A front has passed the shared stretch: the cells judge.
+    Cells,
+}
+
+impl<'a> FollowPair<'a> {
+    fn new(qa: &Following<'a>, ka: usize, qb: &Following<'a>, kb: usize, ib: usize) -> Option<FollowPair<'a>> {
+        let shared = qa.shared.get(ib).copied().unwrap_or(0.0);
+        let (ma, mb) = (qa.motions.get(ka)?, qb.motions.get(kb)?);
+        if shared <= 0.0 || ma.s.is_empty() || mb.s.is_empty() || ma.per_step != mb.per_step || (ma.h - mb.h).abs() > 1e-9 {
+            return None;
+        }
+        let (lead, follow, ql, qf) = if ma.s[0] >= mb.s[0] { (ma, mb, qa, qb) } else { (mb, ma, qb, qa) };
+        let mut p = FollowPair { lead, follow, shared, halves: (ql.half_length, qf.half_length), min_gap: qf.min_gap, headway: qf.headway, decel: qf.decel.max(1e-6), deficit0: 0.0 };
+        p.deficit0 = p.shortfall(0).max(0.0);
+        Some(p)
+    }
+
+    /// Required gap minus the gap at sample `i` (held at each motion's end), m.
+    fn shortfall(&self, i: usize) -> f64 {
+        let at = |m: &AlongMotion| { let k = i.min(m.s.len() - 1); (m.s[k], m.v[k]) };
+        let ((sl, vl), (sf, vf)) = (at(self.lead), at(self.follow));
+        let gap = sl - sf - self.halves.0 - self.halves.1;
+        let need = self.min_gap + vf * self.headway + ((vf * vf - vl * vl) / (2.0 * self.decel)).max(0.0);
+        need - gap
+    }
+
+    fn step(&self, t: usize, n: usize) -> StepJudge {
+        let ps = self.lead.per_step.max(1);
+        let len = self.lead.s.len().max(self.follow.s.len());
+        let i1 = if t + 1 >= n { len - 1 } else { (t * ps).min(len - 1) };
+        // The follower's front past the shared stretch: the routes part there, the cells judge.
+        let front = |m: &AlongMotion| m.s[i1.min(m.s.len() - 1)];
+        if front(self.follow) + self.halves.1 > self.shared {
+            return StepJudge::Cells;
+        }
+        let i0 = ((t - 1) * ps).min(len - 1);
+        if (i0 + 1..=i1).any(|i| self.shortfall(i) > self.deficit0 + 1e-6) { StepJudge::TooClose } else { StepJudge::Clear }
+    }
 }
 
 /// All conflicting pairs of a profile (first conflict of each pair), ordered by `(t, a, b)`.
