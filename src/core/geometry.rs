@@ -244,6 +244,19 @@ mod tests {
     fn close(a: Point2, x: f64, y: f64) -> bool { (a.x.0 - x).abs() < 1e-9 && (a.y.0 - y).abs() < 1e-9 }
 
     #[test]
+    fn routes_of_one_lane_share_the_approach() {
+        let g = CrossroadGeometry::default();
+        let straight = crossroad_route(&g, Approach::South, Turn::Straight, 0).unwrap();
+        let right = crossroad_route(&g, Approach::South, Turn::Right, 0).unwrap();
+        let other = crossroad_route(&g, Approach::West, Turn::Straight, 0).unwrap();
+        assert_eq!(straight.shared_prefix(&straight), straight.length());
+        let s = straight.shared_prefix(&right).0;
+        assert_eq!(s, right.shared_prefix(&straight).0);
+        assert!((s - box_entry_along(&g).0).abs() < 1e-6, "shared {s} m, box entry {} m", box_entry_along(&g).0);
+        assert_eq!(straight.shared_prefix(&other), Meters(0.0));
+    }
+
+    #[test]
     fn lane_centrelines_match_the_convention() {
         let g = CrossroadGeometry::default();
         let w = g.lane_width_m.0;

@@ -494,6 +494,60 @@ mod tests {
         assert_eq!(draw_index(&p, 0.999999), 2);
     }
 
+    /// A motion at constant acceleration `a` from `(s, v)`, speed kept in `[0, 1]`, 12 samples
+    /// per 0.3 s step, `steps` steps.
+    fn motion(s: f64, v: f64, a: f64, steps: usize) -> AlongMotion {
+        let (per_step, h) = (12, 0.3 / 12.0);
+        let mut m = AlongMotion { h, per_step, checked_steps: steps, s: vec![s], v: vec![v], a: vec![a] };
+        for _ in 0..steps * per_step {
+            let (s0, v0) = (*m.s.last().unwrap(), *m.v.last().unwrap());
+            let v1 = (v0 + a * h).clamp(0.0, 1.0);
+            m.s.push(s0 + 0.5 * (v0 + v1) * h);
+            m.v.push(v1);
+            m.a.push(a);
+        }
+        m
+    }
+
+    fn view<'a>(motions: &'a [AlongMotion], shared: &'a [f64]) -> Following<'a> {
+        Following { motions, shared, half_length: 0.15, min_gap: 0.06, headway: 0.5, decel: 2.0 }
+    }
+
+    #[test]
+    fn following_judges_the_bumper_gap_on_the_shared_lane() {
+        // random-lab-28 at 0.6 s: the leader at 1 m/s, its follower 0.405 m behind at 0.82 m/s.
+        let lead = [motion(1.623, 1.0, 0.0, 8)];
+        let brake = [motion(0.918, 0.82, -1.0, 8)];
+        let speed_up = [motion(0.918, 0.82, 1.0, 8)];
+        let shared = [10.0, 10.0];
+        let (ql, qb, qu) = (view(&lead, &shared), view(&brake, &shared), view(&speed_up, &shared));
+        // The follower braking never closes in: no step is too close (the cells, whole-step
+        // sweeps, had this pair share a cell).
+        let p = FollowPair::new(&qb, 0, &ql, 0, 0).unwrap();
+        assert!((p.deficit0 - (0.06 + 0.82 * 0.5 - 0.405)).abs() < 1e-9, "deficit now {}", p.deficit0);
+        assert!((1..8).all(|t| matches!(p.step(t, 8), StepJudge::Clear)));
+        // The same follower speeding up to the leader's 1 m/s needs 0.56 m and has 0.4 m.
+        let p = FollowPair::new(&qu, 0, &ql, 0, 0).unwrap();
+        assert!((1..8).any(|t| matches!(p.step(t, 8), StepJudge::TooClose)));
+        // Either order of the two vehicles: the leader is the one ahead.
+        let p = FollowPair::new(&ql, 0, &qu, 0, 1).unwrap();
+        assert!((1..8).any(|t| matches!(p.step(t, 8), StepJudge::TooClose)));
+    }
+
+    #[test]
+    fn following_leaves_the_cells_to_judge_where_the_routes_part() {
+        let lead = [motion(1.623, 1.0, 0.0, 8)];
+        let follow = [motion(0.918, 0.82, 1.0, 8)];
+        // The routes part 1.3 m along: the follower's front (1.068 m now) passes it in step 1.
+        let shared = [1.3, 1.3];
+        let (ql, qf) = (view(&lead, &shared), view(&follow, &shared));
+        let p = FollowPair::new(&qf, 0, &ql, 0, 0).unwrap();
+        assert!(matches!(p.step(2, 8), StepJudge::Cells));
+        // No shared stretch: no car following at all.
+        let none = [0.0, 0.0];
+        assert!(FollowPair::new(&view(&follow, &none), 0, &view(&lead, &none), 0, 0).is_none());
+    }
+
     #[test]
     fn rng_is_deterministic_per_cycle() {
         let a: Vec<u64> = (0..4).map(|_| cycle_rng(7, 3).random::<u64>()).collect();
