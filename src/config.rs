@@ -498,7 +498,6 @@ impl Scenario {
             p.floor_draws = true;
             p.service_order = crate::core::settings::ServiceOrder::Nearest;
             p.risk_form = crate::core::settings::RiskForm::Product;
-            p.following = crate::core::settings::FollowingRule::Cells;
             self.controller.guard = false;
         }
     }

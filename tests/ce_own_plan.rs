@@ -1,4 +1,4 @@
-//! `planner.service_order`, `planner.risk_form`, `planner.following` and `planner.floor_draws` (issue 14), on the real SUMO with the
+//! `planner.service_order`, `planner.risk_form` and `planner.floor_draws` (issue 14), on the real SUMO with the
 //! controller's guard off, each against the other setting.
 //!
 //! Service order: served
@@ -54,22 +54,6 @@ fn conflict_arrival_serves_the_first_at_the_shared_cell() {
 #[test]
 fn pairwise_risk_prices_a_meeting_that_a_third_car_could_join() {
     fixed_against_before("tests/fixtures/scenarios/ce-pairwise-risk.toml", "tests/fixtures/scenarios/ce-pairwise-risk-product.toml", "pairwise");
-}
-
-/// `following = "headway"` (a switch; the default judges by the cells): a follower close
-/// behind its leader on their lane is judged by car following's gap, not by the cells their
-/// steps sweep, so its braking no longer blocks the leader and both go on. Judged by the cells,
-/// at 0.6 s both held and `ce` lost 0.3 s to `fcfs`.
-#[test]
-fn car_following_lets_a_leader_go_on_ahead_of_its_braking_follower() {
-    let fixed = "tests/fixtures/scenarios/ce-following.toml";
-    let fcfs = run_unguarded(fixed, "fcfs").t_total_s.expect("fcfs t_total");
-    let ce = run_unguarded(fixed, "ce");
-    let ce_t = ce.t_total_s.expect("ce t_total");
-    assert!(ce_t <= fcfs + 1e-9, "following: ce {ce_t} s against fcfs {fcfs} s");
-    assert_eq!(ce.occupancy_violations, 0, "following: ce bodies outside their checked cells");
-    let cells = run_unguarded("tests/fixtures/scenarios/ce-following-cells.toml", "ce").t_total_s.expect("t_total, cells");
-    assert!(cells > fcfs + 0.2, "following = cells: ce {cells} s, expected the regression (> fcfs {fcfs} s + 0.2 s)");
 }
 
 /// `floor_draws = false` (the default): the vehicles draw from the recommended trajectories

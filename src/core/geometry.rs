@@ -103,33 +103,6 @@ impl RoutePolyline {
     /// Total length.
     pub fn length(&self) -> Meters { Meters(*self.cum.last().unwrap_or(&0.0)) }
 
-    /// How far from their first points this route and `other` coincide (within a micrometre),
-    /// along both: the stretch two vehicles of one lane drive one behind the other. Zero when the
-    /// first points differ; a common last segment counts up to the shorter of the two.
-    pub fn shared_prefix(&self, other: &RoutePolyline) -> Meters {
-        let same = |a: Point2, b: Point2| a.dist(b).0 <= 1e-6;
-        let (pa, pb) = (&self.points, &other.points);
-        if !same(pa[0], pb[0]) {
-            return Meters(0.0);
-        }
-        let mut i = 1;
-        while i < pa.len() && i < pb.len() && same(pa[i], pb[i]) {
-            i += 1;
-        }
-        if i == pa.len() || i == pb.len() {
-            return Meters(self.cum[i - 1].min(other.cum[i - 1]));
-        }
-        // The routes part at or after vertex i-1: along one line up to the nearer next vertex.
-        let dir = |p: &[Point2]| {
-            let (dx, dy) = ((p[i].x - p[i - 1].x).0, (p[i].y - p[i - 1].y).0);
-            let l = dx.hypot(dy);
-            (dx / l, dy / l)
-        };
-        let (da, db) = (dir(pa), dir(pb));
-        let collinear = (da.0 - db.0).abs() < 1e-9 && (da.1 - db.1).abs() < 1e-9;
-        Meters(if collinear { self.cum[i].min(other.cum[i]) } else { self.cum[i - 1] })
-    }
-
     /// Index of the segment containing arc length `s` (clamped to the polyline).
     fn segment_at(&self, s: f64) -> usize {
         let k = self.cum.partition_point(|&c| c <= s);
@@ -242,19 +215,6 @@ mod tests {
     use super::*;
 
     fn close(a: Point2, x: f64, y: f64) -> bool { (a.x.0 - x).abs() < 1e-9 && (a.y.0 - y).abs() < 1e-9 }
-
-    #[test]
-    fn routes_of_one_lane_share_the_approach() {
-        let g = CrossroadGeometry::default();
-        let straight = crossroad_route(&g, Approach::South, Turn::Straight, 0).unwrap();
-        let right = crossroad_route(&g, Approach::South, Turn::Right, 0).unwrap();
-        let other = crossroad_route(&g, Approach::West, Turn::Straight, 0).unwrap();
-        assert_eq!(straight.shared_prefix(&straight), straight.length());
-        let s = straight.shared_prefix(&right).0;
-        assert_eq!(s, right.shared_prefix(&straight).0);
-        assert!((s - box_entry_along(&g).0).abs() < 1e-6, "shared {s} m, box entry {} m", box_entry_along(&g).0);
-        assert_eq!(straight.shared_prefix(&other), Meters(0.0));
-    }
 
     #[test]
     fn lane_centrelines_match_the_convention() {

@@ -29,7 +29,7 @@ use super::refine::{RefineOptions, Refinement, Refiner, StartState};
 use super::motion::{track_to_a_middle, AlongMotion, AlongStart, MotionLimits, RefShape, Reference};
 use super::occupancy::{BodyRaster, Footprints, END_TOLERANCE_CELLS};
 use super::risk::LibraryFootprints;
-use super::settings::{FollowingRule, MotionModel, Recommendation, ServiceOrder};
+use super::settings::{MotionModel, Recommendation, ServiceOrder};
 use super::ce::efficient::{MoveRules, Preferred};
 use super::geometry::{box_entry_along, crossroad_route, GeometryError, RoutePolyline};
 use super::grid::{Grid, GridError, GridPath, Projection};
@@ -37,7 +37,7 @@ use super::ids::{Cell, VehicleId};
 use super::library::{library_size_bound, preferences_into, Preferences, TrajectoryLibrary, MAX_LIBRARY};
 use super::risk::{LibraryCells, RiskMap};
 use super::priority::{earliest_arrival, precedence_order, priority_order, PriorityKey};
-use super::sample::{cycle_rng, sample_profile, Following, SafetyReport, SampleKind, SampleVehicle};
+use super::sample::{cycle_rng, sample_profile, SafetyReport, SampleKind, SampleVehicle};
 use super::settings::{Approach, CrossroadGeometry, EfficiencyUnit, InvalidSetting, PlannerSettings, Preference, Turn, VehicleLimits};
 use super::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 use serde::Serialize;
@@ -354,9 +354,6 @@ pub struct Planner {
     rasters: Vec<BodyRaster>,
     motions: Vec<Vec<AlongMotion>>,
     foot: Vec<Footprints>,
-    /// `following = "headway"`: per pair of planned vehicles of one approach, how far their
-    /// routes coincide (m; 0 otherwise), row per vehicle.
-    shared: Vec<Vec<f64>>,
     /// Each vehicle's executed motion of the last cycle (cycle time, motion): its fallback.
     prev_motion: HashMap<VehicleId, (Seconds, AlongMotion)>,
     /// Scratch: the recommendation without its floor (`floor_draws = false`), one row per vehicle.
@@ -522,7 +519,6 @@ impl Planner {
             recommended: HashMap::new(),
             rasters: Vec::new(),
             motions: Vec::new(),
-            shared: Vec::new(),
             draw_p: Vec::new(),
             foot: Vec::new(),
             prev_motion: HashMap::new(),
@@ -789,11 +785,6 @@ impl Planner {
         if !self.settings.floor_draws {
             recommended_only(&p, self.settings.epsilon, &mut self.draw_p);
         }
-        let following = body && self.settings.following == FollowingRule::Headway;
-        if following {
-            self.shared_stretches(snapshot, &planned);
-        }
-        let (headway, gap_lengths) = (self.settings.following_headway_s.0, self.settings.following_min_gap_lengths);
         let sv: Vec<SampleVehicle<'_>> = planned
             .iter()
             .enumerate()
@@ -806,17 +797,6 @@ impl Planner {
                 rank: ranks[j],
                 foot: if body { Some(&self.foot[j]) } else { None },
                 prefer: Some(&self.prefs[j].p0[..]),
-                following: following.then(|| {
-                    let lim = &snapshot.vehicles[i].limits;
-                    Following {
-                        motions: &self.motions[j],
-                        shared: &self.shared[j],
-                        half_length: 0.5 * lim.length_m.0,
-                        min_gap: gap_lengths * lim.length_m.0,
-                        headway,
-                        decel: lim.max_decel_mps2.0,
-                    }
-                }),
             })
             .collect();
         let mut rng = cycle_rng(self.seed, self.cycle);
@@ -994,22 +974,6 @@ impl Planner {
             for m in motions.iter() {
                 f.push_motion(m, raster);
             }
-        }
-    }
-
-    /// `following = "headway"`: for each pair of planned vehicles of one approach, how far their
-    /// routes coincide from their first points ([`RoutePolyline::shared_prefix`]).
-    fn shared_stretches(&mut self, snapshot: &Snapshot, planned: &[usize]) {
-        let k = planned.len();
-        self.shared.resize_with(k.max(self.shared.len()), Vec::new);
-        for (j, &i) in planned.iter().enumerate() {
-            let row = &mut self.shared[j];
-            row.clear();
-            let v = &snapshot.vehicles[i];
-            row.extend(planned.iter().map(|&o| {
-                let w = &snapshot.vehicles[o];
-                if o == i || w.approach != v.approach { 0.0 } else { v.route.shared_prefix(&w.route).0 }
-            }));
         }
     }
 

@@ -38,7 +38,6 @@
 //! vehicle keep a conflict-free trajectory unless a vehicle stands in its way.
 
 use super::ids::Cell;
-use super::motion::AlongMotion;
 use super::occupancy::{share_a_cell, Footprints};
 use super::settings::Approach;
 use rand::{RngExt, SeedableRng};
@@ -79,41 +78,6 @@ pub struct SampleVehicle<'a> {
     /// Tie-break among equally probable trajectories in the deterministic resolution (larger
     /// first; e.g. the vehicle's own preference `p0`); `None`: the library order.
     pub prefer: Option<&'a [f64]>,
-    /// Car following on a shared lane (`planner.following = "headway"`, with `foot`): where two
-    /// vehicles' routes coincide, their motions are judged by the gap between their bodies
-    /// instead of by the cells their steps sweep ([`Following`]); `None`: the cells.
-    pub following: Option<Following<'a>>,
-}
-
-/// One vehicle's car-following view for the safety layer (`planner.following = "headway"`).
-///
-/// Two vehicles whose routes start on the same lane drive one behind the other, in one
-/// along-route coordinate, up to where the routes part. There the cell rule is blind to time
-/// inside a step: a step's footprint is the whole range its body sweeps, so a leader's rear
-/// leaving a cell early in a step and its follower's front entering it late in the same step
-/// "share" the cell, and a follower one cell behind its leader at the same speed conflicts with
-/// it, as does a follower braking behind a leader at full speed. On the shared stretch the rule
-/// is instead the one SUMO's car following keeps (Krauss, the vType's `minGap` and `tau`): at
-/// every motion sample the bumper gap `g` must cover `min_gap + v_f·headway + (v_f² − v_l²)/(2·b)`
-/// (`v_f`, `b`: the follower's speed and deceleration, `v_l` the leader's), less the deficit the
-/// pair already has now, so the plan is one the simulator's car following executes as planned.
-/// Once the follower's front has passed the end of the shared stretch (where the routes part),
-/// the cells judge the step.
-#[derive(Debug, Clone, Copy)]
-pub struct Following<'a> {
-    /// The motion of each option, in the order of the footprint rows (library, then fallback).
-    pub motions: &'a [AlongMotion],
-    /// Per vehicle of the sample (by index): the along-route distance from the route start up to
-    /// which its route and this one coincide, in metres (0: no shared stretch).
-    pub shared: &'a [f64],
-    /// Half the body length, in metres.
-    pub half_length: f64,
-    /// Smallest bumper gap to a leader, in metres (SUMO's `minGap`).
-    pub min_gap: f64,
-    /// Time headway to a leader, in seconds (SUMO's `tau`).
-    pub headway: f64,
-    /// Deceleration the follower brakes with, in m/s² (> 0).
-    pub decel: f64,
 }
 
 /// How a vehicle's trajectory was chosen.
@@ -149,9 +113,6 @@ pub enum ConflictKind {
     Swept,
     /// The two bodies cover a common cell during the same step (`motion = "body"`).
     Body,
-    /// A follower closer to its leader on their shared lane than car following allows
-    /// ([`Following`]).
-    Following,
 }
 
 /// A conflict of a joint sample.
@@ -247,21 +208,7 @@ pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>,
         // leader is one). Across approaches every shared cell is.
         let same = va.approach == vb.approach;
         let (a0, b0) = (fa.get(ka, 0), fb.get(kb, 0));
-        let queue = match (va.following, vb.following) {
-            (Some(qa), Some(qb)) if same => FollowPair::new(&qa, ka, &qb, kb, ib),
-            _ => None,
-        };
         for t in 1..n {
-            if let Some(q) = &queue {
-                match q.step(t, n) {
-                    StepJudge::Clear => continue,
-                    StepJudge::TooClose => {
-                        let cell = fb.get(kb, t).first().or(fa.get(ka, t).first()).copied().unwrap_or(Cell::new(0, 0));
-                        return Some(Conflict { a: ia, b: ib, t, cell, kind: ConflictKind::Following, d: (off(va, ca, t), off(vb, cb, t)) });
-                    }
-                    StepJudge::Cells => {}
-                }
-            }
             let (ra, rb) = (fa.get(ka, t), fb.get(kb, t));
             let hit = if same {
                 ra.iter().copied().find(|c| rb.binary_search(c).is_ok() && !(a0.binary_search(c).is_ok() && b0.binary_search(c).is_ok()))
@@ -296,67 +243,6 @@ pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>,
         }
     }
     None
-}
-
-/// The car-following judgement of one pair of options ([`Following`]).
-struct FollowPair<'a> {
-    lead: &'a AlongMotion,
-    follow: &'a AlongMotion,
-    /// End of the shared stretch, m.
-    shared: f64,
-    /// Half lengths of the leader and the follower, m.
-    halves: (f64, f64),
-    min_gap: f64,
-    headway: f64,
-    decel: f64,
-    /// The shortfall the pair has now (≥ 0), m.
-    deficit0: f64,
-}
-
-/// What car following says about one grid step of a pair.
-enum StepJudge {
-    /// Both on the shared stretch, far enough apart.
-    Clear,
-    /// Both on the shared stretch, too close.
-    TooClose,
-    /// A front has passed the shared stretch: the cells judge.
-    Cells,
-}
-
-impl<'a> FollowPair<'a> {
-    fn new(qa: &Following<'a>, ka: usize, qb: &Following<'a>, kb: usize, ib: usize) -> Option<FollowPair<'a>> {
-        let shared = qa.shared.get(ib).copied().unwrap_or(0.0);
-        let (ma, mb) = (qa.motions.get(ka)?, qb.motions.get(kb)?);
-        if shared <= 0.0 || ma.s.is_empty() || mb.s.is_empty() || ma.per_step != mb.per_step || (ma.h - mb.h).abs() > 1e-9 {
-            return None;
-        }
-        let (lead, follow, ql, qf) = if ma.s[0] >= mb.s[0] { (ma, mb, qa, qb) } else { (mb, ma, qb, qa) };
-        let mut p = FollowPair { lead, follow, shared, halves: (ql.half_length, qf.half_length), min_gap: qf.min_gap, headway: qf.headway, decel: qf.decel.max(1e-6), deficit0: 0.0 };
-        p.deficit0 = p.shortfall(0).max(0.0);
-        Some(p)
-    }
-
-    /// Required gap minus the gap at sample `i` (held at each motion's end), m.
-    fn shortfall(&self, i: usize) -> f64 {
-        let at = |m: &AlongMotion| { let k = i.min(m.s.len() - 1); (m.s[k], m.v[k]) };
-        let ((sl, vl), (sf, vf)) = (at(self.lead), at(self.follow));
-        let gap = sl - sf - self.halves.0 - self.halves.1;
-        let need = self.min_gap + vf * self.headway + ((vf * vf - vl * vl) / (2.0 * self.decel)).max(0.0);
-        need - gap
-    }
-
-    fn step(&self, t: usize, n: usize) -> StepJudge {
-        let ps = self.lead.per_step.max(1);
-        let len = self.lead.s.len().max(self.follow.s.len());
-        let i1 = if t + 1 >= n { len - 1 } else { (t * ps).min(len - 1) };
-        // The follower's front past the shared stretch: the routes part there, the cells judge.
-        let front = |m: &AlongMotion| m.s[i1.min(m.s.len() - 1)];
-        if front(self.follow) + self.halves.1 > self.shared {
-            return StepJudge::Cells;
-        }
-        let i0 = ((t - 1) * ps).min(len - 1);
-        if (i0 + 1..=i1).any(|i| self.shortfall(i) > self.deficit0 + 1e-6) { StepJudge::TooClose } else { StepJudge::Clear }
-    }
 }
 
 /// All conflicting pairs of a profile (first conflict of each pair), ordered by `(t, a, b)`.
@@ -492,60 +378,6 @@ mod tests {
         assert_eq!(draw_index(&p, 0.21), 1);
         assert_eq!(draw_index(&p, 0.71), 2);
         assert_eq!(draw_index(&p, 0.999999), 2);
-    }
-
-    /// A motion at constant acceleration `a` from `(s, v)`, speed kept in `[0, 1]`, 12 samples
-    /// per 0.3 s step, `steps` steps.
-    fn motion(s: f64, v: f64, a: f64, steps: usize) -> AlongMotion {
-        let (per_step, h) = (12, 0.3 / 12.0);
-        let mut m = AlongMotion { h, per_step, checked_steps: steps, s: vec![s], v: vec![v], a: vec![a] };
-        for _ in 0..steps * per_step {
-            let (s0, v0) = (*m.s.last().unwrap(), *m.v.last().unwrap());
-            let v1 = (v0 + a * h).clamp(0.0, 1.0);
-            m.s.push(s0 + 0.5 * (v0 + v1) * h);
-            m.v.push(v1);
-            m.a.push(a);
-        }
-        m
-    }
-
-    fn view<'a>(motions: &'a [AlongMotion], shared: &'a [f64]) -> Following<'a> {
-        Following { motions, shared, half_length: 0.15, min_gap: 0.06, headway: 0.5, decel: 2.0 }
-    }
-
-    #[test]
-    fn following_judges_the_bumper_gap_on_the_shared_lane() {
-        // random-lab-28 at 0.6 s: the leader at 1 m/s, its follower 0.405 m behind at 0.82 m/s.
-        let lead = [motion(1.623, 1.0, 0.0, 8)];
-        let brake = [motion(0.918, 0.82, -1.0, 8)];
-        let speed_up = [motion(0.918, 0.82, 1.0, 8)];
-        let shared = [10.0, 10.0];
-        let (ql, qb, qu) = (view(&lead, &shared), view(&brake, &shared), view(&speed_up, &shared));
-        // The follower braking never closes in: no step is too close (the cells, whole-step
-        // sweeps, had this pair share a cell).
-        let p = FollowPair::new(&qb, 0, &ql, 0, 0).unwrap();
-        assert!((p.deficit0 - (0.06 + 0.82 * 0.5 - 0.405)).abs() < 1e-9, "deficit now {}", p.deficit0);
-        assert!((1..8).all(|t| matches!(p.step(t, 8), StepJudge::Clear)));
-        // The same follower speeding up to the leader's 1 m/s needs 0.56 m and has 0.4 m.
-        let p = FollowPair::new(&qu, 0, &ql, 0, 0).unwrap();
-        assert!((1..8).any(|t| matches!(p.step(t, 8), StepJudge::TooClose)));
-        // Either order of the two vehicles: the leader is the one ahead.
-        let p = FollowPair::new(&ql, 0, &qu, 0, 1).unwrap();
-        assert!((1..8).any(|t| matches!(p.step(t, 8), StepJudge::TooClose)));
-    }
-
-    #[test]
-    fn following_leaves_the_cells_to_judge_where_the_routes_part() {
-        let lead = [motion(1.623, 1.0, 0.0, 8)];
-        let follow = [motion(0.918, 0.82, 1.0, 8)];
-        // The routes part 1.3 m along: the follower's front (1.068 m now) passes it in step 1.
-        let shared = [1.3, 1.3];
-        let (ql, qf) = (view(&lead, &shared), view(&follow, &shared));
-        let p = FollowPair::new(&qf, 0, &ql, 0, 0).unwrap();
-        assert!(matches!(p.step(2, 8), StepJudge::Cells));
-        // No shared stretch: no car following at all.
-        let none = [0.0, 0.0];
-        assert!(FollowPair::new(&view(&follow, &none), 0, &view(&lead, &none), 0, 0).is_none());
     }
 
     #[test]

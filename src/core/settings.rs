@@ -55,21 +55,6 @@ pub enum RiskForm {
     Pairwise,
 }
 
-/// How the safety layer judges two vehicles on one lane (`planner.following`; `motion = "body"`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FollowingRule {
-    /// Default: the cells only: the two bodies may not cover a common cell in one step's sweep
-    /// (a cell of a queue shared now may stay shared).
-    #[default]
-    Cells,
-    /// Beyond the cells (README "Where ceim differs": "Car following"): where two routes
-    /// coincide, the bumper gap at every motion sample must keep car following's distance
-    /// (`core::sample::Following`: SUMO's Krauss rule with the vType's `minGap` and `tau`); past
-    /// the shared stretch the cells judge.
-    Headway,
-}
-
 /// What the IM checks and the vehicles execute (`planner.motion`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -229,16 +214,6 @@ pub struct PlannerSettings {
     /// safety layer: `conflict-arrival` (default: first to reach a shared box cell first) or
     /// `nearest` (nearest to the box first) ([`ServiceOrder`]).
     pub service_order: ServiceOrder,
-    /// How the safety layer judges two vehicles on one lane: `cells` (default: the cells their
-    /// steps sweep) or `headway` (car following's gap where their routes coincide)
-    /// ([`FollowingRule`]).
-    pub following: FollowingRule,
-    /// Time headway of car following under `following = "headway"`, in seconds (≥ 0; SUMO's
-    /// `tau` in the vTypes ceim writes: 0.5).
-    pub following_headway_s: Seconds,
-    /// Smallest bumper gap under `following = "headway"`, in vehicle lengths (≥ 0; SUMO's
-    /// `minGap` in the vTypes ceim writes: a fifth of the length).
-    pub following_min_gap_lengths: f64,
     /// Work budget of the CE solver per planning cycle, in solver evaluations (one candidate
     /// point of its pure-profile search; an interior-point iteration counts as several,
     /// `core::ce::ipm_iteration_cost`); deterministic, never wall-clock. When it runs out the
@@ -274,9 +249,6 @@ impl Default for PlannerSettings {
             recommendation: Recommendation::RightOfWay,
             yield_risk: YieldRisk::Whole,
             service_order: ServiceOrder::ConflictArrival,
-            following: FollowingRule::Cells,
-            following_headway_s: Seconds(0.5),
-            following_min_gap_lengths: 0.2,
             ce_budget: DEFAULT_CE_BUDGET,
         }
     }
@@ -303,12 +275,6 @@ impl PlannerSettings {
         )?;
         check(self.bezier_degree >= 4 && self.bezier_degree <= 9, &f("bezier_degree"), "must be in 4..=9")?;
         check(self.max_jerk_mps3.is_finite() && self.max_jerk_mps3 > 0.0, &f("max_jerk_mps3"), "must be > 0")?;
-        check(self.following_headway_s.0.is_finite() && self.following_headway_s.0 >= 0.0, &f("following_headway_s"), "must be >= 0")?;
-        check(
-            self.following_min_gap_lengths.is_finite() && self.following_min_gap_lengths >= 0.0,
-            &f("following_min_gap_lengths"),
-            "must be >= 0",
-        )?;
         check(
             self.ce_budget == 0 || (100..=1_000_000_000).contains(&self.ce_budget),
             &f("ce_budget"),
