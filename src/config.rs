@@ -434,7 +434,7 @@ impl Scenario {
     /// without `[planner]`"): cells as wide as a lane, the grid step `cell / v_max` (one cell per
     /// step is the top speed of the slowest vehicle type), replanning once per step, a horizon
     /// that covers stopping from top speed at the planner's braking (half the deceleration) plus
-    /// the box and a car (8 to 12 points), and the run-through settings of the scenario files
+    /// the box and a car, and one step more (8 to 14 points), and the run-through settings of the scenario files
     /// (`clear_box`, `even_runs`, `yield_risk = "above-floor"`).
     pub fn scale_planner(&self) -> PlannerSettings {
         let g = &self.geometry;
@@ -449,7 +449,7 @@ impl Scenario {
         }
         let step = cell / v;
         let need = v * v / d + 2.0 * g.lanes_per_direction as f64 * cell + len;
-        let n = ((need / cell).ceil() as u32 + 1).clamp(8, 12);
+        let n = ((need / cell).ceil() as u32 + 2).clamp(8, 14);
         PlannerSettings {
             cell_size_m: Meters(cell),
             step_s: Seconds(step),
@@ -693,7 +693,7 @@ mod tests {
         // Road scale: 5 m cells at 13.89 m/s, 12 points; fcfs on its 1 s grid as in the road files.
         let road = "name = 'road'\n[geometry]\nlane_width_m = 5.0\narm_length_m = 100.0\ncontrol_zone_m = 60.0\n[vtypes.car]\nlength_m = 5.0\nwidth_m = 1.8\nmax_speed_mps = 13.89\nmax_accel_mps2 = 2.6\nmax_decel_mps2 = 4.5\n";
         let r = Scenario::parse(road).unwrap();
-        assert!((r.planner.step_s.0 - 5.0 / 13.89).abs() < 1e-12 && r.planner.horizon_steps == 12, "{:?}", r.planner);
+        assert!((r.planner.step_s.0 - 5.0 / 13.89).abs() < 1e-12 && r.planner.horizon_steps == 14, "{:?}", r.planner);
         assert_eq!((r.fcfs.step_s, r.fcfs.horizon_steps), (Some(Seconds(1.0)), Some(6)));
         r.validate().unwrap();
         // A file with `[planner]` keeps the defaults for what it leaves out; the paper profile

@@ -177,7 +177,7 @@ pub struct PlannerSettings {
     pub ce_warm_start: bool,
     /// Whether a vehicle's draw may land on a trajectory that the recommendation holds at eq.
     /// (11)'s floor `epsilon` (on/off). On: the paper's sampling from `p` as it is (with 34 lab /
-    /// 233 road trajectories, `k·epsilon` = 0.3 % / 2.3 % per vehicle and cycle of a trajectory
+    /// 610 road trajectories, `k·epsilon` = 0.3 % / 6.1 % per vehicle and cycle of a trajectory
     /// the IM did not recommend), and the safety layer's redraws search the whole library at
     /// random. Off (default, beyond the paper): draws and redraws are from the recommended
     /// trajectories only (those above the floor; `p` renormalised over them), and a conflict
