@@ -434,7 +434,8 @@ impl Scenario {
     /// without `[planner]`"): cells as wide as a lane, the grid step `cell / v_max` (one cell per
     /// step is the top speed of the slowest vehicle type), replanning once per step, a horizon
     /// that covers stopping from top speed at the planner's braking (half the deceleration) plus
-    /// the box and a car, and one step more (8 to 14 points), and the run-through settings of the scenario files
+    /// the box and a car, and one step more (10 to 14 points: the lab files' 10, the road files'
+    /// 14), and the run-through settings of the scenario files
     /// (`clear_box`, `even_runs`, `yield_risk = "above-floor"`).
     pub fn scale_planner(&self) -> PlannerSettings {
         let g = &self.geometry;
@@ -449,7 +450,7 @@ impl Scenario {
         }
         let step = cell / v;
         let need = v * v / d + 2.0 * g.lanes_per_direction as f64 * cell + len;
-        let n = ((need / cell).ceil() as u32 + 2).clamp(8, 14);
+        let n = ((need / cell).ceil() as u32 + 2).clamp(10, 14);
         PlannerSettings {
             cell_size_m: Meters(cell),
             step_s: Seconds(step),
