@@ -688,10 +688,10 @@ mod tests {
         let lab = Scenario::parse("name = 'lab'\n[geometry]\nlane_width_m = 0.3\n").unwrap();
         let p = &lab.planner;
         assert!((p.step_s.0 - 0.3).abs() < 1e-12 && p.planning_period_s == p.step_s && p.cell_size_m.0 == 0.3, "{p:?}");
-        assert_eq!((p.horizon_steps, p.clear_box, p.even_runs, p.yield_risk), (8, true, true, crate::core::ce::efficient::YieldRisk::AboveFloor));
+        assert_eq!((p.horizon_steps, p.clear_box, p.even_runs, p.yield_risk), (10, true, true, crate::core::ce::efficient::YieldRisk::AboveFloor));
         assert_eq!(lab.fcfs, FcfsSettings::default(), "fcfs on the planner's grid at lab scale");
         lab.validate().unwrap();
-        // Road scale: 5 m cells at 13.89 m/s, 12 points; fcfs on its 1 s grid as in the road files.
+        // Road scale: 5 m cells at 13.89 m/s, 14 points; fcfs on its 1 s grid as in the road files.
         let road = "name = 'road'\n[geometry]\nlane_width_m = 5.0\narm_length_m = 100.0\ncontrol_zone_m = 60.0\n[vtypes.car]\nlength_m = 5.0\nwidth_m = 1.8\nmax_speed_mps = 13.89\nmax_accel_mps2 = 2.6\nmax_decel_mps2 = 4.5\n";
         let r = Scenario::parse(road).unwrap();
         assert!((r.planner.step_s.0 - 5.0 / 13.89).abs() < 1e-12 && r.planner.horizon_steps == 14, "{:?}", r.planner);
