@@ -499,6 +499,7 @@ impl Scenario {
             p.floor_draws = true;
             p.service_order = crate::core::settings::ServiceOrder::Nearest;
             p.risk_form = crate::core::settings::RiskForm::Product;
+            p.keep_gap = false;
             self.controller.guard = false;
         }
     }

@@ -94,7 +94,7 @@ fn lib_for(approach: Approach, offset_cells: f64, m: u32, n: u32) -> Lib {
 fn views(libs: &[Lib]) -> Vec<SampleVehicle<'_>> {
     libs.iter()
         .enumerate()
-        .map(|(k, l)| SampleVehicle { approach: l.approach, p: &l.p, cells: &l.cells, offsets: &l.offsets, horizon: l.n, rank: k as u32, foot: None, prefer: None })
+        .map(|(k, l)| SampleVehicle { approach: l.approach, p: &l.p, cells: &l.cells, offsets: &l.offsets, horizon: l.n, rank: k as u32, foot: None, prefer: None, queue: None })
         .collect()
 }
 

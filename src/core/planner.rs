@@ -796,6 +796,10 @@ impl Planner {
                 horizon: self.libs[j].horizon(),
                 rank: ranks[j],
                 foot: if body { Some(&self.foot[j]) } else { None },
+                queue: (body && self.settings.keep_gap).then(|| {
+                    let front_at_box = out[i].path.as_ref().and_then(|p| self.box_span(p)).map_or(f64::INFINITY, |(_, (s_in, _))| s_in);
+                    (&self.motions[j][..], front_at_box - 0.5 * snapshot.vehicles[i].limits.length_m.0)
+                }),
                 prefer: Some(&self.prefs[j].p0[..]),
             })
             .collect();

@@ -14,6 +14,10 @@
 //!   vehicle enters it in the same step would overlap in continuous space. Vehicles from the same
 //!   approach may follow each other cell by cell (car following).
 //!
+//! With body footprints (`motion = "body"`), two choices conflict when their bodies share a cell
+//! in one grid step's sweep; for two vehicles of one approach, not when they keep their gap
+//! ([`SampleVehicle::queue`], `planner.keep_gap`).
+//!
 //! Resolution, deterministic for a seed:
 //! 1. up to [`MAX_REDRAWS`] rounds: redraw every vehicle involved in a conflict (ascending vehicle
 //!    order) from its own `p`, the other vehicles fixed — rejection sampling from the product of
@@ -38,6 +42,7 @@
 //! vehicle keep a conflict-free trajectory unless a vehicle stands in its way.
 
 use super::ids::Cell;
+use super::motion::AlongMotion;
 use super::occupancy::{share_a_cell, Footprints};
 use super::settings::Approach;
 use rand::{RngExt, SeedableRng};
@@ -78,6 +83,13 @@ pub struct SampleVehicle<'a> {
     /// Tie-break among equally probable trajectories in the deterministic resolution (larger
     /// first; e.g. the vehicle's own preference `p0`); `None`: the library order.
     pub prefer: Option<&'a [f64]>,
+    /// A queue keeping its gap (`planner.keep_gap`, with `foot`): the motion of each option (the
+    /// footprint rows' order) and the centre's along-route position at which its front reaches
+    /// the box (m).
+    /// Two vehicles of one approach whose cells conflict do not, if the follower stays before
+    /// its box entry and the gap between them never shrinks below the gap they have now
+    /// ([`keeps_its_gap`]).
+    pub queue: Option<(&'a [AlongMotion], f64)>,
 }
 
 /// How a vehicle's trajectory was chosen.
@@ -216,6 +228,9 @@ pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>,
                 share_a_cell(ra, rb)
             };
             if let Some(cell) = hit {
+                if same && keeps_its_gap(va, ka, vb, kb) {
+                    return None;
+                }
                 return Some(Conflict { a: ia, b: ib, t, cell, kind: ConflictKind::Body, d: (off(va, ca, t), off(vb, cb, t)) });
             }
         }
@@ -243,6 +258,27 @@ pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>,
         }
     }
     None
+}
+
+/// Whether two vehicles of one approach driving options `ka`, `kb` keep their gap
+/// ([`SampleVehicle::queue`]): the one behind now stays before its box entry, and the one ahead
+/// is never less far ahead of it (along their routes, at every motion sample; a motion is held
+/// at its end, or goes on at its last speed when it leaves) than now.
+fn keeps_its_gap(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize) -> bool {
+    let (Some((qa, _)), Some((qb, _))) = (va.queue, vb.queue) else { return false };
+    let (Some(ma), Some(mb)) = (qa.get(ka), qb.get(kb)) else { return false };
+    if ma.s.is_empty() || mb.s.is_empty() || (ma.h - mb.h).abs() > 1e-12 {
+        return false;
+    }
+    let ((lead, _), (foll, fv)) = if ma.s[0] >= mb.s[0] { ((ma, va), (mb, vb)) } else { ((mb, vb), (ma, va)) };
+    let entry = fv.queue.map_or(f64::NEG_INFINITY, |q| q.1);
+    let at = |m: &AlongMotion, i: usize| {
+        let n = m.s.len() - 1;
+        if i <= n { m.s[i] } else { m.s[n] + m.v[n] * m.h * (i - n) as f64 }
+    };
+    let gap0 = lead.s[0] - foll.s[0];
+    let len = lead.s.len().max(foll.s.len());
+    (0..len).all(|i| at(foll, i) < entry && at(lead, i) - at(foll, i) >= gap0 - 1e-9)
 }
 
 /// All conflicting pairs of a profile (first conflict of each pair), ordered by `(t, a, b)`.
@@ -378,6 +414,44 @@ mod tests {
         assert_eq!(draw_index(&p, 0.21), 1);
         assert_eq!(draw_index(&p, 0.71), 2);
         assert_eq!(draw_index(&p, 0.999999), 2);
+    }
+
+    /// A motion at constant acceleration `a` from `(s, v)`, speed kept in `[0, 1]`, 12 samples
+    /// per 0.3 s step over 8 steps.
+    fn motion(s: f64, v: f64, a: f64) -> AlongMotion {
+        let (per_step, h) = (12, 0.3 / 12.0);
+        let mut m = AlongMotion { h, per_step, checked_steps: 8, s: vec![s], v: vec![v], a: vec![a] };
+        for _ in 0..8 * per_step {
+            let (s0, v0) = (*m.s.last().unwrap(), *m.v.last().unwrap());
+            let v1 = (v0 + a * h).clamp(0.0, 1.0);
+            m.s.push(s0 + 0.5 * (v0 + v1) * h);
+            m.v.push(v1);
+            m.a.push(a);
+        }
+        m
+    }
+
+    fn queued<'a>(motions: &'a [AlongMotion], front_at_box: f64) -> SampleVehicle<'a> {
+        SampleVehicle { approach: Approach::South, p: &[], cells: &[], offsets: &[], horizon: 9, rank: 0, foot: None, prefer: None, queue: Some((motions, front_at_box)) }
+    }
+
+    #[test]
+    fn a_queue_that_keeps_its_gap_does_not_conflict() {
+        // random-lab-28 at 0.6 s: the leader at 1 m/s, its follower 0.7 m behind (centres) at
+        // 0.82 m/s; the leader's box entry is far ahead, the follower's 3.0 m along.
+        let lead = [motion(1.623, 1.0, 0.0)];
+        let (brake, hold_speed, catch_up) = ([motion(0.918, 0.82, -1.0)], [motion(0.918, 0.82, 0.0)], [motion(0.918, 0.82, 1.0)]);
+        let l = queued(&lead, 10.0);
+        // Braking or holding its speed, the follower never closes in: no conflict, either order.
+        assert!(keeps_its_gap(&queued(&brake, 3.0), 0, &l, 0) && keeps_its_gap(&l, 0, &queued(&brake, 3.0), 0));
+        assert!(keeps_its_gap(&queued(&hold_speed, 3.0), 0, &l, 0));
+        // Speeding up to the leader's 1 m/s it closes in: the cells judge.
+        assert!(!keeps_its_gap(&queued(&catch_up, 3.0), 0, &l, 0));
+        // A follower whose motion reaches its box entry: the cells judge.
+        assert!(!keeps_its_gap(&queued(&hold_speed, 2.0), 0, &l, 0));
+        // Without the queue view (keep_gap off): the cells judge.
+        let plain = SampleVehicle { queue: None, ..queued(&brake, 3.0) };
+        assert!(!keeps_its_gap(&plain, 0, &l, 0));
     }
 
     #[test]

@@ -214,6 +214,14 @@ pub struct PlannerSettings {
     /// safety layer: `conflict-arrival` (default: first to reach a shared box cell first) or
     /// `nearest` (nearest to the box first) ([`ServiceOrder`]).
     pub service_order: ServiceOrder,
+    /// A queue may keep its gap (beyond the paper; on by default, `motion = "body"` only): two
+    /// vehicles of one approach whose cells conflict do not, if the one behind stays before its
+    /// box entry and the gap between them (along their routes, at every motion sample) never
+    /// shrinks below the gap they have now (`core::sample::SampleVehicle::queue`). The cells a
+    /// grid step sweeps cannot tell a leader's rear leaving a cell early in the step from its
+    /// follower's front entering it late: without it a follower one cell behind at the same
+    /// speed conflicted with its leader, and a follower's hold could block the leader too.
+    pub keep_gap: bool,
     /// Work budget of the CE solver per planning cycle, in solver evaluations (one candidate
     /// point of its pure-profile search; an interior-point iteration counts as several,
     /// `core::ce::ipm_iteration_cost`); deterministic, never wall-clock. When it runs out the
@@ -249,6 +257,7 @@ impl Default for PlannerSettings {
             recommendation: Recommendation::RightOfWay,
             yield_risk: YieldRisk::Whole,
             service_order: ServiceOrder::ConflictArrival,
+            keep_gap: true,
             ce_budget: DEFAULT_CE_BUDGET,
         }
     }

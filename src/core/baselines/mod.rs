@@ -144,7 +144,7 @@ impl Prepared {
     /// The sampling view of this vehicle with probabilities `p` (for the conflict rules; the
     /// baselines do not use the safety layer, so `rank` is 0).
     pub fn view<'a>(&'a self, v: &VehicleState, p: &'a [f64]) -> SampleVehicle<'a> {
-        SampleVehicle { approach: v.approach, p, cells: &self.cells, offsets: &self.offsets, horizon: self.lib.horizon(), rank: 0, foot: None, prefer: None }
+        SampleVehicle { approach: v.approach, p, cells: &self.cells, offsets: &self.offsets, horizon: self.lib.horizon(), rank: 0, foot: None, prefer: None, queue: None }
     }
     /// Cells of trajectory `k` (or of the hold for `None`).
     pub fn trajectory_cells(&self, k: Option<usize>) -> Vec<Cell> {
