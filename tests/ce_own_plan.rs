@@ -1,4 +1,4 @@
-//! `planner.service_order`, `planner.risk_form` and `planner.floor_draws` (issue 14), on the real SUMO with the
+//! `planner.service_order`, `planner.risk_form`, `planner.keep_gap` and `planner.floor_draws` (issue 14), on the real SUMO with the
 //! controller's guard off, each against the other setting.
 //!
 //! Service order: served
@@ -54,6 +54,21 @@ fn conflict_arrival_serves_the_first_at_the_shared_cell() {
 #[test]
 fn pairwise_risk_prices_a_meeting_that_a_third_car_could_join() {
     fixed_against_before("tests/fixtures/scenarios/ce-pairwise-risk.toml", "tests/fixtures/scenarios/ce-pairwise-risk-product.toml", "pairwise");
+}
+
+/// `keep_gap = true` (the default): a follower close behind its leader that keeps its gap does
+/// not conflict with it, so its braking no longer blocks the leader; judged by the cells only,
+/// both cars held at 0 s and `ce` lost 0.9 s to `fcfs`.
+#[test]
+fn a_queue_keeping_its_gap_lets_the_leader_go_on() {
+    let fixed = "tests/fixtures/scenarios/ce-keep-gap.toml";
+    let fcfs = run_unguarded(fixed, "fcfs").t_total_s.expect("fcfs t_total");
+    let ce = run_unguarded(fixed, "ce");
+    let ce_t = ce.t_total_s.expect("ce t_total");
+    assert!(ce_t <= fcfs + 1e-9, "keep_gap: ce {ce_t} s against fcfs {fcfs} s");
+    assert_eq!(ce.occupancy_violations, 0, "keep_gap: ce bodies outside their checked cells");
+    let off = run_unguarded("tests/fixtures/scenarios/ce-keep-gap-off.toml", "ce").t_total_s.expect("t_total, keep_gap off");
+    assert!(off > fcfs + 0.5, "keep_gap = false: ce {off} s, expected the regression (> fcfs {fcfs} s + 0.5 s)");
 }
 
 /// `floor_draws = false` (the default): the vehicles draw from the recommended trajectories
