@@ -7,7 +7,7 @@
 //! `fcfs`; served nearest-first (`nearest`, the order before) the same vehicles are slower than
 //! `fcfs` — the regression: the nearer car's conflict cell was its second box cell, the farther
 //! car got there first, yielded anyway and waited 2 s at its stop line (9.10 s against 6.55 s
-//! when it was found, with floor draws; 8.85 s against 6.40 s served by arrival now).
+//! when it was found, with floor draws; 7.65 s against 6.20 s served by arrival now).
 
 #[path = "closed_loop_support/mod.rs"]
 mod closed_loop_support;
