@@ -264,6 +264,22 @@ impl AlongMotion {
         (s, (v0 + a0 * tau + 0.5 * j * tau * tau).max(0.0), a0 + j * tau)
     }
 
+    /// `(s, v)` at time `t` from now, also after the samples: held at the end (at rest), or
+    /// extrapolated at its final speed when the motion is `leaving` the control zone (goes on).
+    pub fn run_on(&self, t: f64, leaving: bool) -> (f64, f64) {
+        let d = self.duration();
+        if t <= d {
+            let (s, v, _) = self.at(t.max(0.0));
+            return (s, v);
+        }
+        let (s, v) = (self.s.last().copied().unwrap_or(0.0), self.v.last().copied().unwrap_or(0.0));
+        if leaving && v > 1e-6 {
+            (s + v * (t - d), v)
+        } else {
+            (s, 0.0)
+        }
+    }
+
     /// This motion from `shift` seconds on, re-based so that it starts at `s0` (the vehicle's
     /// position now; the offset is the tracking error of the execution, millimetres), checked over
     /// `steps` grid steps: the previous cycle's plan followed on (the planner's fallback). A motion

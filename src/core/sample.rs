@@ -265,21 +265,22 @@ pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>,
 /// is never less far ahead of it (along their routes, at every motion sample; a motion is held
 /// at its end, or goes on at its last speed when it leaves) than now.
 fn keeps_its_gap(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize) -> bool {
-    let (Some((qa, _)), Some((qb, _))) = (va.queue, vb.queue) else { return false };
+    let (Some((qa, entry_a)), Some((qb, entry_b))) = (va.queue, vb.queue) else { return false };
     let (Some(ma), Some(mb)) = (qa.get(ka), qb.get(kb)) else { return false };
     if ma.s.is_empty() || mb.s.is_empty() || (ma.h - mb.h).abs() > 1e-12 {
         return false;
     }
-    let ((lead, _), (foll, fv)) = if ma.s[0] >= mb.s[0] { ((ma, va), (mb, vb)) } else { ((mb, vb), (ma, va)) };
-    let entry = fv.queue.map_or(f64::NEG_INFINITY, |q| q.1);
-    let at = |m: &AlongMotion, i: usize| {
-        let n = m.s.len() - 1;
-        if i <= n { m.s[i] } else { m.s[n] + m.v[n] * m.h * (i - n) as f64 }
-    };
+    let (lead, foll, entry) = if ma.s[0] >= mb.s[0] { (ma, mb, entry_b) } else { (mb, ma, entry_a) };
+    // Sample `i` of a motion, run on past its end ([`AlongMotion::run_on`]).
+    let at = |m: &AlongMotion, i: usize| m.s.get(i).copied().unwrap_or_else(|| m.run_on(i as f64 * m.h, leaves(m)).0);
     let gap0 = lead.s[0] - foll.s[0];
     let len = lead.s.len().max(foll.s.len());
     (0..len).all(|i| at(foll, i) < entry && at(lead, i) - at(foll, i) >= gap0 - 1e-9)
 }
+
+/// Whether a motion goes on at its final speed (it leaves the control zone) instead of coming to
+/// rest: its last sample still moves.
+fn leaves(m: &AlongMotion) -> bool { m.v.last().is_some_and(|&v| v > 1e-6) }
 
 /// All conflicting pairs of a profile (first conflict of each pair), ordered by `(t, a, b)`.
 pub fn find_conflicts(vs: &[SampleVehicle<'_>], choices: &[Choice]) -> Vec<Conflict> {

@@ -217,22 +217,9 @@ pub fn windows_of(motion: &AlongMotion, leaving: bool, raster: &BodyRaster, foot
     out
 }
 
-/// Position and speed of `m` (planned at `t0`) at simulation time `t`: held after its end,
-/// extrapolated at its final speed when it is `leaving` the control zone.
-fn motion_at(m: &AlongMotion, leaving: bool, t0: f64, t: f64) -> (f64, f64) {
-    let d = m.duration();
-    let u = t - t0;
-    if u <= d {
-        let (s, v, _) = m.at(u.max(0.0));
-        return (s, v);
-    }
-    let (s, v) = (m.s.last().copied().unwrap_or(0.0), m.v.last().copied().unwrap_or(0.0));
-    if leaving && v > 1e-6 {
-        (s + v * (u - d), v)
-    } else {
-        (s, 0.0)
-    }
-}
+/// Position and speed of `m` (planned at `t0`) at simulation time `t`
+/// ([`AlongMotion::run_on`]).
+fn motion_at(m: &AlongMotion, leaving: bool, t0: f64, t: f64) -> (f64, f64) { m.run_on(t - t0, leaving) }
 
 /// A vehicle's motion as the follower check reads it.
 #[derive(Debug, Clone, Copy)]
