@@ -31,20 +31,20 @@ fn run_seed(scenario: &str, method: &str, seed: u64) -> Summary {
 
 /// `fixed` (the setting that fixes the regression) must run `ce` no slower than `fcfs` on it,
 /// safely by its own plan; `before` (the same vehicles with the other setting) must show the
-/// regression: more than 1 s slower than `fcfs`.
-fn fixed_against_before(fixed: &str, before: &str, what: &str) {
+/// regression: more than `margin` seconds slower than `fcfs`.
+fn fixed_against_before(fixed: &str, before: &str, what: &str, margin: f64) {
     let fcfs = run_unguarded(fixed, "fcfs").t_total_s.expect("fcfs t_total");
     let ce = run_unguarded(fixed, "ce");
     let ce_t = ce.t_total_s.expect("ce t_total");
     assert!(ce_t <= fcfs + 1e-9, "{what}: ce {ce_t} s against fcfs {fcfs} s");
     assert_eq!(ce.occupancy_violations, 0, "{what}: ce bodies outside their checked cells");
     let old = run_unguarded(before, "ce").t_total_s.expect("t_total before");
-    assert!(old > fcfs + 1.0, "{what}, other setting: ce {old} s, expected the regression (> fcfs {fcfs} s + 1 s)");
+    assert!(old > fcfs + margin, "{what}, other setting: ce {old} s, expected the regression (> fcfs {fcfs} s + {margin} s)");
 }
 
 #[test]
 fn conflict_arrival_serves_the_first_at_the_shared_cell() {
-    fixed_against_before("tests/fixtures/scenarios/ce-conflict-arrival.toml", "tests/fixtures/scenarios/ce-conflict-arrival-nearest.toml", "conflict-arrival");
+    fixed_against_before("tests/fixtures/scenarios/ce-conflict-arrival.toml", "tests/fixtures/scenarios/ce-conflict-arrival-nearest.toml", "conflict-arrival", 1.0);
 }
 
 /// `risk_form = "pairwise"` (a switch; the default is the paper's product): the likely meeting
@@ -53,7 +53,7 @@ fn conflict_arrival_serves_the_first_at_the_shared_cell() {
 /// had to hold a car for 3 s.
 #[test]
 fn pairwise_risk_prices_a_meeting_that_a_third_car_could_join() {
-    fixed_against_before("tests/fixtures/scenarios/ce-pairwise-risk.toml", "tests/fixtures/scenarios/ce-pairwise-risk-product.toml", "pairwise");
+    fixed_against_before("tests/fixtures/scenarios/ce-pairwise-risk.toml", "tests/fixtures/scenarios/ce-pairwise-risk-product.toml", "pairwise", 1.0);
 }
 
 /// `keep_gap = true` (the default): a follower close behind its leader that keeps its gap does
@@ -61,14 +61,7 @@ fn pairwise_risk_prices_a_meeting_that_a_third_car_could_join() {
 /// both cars held at 0 s and `ce` lost 0.9 s to `fcfs`.
 #[test]
 fn a_queue_keeping_its_gap_lets_the_leader_go_on() {
-    let fixed = "tests/fixtures/scenarios/ce-keep-gap.toml";
-    let fcfs = run_unguarded(fixed, "fcfs").t_total_s.expect("fcfs t_total");
-    let ce = run_unguarded(fixed, "ce");
-    let ce_t = ce.t_total_s.expect("ce t_total");
-    assert!(ce_t <= fcfs + 1e-9, "keep_gap: ce {ce_t} s against fcfs {fcfs} s");
-    assert_eq!(ce.occupancy_violations, 0, "keep_gap: ce bodies outside their checked cells");
-    let off = run_unguarded("tests/fixtures/scenarios/ce-keep-gap-off.toml", "ce").t_total_s.expect("t_total, keep_gap off");
-    assert!(off > fcfs + 0.5, "keep_gap = false: ce {off} s, expected the regression (> fcfs {fcfs} s + 0.5 s)");
+    fixed_against_before("tests/fixtures/scenarios/ce-keep-gap.toml", "tests/fixtures/scenarios/ce-keep-gap-off.toml", "keep_gap", 0.5);
 }
 
 /// `floor_draws = false` (the default): the vehicles draw from the recommended trajectories
