@@ -1,4 +1,4 @@
-//! `planner.service_order`, `planner.risk_form`, `planner.keep_gap` and `planner.floor_draws` (issue 14), on the real SUMO with the
+//! `planner.service_order`, `planner.risk_form`, `planner.keep_gap`, `planner.hold_behind` and `planner.floor_draws` (issue 14), on the real SUMO with the
 //! controller's guard off, each against the other setting.
 //!
 //! Service order: served
@@ -62,6 +62,15 @@ fn pairwise_risk_prices_a_meeting_that_a_third_car_could_join() {
 #[test]
 fn a_queue_keeping_its_gap_lets_the_leader_go_on() {
     fixed_against_before("tests/fixtures/scenarios/ce-keep-gap.toml", "tests/fixtures/scenarios/ce-keep-gap-off.toml", "keep_gap", 0.5);
+}
+
+/// `hold_behind = true` (the default): a follower's hold that keeps a gap behind its leader does
+/// not make the leader yield to it; judged by the cells its braking body swept, the leader held
+/// too and the car across that yields to the leader stood at its line (7.65 s against `fcfs`'s
+/// 6.70 s; now 6.15 s).
+#[test]
+fn a_followers_hold_does_not_stop_its_leader() {
+    fixed_against_before("tests/fixtures/scenarios/ce-hold-behind.toml", "tests/fixtures/scenarios/ce-hold-behind-off.toml", "hold_behind", 0.5);
 }
 
 /// `floor_draws = false` (the default): the vehicles draw from the recommended trajectories

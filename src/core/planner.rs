@@ -37,7 +37,7 @@ use super::ids::{Cell, VehicleId};
 use super::library::{library_size_bound, preferences_into, Preferences, TrajectoryLibrary, MAX_LIBRARY};
 use super::risk::{LibraryCells, RiskMap};
 use super::priority::{earliest_arrival, precedence_order, priority_order, PriorityKey};
-use super::sample::{cycle_rng, sample_profile, SafetyReport, SampleKind, SampleVehicle};
+use super::sample::{cycle_rng, sample_profile, Queue, SafetyReport, SampleKind, SampleVehicle};
 use super::settings::{Approach, CrossroadGeometry, EfficiencyUnit, InvalidSetting, PlannerSettings, Preference, Turn, VehicleLimits};
 use super::units::{Meters, MetersPerSecond, MetersPerSecond2, Point2, Radians, Seconds};
 use serde::Serialize;
@@ -798,7 +798,8 @@ impl Planner {
                 foot: if body { Some(&self.foot[j]) } else { None },
                 queue: (body && self.settings.keep_gap).then(|| {
                     let front_at_box = out[i].path.as_ref().and_then(|p| self.box_span(p)).map_or(f64::INFINITY, |(_, (s_in, _))| s_in);
-                    (&self.motions[j][..], front_at_box - 0.5 * snapshot.vehicles[i].limits.length_m.0)
+                    let lim = &snapshot.vehicles[i].limits;
+                    Queue { motions: &self.motions[j][..], front_at_box: front_at_box - 0.5 * lim.length_m.0, length: lim.length_m.0, hold_behind: self.settings.hold_behind }
                 }),
                 prefer: Some(&self.prefs[j].p0[..]),
             })

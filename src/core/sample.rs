@@ -16,7 +16,8 @@
 //!
 //! With body footprints (`motion = "body"`), two choices conflict when their bodies share a cell
 //! in one grid step's sweep; for two vehicles of one approach, not when they keep their gap
-//! ([`SampleVehicle::queue`], `planner.keep_gap`).
+//! ([`SampleVehicle::queue`], `planner.keep_gap`), nor when the one behind holds and stays
+//! behind (`planner.hold_behind`).
 //!
 //! Resolution, deterministic for a seed:
 //! 1. up to [`MAX_REDRAWS`] rounds: redraw every vehicle involved in a conflict (ascending vehicle
@@ -32,8 +33,12 @@
 //!    its current cell for the whole horizon (`Hold`, a trajectory outside the library, flagged);
 //! 3. a hold can block a vehicle settled earlier (its trajectory runs through the holder's cell):
 //!    that vehicle then takes its most probable trajectory free of every other vehicle, or holds
-//!    too, until no such conflict is left. Conflicts between two holding vehicles (two vehicles in
-//!    one cell now) cannot be resolved and are reported as `unresolved`.
+//!    too, until no such conflict is left. With `planner.hold_behind`, a leader whose only
+//!    conflict is the hold of its follower (braking behind it, bodies a fifth of a length apart
+//!    at least, [`hold_stays_behind`]) takes a trajectory free of the hold's cells if it has one,
+//!    and otherwise keeps its own instead of holding too (the same in step 2). Conflicts between
+//!    two holding vehicles (two vehicles in one cell now) cannot be resolved and are reported as
+//!    `unresolved`.
 //!
 //! The order matters for liveness: an earlier version let the vehicle farther from each conflict
 //! cell yield, one conflict at a time, and never revisited a hold — in a dense queue at the box
@@ -89,7 +94,21 @@ pub struct SampleVehicle<'a> {
     /// Two vehicles of one approach whose cells conflict do not, if the follower stays before
     /// its box entry and the gap between them never shrinks below the gap they have now
     /// ([`keeps_its_gap`]).
-    pub queue: Option<(&'a [AlongMotion], f64)>,
+    pub queue: Option<Queue<'a>>,
+}
+
+/// A vehicle's view of its queue ([`SampleVehicle::queue`], `planner.keep_gap`).
+#[derive(Debug, Clone, Copy)]
+pub struct Queue<'a> {
+    /// The motion of each option (the footprint rows' order).
+    pub motions: &'a [AlongMotion],
+    /// The centre's along-route position at which its front reaches the box, m.
+    pub front_at_box: f64,
+    /// Its length, m.
+    pub length: f64,
+    /// A hold of the one behind need only keep a gap to the one ahead ([`hold_stays_behind`],
+    /// `planner.hold_behind`).
+    pub hold_behind: bool,
 }
 
 /// How a vehicle's trajectory was chosen.
@@ -210,7 +229,18 @@ fn cell_at(cells: &[Cell], hold: bool, t: usize) -> Cell { if hold { cells[0] } 
 fn foot_option(c: Choice, f: &Footprints) -> usize { c.trajectory.unwrap_or(f.options().saturating_sub(1)) }
 
 /// The first conflict between two vehicles' choices, if any (see the module doc).
-pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: Choice, (ia, ib): (usize, usize)) -> Option<Conflict> {
+pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: Choice, ids: (usize, usize)) -> Option<Conflict> {
+    conflict_as(va, ca, vb, cb, ids, true)
+}
+
+/// [`pair_conflict`] without [`hold_stays_behind`]: a follower's hold conflicts with its leader
+/// by the cells. The safety layer picks new trajectories by it, so a leader that can get out of
+/// its follower's way does.
+fn cell_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: Choice, ids: (usize, usize)) -> Option<Conflict> {
+    conflict_as(va, ca, vb, cb, ids, false)
+}
+
+fn conflict_as(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: Choice, (ia, ib): (usize, usize), hold_gap: bool) -> Option<Conflict> {
     if let (Some(fa), Some(fb)) = (va.foot, vb.foot) {
         let (ka, kb) = (foot_option(ca, fa), foot_option(cb, fb));
         let n = fa.horizon().min(fb.horizon());
@@ -229,6 +259,9 @@ pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>,
             };
             if let Some(cell) = hit {
                 if same && keeps_its_gap(va, ka, vb, kb) {
+                    return None;
+                }
+                if same && hold_gap && hold_stays_behind(va, ka, ca.trajectory.is_none(), vb, kb, cb.trajectory.is_none()) {
                     return None;
                 }
                 return Some(Conflict { a: ia, b: ib, t, cell, kind: ConflictKind::Body, d: (off(va, ca, t), off(vb, cb, t)) });
@@ -265,17 +298,46 @@ pub fn pair_conflict(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>,
 /// is never less far ahead of it (along their routes, at every motion sample; a motion is held
 /// at its end, or goes on at its last speed when it leaves) than now.
 fn keeps_its_gap(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize) -> bool {
-    let (Some((qa, entry_a)), Some((qb, entry_b))) = (va.queue, vb.queue) else { return false };
-    let (Some(ma), Some(mb)) = (qa.get(ka), qb.get(kb)) else { return false };
+    queue_gap_holds(va, ka, vb, kb, |gap0, _, _| gap0)
+}
+
+/// Bodies of a queue that a follower's hold keeps apart, as a fraction of the follower's length
+/// (SUMO's `minGap` is a fifth of the length, `sumo::inputs`).
+pub const HOLD_GAP_FRACTION: f64 = 0.2;
+
+/// Whether the one behind of two vehicles of one approach holds (`a_holds`, `b_holds`: whether
+/// `va`, `vb` hold) and stays behind the one ahead ([`SampleVehicle::queue`]): before its box entry, its body at
+/// least [`HOLD_GAP_FRACTION`] of its length behind the other's at every motion sample. A hold is
+/// the follower's last resort; the cells it sweeps while braking behind a leader that moves on
+/// must not make the leader yield to it.
+fn hold_stays_behind(va: &SampleVehicle<'_>, ka: usize, a_holds: bool, vb: &SampleVehicle<'_>, kb: usize, b_holds: bool) -> bool {
+    let (Some(qa), Some(qb)) = (va.queue, vb.queue) else { return false };
+    let (Some(ma), Some(mb)) = (qa.motions.get(ka), qb.motions.get(kb)) else { return false };
+    if !(qa.hold_behind && qb.hold_behind) {
+        return false;
+    }
+    let a_behind = ma.s.first() < mb.s.first();
+    if !(if a_behind { a_holds } else { b_holds }) {
+        return false;
+    }
+    queue_gap_holds(va, ka, vb, kb, |_, lead, foll| 0.5 * (lead + foll) + HOLD_GAP_FRACTION * foll)
+}
+
+/// The shared test of [`keeps_its_gap`] and [`hold_stays_behind`]: the one behind now stays
+/// before its box entry and the centres along their routes stay at least `need(gap now, length
+/// ahead, length behind)` apart at every motion sample (a motion run on past its samples).
+fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize, need: impl Fn(f64, f64, f64) -> f64) -> bool {
+    let (Some(qa), Some(qb)) = (va.queue, vb.queue) else { return false };
+    let (Some(ma), Some(mb)) = (qa.motions.get(ka), qb.motions.get(kb)) else { return false };
     if ma.s.is_empty() || mb.s.is_empty() || (ma.h - mb.h).abs() > 1e-12 {
         return false;
     }
-    let (lead, foll, entry) = if ma.s[0] >= mb.s[0] { (ma, mb, entry_b) } else { (mb, ma, entry_a) };
+    let ((lead, ql), (foll, qf)) = if ma.s[0] >= mb.s[0] { ((ma, qa), (mb, qb)) } else { ((mb, qb), (ma, qa)) };
     // Sample `i` of a motion, run on past its end ([`AlongMotion::run_on`]).
     let at = |m: &AlongMotion, i: usize| m.s.get(i).copied().unwrap_or_else(|| m.run_on(i as f64 * m.h, leaves(m)).0);
-    let gap0 = lead.s[0] - foll.s[0];
+    let min_gap = need(lead.s[0] - foll.s[0], ql.length, qf.length);
     let len = lead.s.len().max(foll.s.len());
-    (0..len).all(|i| at(foll, i) < entry && at(lead, i) - at(foll, i) >= gap0 - 1e-9)
+    (0..len).all(|i| at(foll, i) < qf.front_at_box && at(lead, i) - at(foll, i) >= min_gap - 1e-9)
 }
 
 /// Whether a motion goes on at its final speed (it leaves the control zone) instead of coming to
@@ -283,11 +345,13 @@ fn keeps_its_gap(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: 
 fn leaves(m: &AlongMotion) -> bool { m.v.last().is_some_and(|&v| v > 1e-6) }
 
 /// All conflicting pairs of a profile (first conflict of each pair), ordered by `(t, a, b)`.
-pub fn find_conflicts(vs: &[SampleVehicle<'_>], choices: &[Choice]) -> Vec<Conflict> {
+pub fn find_conflicts(vs: &[SampleVehicle<'_>], choices: &[Choice]) -> Vec<Conflict> { conflicts_by(vs, choices, pair_conflict) }
+
+fn conflicts_by(vs: &[SampleVehicle<'_>], choices: &[Choice], rule: fn(&SampleVehicle<'_>, Choice, &SampleVehicle<'_>, Choice, (usize, usize)) -> Option<Conflict>) -> Vec<Conflict> {
     let mut out = Vec::new();
     for a in 0..vs.len() {
         for b in a + 1..vs.len() {
-            if let Some(c) = pair_conflict(&vs[a], choices[a], &vs[b], choices[b], (a, b)) {
+            if let Some(c) = rule(&vs[a], choices[a], &vs[b], choices[b], (a, b)) {
                 out.push(c);
             }
         }
@@ -305,12 +369,25 @@ fn best_free(vs: &[SampleVehicle<'_>], choices: &[Choice], y: usize, against: im
     order.sort_by(|&i, &j| v.p[j].total_cmp(&v.p[i]).then(pr(j).total_cmp(&pr(i))).then(i.cmp(&j)));
     let free = |k: usize| {
         let c = Choice { trajectory: Some(k), kind: SampleKind::Override };
-        (0..vs.len()).all(|j| j == y || !against(j) || pair_conflict(v, c, &vs[j], choices[j], (y, j)).is_none())
+        (0..vs.len()).all(|j| j == y || !against(j) || cell_conflict(v, c, &vs[j], choices[j], (y, j)).is_none())
     };
     match order.into_iter().find(|&k| free(k)) {
         Some(k) => Choice { trajectory: Some(k), kind: SampleKind::Override },
         None => Choice { trajectory: None, kind: SampleKind::Hold },
     }
+}
+
+/// A new choice for vehicle `y` against the vehicles `j` with `against(j)`: its most probable
+/// trajectory free of their cells ([`best_free`]); if it has none but its current choice
+/// conflicts with none of them once a follower's hold need only keep its gap
+/// ([`hold_stays_behind`]), that choice (`None`). A leader gets out of its follower's way when it
+/// can, and does not stop for a follower braking behind it when it cannot.
+fn resolve(vs: &[SampleVehicle<'_>], choices: &[Choice], y: usize, against: impl Fn(usize) -> bool + Copy) -> Option<Choice> {
+    let new = best_free(vs, choices, y, against);
+    let keeps = new.trajectory.is_none()
+        && choices[y].trajectory.is_some()
+        && (0..vs.len()).all(|j| j == y || !against(j) || pair_conflict(&vs[y], choices[y], &vs[j], choices[j], (y, j)).is_none());
+    (!keeps).then_some(new)
 }
 
 /// Steps 2 and 3 of the module doc: settle the vehicles in right-of-way order, then release the
@@ -320,26 +397,37 @@ fn settle_in_order(vs: &[SampleVehicle<'_>], choices: &mut [Choice]) {
     order.sort_by_key(|&i| (vs[i].rank, i));
     let mut settled = vec![false; vs.len()];
     for &i in &order {
-        let clash = (0..vs.len()).any(|j| j != i && settled[j] && pair_conflict(&vs[i], choices[i], &vs[j], choices[j], (i, j)).is_some());
+        let clash = (0..vs.len()).any(|j| j != i && settled[j] && cell_conflict(&vs[i], choices[i], &vs[j], choices[j], (i, j)).is_some());
         if clash {
-            choices[i] = best_free(vs, choices, i, |j| settled[j]);
+            if let Some(c) = resolve(vs, choices, i, |j| settled[j]) {
+                choices[i] = c;
+            }
         }
         settled[i] = true;
     }
-    // Each pass turns one blocked vehicle into a conflict-free trajectory or a hold; holds only
-    // grow, so this ends; the budget is a belt on top.
+    // Each pass turns one blocked vehicle into a conflict-free trajectory or a hold, or lets it
+    // keep its trajectory behind a follower's hold (`kept`, once); holds only grow, so this
+    // ends; the budget is a belt on top.
+    let mut kept = vec![false; vs.len()];
     let mut budget = 4 * vs.len() + 4;
     while budget > 0 {
         budget -= 1;
-        let conflicts = find_conflicts(vs, choices);
-        let blocked = conflicts.iter().find_map(|c| match (choices[c.a].trajectory, choices[c.b].trajectory) {
-            (Some(_), None) => Some(c.a),
-            (None, Some(_)) => Some(c.b),
-            (Some(_), Some(_)) => Some(if (vs[c.a].rank, c.a) > (vs[c.b].rank, c.b) { c.a } else { c.b }),
-            (None, None) => None,
+        let conflicts = conflicts_by(vs, choices, cell_conflict);
+        let blocked = conflicts.iter().find_map(|c| {
+            let y = match (choices[c.a].trajectory, choices[c.b].trajectory) {
+                (Some(_), None) => c.a,
+                (None, Some(_)) => c.b,
+                (Some(_), Some(_)) => if (vs[c.a].rank, c.a) > (vs[c.b].rank, c.b) { c.a } else { c.b },
+                (None, None) => return None,
+            };
+            let settled_behind = kept[y] && pair_conflict(&vs[c.a], choices[c.a], &vs[c.b], choices[c.b], (c.a, c.b)).is_none();
+            (!settled_behind).then_some(y)
         });
         let Some(y) = blocked else { break };
-        choices[y] = best_free(vs, choices, y, |_| true);
+        match resolve(vs, choices, y, |_| true) {
+            Some(c) => choices[y] = c,
+            None => kept[y] = true,
+        }
     }
 }
 
@@ -433,7 +521,8 @@ mod tests {
     }
 
     fn queued<'a>(motions: &'a [AlongMotion], front_at_box: f64) -> SampleVehicle<'a> {
-        SampleVehicle { approach: Approach::South, p: &[], cells: &[], offsets: &[], horizon: 9, rank: 0, foot: None, prefer: None, queue: Some((motions, front_at_box)) }
+        let queue = Queue { motions, front_at_box, length: 0.3, hold_behind: true };
+        SampleVehicle { approach: Approach::South, p: &[], cells: &[], offsets: &[], horizon: 9, rank: 0, foot: None, prefer: None, queue: Some(queue) }
     }
 
     #[test]
@@ -453,6 +542,30 @@ mod tests {
         // Without the queue view (keep_gap off): the cells judge.
         let plain = SampleVehicle { queue: None, ..queued(&brake, 3.0) };
         assert!(!keeps_its_gap(&plain, 0, &l, 0));
+    }
+
+    #[test]
+    fn a_followers_hold_keeps_a_gap_not_the_cells() {
+        // random-lab-11 of seed 4 at 0 s: the leader 0.6 m ahead (centres) slows down to 0.2 m/s,
+        // the follower brakes from 0.46 m/s; cars 0.3 m long.
+        let lead = [motion(1.89, 0.42, -0.7)];
+        let brake = [motion(1.29, 0.46, -1.0)];
+        let (l, f) = (queued(&lead, 10.0), queued(&brake, 3.0));
+        // The follower's braking closes in on the slowing leader: the gap rule fails.
+        assert!(!keeps_its_gap(&f, 0, &l, 0));
+        // As a hold of the one behind its bodies stay more than a fifth of its length apart.
+        assert!(hold_stays_behind(&f, 0, true, &l, 0, false) && hold_stays_behind(&l, 0, false, &f, 0, true));
+        // Not when the one holding is the leader, nor for a follower's library trajectory.
+        assert!(!hold_stays_behind(&f, 0, false, &l, 0, true) && !hold_stays_behind(&f, 0, false, &l, 0, false));
+        // A leader that stops 0.35 m ahead of the follower's stop: the bodies come closer than
+        // 0.06 m, the cells judge.
+        let stop = [motion(1.29 + 0.35, 0.46, -3.0)];
+        assert!(!hold_stays_behind(&f, 0, true, &queued(&stop, 10.0), 0, false));
+        // A follower holding into its box entry: the cells judge.
+        assert!(!hold_stays_behind(&queued(&brake, 1.35), 0, true, &l, 0, false));
+        // Switched off (`hold_behind = false`): the cells judge.
+        let off = SampleVehicle { queue: f.queue.map(|q| Queue { hold_behind: false, ..q }), ..f };
+        assert!(!hold_stays_behind(&off, 0, true, &l, 0, false));
     }
 
     #[test]

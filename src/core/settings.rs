@@ -222,6 +222,14 @@ pub struct PlannerSettings {
     /// follower's front entering it late: without it a follower one cell behind at the same
     /// speed conflicted with its leader, and a follower's hold could block the leader too.
     pub keep_gap: bool,
+    /// A follower's hold keeps a gap behind its leader (beyond the paper; on by default, with
+    /// `keep_gap`): when the one behind of two vehicles of one approach holds (the safety layer's
+    /// last resort), their bodies need only stay a fifth of its length apart along their routes
+    /// (at every motion sample, the follower before its box entry; SUMO's `minGap`), not off each
+    /// other's cells (`core::sample::hold_stays_behind`). Without it the cells a braking follower
+    /// sweeps behind a leader that moves on made the leader yield to its follower's hold: the
+    /// leader braked too and a car across waited for it.
+    pub hold_behind: bool,
     /// Work budget of the CE solver per planning cycle, in solver evaluations (one candidate
     /// point of its pure-profile search; an interior-point iteration counts as several,
     /// `core::ce::ipm_iteration_cost`); deterministic, never wall-clock. When it runs out the
@@ -258,6 +266,7 @@ impl Default for PlannerSettings {
             yield_risk: YieldRisk::Whole,
             service_order: ServiceOrder::ConflictArrival,
             keep_gap: true,
+            hold_behind: true,
             ce_budget: DEFAULT_CE_BUDGET,
         }
     }
