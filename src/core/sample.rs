@@ -34,9 +34,10 @@
 //! 3. a hold can block a vehicle settled earlier (its trajectory runs through the holder's cell):
 //!    that vehicle then takes its most probable trajectory free of every other vehicle, or holds
 //!    too, until no such conflict is left. With `planner.hold_behind`, a leader whose only
-//!    conflict is the hold of its follower (braking behind it, bodies a fifth of a length apart
-//!    at least, [`hold_stays_behind`]) takes a trajectory free of the hold's cells if it has one,
-//!    and otherwise keeps its own instead of holding too (the same in step 2). Conflicts between
+//!    conflict is the hold of its follower (the follower's fallback motion behind it, bodies a
+//!    fifth of a length apart at least, [`hold_stays_behind`]) takes a trajectory free of every
+//!    vehicle's cells if it has one, and otherwise keeps its own instead of holding too (the same
+//!    in step 2). Conflicts between
 //!    two holding vehicles (two vehicles in one cell now) cannot be resolved and are reported as
 //!    `unresolved`.
 //!
@@ -93,7 +94,8 @@ pub struct SampleVehicle<'a> {
     /// the box (m).
     /// Two vehicles of one approach whose cells conflict do not, if the follower stays before
     /// its box entry and the gap between them never shrinks below the gap they have now
-    /// ([`keeps_its_gap`]).
+    /// ([`keeps_its_gap`]), or, with `hold_behind`, if the follower holds and stays a fifth of
+    /// its length behind ([`hold_stays_behind`]). `None`: the cells judge (`keep_gap` off).
     pub queue: Option<Queue<'a>>,
 }
 
@@ -298,7 +300,7 @@ fn conflict_as(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: C
 /// is never less far ahead of it (along their routes, at every motion sample; a motion is held
 /// at its end, or goes on at its last speed when it leaves) than now.
 fn keeps_its_gap(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize) -> bool {
-    queue_gap_holds(va, ka, vb, kb, |gap0, _, _| gap0)
+    queue_gap_holds(va, ka, vb, kb, true, |gap0, _, _| gap0)
 }
 
 /// Bodies of a queue that a follower's hold keeps apart, as a fraction of the follower's length
@@ -307,9 +309,10 @@ pub const HOLD_GAP_FRACTION: f64 = 0.2;
 
 /// Whether the one behind of two vehicles of one approach holds (`a_holds`, `b_holds`: whether
 /// `va`, `vb` hold) and stays behind the one ahead ([`SampleVehicle::queue`]): before its box entry, its body at
-/// least [`HOLD_GAP_FRACTION`] of its length behind the other's at every motion sample. A hold is
-/// the follower's last resort; the cells it sweeps while braking behind a leader that moves on
-/// must not make the leader yield to it.
+/// least [`HOLD_GAP_FRACTION`] of its length behind the other's at every motion sample (the one
+/// ahead held at the end of its motion). A hold (the follower's fallback: its previous motion
+/// followed on, or a stop in its cell) is its last resort; the cells it sweeps behind a leader
+/// that moves on must not make the leader yield to it.
 fn hold_stays_behind(va: &SampleVehicle<'_>, ka: usize, a_holds: bool, vb: &SampleVehicle<'_>, kb: usize, b_holds: bool) -> bool {
     let (Some(qa), Some(qb)) = (va.queue, vb.queue) else { return false };
     let (Some(ma), Some(mb)) = (qa.motions.get(ka), qb.motions.get(kb)) else { return false };
@@ -320,13 +323,14 @@ fn hold_stays_behind(va: &SampleVehicle<'_>, ka: usize, a_holds: bool, vb: &Samp
     if !(if a_behind { a_holds } else { b_holds }) {
         return false;
     }
-    queue_gap_holds(va, ka, vb, kb, |_, lead, foll| 0.5 * (lead + foll) + HOLD_GAP_FRACTION * foll)
+    queue_gap_holds(va, ka, vb, kb, false, |_, lead, foll| 0.5 * (lead + foll) + HOLD_GAP_FRACTION * foll)
 }
 
 /// The shared test of [`keeps_its_gap`] and [`hold_stays_behind`]: the one behind now stays
 /// before its box entry and the centres along their routes stay at least `need(gap now, length
-/// ahead, length behind)` apart at every motion sample (a motion run on past its samples).
-fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize, need: impl Fn(f64, f64, f64) -> f64) -> bool {
+/// ahead, length behind)` apart at every motion sample (a motion run on past its samples; the
+/// one ahead held at its last sample unless `lead_runs_on`).
+fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize, lead_runs_on: bool, need: impl Fn(f64, f64, f64) -> f64) -> bool {
     let (Some(qa), Some(qb)) = (va.queue, vb.queue) else { return false };
     let (Some(ma), Some(mb)) = (qa.motions.get(ka), qb.motions.get(kb)) else { return false };
     if ma.s.is_empty() || mb.s.is_empty() || (ma.h - mb.h).abs() > 1e-12 {
@@ -334,10 +338,13 @@ fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb
     }
     let ((lead, ql), (foll, qf)) = if ma.s[0] >= mb.s[0] { ((ma, qa), (mb, qb)) } else { ((mb, qb), (ma, qa)) };
     // Sample `i` of a motion, run on past its end ([`AlongMotion::run_on`]).
-    let at = |m: &AlongMotion, i: usize| m.s.get(i).copied().unwrap_or_else(|| m.run_on(i as f64 * m.h, leaves(m)).0);
+    let at = |m: &AlongMotion, i: usize, runs_on: bool| m.s.get(i).copied().unwrap_or_else(|| m.run_on(i as f64 * m.h, runs_on && leaves(m)).0);
     let min_gap = need(lead.s[0] - foll.s[0], ql.length, qf.length);
     let len = lead.s.len().max(foll.s.len());
-    (0..len).all(|i| at(foll, i) < qf.front_at_box && at(lead, i) - at(foll, i) >= min_gap - 1e-9)
+    (0..len).all(|i| {
+        let sf = at(foll, i, true);
+        sf < qf.front_at_box && at(lead, i, lead_runs_on) - sf >= min_gap - 1e-9
+    })
 }
 
 /// Whether a motion goes on at its final speed (it leaves the control zone) instead of coming to
@@ -405,9 +412,10 @@ fn settle_in_order(vs: &[SampleVehicle<'_>], choices: &mut [Choice]) {
         }
         settled[i] = true;
     }
-    // Each pass turns one blocked vehicle into a conflict-free trajectory or a hold, or lets it
-    // keep its trajectory behind a follower's hold (`kept`, once); holds only grow, so this
-    // ends; the budget is a belt on top.
+    // Each pass turns one blocked vehicle into a trajectory free of every vehicle's cells or a
+    // hold, or lets it keep its trajectory behind a follower's hold (`kept`; a kept vehicle is
+    // picked again only for a conflict the lenient rule sees too, and then cannot keep); the
+    // budget bounds the passes.
     let mut kept = vec![false; vs.len()];
     let mut budget = 4 * vs.len() + 4;
     while budget > 0 {
@@ -557,12 +565,22 @@ mod tests {
         assert!(hold_stays_behind(&f, 0, true, &l, 0, false) && hold_stays_behind(&l, 0, false, &f, 0, true));
         // Not when the one holding is the leader, nor for a follower's library trajectory.
         assert!(!hold_stays_behind(&f, 0, false, &l, 0, true) && !hold_stays_behind(&f, 0, false, &l, 0, false));
-        // A leader that stops 0.35 m ahead of the follower's stop: the bodies come closer than
-        // 0.06 m, the cells judge.
+        // A leader 0.35 m ahead that stops at once: the bodies come closer than 0.06 m (they
+        // overlap), the cells judge.
         let stop = [motion(1.29 + 0.35, 0.46, -3.0)];
         assert!(!hold_stays_behind(&f, 0, true, &queued(&stop, 10.0), 0, false));
         // A follower holding into its box entry: the cells judge.
         assert!(!hold_stays_behind(&queued(&brake, 1.35), 0, true, &l, 0, false));
+        // A leader whose motion ends after one step still moving is held there, not run on:
+        // the follower's hold (0.44 m behind at 0.5 m/s, braking to rest 0.34 m behind that
+        // end) comes too close, although the leader running on would keep the gap.
+        let mut short = motion(1.89, 0.5, 0.0);
+        for x in [&mut short.s, &mut short.v, &mut short.a] {
+            x.truncate(13);
+        }
+        let (short, slow) = ([short], [motion(1.45, 0.5, -0.5)]);
+        let (ls, fs) = (queued(&short, 10.0), queued(&slow, 3.0));
+        assert!(keeps_its_gap(&fs, 0, &ls, 0) && !hold_stays_behind(&fs, 0, true, &ls, 0, false));
         // Switched off (`hold_behind = false`): the cells judge.
         let off = SampleVehicle { queue: f.queue.map(|q| Queue { hold_behind: false, ..q }), ..f };
         assert!(!hold_stays_behind(&off, 0, true, &l, 0, false));

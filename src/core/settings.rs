@@ -225,10 +225,11 @@ pub struct PlannerSettings {
     /// A follower's hold keeps a gap behind its leader (beyond the paper; on by default, with
     /// `keep_gap`): when the one behind of two vehicles of one approach holds (the safety layer's
     /// last resort), their bodies need only stay a fifth of its length apart along their routes
-    /// (at every motion sample, the follower before its box entry; SUMO's `minGap`), not off each
-    /// other's cells (`core::sample::hold_stays_behind`). Without it the cells a braking follower
-    /// sweeps behind a leader that moves on made the leader yield to its follower's hold: the
-    /// leader braked too and a car across waited for it.
+    /// (at every motion sample, the follower before its box entry, the leader held at the end of
+    /// its motion; SUMO's `minGap`), not off each other's cells (`core::sample::hold_stays_behind`).
+    /// Without it the cells a follower's hold sweeps behind a leader that moves on made the
+    /// leader yield to it: the leader held too and a car across waited for it. No effect
+    /// without `keep_gap`.
     pub hold_behind: bool,
     /// Work budget of the CE solver per planning cycle, in solver evaluations (one candidate
     /// point of its pure-profile search; an interior-point iteration counts as several,
