@@ -586,6 +586,47 @@ mod tests {
         assert!(!hold_stays_behind(&off, 0, true, &l, 0, false));
     }
 
+    /// The safety layer on a queue of two (`sample_profile`, steps 2 and 3): the follower's only
+    /// trajectory runs into its leader, so it holds; the hold's braking body enters the cell of
+    /// the leader's rear, and the leader has no other trajectory.
+    #[test]
+    fn a_leader_keeps_its_trajectory_behind_which_its_follower_holds() {
+        use crate::core::geometry::RoutePolyline;
+        use crate::core::corridor::GridFrame;
+        use crate::core::occupancy::BodyRaster;
+        use crate::core::units::{Meters, Point2};
+        let route = RoutePolyline::new(vec![Point2::new(0.0, 0.15), Point2::new(6.0, 0.15)]).unwrap();
+        let frame = GridFrame::new(Point2::new(0.0, 0.0), Meters(0.3)).unwrap();
+        let raster = BodyRaster::build(&route, 0.0, 6.0, 0.3, 0.15, &frame);
+        // Leader: 2.0 m along at 0.35 m/s, slowing down (its one trajectory) or stopping (its hold).
+        let lead = [motion(2.0, 0.35, -1.0), motion(2.0, 0.35, -3.0)];
+        // Follower 0.6 m behind at 0.75 m/s: keeping its speed (its one trajectory) or braking to
+        // rest 0.38 m (centres) behind the leader's stop (its hold).
+        let foll = [motion(1.4, 0.75, 0.0), motion(1.4, 0.75, -1.0)];
+        let foot = |ms: &[AlongMotion]| {
+            let mut f = Footprints::default();
+            f.clear(9);
+            ms.iter().for_each(|m| f.push_motion(m, &raster));
+            f
+        };
+        let (fl, ff) = (foot(&lead), foot(&foll));
+        fn q(motions: &[AlongMotion], hold_behind: bool) -> Queue<'_> { Queue { motions, front_at_box: 10.0, length: 0.3, hold_behind } }
+        let run = |hold_behind: bool| {
+            let vs = [
+                SampleVehicle { approach: Approach::West, p: &[1.0], cells: &[], offsets: &[], horizon: 9, rank: 0, foot: Some(&fl), prefer: None, queue: Some(q(&lead, hold_behind)) },
+                SampleVehicle { approach: Approach::West, p: &[1.0], cells: &[], offsets: &[], horizon: 9, rank: 1, foot: Some(&ff), prefer: None, queue: Some(q(&foll, hold_behind)) },
+            ];
+            sample_profile(&vs, &mut cycle_rng(1, 0), true)
+        };
+        let on = run(true);
+        assert_eq!(on.choices[1].trajectory, None, "the follower holds");
+        assert_eq!(on.choices[0].trajectory, Some(0), "the leader keeps its trajectory");
+        assert_eq!(on.safety.final_conflicts, 0);
+        // Judged by the cells (`hold_behind = false`), the leader holds too.
+        let off = run(false);
+        assert_eq!((off.choices[0].trajectory, off.choices[1].trajectory), (None, None));
+    }
+
     #[test]
     fn rng_is_deterministic_per_cycle() {
         let a: Vec<u64> = (0..4).map(|_| cycle_rng(7, 3).random::<u64>()).collect();
