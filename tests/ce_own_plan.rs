@@ -65,7 +65,7 @@ fn a_queue_keeping_its_gap_lets_the_leader_go_on() {
 }
 
 /// `hold_behind = true` (the default): a follower's hold that keeps a gap behind its leader does
-/// not make the leader yield to it; judged by the cells its braking body swept, the leader held
+/// not make the leader yield to it; judged by the cells the hold's body swept, the leader held
 /// too and the car across that yields to the leader stood at its line (7.65 s against `fcfs`'s
 /// 6.70 s; now 6.15 s).
 #[test]

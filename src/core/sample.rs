@@ -263,7 +263,8 @@ fn conflict_as(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: C
                 if same && keeps_its_gap(va, ka, vb, kb) {
                     return None;
                 }
-                if same && hold_gap && hold_stays_behind(va, ka, ca.trajectory.is_none(), vb, kb, cb.trajectory.is_none()) {
+                let (a_holds, b_holds) = (ca.trajectory.is_none(), cb.trajectory.is_none());
+                if same && hold_gap && (a_holds || b_holds) && hold_stays_behind(va, ka, a_holds, vb, kb, b_holds) {
                     return None;
                 }
                 return Some(Conflict { a: ia, b: ib, t, cell, kind: ConflictKind::Body, d: (off(va, ca, t), off(vb, cb, t)) });
