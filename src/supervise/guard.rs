@@ -33,7 +33,19 @@ fn key(v: &Supervised) -> PriorityKey<'_> { PriorityKey::new(&v.id, v.along, v.l
 /// (within `tol` of their target, no cell outside their checked footprint, not stopped or
 /// released), are not checked: the IM checked their bodies against each other and they execute
 /// exactly that; the guard is for plans that were not checked or are not followed.
-pub fn guard(vehicles: &[Supervised], now: Seconds, step: Seconds, tol: Meters) -> Vec<bool> {
+///
+/// Two more pairs are left alone, because what the guard would predict for them does not happen:
+/// * **A vehicle that has cleared the box, ahead on the exit lane of another** (their routes end
+///   at the same point; the other has not cleared the box): SUMO's car following (speed mode
+///   bit 0) keeps the follower behind it, as on a shared approach lane. Predicted at constant
+///   speed, a handed-back leader that SUMO accelerates was taken to block its follower.
+/// * **A vehicle entering the control zone, not yet taken over** ([`Phase::Free`], in the zone
+///   for at most `takeover`, the longest it waits for the next planning cycle): it cannot be
+///   stopped now, but it can be from its take-over on. When its prediction stopping from then
+///   (`zone_entry + takeover`) clears the pair, the other vehicle is not stopped; the guard
+///   stops the newcomer after its take-over if the conflict is still there. Before, a planned
+///   vehicle of priority was stopped for a free car predicted at SUMO's lane speed into the box.
+pub fn guard(vehicles: &[Supervised], now: Seconds, step: Seconds, tol: Meters, takeover: Seconds) -> Vec<bool> {
     let n = vehicles.len();
     let mut stop = vec![false; n];
     let dt = step.0.max(1e-3);
@@ -57,6 +69,9 @@ pub fn guard(vehicles: &[Supervised], now: Seconds, step: Seconds, tol: Meters) 
                 if a.approach == b.approach && (a.turn == b.turn || !(key(a).in_box() || key(b).in_box())) {
                     continue;
                 }
+                if cleared(a) != cleared(b) && same_exit(a, b) {
+                    continue;
+                }
                 let on_plan = |v: &Supervised, k: usize| v.phase == Phase::Planned && !stop[k] && !v.off_plan && v.plan_clean && v.checked.is_some() && at_target(v);
                 if on_plan(a, i) && on_plan(b, j) && a.checked.as_ref().map(|c| c.0) == b.checked.as_ref().map(|c| c.0) {
                     continue;
@@ -74,8 +89,20 @@ pub fn guard(vehicles: &[Supervised], now: Seconds, step: Seconds, tol: Meters) 
                 };
                 // The lower-priority vehicle stops; if that cannot clear the conflict but
                 // stopping the other can (it is the one in the way), the other stops.
+                // The lower-priority vehicle not controlled yet, but taken over before it is too
+                // late to stop it: nobody stops now.
+                let later = |k: usize| {
+                    let v = &vehicles[k];
+                    let Some(from) = v.zone_entry.filter(|&e| v.phase == Phase::Free && v.in_zone && now.0 - e.0 <= takeover.0 + 1e-9).map(|e| e + takeover) else {
+                        return false;
+                    };
+                    let other = if k == i { pb } else { pa };
+                    !overlap_in_step(&predict_stopping_from(v, now, dt, steps, from), other)
+                };
                 let pick = if can(lo) && (clears(lo) || !can(hi) || !clears(hi)) {
                     Some(lo)
+                } else if !can(lo) && later(lo) {
+                    None
                 } else if can(hi) {
                     Some(hi)
                 } else {
@@ -151,12 +178,29 @@ pub fn break_deadlock(vehicles: &mut [Supervised], stall: &mut Seconds, now: Sec
     false
 }
 
+/// Whether `v`'s body has cleared its box (its rear is past the box exit).
+fn cleared(v: &Supervised) -> bool { v.along.0 - 0.5 * v.limits.length_m.0 > v.box_in_out.1 .0 }
+
+/// Whether the routes of `a` and `b` end on the same exit lane (at the same point).
+fn same_exit(a: &Supervised, b: &Supervised) -> bool {
+    let (ea, eb) = (a.route.point_at(a.route.length()), b.route.point_at(b.route.length()));
+    let tol = 0.25 * a.limits.width_m.0.min(b.limits.width_m.0);
+    (ea.x.0 - eb.x.0).hypot(ea.y.0 - eb.y.0) <= tol
+}
+
+/// [`predict`] of an uncontrolled vehicle that is taken over at `from` and then stops: it keeps
+/// its speed until `from`, then brakes at its maximal deceleration.
+fn predict_stopping_from(v: &Supervised, now: Seconds, dt: f64, steps: usize, from: Seconds) -> Vec<Body> { predict_with(v, now, dt, steps, Some(from.0)) }
+
 /// The predicted bodies of `v` at steps 1..=steps of `dt` from `now`, as the simulator will
 /// execute its commands: a controlled vehicle tracks its profile (speed clipped to
 /// `[0, v_max]` and to the acceleration limits; 0 if `stop`), an uncontrolled one keeps its
 /// speed. The body (length × width enlarged by [`GUARD_MARGIN`] of its length on every side,
 /// unless released tight) is placed on its route polyline at the predicted distance.
-pub fn predict(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop: bool) -> Vec<Body> {
+pub fn predict(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop: bool) -> Vec<Body> { predict_with(v, now, dt, steps, stop.then_some(now.0)) }
+
+/// [`predict`], commanded to stop from the time `stop_from` on (controlled or not).
+fn predict_with(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop_from: Option<f64>) -> Vec<Body> {
     let l = &v.limits;
     let margin = if v.tight { 0.0 } else { GUARD_MARGIN * l.length_m.0 };
     let (mut s, mut speed) = (v.along.0, v.speed.0);
@@ -164,10 +208,10 @@ pub fn predict(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop: bool) 
     let mut out = Vec::with_capacity(steps);
     for k in 0..steps {
         let t = now.0 + dt * k as f64;
-        let cmd = if !controlled {
-            speed
-        } else if stop {
+        let cmd = if stop_from.is_some_and(|f| t + 1e-9 >= f) {
             0.0
+        } else if !controlled {
+            speed
         } else {
             match v.profile.as_ref().and_then(|p| p.target(Seconds(t + dt))) {
                 Some(target) => ((target.0 - s) / dt).clamp(0.0, l.max_speed_mps.0),
@@ -196,12 +240,15 @@ mod tests {
 
     /// A controlled vehicle of the default lab geometry `along` its straight route from
     /// `approach`, driving at `speed` and told to keep it.
-    fn vehicle(id: &str, approach: Approach, along: f64, speed: f64) -> Supervised {
+    fn vehicle(id: &str, approach: Approach, along: f64, speed: f64) -> Supervised { vehicle_on(id, approach, Turn::Straight, along, speed) }
+
+    /// [`vehicle`] on the route of `turn`.
+    fn vehicle_on(id: &str, approach: Approach, turn: Turn, along: f64, speed: f64) -> Supervised {
         let geom = CrossroadGeometry::default();
-        let route = Arc::new(crossroad_route(&geom, approach, Turn::Straight, 0).unwrap());
+        let route = Arc::new(crossroad_route(&geom, approach, turn, 0).unwrap());
         let entry = crate::core::geometry::box_entry_along(&geom);
         let exit = route.length() - geom.arm_length_m;
-        let mut v = Supervised::new(VehicleId::new(id), approach, Turn::Straight, VehicleLimits::default(), route, (entry, exit));
+        let mut v = Supervised::new(VehicleId::new(id), approach, turn, VehicleLimits::default(), route, (entry, exit));
         v.phase = Phase::Planned;
         v.along = Meters(along);
         v.speed = MetersPerSecond(speed);
@@ -215,18 +262,68 @@ mod tests {
         let entry = crate::core::geometry::box_entry_along(&geom).0;
         // Both heading for the box at the same speed; the westbound one is closer to it.
         let mut vs = vec![vehicle("a", Approach::West, entry - 0.2, 0.5), vehicle("b", Approach::South, entry - 0.3, 0.5)];
-        let stop = guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01));
+        let stop = guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01), Seconds(0.25));
         assert_eq!(stop, vec![false, true]);
         // Far apart: nobody stops.
         vs[1].along = Meters(0.0);
         vs[1].profile = Some(Profile { t0: Seconds::ZERO, dt: Seconds(0.05), along: vec![Meters(0.0)] });
         vs[1].speed = MetersPerSecond(0.0);
-        assert_eq!(guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01)), vec![false, false]);
+        assert_eq!(guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01), Seconds(0.25)), vec![false, false]);
         // The lower-priority one is not controlled: the other stops if that clears the pair.
         let mut vs = vec![vehicle("a", Approach::West, entry - 0.2, 0.5), vehicle("b", Approach::South, entry - 0.3, 0.5)];
         vs[1].phase = Phase::Free;
-        let stop = guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01));
+        let stop = guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01), Seconds(0.25));
         assert!(!stop[1]);
+    }
+
+    #[test]
+    fn a_follower_behind_a_car_that_cleared_the_box_is_left_to_car_following() {
+        // a turned right from the south into the east exit and is slow there; b comes straight
+        // from the west into the same exit lane, fast, 0.3 m behind a's body.
+        let (step, tol, takeover) = (Seconds(0.05), Meters(0.01), Seconds(0.25));
+        let a = vehicle_on("a", Approach::South, Turn::Right, 0.0, 0.1);
+        let b = vehicle_on("b", Approach::West, Turn::Straight, 0.0, 0.8);
+        let scene = |past_exit: f64| {
+            let (mut a, mut b) = (a.clone(), b.clone());
+            a.along = Meters(a.box_in_out.1 .0 + past_exit);
+            a.profile = Some(drive_on(a.along, a.route.length(), Seconds::ZERO, step, MetersPerSecond(0.1)));
+            b.along = Meters(b.box_in_out.1 .0 + past_exit - 0.6);
+            b.profile = Some(drive_on(b.along, b.route.length(), Seconds::ZERO, step, MetersPerSecond(0.8)));
+            vec![a, b]
+        };
+        // Its body has cleared the box (rear 0.02 m past the exit) and SUMO drives it: b is not
+        // stopped, SUMO's car following keeps it behind.
+        let mut vs = scene(0.17);
+        vs[0].phase = Phase::HandedBack;
+        assert_eq!(guard(&vs, Seconds::ZERO, step, tol, takeover), vec![false, false]);
+        // Its rear still in the box: the pair is checked and b, of lower priority, stops.
+        let vs = scene(0.13);
+        assert_eq!(guard(&vs, Seconds::ZERO, step, tol, takeover), vec![false, true]);
+    }
+
+    #[test]
+    fn a_car_entering_the_zone_is_stopped_after_its_take_over_not_the_one_in_front_of_it() {
+        let geom = CrossroadGeometry::default();
+        let entry = crate::core::geometry::box_entry_along(&geom).0;
+        let (step, tol, takeover) = (Seconds(0.05), Meters(0.01), Seconds(0.25));
+        // a, planned, is entering the box; b comes from the south at SUMO's speed, 1.8 m before
+        // the box, just inside the zone and not taken over yet: kept at 2 m/s it meets a.
+        let scene = |entered: f64| {
+            let mut vs = vec![vehicle("a", Approach::West, entry - 0.05, 0.5), vehicle("b", Approach::South, entry - 1.8, 2.0)];
+            vs[1].phase = Phase::Free;
+            vs[1].profile = None;
+            vs[1].in_zone = true;
+            vs[1].zone_entry = Some(Seconds(entered));
+            vs
+        };
+        // b entered the zone 0.05 s ago: taken over within `takeover`, it can still stop before
+        // the box. Nobody stops now.
+        assert_eq!(guard(&scene(-0.05), Seconds::ZERO, step, tol, takeover), vec![false, false]);
+        // b has been in the zone longer than a take-over takes: a, the one that can stop, stops.
+        assert_eq!(guard(&scene(-0.5), Seconds::ZERO, step, tol, takeover), vec![true, false]);
+        // Taken over at once (no wait) it could stop too; taken over only after 0.45 s it could
+        // not stop before the box: a stops.
+        assert_eq!(guard(&scene(0.0), Seconds::ZERO, step, tol, Seconds(0.45)), vec![true, false]);
     }
 
     #[test]

@@ -277,7 +277,8 @@ impl Supervisor {
                 self.stats.deadlock_breaks += 1;
             }
             let tol = Meters(0.5 * crate::core::occupancy::END_TOLERANCE_CELLS * self.cell_size.0);
-            let stop = guard::guard(vehicles, now, self.sumo_step, tol);
+            // A vehicle entering the zone is taken over at the next planning cycle, one step later.
+            let stop = guard::guard(vehicles, now, self.sumo_step, tol, self.period + self.sumo_step);
             self.stats.guard_interventions += stop.iter().filter(|&&s| s).count() as u64;
             stop
         } else {
