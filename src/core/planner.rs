@@ -799,7 +799,13 @@ impl Planner {
                 queue: (body && self.settings.keep_gap).then(|| {
                     let front_at_box = out[i].path.as_ref().and_then(|p| self.box_span(p)).map_or(f64::INFINITY, |(_, (s_in, _))| s_in);
                     let lim = &snapshot.vehicles[i].limits;
-                    Queue { motions: &self.motions[j][..], front_at_box: front_at_box - 0.5 * lim.length_m.0, length: lim.length_m.0, hold_behind: self.settings.hold_behind }
+                    Queue {
+                        motions: &self.motions[j][..],
+                        front_at_box: front_at_box - 0.5 * lim.length_m.0,
+                        length: lim.length_m.0,
+                        hold_behind: self.settings.hold_behind,
+                        into_box: self.settings.queue_into_box,
+                    }
                 }),
                 prefer: Some(&self.prefs[j].p0[..]),
             })

@@ -93,8 +93,8 @@ pub struct SampleVehicle<'a> {
     /// footprint rows' order) and the centre's along-route position at which its front reaches
     /// the box (m).
     /// Two vehicles of one approach whose cells conflict do not, if the follower stays before
-    /// its box entry and the gap between them never shrinks below the gap they have now
-    /// ([`keeps_its_gap`]), or, with `hold_behind`, if the follower holds and stays a fifth of
+    /// its box entry (or, with `into_box`, also inside it) and the gap between them never
+    /// shrinks below the gap they have now ([`keeps_its_gap`]), or, with `hold_behind`, if the follower holds and stays a fifth of
     /// its length behind ([`hold_stays_behind`]). `None`: the cells judge (`keep_gap` off).
     pub queue: Option<Queue<'a>>,
 }
@@ -111,6 +111,9 @@ pub struct Queue<'a> {
     /// A hold of the one behind need only keep a gap to the one ahead ([`hold_stays_behind`],
     /// `planner.hold_behind`).
     pub hold_behind: bool,
+    /// The gap rule of [`keeps_its_gap`] holds on past the follower's box entry
+    /// (`planner.queue_into_box`).
+    pub into_box: bool,
 }
 
 /// How a vehicle's trajectory was chosen.
@@ -297,11 +300,13 @@ fn conflict_as(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: C
 }
 
 /// Whether two vehicles of one approach driving options `ka`, `kb` keep their gap
-/// ([`SampleVehicle::queue`]): the one behind now stays before its box entry, and the one ahead
-/// is never less far ahead of it (along their routes, at every motion sample; a motion is held
-/// at its end, or goes on at its last speed when it leaves) than now.
+/// ([`SampleVehicle::queue`]): the one ahead is never less far ahead of the one behind (along
+/// their routes, at every motion sample; a motion is held at its end, or goes on at its last
+/// speed when it leaves) than now, and the one behind stays before its box entry or, with
+/// [`Queue::into_box`], keeps that gap into the box as well.
 fn keeps_its_gap(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize) -> bool {
-    queue_gap_holds(va, ka, vb, kb, true, |gap0, _, _| gap0)
+    let into_box = va.queue.is_some_and(|q| q.into_box) && vb.queue.is_some_and(|q| q.into_box);
+    queue_gap_holds(va, ka, vb, kb, true, into_box, |gap0, _, _| gap0)
 }
 
 /// Bodies of a queue that a follower's hold keeps apart, as a fraction of the follower's length
@@ -324,14 +329,15 @@ fn hold_stays_behind(va: &SampleVehicle<'_>, ka: usize, a_holds: bool, vb: &Samp
     if !(if a_behind { a_holds } else { b_holds }) {
         return false;
     }
-    queue_gap_holds(va, ka, vb, kb, false, |_, lead, foll| 0.5 * (lead + foll) + HOLD_GAP_FRACTION * foll)
+    queue_gap_holds(va, ka, vb, kb, false, false, |_, lead, foll| 0.5 * (lead + foll) + HOLD_GAP_FRACTION * foll)
 }
 
-/// The shared test of [`keeps_its_gap`] and [`hold_stays_behind`]: the one behind now stays
-/// before its box entry and the centres along their routes stay at least `need(gap now, length
-/// ahead, length behind)` apart at every motion sample (a motion run on past its samples; the
-/// one ahead held at its last sample unless `lead_runs_on`).
-fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize, lead_runs_on: bool, need: impl Fn(f64, f64, f64) -> f64) -> bool {
+/// The shared test of [`keeps_its_gap`] and [`hold_stays_behind`]: the centres along their
+/// routes stay at least `need(gap now, length ahead, length behind)` apart at every motion
+/// sample (a motion run on past its samples; the one ahead held at its last sample unless
+/// `lead_runs_on`) while the one behind is before its box entry; past it, only if `into_box`,
+/// and then also at least half their lengths plus [`HOLD_GAP_FRACTION`] of the follower's.
+fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize, lead_runs_on: bool, into_box: bool, need: impl Fn(f64, f64, f64) -> f64) -> bool {
     let (Some(qa), Some(qb)) = (va.queue, vb.queue) else { return false };
     let (Some(ma), Some(mb)) = (qa.motions.get(ka), qb.motions.get(kb)) else { return false };
     if ma.s.is_empty() || mb.s.is_empty() || (ma.h - mb.h).abs() > 1e-12 {
@@ -342,9 +348,17 @@ fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb
     let at = |m: &AlongMotion, i: usize, runs_on: bool| m.s.get(i).copied().unwrap_or_else(|| m.run_on(i as f64 * m.h, runs_on && leaves(m)).0);
     let min_gap = need(lead.s[0] - foll.s[0], ql.length, qf.length);
     let len = lead.s.len().max(foll.s.len());
+    // Past the follower's box entry (`into_box`): the gap, and at least the bodies a fifth of the
+    // follower's length apart.
+    let box_gap = min_gap.max(0.5 * (ql.length + qf.length) + HOLD_GAP_FRACTION * qf.length);
     (0..len).all(|i| {
         let sf = at(foll, i, true);
-        sf < qf.front_at_box && at(lead, i, lead_runs_on) - sf >= min_gap - 1e-9
+        let g = at(lead, i, lead_runs_on) - sf;
+        if sf < qf.front_at_box {
+            g >= min_gap - 1e-9
+        } else {
+            into_box && g >= box_gap - 1e-9
+        }
     })
 }
 
@@ -530,7 +544,7 @@ mod tests {
     }
 
     fn queued<'a>(motions: &'a [AlongMotion], front_at_box: f64) -> SampleVehicle<'a> {
-        let queue = Queue { motions, front_at_box, length: 0.3, hold_behind: true };
+        let queue = Queue { motions, front_at_box, length: 0.3, hold_behind: true, into_box: false };
         SampleVehicle { approach: Approach::South, p: &[], cells: &[], offsets: &[], horizon: 9, rank: 0, foot: None, prefer: None, queue: Some(queue) }
     }
 
@@ -551,6 +565,36 @@ mod tests {
         // Without the queue view (keep_gap off): the cells judge.
         let plain = SampleVehicle { queue: None, ..queued(&brake, 3.0) };
         assert!(!keeps_its_gap(&plain, 0, &l, 0));
+    }
+
+    #[test]
+    fn a_queue_keeps_its_gap_into_the_box_with_queue_into_box() {
+        // As above: the leader 0.7 m ahead at 1 m/s; the follower at 0.82 m/s reaches its box
+        // entry (2.0 m along) within the horizon.
+        let lead = [motion(1.623, 1.0, 0.0)];
+        let hold_speed = [motion(0.918, 0.82, 0.0)];
+        let into = |m: &'static [AlongMotion], front: f64| {
+            let v = queued(m, front);
+            SampleVehicle { queue: v.queue.map(|q| Queue { into_box: true, ..q }), ..v }
+        };
+        let lead: &'static [AlongMotion] = Box::leak(Box::new(lead));
+        let hold_speed: &'static [AlongMotion] = Box::leak(Box::new(hold_speed));
+        // Without `into_box` the cells judge once it reaches its box entry; with it (both
+        // vehicles), the gap does.
+        assert!(!keeps_its_gap(&queued(hold_speed, 2.0), 0, &queued(lead, 10.0), 0));
+        assert!(keeps_its_gap(&into(hold_speed, 2.0), 0, &into(lead, 10.0), 0));
+        assert!(keeps_its_gap(&into(lead, 10.0), 0, &into(hold_speed, 2.0), 0));
+        assert!(!keeps_its_gap(&into(hold_speed, 2.0), 0, &queued(lead, 10.0), 0));
+        // A follower 0.35 m behind (centres; bodies 0.05 m apart) at the leader's speed keeps
+        // its gap before the box, but in the box the bodies must stay a fifth of its length
+        // (0.06 m) apart: the cells judge.
+        let close: &'static [AlongMotion] = Box::leak(Box::new([motion(1.273, 1.0, 0.0)]));
+        assert!(keeps_its_gap(&into(close, 10.0), 0, &into(lead, 10.0), 0));
+        assert!(!keeps_its_gap(&into(close, 2.0), 0, &into(lead, 10.0), 0));
+        // Closing in is not allowed in the box either: the leader slows down, the follower keeps
+        // its speed.
+        let slowing: &'static [AlongMotion] = Box::leak(Box::new([motion(1.623, 1.0, -0.5)]));
+        assert!(!keeps_its_gap(&into(hold_speed, 2.0), 0, &into(slowing, 10.0), 0));
     }
 
     #[test]
@@ -611,7 +655,7 @@ mod tests {
             f
         };
         let (fl, ff) = (foot(&lead), foot(&foll));
-        fn q(motions: &[AlongMotion], hold_behind: bool) -> Queue<'_> { Queue { motions, front_at_box: 10.0, length: 0.3, hold_behind } }
+        fn q(motions: &[AlongMotion], hold_behind: bool) -> Queue<'_> { Queue { motions, front_at_box: 10.0, length: 0.3, hold_behind, into_box: false } }
         let run = |hold_behind: bool| {
             let vs = [
                 SampleVehicle { approach: Approach::West, p: &[1.0], cells: &[], offsets: &[], horizon: 9, rank: 0, foot: Some(&fl), prefer: None, queue: Some(q(&lead, hold_behind)) },
