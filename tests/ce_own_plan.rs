@@ -73,18 +73,19 @@ fn a_followers_hold_does_not_stop_its_leader() {
     fixed_against_before("tests/fixtures/scenarios/ce-hold-behind.toml", "tests/fixtures/scenarios/ce-hold-behind-off.toml", "hold_behind", 0.5);
 }
 
-/// `floor_draws = false` (the default): the vehicles draw from the recommended trajectories
-/// only, and the safety layer settles what they cannot resolve deterministically, so the same
-/// scenario gives the same plan whatever the seed; with floor draws the redraws search the
-/// library at random and paper four-vehicle-3 takes 6.35 to 6.75 s depending on the seed.
-/// `queue_into_box = true` (the default): a follower that keeps its gap to its leader into the
-/// box does not conflict with it there; judged by the cells from its box entry on it slowed
-/// down behind its leader and two cars across waited longer.
+/// `queue_into_box = true` (the default): a follower that keeps its gap to its straight leader
+/// into the box does not conflict with it there; judged by the cells from its box entry on it
+/// slowed down behind its leader and two cars across waited longer (7.65 s against `fcfs`
+/// 7.40 s; now 6.80 s).
 #[test]
 fn a_queue_keeping_its_gap_into_the_box_lets_the_follower_go_on() {
     fixed_against_before("tests/fixtures/scenarios/ce-queue-into-box.toml", "tests/fixtures/scenarios/ce-queue-into-box-off.toml", "queue_into_box", 0.2);
 }
 
+/// `floor_draws = false` (the default): the vehicles draw from the recommended trajectories
+/// only, and the safety layer settles what they cannot resolve deterministically, so the same
+/// scenario gives the same plan whatever the seed; with floor draws the redraws search the
+/// library at random and paper four-vehicle-3 takes 6.35 to 6.75 s depending on the seed.
 #[test]
 fn without_floor_draws_the_plan_does_not_depend_on_the_seed() {
     let t = |sc: &str, seed| run_seed(sc, "ce", seed).t_total_s.expect("t_total");

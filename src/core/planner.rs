@@ -805,6 +805,8 @@ impl Planner {
                         length: lim.length_m.0,
                         hold_behind: self.settings.hold_behind,
                         into_box: self.settings.queue_into_box,
+                        straight: goes_straight(&snapshot.vehicles[i].route),
+                        lane: snapshot.vehicles[i].route.point_at(Meters::ZERO),
                     }
                 }),
                 prefer: Some(&self.prefs[j].p0[..]),
@@ -1168,6 +1170,12 @@ fn objective_at(inst: &CeInstance, p: &[Vec<f64>]) -> f64 {
                 .product::<f64>()
         })
         .sum()
+}
+
+/// Whether a route leaves in the direction it came from (a straight movement through the box).
+fn goes_straight(route: &RoutePolyline) -> bool {
+    let (a, b) = (route.heading_at(Meters::ZERO).0, route.heading_at(route.length()).0);
+    (a - b).sin().abs() < 1e-6 && (a - b).cos() > 0.0
 }
 
 #[cfg(test)]

@@ -51,6 +51,7 @@ use super::ids::Cell;
 use super::motion::AlongMotion;
 use super::occupancy::{share_a_cell, Footprints};
 use super::settings::Approach;
+use super::units::Point2;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -93,8 +94,9 @@ pub struct SampleVehicle<'a> {
     /// footprint rows' order) and the centre's along-route position at which its front reaches
     /// the box (m).
     /// Two vehicles of one approach whose cells conflict do not, if the follower stays before
-    /// its box entry (or, with `into_box`, also inside it) and the gap between them never
-    /// shrinks below the gap they have now ([`keeps_its_gap`]), or, with `hold_behind`, if the follower holds and stays a fifth of
+    /// its box entry (or, with `into_box`, also inside it behind a straight leader of its lane,
+    /// the bodies a fifth of its length apart there) and the gap between them never shrinks
+    /// below the gap they have now ([`keeps_its_gap`]), or, with `hold_behind`, if the follower holds and stays a fifth of
     /// its length behind ([`hold_stays_behind`]). `None`: the cells judge (`keep_gap` off).
     pub queue: Option<Queue<'a>>,
 }
@@ -111,9 +113,14 @@ pub struct Queue<'a> {
     /// A hold of the one behind need only keep a gap to the one ahead ([`hold_stays_behind`],
     /// `planner.hold_behind`).
     pub hold_behind: bool,
-    /// The gap rule of [`keeps_its_gap`] holds on past the follower's box entry
-    /// (`planner.queue_into_box`).
+    /// The gap rule of [`keeps_its_gap`] holds on past the follower's box entry, behind a
+    /// straight leader of its lane (`planner.queue_into_box`, [`GapRule::Keep`]).
     pub into_box: bool,
+    /// Its route goes straight through the box.
+    pub straight: bool,
+    /// The first point of its route: two vehicles of one approach are on one lane when theirs
+    /// coincide.
+    pub lane: Point2,
 }
 
 /// How a vehicle's trajectory was chosen.
@@ -303,11 +310,9 @@ fn conflict_as(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: C
 /// ([`SampleVehicle::queue`]): the one ahead is never less far ahead of the one behind (along
 /// their routes, at every motion sample; a motion is held at its end, or goes on at its last
 /// speed when it leaves) than now, and the one behind stays before its box entry or, with
-/// [`Queue::into_box`], keeps that gap into the box as well.
-fn keeps_its_gap(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize) -> bool {
-    let into_box = va.queue.is_some_and(|q| q.into_box) && vb.queue.is_some_and(|q| q.into_box);
-    queue_gap_holds(va, ka, vb, kb, true, into_box, |gap0, _, _| gap0)
-}
+/// [`Queue::into_box`], keeps that gap into the box behind a leader of its lane that goes
+/// straight ([`GapRule::Keep`]).
+fn keeps_its_gap(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize) -> bool { queue_gap_holds(va, ka, vb, kb, GapRule::Keep) }
 
 /// Bodies of a queue that a follower's hold keeps apart, as a fraction of the follower's length
 /// (SUMO's `minGap` is a fifth of the length, `sumo::inputs`).
@@ -329,15 +334,30 @@ fn hold_stays_behind(va: &SampleVehicle<'_>, ka: usize, a_holds: bool, vb: &Samp
     if !(if a_behind { a_holds } else { b_holds }) {
         return false;
     }
-    queue_gap_holds(va, ka, vb, kb, false, false, |_, lead, foll| 0.5 * (lead + foll) + HOLD_GAP_FRACTION * foll)
+    queue_gap_holds(va, ka, vb, kb, GapRule::Hold)
 }
 
-/// The shared test of [`keeps_its_gap`] and [`hold_stays_behind`]: the centres along their
-/// routes stay at least `need(gap now, length ahead, length behind)` apart at every motion
-/// sample (a motion run on past its samples; the one ahead held at its last sample unless
-/// `lead_runs_on`) while the one behind is before its box entry; past it, only if `into_box`,
-/// and then also at least half their lengths plus [`HOLD_GAP_FRACTION`] of the follower's.
-fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize, lead_runs_on: bool, into_box: bool, need: impl Fn(f64, f64, f64) -> f64) -> bool {
+/// Which gap [`queue_gap_holds`] asks of a queue of two.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GapRule {
+    /// [`keeps_its_gap`]: never closer than now, the one ahead run on past its samples; past the
+    /// follower's box entry only with [`Queue::into_box`] (both vehicles), on one lane, behind a
+    /// leader that goes straight, and with the bodies at least [`HOLD_GAP_FRACTION`] of the
+    /// follower's length apart. Behind a straight leader a follower's body reaches at most its
+    /// half diagonal ahead of its centre whatever it turns (lab 0.018 m, road 0.16 m beyond half
+    /// its length, both within that fifth); behind a turning leader the arc brings the bodies
+    /// closer than their along-route gap (a lab right turn of radius 0.15 m needs 1.29 lengths
+    /// between the centres), so there the cells judge.
+    Keep,
+    /// [`hold_stays_behind`]: the bodies at least [`HOLD_GAP_FRACTION`] of the follower's length
+    /// apart, the one ahead held at the end of its motion, the follower before its box entry.
+    Hold,
+}
+
+/// The shared test of [`keeps_its_gap`] and [`hold_stays_behind`] ([`GapRule`]): the centres
+/// along their routes stay far enough apart at every motion sample (a motion run on past its
+/// samples).
+fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize, rule: GapRule) -> bool {
     let (Some(qa), Some(qb)) = (va.queue, vb.queue) else { return false };
     let (Some(ma), Some(mb)) = (qa.motions.get(ka), qb.motions.get(kb)) else { return false };
     if ma.s.is_empty() || mb.s.is_empty() || (ma.h - mb.h).abs() > 1e-12 {
@@ -346,11 +366,13 @@ fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb
     let ((lead, ql), (foll, qf)) = if ma.s[0] >= mb.s[0] { ((ma, qa), (mb, qb)) } else { ((mb, qb), (ma, qa)) };
     // Sample `i` of a motion, run on past its end ([`AlongMotion::run_on`]).
     let at = |m: &AlongMotion, i: usize, runs_on: bool| m.s.get(i).copied().unwrap_or_else(|| m.run_on(i as f64 * m.h, runs_on && leaves(m)).0);
-    let min_gap = need(lead.s[0] - foll.s[0], ql.length, qf.length);
+    let bodies_apart = 0.5 * (ql.length + qf.length) + HOLD_GAP_FRACTION * qf.length;
+    let (min_gap, lead_runs_on, into_box) = match rule {
+        GapRule::Keep => (lead.s[0] - foll.s[0], true, ql.into_box && qf.into_box && ql.straight && same_lane(&ql, &qf)),
+        GapRule::Hold => (bodies_apart, false, false),
+    };
+    let box_gap = min_gap.max(bodies_apart);
     let len = lead.s.len().max(foll.s.len());
-    // Past the follower's box entry (`into_box`): the gap, and at least the bodies a fifth of the
-    // follower's length apart.
-    let box_gap = min_gap.max(0.5 * (ql.length + qf.length) + HOLD_GAP_FRACTION * qf.length);
     (0..len).all(|i| {
         let sf = at(foll, i, true);
         let g = at(lead, i, lead_runs_on) - sf;
@@ -361,6 +383,9 @@ fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb
         }
     })
 }
+
+/// Whether two vehicles' routes start at the same point (one lane of their approach).
+fn same_lane(a: &Queue<'_>, b: &Queue<'_>) -> bool { (a.lane.x.0 - b.lane.x.0).hypot(a.lane.y.0 - b.lane.y.0) <= 1e-3 }
 
 /// Whether a motion goes on at its final speed (it leaves the control zone) instead of coming to
 /// rest: its last sample still moves.
@@ -544,7 +569,7 @@ mod tests {
     }
 
     fn queued<'a>(motions: &'a [AlongMotion], front_at_box: f64) -> SampleVehicle<'a> {
-        let queue = Queue { motions, front_at_box, length: 0.3, hold_behind: true, into_box: false };
+        let queue = Queue { motions, front_at_box, length: 0.3, hold_behind: true, into_box: false, straight: true, lane: Point2::default() };
         SampleVehicle { approach: Approach::South, p: &[], cells: &[], offsets: &[], horizon: 9, rank: 0, foot: None, prefer: None, queue: Some(queue) }
     }
 
@@ -567,34 +592,45 @@ mod tests {
         assert!(!keeps_its_gap(&plain, 0, &l, 0));
     }
 
+    /// [`queued`] with `queue_into_box`.
+    fn into_box(motions: &[AlongMotion], front_at_box: f64) -> SampleVehicle<'_> {
+        let v = queued(motions, front_at_box);
+        SampleVehicle { queue: v.queue.map(|q| Queue { into_box: true, ..q }), ..v }
+    }
+
     #[test]
-    fn a_queue_keeps_its_gap_into_the_box_with_queue_into_box() {
+    fn a_queue_keeps_its_gap_into_the_box_behind_a_straight_leader_of_its_lane() {
         // As above: the leader 0.7 m ahead at 1 m/s; the follower at 0.82 m/s reaches its box
         // entry (2.0 m along) within the horizon.
         let lead = [motion(1.623, 1.0, 0.0)];
         let hold_speed = [motion(0.918, 0.82, 0.0)];
-        let into = |m: &'static [AlongMotion], front: f64| {
-            let v = queued(m, front);
-            SampleVehicle { queue: v.queue.map(|q| Queue { into_box: true, ..q }), ..v }
-        };
-        let lead: &'static [AlongMotion] = Box::leak(Box::new(lead));
-        let hold_speed: &'static [AlongMotion] = Box::leak(Box::new(hold_speed));
         // Without `into_box` the cells judge once it reaches its box entry; with it (both
-        // vehicles), the gap does.
-        assert!(!keeps_its_gap(&queued(hold_speed, 2.0), 0, &queued(lead, 10.0), 0));
-        assert!(keeps_its_gap(&into(hold_speed, 2.0), 0, &into(lead, 10.0), 0));
-        assert!(keeps_its_gap(&into(lead, 10.0), 0, &into(hold_speed, 2.0), 0));
-        assert!(!keeps_its_gap(&into(hold_speed, 2.0), 0, &queued(lead, 10.0), 0));
+        // vehicles), the gap does, in either order.
+        assert!(!keeps_its_gap(&queued(&hold_speed, 2.0), 0, &queued(&lead, 10.0), 0));
+        assert!(keeps_its_gap(&into_box(&hold_speed, 2.0), 0, &into_box(&lead, 10.0), 0));
+        assert!(keeps_its_gap(&into_box(&lead, 10.0), 0, &into_box(&hold_speed, 2.0), 0));
+        assert!(!keeps_its_gap(&into_box(&hold_speed, 2.0), 0, &queued(&lead, 10.0), 0));
+        // Behind a leader that turns, or one of another lane, the cells judge in the box.
+        let turning = into_box(&lead, 10.0);
+        let turning = SampleVehicle { queue: turning.queue.map(|q| Queue { straight: false, ..q }), ..turning };
+        assert!(!keeps_its_gap(&into_box(&hold_speed, 2.0), 0, &turning, 0));
+        let other_lane = into_box(&lead, 10.0);
+        let other_lane = SampleVehicle { queue: other_lane.queue.map(|q| Queue { lane: Point2::new(0.0, 0.3), ..q }), ..other_lane };
+        assert!(!keeps_its_gap(&into_box(&hold_speed, 2.0), 0, &other_lane, 0));
+        // The follower turning behind a straight leader: its own turn does not matter.
+        let f = into_box(&hold_speed, 2.0);
+        let f = SampleVehicle { queue: f.queue.map(|q| Queue { straight: false, ..q }), ..f };
+        assert!(keeps_its_gap(&f, 0, &into_box(&lead, 10.0), 0));
         // A follower 0.35 m behind (centres; bodies 0.05 m apart) at the leader's speed keeps
         // its gap before the box, but in the box the bodies must stay a fifth of its length
         // (0.06 m) apart: the cells judge.
-        let close: &'static [AlongMotion] = Box::leak(Box::new([motion(1.273, 1.0, 0.0)]));
-        assert!(keeps_its_gap(&into(close, 10.0), 0, &into(lead, 10.0), 0));
-        assert!(!keeps_its_gap(&into(close, 2.0), 0, &into(lead, 10.0), 0));
+        let close = [motion(1.273, 1.0, 0.0)];
+        assert!(keeps_its_gap(&into_box(&close, 10.0), 0, &into_box(&lead, 10.0), 0));
+        assert!(!keeps_its_gap(&into_box(&close, 2.0), 0, &into_box(&lead, 10.0), 0));
         // Closing in is not allowed in the box either: the leader slows down, the follower keeps
         // its speed.
-        let slowing: &'static [AlongMotion] = Box::leak(Box::new([motion(1.623, 1.0, -0.5)]));
-        assert!(!keeps_its_gap(&into(hold_speed, 2.0), 0, &into(slowing, 10.0), 0));
+        let slowing = [motion(1.623, 1.0, -0.5)];
+        assert!(!keeps_its_gap(&into_box(&hold_speed, 2.0), 0, &into_box(&slowing, 10.0), 0));
     }
 
     #[test]
@@ -655,7 +691,7 @@ mod tests {
             f
         };
         let (fl, ff) = (foot(&lead), foot(&foll));
-        fn q(motions: &[AlongMotion], hold_behind: bool) -> Queue<'_> { Queue { motions, front_at_box: 10.0, length: 0.3, hold_behind, into_box: false } }
+        fn q(motions: &[AlongMotion], hold_behind: bool) -> Queue<'_> { Queue { motions, front_at_box: 10.0, length: 0.3, hold_behind, into_box: false, straight: true, lane: Point2::default() } }
         let run = |hold_behind: bool| {
             let vs = [
                 SampleVehicle { approach: Approach::West, p: &[1.0], cells: &[], offsets: &[], horizon: 9, rank: 0, foot: Some(&fl), prefer: None, queue: Some(q(&lead, hold_behind)) },

@@ -231,11 +231,12 @@ pub struct PlannerSettings {
     /// leader yield to it: the leader held too and a car across waited for it. No effect
     /// without `keep_gap`.
     pub hold_behind: bool,
-    /// A queue keeps its gap into the box (beyond the paper; on by default, with `keep_gap`): the
-    /// gap rule of `keep_gap` holds on past the follower's box entry, with the bodies at least a
-    /// fifth of the follower's length apart there too (SUMO's `minGap`; it covers the corners a
-    /// turning body swings out), so a follower may enter the box right behind its leader
-    /// (`core::sample::keeps_its_gap`). Without it the cells judge a follower once it reaches its
+    /// A queue keeps its gap into the box (beyond the paper; on by default, with `keep_gap`):
+    /// behind a leader of its lane that goes straight, the gap rule of `keep_gap` holds on past
+    /// the follower's box entry, with the bodies at least a fifth of the follower's length apart
+    /// there too (SUMO's `minGap`; it covers the corners of a turning follower), so a follower
+    /// may enter the box right behind its leader (`core::sample::GapRule::Keep`; behind a
+    /// turning leader the cells judge). Without it the cells judge a follower once it reaches its
     /// box entry: at road scale, where a body spans two 5 m cells and a step sweeps one more, a
     /// follower 7 m behind at full speed conflicted with its leader and slowed down on approach
     /// (`mpc`, which leaves following to SUMO, was faster). No effect without `keep_gap`.

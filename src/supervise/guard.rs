@@ -36,15 +36,17 @@ fn key(v: &Supervised) -> PriorityKey<'_> { PriorityKey::new(&v.id, v.along, v.l
 ///
 /// Two more pairs are left alone, because what the guard would predict for them does not happen:
 /// * **A vehicle that has cleared the box, ahead on the exit lane of another** (their routes end
-///   at the same point; the other has not cleared the box): SUMO's car following (speed mode
-///   bit 0) keeps the follower behind it, as on a shared approach lane. Predicted at constant
-///   speed, a handed-back leader that SUMO accelerates was taken to block its follower.
+///   at the same point; the other has not cleared the box, [`ahead_on_the_exit_lane`]): SUMO's
+///   car following (speed mode bit 0) keeps the follower behind it, as on a shared approach
+///   lane. Predicted at constant speed, a handed-back leader that SUMO accelerates was taken to
+///   block its follower.
 /// * **A vehicle entering the control zone, not yet taken over** ([`Phase::Free`], in the zone
-///   for at most `takeover`, the longest it waits for the next planning cycle): it cannot be
-///   stopped now, but it can be from its take-over on. When its prediction stopping from then
-///   (`zone_entry + takeover`) clears the pair, the other vehicle is not stopped; the guard
-///   stops the newcomer after its take-over if the conflict is still there. Before, a planned
-///   vehicle of priority was stopped for a free car predicted at SUMO's lane speed into the box.
+///   for at most `takeover`, the longest it waits for the planning cycle that takes it over):
+///   it cannot be stopped now, but it can be from its take-over on. When it can stop clear of
+///   the other vehicle from then, and the other can stop clear of it from then should the
+///   take-over not come ([`waits_for_take_over`]), the other vehicle is not stopped now; after
+///   the take-over the guard judges the pair as any other. Before, a planned vehicle of
+///   priority was stopped for a free car predicted at SUMO's lane speed into the box.
 pub fn guard(vehicles: &[Supervised], now: Seconds, step: Seconds, tol: Meters, takeover: Seconds) -> Vec<bool> {
     let n = vehicles.len();
     let mut stop = vec![false; n];
@@ -69,7 +71,7 @@ pub fn guard(vehicles: &[Supervised], now: Seconds, step: Seconds, tol: Meters, 
                 if a.approach == b.approach && (a.turn == b.turn || !(key(a).in_box() || key(b).in_box())) {
                     continue;
                 }
-                if cleared(a) != cleared(b) && same_exit(a, b) {
+                if ahead_on_the_exit_lane(a, b) {
                     continue;
                 }
                 let on_plan = |v: &Supervised, k: usize| v.phase == Phase::Planned && !stop[k] && !v.off_plan && v.plan_clean && v.checked.is_some() && at_target(v);
@@ -88,20 +90,12 @@ pub fn guard(vehicles: &[Supervised], now: Seconds, step: Seconds, tol: Meters, 
                     !overlap_in_step(&predict(&vehicles[k], now, dt, steps, true), other)
                 };
                 // The lower-priority vehicle stops; if that cannot clear the conflict but
-                // stopping the other can (it is the one in the way), the other stops.
-                // The lower-priority vehicle not controlled yet, but taken over before it is too
-                // late to stop it: nobody stops now.
-                let later = |k: usize| {
-                    let v = &vehicles[k];
-                    let Some(from) = v.zone_entry.filter(|&e| v.phase == Phase::Free && v.in_zone && now.0 - e.0 <= takeover.0 + 1e-9).map(|e| e + takeover) else {
-                        return false;
-                    };
-                    let other = if k == i { pb } else { pa };
-                    !overlap_in_step(&predict_stopping_from(v, now, dt, steps, from), other)
-                };
+                // stopping the other can (it is the one in the way), the other stops. A
+                // lower-priority vehicle not taken over yet that will be in time to stop: nobody
+                // stops now.
                 let pick = if can(lo) && (clears(lo) || !can(hi) || !clears(hi)) {
                     Some(lo)
-                } else if !can(lo) && later(lo) {
+                } else if !can(lo) && can(hi) && waits_for_take_over(&vehicles[lo], &vehicles[hi], now, dt, steps, takeover) {
                     None
                 } else if can(hi) {
                     Some(hi)
@@ -178,37 +172,74 @@ pub fn break_deadlock(vehicles: &mut [Supervised], stall: &mut Seconds, now: Sec
     false
 }
 
-/// Whether `v`'s body has cleared its box (its rear is past the box exit).
-fn cleared(v: &Supervised) -> bool { v.along.0 - 0.5 * v.limits.length_m.0 > v.box_in_out.1 .0 }
-
-/// Whether the routes of `a` and `b` end on the same exit lane (at the same point).
-fn same_exit(a: &Supervised, b: &Supervised) -> bool {
+/// Whether exactly one of `a`, `b` has cleared the box and both routes end on the same exit
+/// lane (at the same point): the one that cleared it is ahead on that lane, and SUMO's car
+/// following keeps the other behind it (speed mode bit 0, kept under the IM:
+/// `crate::sumo::cosim::SPEED_MODE_IM`).
+fn ahead_on_the_exit_lane(a: &Supervised, b: &Supervised) -> bool {
     let (ea, eb) = (a.route.point_at(a.route.length()), b.route.point_at(b.route.length()));
     let tol = 0.25 * a.limits.width_m.0.min(b.limits.width_m.0);
-    (ea.x.0 - eb.x.0).hypot(ea.y.0 - eb.y.0) <= tol
+    a.cleared_box() != b.cleared_box() && (ea.x.0 - eb.x.0).hypot(ea.y.0 - eb.y.0) <= tol
 }
 
-/// [`predict`] of an uncontrolled vehicle that is taken over at `from` and then stops: it keeps
-/// its speed until `from`, then brakes at its maximal deceleration.
-fn predict_stopping_from(v: &Supervised, now: Seconds, dt: f64, steps: usize, from: Seconds) -> Vec<Body> { predict_with(v, now, dt, steps, Some(from.0)) }
+/// Whether the guard may wait for `lo`'s take-over instead of stopping `hi` now: `lo` is free
+/// (not taken over yet), in the zone since at most `takeover` (the longest a vehicle entering
+/// the zone waits for the planning cycle that takes it over; then it is controlled and the guard
+/// can stop it), and from its take-over at `zone_entry + takeover` both ways out clear the pair
+/// over the horizon extended by that wait:
+/// * taken over then, `lo` stopping from then clears `hi` driving on;
+/// * not taken over then, `hi` stopping from then clears `lo` driving on.
+///
+/// Until its take-over `lo` is predicted speeding up at its maximal acceleration (SUMO drives it
+/// towards the lane speed), at least to its top speed.
+fn waits_for_take_over(lo: &Supervised, hi: &Supervised, now: Seconds, dt: f64, steps: usize, takeover: Seconds) -> bool {
+    let Some(entry) = lo.zone_entry else { return false };
+    if !(lo.phase == Phase::Free && lo.in_zone && now.0 - entry.0 <= takeover.0 + 1e-9) {
+        return false;
+    }
+    let from = entry + takeover;
+    let steps = (steps + ((from.0 - now.0).max(0.0) / dt).ceil() as usize).min(MAX_STEPS);
+    let (lo_stops, lo_on) = (predict_free(lo, now, dt, steps, from, true), predict_free(lo, now, dt, steps, from, false));
+    let (hi_on, hi_stops) = (predict(hi, now, dt, steps, false), predict_with(hi, now, dt, steps, Some(from)));
+    !overlap_in_step(&lo_stops, &hi_on) && !overlap_in_step(&lo_on, &hi_stops)
+}
+
+/// The predicted bodies of a free vehicle: speeding up at its maximal acceleration until
+/// `until` (to at most its top speed, or the speed it has if higher), then stopping at its
+/// maximal deceleration if `stop`, else keeping its speed.
+fn predict_free(v: &Supervised, now: Seconds, dt: f64, steps: usize, until: Seconds, stop: bool) -> Vec<Body> {
+    let l = &v.limits;
+    let top = l.max_speed_mps.0.max(v.speed.0);
+    let mut speed = v.speed.0;
+    let speeds = (0..steps).map(|k| {
+        let t = now.0 + dt * k as f64;
+        speed = if t + 1e-9 < until.0 {
+            (speed + l.max_accel_mps2.0 * dt).min(top)
+        } else if stop {
+            (speed - l.max_decel_mps2.0 * dt).max(0.0)
+        } else {
+            speed
+        };
+        speed
+    });
+    bodies_along(v, dt, speeds)
+}
 
 /// The predicted bodies of `v` at steps 1..=steps of `dt` from `now`, as the simulator will
 /// execute its commands: a controlled vehicle tracks its profile (speed clipped to
 /// `[0, v_max]` and to the acceleration limits; 0 if `stop`), an uncontrolled one keeps its
 /// speed. The body (length × width enlarged by [`GUARD_MARGIN`] of its length on every side,
 /// unless released tight) is placed on its route polyline at the predicted distance.
-pub fn predict(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop: bool) -> Vec<Body> { predict_with(v, now, dt, steps, stop.then_some(now.0)) }
+pub fn predict(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop: bool) -> Vec<Body> { predict_with(v, now, dt, steps, stop.then_some(now)) }
 
-/// [`predict`], commanded to stop from the time `stop_from` on (controlled or not).
-fn predict_with(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop_from: Option<f64>) -> Vec<Body> {
+/// [`predict`], commanded to stop from the time `stop_from` on (a controlled vehicle).
+fn predict_with(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop_from: Option<Seconds>) -> Vec<Body> {
     let l = &v.limits;
-    let margin = if v.tight { 0.0 } else { GUARD_MARGIN * l.length_m.0 };
     let (mut s, mut speed) = (v.along.0, v.speed.0);
     let controlled = v.phase.controlled();
-    let mut out = Vec::with_capacity(steps);
-    for k in 0..steps {
+    let speeds = (0..steps).map(|k| {
         let t = now.0 + dt * k as f64;
-        let cmd = if stop_from.is_some_and(|f| t + 1e-9 >= f) {
+        let cmd = if stop_from.is_some_and(|f| t + 1e-9 >= f.0) {
             0.0
         } else if !controlled {
             speed
@@ -220,12 +251,24 @@ fn predict_with(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop_from: 
         };
         speed = cmd.clamp((speed - l.max_decel_mps2.0 * dt).max(0.0), speed + l.max_accel_mps2.0 * dt);
         s += speed * dt;
-        let along = Meters(s.min(v.route.length().0));
-        let centre = v.route.point_at(along);
-        let heading = v.route.heading_at(along).0;
-        out.push(Body { centre, heading, length: l.length_m.0 + 2.0 * margin, width: l.width_m.0 + 2.0 * margin });
-    }
-    out
+        speed
+    });
+    bodies_along(v, dt, speeds)
+}
+
+/// `v`'s bodies (enlarged by [`GUARD_MARGIN`] of its length on every side unless released
+/// tight) on its route, driving the given speed over each step of `dt` from where it is.
+fn bodies_along(v: &Supervised, dt: f64, speeds: impl Iterator<Item = f64>) -> Vec<Body> {
+    let l = &v.limits;
+    let margin = if v.tight { 0.0 } else { GUARD_MARGIN * l.length_m.0 };
+    let mut s = v.along.0;
+    speeds
+        .map(|speed| {
+            s += speed * dt;
+            let along = Meters(s.min(v.route.length().0));
+            Body { centre: v.route.point_at(along), heading: v.route.heading_at(along).0, length: l.length_m.0 + 2.0 * margin, width: l.width_m.0 + 2.0 * margin }
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -299,6 +342,16 @@ mod tests {
         // Its rear still in the box: the pair is checked and b, of lower priority, stops.
         let vs = scene(0.13);
         assert_eq!(guard(&vs, Seconds::ZERO, step, tol, takeover), vec![false, true]);
+        // The rule itself: one of them cleared, both routes ending on that exit lane.
+        let vs = scene(0.17);
+        assert!(ahead_on_the_exit_lane(&vs[0], &vs[1]) && ahead_on_the_exit_lane(&vs[1], &vs[0]));
+        let mut left = vehicle_on("c", Approach::West, Turn::Left, 0.0, 0.8);
+        left.along = vs[1].along;
+        assert!(!ahead_on_the_exit_lane(&vs[0], &left), "another exit lane");
+        assert!(!ahead_on_the_exit_lane(&scene(0.13)[0], &vs[1]), "neither cleared the box");
+        let mut both = scene(0.17);
+        both[1].along = Meters(both[1].box_in_out.1 .0 + 0.2);
+        assert!(!ahead_on_the_exit_lane(&both[0], &both[1]), "both cleared it");
     }
 
     #[test]
@@ -308,8 +361,8 @@ mod tests {
         let (step, tol, takeover) = (Seconds(0.05), Meters(0.01), Seconds(0.25));
         // a, planned, is entering the box; b comes from the south at SUMO's speed, 1.8 m before
         // the box, just inside the zone and not taken over yet: kept at 2 m/s it meets a.
-        let scene = |entered: f64| {
-            let mut vs = vec![vehicle("a", Approach::West, entry - 0.05, 0.5), vehicle("b", Approach::South, entry - 1.8, 2.0)];
+        let scene = |a_along: f64, entered: f64| {
+            let mut vs = vec![vehicle("a", Approach::West, a_along, 0.5), vehicle("b", Approach::South, entry - 1.8, 2.0)];
             vs[1].phase = Phase::Free;
             vs[1].profile = None;
             vs[1].in_zone = true;
@@ -317,13 +370,25 @@ mod tests {
             vs
         };
         // b entered the zone 0.05 s ago: taken over within `takeover`, it can still stop before
-        // the box. Nobody stops now.
-        assert_eq!(guard(&scene(-0.05), Seconds::ZERO, step, tol, takeover), vec![false, false]);
+        // the box, and a could still stop short of b's path then. Nobody stops now.
+        assert_eq!(guard(&scene(entry - 0.05, -0.05), Seconds::ZERO, step, tol, takeover), vec![false, false]);
         // b has been in the zone longer than a take-over takes: a, the one that can stop, stops.
-        assert_eq!(guard(&scene(-0.5), Seconds::ZERO, step, tol, takeover), vec![true, false]);
-        // Taken over at once (no wait) it could stop too; taken over only after 0.45 s it could
-        // not stop before the box: a stops.
-        assert_eq!(guard(&scene(0.0), Seconds::ZERO, step, tol, Seconds(0.45)), vec![true, false]);
+        assert_eq!(guard(&scene(entry - 0.05, -0.5), Seconds::ZERO, step, tol, takeover), vec![true, false]);
+        // Taken over only after 0.45 s, b could not stop before the box: a stops.
+        assert_eq!(guard(&scene(entry - 0.05, 0.0), Seconds::ZERO, step, tol, Seconds(0.45)), vec![true, false]);
+        // b not in the zone (no take-over coming): a stops.
+        let mut vs = scene(entry - 0.05, -0.05);
+        vs[1].in_zone = false;
+        assert_eq!(guard(&vs, Seconds::ZERO, step, tol, takeover), vec![true, false]);
+        // b below its top speed speeds up until its take-over (SUMO drives it): 0.39 m before
+        // the box at 0.6 m/s it could stop short of a's path at that speed, not from the speed
+        // it will have. a stops.
+        let mut vs = scene(entry - 0.05, -0.05);
+        (vs[1].along, vs[1].speed) = (Meters(entry - 0.39), MetersPerSecond(0.6));
+        assert_eq!(guard(&vs, Seconds::ZERO, step, tol, takeover), vec![true, false]);
+        // a already 0.1 m into the box: stopping now still keeps it out of b's path, stopping
+        // only at b's take-over would not, should the take-over not come. a stops now.
+        assert_eq!(guard(&scene(entry + 0.1, -0.05), Seconds::ZERO, step, tol, takeover), vec![true, false]);
     }
 
     #[test]

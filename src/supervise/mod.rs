@@ -144,6 +144,9 @@ impl Supervised {
         }
     }
 
+    /// Whether its body has cleared its box (its rear is past the box exit).
+    pub fn cleared_box(&self) -> bool { self.along.0 - 0.5 * self.limits.length_m.0 > self.box_in_out.1 .0 }
+
     /// Whether it stands (below [`motion::STANDING_FRACTION`] of its top speed).
     pub fn standing(&self) -> bool { self.speed.0 < motion::STANDING_FRACTION * self.limits.max_speed_mps.0 }
 }
@@ -208,8 +211,7 @@ impl Supervisor {
     /// A controlled vehicle whose body has cleared the box is handed back (past the box only car
     /// following is left, which the simulator does), as is one leaving the zone.
     pub fn observe(&mut self, v: &mut Supervised, now: Seconds, out: &mut Vec<Actuation>) {
-        let half = v.limits.length_m.0 * 0.5;
-        if v.phase.controlled() && v.along.0 - half > v.box_in_out.1 .0 {
+        if v.phase.controlled() && v.cleared_box() {
             v.phase = Phase::HandedBack;
             v.profile = None;
             out.push(Actuation::HandBack(v.id.clone()));
@@ -277,7 +279,8 @@ impl Supervisor {
                 self.stats.deadlock_breaks += 1;
             }
             let tol = Meters(0.5 * crate::core::occupancy::END_TOLERANCE_CELLS * self.cell_size.0);
-            // A vehicle entering the zone is taken over at the next planning cycle, one step later.
+            // A vehicle entering the zone is taken over at the next planning cycle: within a
+            // period (and a step, for cycles that fall between the simulator's steps).
             let stop = guard::guard(vehicles, now, self.sumo_step, tol, self.period + self.sumo_step);
             self.stats.guard_interventions += stop.iter().filter(|&&s| s).count() as u64;
             stop
