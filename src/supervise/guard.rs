@@ -41,13 +41,13 @@ fn key(v: &Supervised) -> PriorityKey<'_> { PriorityKey::new(&v.id, v.along, v.l
 ///   lane. Predicted at constant speed, a handed-back leader that SUMO accelerates was taken to
 ///   block its follower.
 /// * **A vehicle entering the control zone, not yet taken over** ([`Phase::Free`], in the zone
-///   for at most `takeover`, the longest it waits for the planning cycle that takes it over):
+///   since the last planning cycle, so the next one takes it over, [`TakeOver`]):
 ///   it cannot be stopped now, but it can be from its take-over on. When it can stop clear of
 ///   the other vehicle from then, and the other can stop clear of it from then should the
 ///   take-over not come ([`waits_for_take_over`]), the other vehicle is not stopped now; after
 ///   the take-over the guard judges the pair as any other. Before, a planned vehicle of
 ///   priority was stopped for a free car predicted at SUMO's lane speed into the box.
-pub fn guard(vehicles: &[Supervised], now: Seconds, step: Seconds, tol: Meters, takeover: Seconds) -> Vec<bool> {
+pub fn guard(vehicles: &[Supervised], now: Seconds, step: Seconds, tol: Meters, takeover: Option<TakeOver>) -> Vec<bool> {
     let n = vehicles.len();
     let mut stop = vec![false; n];
     let dt = step.0.max(1e-3);
@@ -95,7 +95,7 @@ pub fn guard(vehicles: &[Supervised], now: Seconds, step: Seconds, tol: Meters, 
                 // stops now.
                 let pick = if can(lo) && (clears(lo) || !can(hi) || !clears(hi)) {
                     Some(lo)
-                } else if !can(lo) && can(hi) && waits_for_take_over(&vehicles[lo], &vehicles[hi], now, dt, steps, takeover) {
+                } else if !can(lo) && can(hi) && takeover.is_some_and(|w| waits_for_take_over(&vehicles[lo], &vehicles[hi], now, dt, steps, w)) {
                     None
                 } else if can(hi) {
                     Some(hi)
@@ -182,22 +182,34 @@ fn ahead_on_the_exit_lane(a: &Supervised, b: &Supervised) -> bool {
     a.cleared_box() != b.cleared_box() && (ea.x.0 - eb.x.0).hypot(ea.y.0 - eb.y.0) <= tol
 }
 
+/// When a vehicle that enters the control zone is taken over: at the first planning cycle after
+/// it entered (the supervisor's [`Supervisor`](super::Supervisor) knows when the last one was).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TakeOver {
+    /// The last planning cycle: a vehicle in the zone since then or before was not taken over
+    /// by it, and need not be by the next.
+    pub since: Seconds,
+    /// The latest time the next cycle takes a vehicle over (its time, one planning period after
+    /// the last, and one simulator step for cycles that fall between the simulator's steps).
+    pub by: Seconds,
+}
+
 /// Whether the guard may wait for `lo`'s take-over instead of stopping `hi` now: `lo` is free
-/// (not taken over yet), in the zone since at most `takeover` (the longest a vehicle entering
-/// the zone waits for the planning cycle that takes it over; then it is controlled and the guard
-/// can stop it), and from its take-over at `zone_entry + takeover` both ways out clear the pair
-/// over the horizon extended by that wait:
+/// (not taken over yet) and entered the zone after the last planning cycle, so the next one,
+/// by `w.by`, takes it over (then it is controlled and the guard can stop it), and from then
+/// both ways out clear the pair over the horizon extended by the wait:
 /// * taken over then, `lo` stopping from then clears `hi` driving on;
-/// * not taken over then, `hi` stopping from then clears `lo` driving on.
+/// * not taken over then (the next cycle does not plan it), `hi` stopping from then clears
+///   `lo` driving on.
 ///
 /// Until its take-over `lo` is predicted speeding up at its maximal acceleration (SUMO drives it
 /// towards the lane speed), at least to its top speed.
-fn waits_for_take_over(lo: &Supervised, hi: &Supervised, now: Seconds, dt: f64, steps: usize, takeover: Seconds) -> bool {
+fn waits_for_take_over(lo: &Supervised, hi: &Supervised, now: Seconds, dt: f64, steps: usize, w: TakeOver) -> bool {
     let Some(entry) = lo.zone_entry else { return false };
-    if !(lo.phase == Phase::Free && lo.in_zone && now.0 - entry.0 <= takeover.0 + 1e-9) {
+    if !(lo.phase == Phase::Free && lo.in_zone && entry.0 > w.since.0 + 1e-9 && now.0 <= w.by.0 + 1e-9) {
         return false;
     }
-    let from = entry + takeover;
+    let from = w.by;
     let steps = (steps + ((from.0 - now.0).max(0.0) / dt).ceil() as usize).min(MAX_STEPS);
     let (lo_stops, lo_on) = (predict_free(lo, now, dt, steps, from, true), predict_free(lo, now, dt, steps, from, false));
     let (hi_on, hi_stops) = (predict(hi, now, dt, steps, false), predict_with(hi, now, dt, steps, Some(from)));
@@ -305,17 +317,17 @@ mod tests {
         let entry = crate::core::geometry::box_entry_along(&geom).0;
         // Both heading for the box at the same speed; the westbound one is closer to it.
         let mut vs = vec![vehicle("a", Approach::West, entry - 0.2, 0.5), vehicle("b", Approach::South, entry - 0.3, 0.5)];
-        let stop = guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01), Seconds(0.25));
+        let stop = guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01), None);
         assert_eq!(stop, vec![false, true]);
         // Far apart: nobody stops.
         vs[1].along = Meters(0.0);
         vs[1].profile = Some(Profile { t0: Seconds::ZERO, dt: Seconds(0.05), along: vec![Meters(0.0)] });
         vs[1].speed = MetersPerSecond(0.0);
-        assert_eq!(guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01), Seconds(0.25)), vec![false, false]);
+        assert_eq!(guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01), None), vec![false, false]);
         // The lower-priority one is not controlled: the other stops if that clears the pair.
         let mut vs = vec![vehicle("a", Approach::West, entry - 0.2, 0.5), vehicle("b", Approach::South, entry - 0.3, 0.5)];
         vs[1].phase = Phase::Free;
-        let stop = guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01), Seconds(0.25));
+        let stop = guard(&vs, Seconds::ZERO, Seconds(0.05), Meters(0.01), None);
         assert!(!stop[1]);
     }
 
@@ -323,7 +335,7 @@ mod tests {
     fn a_follower_behind_a_car_that_cleared_the_box_is_left_to_car_following() {
         // a turned right from the south into the east exit and is slow there; b comes straight
         // from the west into the same exit lane, fast, 0.3 m behind a's body.
-        let (step, tol, takeover) = (Seconds(0.05), Meters(0.01), Seconds(0.25));
+        let (step, tol, takeover) = (Seconds(0.05), Meters(0.01), None);
         let a = vehicle_on("a", Approach::South, Turn::Right, 0.0, 0.1);
         let b = vehicle_on("b", Approach::West, Turn::Straight, 0.0, 0.8);
         let scene = |past_exit: f64| {
@@ -358,7 +370,9 @@ mod tests {
     fn a_car_entering_the_zone_is_stopped_after_its_take_over_not_the_one_in_front_of_it() {
         let geom = CrossroadGeometry::default();
         let entry = crate::core::geometry::box_entry_along(&geom).0;
-        let (step, tol, takeover) = (Seconds(0.05), Meters(0.01), Seconds(0.25));
+        let (step, tol) = (Seconds(0.05), Meters(0.01));
+        // The last planning cycle was at -0.1 s; the next takes a newcomer over by 0.2 s.
+        let takeover = Some(TakeOver { since: Seconds(-0.1), by: Seconds(0.2) });
         // a, planned, is entering the box; b comes from the south at SUMO's speed, 1.8 m before
         // the box, just inside the zone and not taken over yet: kept at 2 m/s it meets a.
         let scene = |a_along: f64, entered: f64| {
@@ -369,13 +383,16 @@ mod tests {
             vs[1].zone_entry = Some(Seconds(entered));
             vs
         };
-        // b entered the zone 0.05 s ago: taken over within `takeover`, it can still stop before
-        // the box, and a could still stop short of b's path then. Nobody stops now.
+        // b entered the zone 0.05 s ago, after the last cycle: taken over by 0.2 s, it can still
+        // stop before the box, and a could still stop short of b's path then. Nobody stops now.
         assert_eq!(guard(&scene(entry - 0.05, -0.05), Seconds::ZERO, step, tol, takeover), vec![false, false]);
-        // b has been in the zone longer than a take-over takes: a, the one that can stop, stops.
+        // b was in the zone before the last cycle (which did not take it over): a, the one that
+        // can stop, stops. So it does before the first cycle.
         assert_eq!(guard(&scene(entry - 0.05, -0.5), Seconds::ZERO, step, tol, takeover), vec![true, false]);
-        // Taken over only after 0.45 s, b could not stop before the box: a stops.
-        assert_eq!(guard(&scene(entry - 0.05, 0.0), Seconds::ZERO, step, tol, Seconds(0.45)), vec![true, false]);
+        assert_eq!(guard(&scene(entry - 0.05, -0.05), Seconds::ZERO, step, tol, None), vec![true, false]);
+        // Taken over only by 0.45 s, b could not stop before the box: a stops.
+        let late = Some(TakeOver { since: Seconds(-0.1), by: Seconds(0.45) });
+        assert_eq!(guard(&scene(entry - 0.05, -0.05), Seconds::ZERO, step, tol, late), vec![true, false]);
         // b not in the zone (no take-over coming): a stops.
         let mut vs = scene(entry - 0.05, -0.05);
         vs[1].in_zone = false;

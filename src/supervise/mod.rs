@@ -187,6 +187,8 @@ pub struct Supervisor {
     cell_size: Meters,
     sumo_step: Seconds,
     stall: Seconds,
+    /// When the last plan was applied ([`Supervisor::apply_plan`]).
+    last_plan: Option<Seconds>,
     /// Counters.
     pub stats: SupervisorStats,
 }
@@ -202,6 +204,7 @@ impl Supervisor {
             cell_size: settings.cell_size_m,
             sumo_step,
             stall: Seconds::ZERO,
+            last_plan: None,
             stats: SupervisorStats::default(),
         }
     }
@@ -245,6 +248,7 @@ impl Supervisor {
     /// the zone with a profile is taken over. `index` maps the plan's vehicles onto `vehicles`,
     /// `schedules` are the method's explicit speed schedules (per plan vehicle).
     pub fn apply_plan(&mut self, vehicles: &mut [Supervised], index: impl Fn(&VehicleId) -> Option<usize>, plan: &Plan, schedules: &[Option<SpeedSchedule>], now: Seconds, out: &mut Vec<Actuation>) {
+        self.last_plan = Some(now);
         for (k, vp) in plan.vehicles.iter().enumerate() {
             let Some(i) = index(&vp.id) else { continue };
             let v = &mut vehicles[i];
@@ -279,9 +283,10 @@ impl Supervisor {
                 self.stats.deadlock_breaks += 1;
             }
             let tol = Meters(0.5 * crate::core::occupancy::END_TOLERANCE_CELLS * self.cell_size.0);
-            // A vehicle entering the zone is taken over at the next planning cycle: within a
-            // period (and a step, for cycles that fall between the simulator's steps).
-            let stop = guard::guard(vehicles, now, self.sumo_step, tol, self.period + self.sumo_step);
+            // A vehicle entering the zone is taken over at the next planning cycle: a period
+            // after the last (and a step, for cycles that fall between the simulator's steps).
+            let takeover = self.last_plan.map(|t| guard::TakeOver { since: t, by: t + self.period + self.sumo_step });
+            let stop = guard::guard(vehicles, now, self.sumo_step, tol, takeover);
             self.stats.guard_interventions += stop.iter().filter(|&&s| s).count() as u64;
             stop
         } else {
