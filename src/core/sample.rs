@@ -385,7 +385,7 @@ fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb
 }
 
 /// Whether two vehicles' routes start at the same point (one lane of their approach).
-fn same_lane(a: &Queue<'_>, b: &Queue<'_>) -> bool { (a.lane.x.0 - b.lane.x.0).hypot(a.lane.y.0 - b.lane.y.0) <= 1e-3 }
+fn same_lane(a: &Queue<'_>, b: &Queue<'_>) -> bool { a.lane.dist(b.lane).0 <= 1e-3 }
 
 /// Whether a motion goes on at its final speed (it leaves the control zone) instead of coming to
 /// rest: its last sample still moves.

@@ -177,9 +177,9 @@ pub fn break_deadlock(vehicles: &mut [Supervised], stall: &mut Seconds, now: Sec
 /// following keeps the other behind it (speed mode bit 0, kept under the IM:
 /// `crate::sumo::cosim::SPEED_MODE_IM`).
 fn ahead_on_the_exit_lane(a: &Supervised, b: &Supervised) -> bool {
-    let (ea, eb) = (a.route.point_at(a.route.length()), b.route.point_at(b.route.length()));
+    let end = |v: &Supervised| v.route.point_at(v.route.length());
     let tol = 0.25 * a.limits.width_m.0.min(b.limits.width_m.0);
-    a.cleared_box() != b.cleared_box() && (ea.x.0 - eb.x.0).hypot(ea.y.0 - eb.y.0) <= tol
+    a.cleared_box() != b.cleared_box() && end(a).dist(end(b)).0 <= tol
 }
 
 /// When a vehicle that enters the control zone is taken over: at the first planning cycle after
@@ -222,8 +222,8 @@ fn waits_for_take_over(lo: &Supervised, hi: &Supervised, now: Seconds, dt: f64, 
 fn predict_free(v: &Supervised, now: Seconds, dt: f64, steps: usize, until: Seconds, stop: bool) -> Vec<Body> {
     let l = &v.limits;
     let top = l.max_speed_mps.0.max(v.speed.0);
-    let mut speed = v.speed.0;
-    let speeds = (0..steps).map(|k| {
+    let (mut s, mut speed) = (v.along.0, v.speed.0);
+    let alongs = (0..steps).map(|k| {
         let t = now.0 + dt * k as f64;
         speed = if t + 1e-9 < until.0 {
             (speed + l.max_accel_mps2.0 * dt).min(top)
@@ -232,9 +232,10 @@ fn predict_free(v: &Supervised, now: Seconds, dt: f64, steps: usize, until: Seco
         } else {
             speed
         };
-        speed
+        s += speed * dt;
+        s
     });
-    bodies_along(v, dt, speeds)
+    bodies_at(v, alongs)
 }
 
 /// The predicted bodies of `v` at steps 1..=steps of `dt` from `now`, as the simulator will
@@ -249,7 +250,7 @@ fn predict_with(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop_from: 
     let l = &v.limits;
     let (mut s, mut speed) = (v.along.0, v.speed.0);
     let controlled = v.phase.controlled();
-    let speeds = (0..steps).map(|k| {
+    let alongs = (0..steps).map(|k| {
         let t = now.0 + dt * k as f64;
         let cmd = if stop_from.is_some_and(|f| t + 1e-9 >= f.0) {
             0.0
@@ -263,20 +264,18 @@ fn predict_with(v: &Supervised, now: Seconds, dt: f64, steps: usize, stop_from: 
         };
         speed = cmd.clamp((speed - l.max_decel_mps2.0 * dt).max(0.0), speed + l.max_accel_mps2.0 * dt);
         s += speed * dt;
-        speed
+        s
     });
-    bodies_along(v, dt, speeds)
+    bodies_at(v, alongs)
 }
 
 /// `v`'s bodies (enlarged by [`GUARD_MARGIN`] of its length on every side unless released
-/// tight) on its route, driving the given speed over each step of `dt` from where it is.
-fn bodies_along(v: &Supervised, dt: f64, speeds: impl Iterator<Item = f64>) -> Vec<Body> {
+/// tight) on its route at the given along-route distances.
+fn bodies_at(v: &Supervised, alongs: impl Iterator<Item = f64>) -> Vec<Body> {
     let l = &v.limits;
     let margin = if v.tight { 0.0 } else { GUARD_MARGIN * l.length_m.0 };
-    let mut s = v.along.0;
-    speeds
-        .map(|speed| {
-            s += speed * dt;
+    alongs
+        .map(|s| {
             let along = Meters(s.min(v.route.length().0));
             Body { centre: v.route.point_at(along), heading: v.route.heading_at(along).0, length: l.length_m.0 + 2.0 * margin, width: l.width_m.0 + 2.0 * margin }
         })
