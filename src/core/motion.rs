@@ -179,6 +179,14 @@ impl Reference {
 
     /// The reference position at time `t` (from now).
     pub fn at(&self, t: f64) -> f64 {
+        let mut cursor = self.anchors.partition_point(|x| x.0 <= t);
+        self.at_from(t, &mut cursor)
+    }
+
+    /// [`Reference::at`] for times that never decrease between calls: `cursor` (start it at 0)
+    /// remembers the anchor reached, so a sweep over a motion's samples costs one pass over the
+    /// anchors instead of a search per sample. The same numbers as `at`.
+    pub fn at_from(&self, t: f64, cursor: &mut usize) -> f64 {
         let a = &self.anchors;
         let (t_last, p_last) = *a.last().expect("a reference has an anchor");
         if t >= t_last {
@@ -187,7 +195,16 @@ impl Reference {
                 Tail::Continue(v) => p_last + v * (t - t_last),
             };
         }
-        let i = a.partition_point(|x| x.0 <= t).max(1);
+        // The first anchor after `t` (at least the second): `partition_point(|x| x.0 <= t)`.
+        let mut i = (*cursor).min(a.len());
+        while i > 0 && a[i - 1].0 > t {
+            i -= 1;
+        }
+        while i < a.len() && a[i].0 <= t {
+            i += 1;
+        }
+        *cursor = i;
+        let i = i.max(1);
         let (t0, p0) = a[i - 1];
         let (t1, p1) = a[i];
         if t1 - t0 <= 1e-12 {
@@ -327,6 +344,7 @@ pub fn track(start: AlongStart, r: &Reference, step: f64, steps: usize, lim: &Mo
     let tau_v = (0.25 * step).max(2.0 * h);
     // Braking deceleration the stop cap plans with (margin for the jerk ramps).
     let d_plan = 0.5 * dmax;
+    let mut cursor = 0usize;
     m.s.push(s);
     m.v.push(v);
     m.a.push(a);
@@ -335,7 +353,7 @@ pub fn track(start: AlongStart, r: &Reference, step: f64, steps: usize, lim: &Mo
             break;
         }
         let t = i as f64 * h;
-        let mut v_d = ((r.at(t + tau) - s) / tau).clamp(0.0, vmax);
+        let mut v_d = ((r.at_from(t + tau, &mut cursor) - s) / tau).clamp(0.0, vmax);
         // Distance covered while the deceleration ramps in: about v·a/j.
         let ramp = v * (dmax / jmax);
         if let Some(p) = hold {
@@ -408,6 +426,21 @@ pub fn track_to_a_middle(start: AlongStart, r: &Reference, step: f64, steps: usi
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_cursor_reads_the_reference_as_at_does() {
+        // Stays and moves, a hold tail and a leaving one; times forward (the tracker's sweep),
+        // then backward and repeated (the cursor steps back).
+        let mid = |ix: usize| 0.3 * ix as f64 + 0.15;
+        for (ix, last) in [(vec![2u32, 2, 3, 4, 4, 4, 5, 6, 6], 9usize), (vec![2u32, 3, 4, 5, 6, 7, 8, 9, 9], 9)] {
+            let r = Reference::of_grid(&ix, mid, 0.7, 0.3, last, 1.0);
+            let mut cursor = 0;
+            let ts: Vec<f64> = (0..400).map(|k| k as f64 * 0.0125).chain([3.0, 1.2, 1.2, 0.0, 0.31, 5.0]).collect();
+            for t in ts {
+                assert_eq!(r.at_from(t, &mut cursor).to_bits(), r.at(t).to_bits(), "t = {t}");
+            }
+        }
+    }
 
     fn lab() -> MotionLimits { MotionLimits { v_max: 1.0, a_max: 1.0, d_max: 2.0, j_max: 10.0, cap: None } }
 

@@ -41,6 +41,9 @@ pub const END_TOLERANCE_CELLS: f64 = 1.0 / 16.0;
 pub struct BodyRaster {
     ds: f64,
     first: i64,
+    /// Per piece, its run: consecutive pieces overlapping the same cells share one run.
+    run: Vec<u32>,
+    /// `start[r]..start[r + 1]` index `cells`: the cells of run `r`.
     start: Vec<u32>,
     cells: Vec<Cell>,
 }
@@ -59,6 +62,7 @@ impl BodyRaster {
         self.ds = cell / PIECES_PER_CELL;
         self.first = (s_from / self.ds).floor() as i64;
         let last = ((s_to.max(s_from) / self.ds).ceil() as i64).max(self.first + 1).min(self.first + 2_000_000);
+        self.run.clear();
         self.start.clear();
         self.cells.clear();
         self.start.push(0);
@@ -68,13 +72,22 @@ impl BodyRaster {
             let m = (i as f64 + 0.5) * self.ds;
             let c = route.point_at(Meters(m));
             let h = route.heading_at(Meters(m)).0;
+            let at = self.cells.len();
             rect_cells(c.x.0, c.y.0, h, half_len, half_w, frame, &mut self.cells);
-            self.start.push(self.cells.len() as u32);
+            // The same cells as the piece before (in `rect_cells`' fixed order): one run.
+            let runs = self.start.len() - 1;
+            if runs > 0 && self.cells[self.start[runs - 1] as usize..at] == self.cells[at..] {
+                self.cells.truncate(at);
+                self.run.push(runs as u32 - 1);
+            } else {
+                self.start.push(self.cells.len() as u32);
+                self.run.push(runs as u32);
+            }
         }
     }
 
     /// Number of pieces.
-    pub fn len(&self) -> usize { self.start.len().saturating_sub(1) }
+    pub fn len(&self) -> usize { self.run.len() }
 
     /// Whether there is no piece.
     pub fn is_empty(&self) -> bool { self.len() == 0 }
@@ -90,12 +103,12 @@ impl BodyRaster {
         let n = self.len() as i64;
         let i0 = ((lo / self.ds).floor() as i64 - self.first).clamp(0, n - 1);
         let i1 = (((hi.max(lo) / self.ds).ceil() as i64 - 1 - self.first).clamp(0, n - 1)).max(i0);
-        // Neighbouring samples cover nearly the same cells: keep the few distinct ones as they
-        // come (a linear check over a handful), then sort those, instead of sorting every
-        // sample's cells.
-        for i in i0..=i1 {
-            let i = i as usize;
-            for &c in &self.cells[self.start[i] as usize..self.start[i + 1] as usize] {
+        // Neighbouring pieces cover nearly the same cells (one run while they cover the same):
+        // keep the few distinct ones as they come (a linear check over a handful), then sort
+        // those, instead of sorting every piece's cells.
+        for r in self.run[i0 as usize]..=self.run[i1 as usize] {
+            let r = r as usize;
+            for &c in &self.cells[self.start[r] as usize..self.start[r + 1] as usize] {
                 if !out[from..].contains(&c) {
                     out.push(c);
                 }

@@ -39,6 +39,10 @@ pub struct PureSearch {
     delta: Vec<f64>,
     cand: Vec<usize>,
     x_try: Vec<f64>,
+    /// `pair_moves`: per vehicle `j`, whether the pair with the current `i` was tried, and the
+    /// evaluations each of its `k_i` trials cost (`pair_cost[j * k_i + n]`).
+    pair_tried: Vec<bool>,
+    pair_cost: Vec<u64>,
     /// Moves evaluated in the last runs (for the iteration count).
     pub evaluations: u64,
     /// The searches stop (returning their current, feasible point) once `evaluations` reaches
@@ -375,43 +379,77 @@ impl PureSearch {
     fn pair_moves(&mut self, pb: &Problem, x: &mut [f64], order: &[usize], f: &mut f64, budget: usize) -> bool {
         let mut spent = 0usize;
         for &i in order {
+            let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+            let ki = hi - lo;
+            self.pair_tried.clear();
+            self.pair_tried.resize(pb.nv, false);
+            self.pair_cost.resize(pb.nv * ki, 0);
+            // Each pair is met once per risk point the two share. Its trials undo their moves
+            // when they fail, so a second meeting would repeat them exactly: it is charged their
+            // budget (the pair budget and the evaluations, as if run) instead of running them.
             for &e in pb.vmem(i) {
-                let m = pb.mem_rp[e];
-                for b in pb.rp_members(m) {
+                for b in pb.rp_members(pb.mem_rp[e]) {
                     let j = pb.mem_vehicle[b];
                     if j <= i {
                         continue;
                     }
-                    let (lo, hi) = (pb.off[i], pb.off[i + 1]);
-                    let (lj, hj) = (pb.off[j], pb.off[j + 1]);
-                    let ki = hi - lo;
-                    self.x_pair.clear();
-                    self.x_pair.extend_from_slice(&x[lo..hi]);
-                    self.x_pair.extend_from_slice(&x[lj..hj]);
-                    for n in 0..ki {
-                        spent += 1;
-                        if spent > budget || self.spent() {
-                            return false;
-                        }
-                        pb.set_pure(x, i, n);
-                        self.moved(pb, x, i);
-                        let mut fj = *f;
-                        if self.single_move_any(pb, x, j, &mut fj, true) {
-                            let ok = self.feasible(pb, x);
-                            let fnew = self.f(pb);
-                            self.evaluations += 1;
-                            if ok && fnew < *f - 1e-15 {
-                                *f = fnew;
-                                return true;
+                    if self.pair_tried[j] {
+                        for n in 0..ki {
+                            spent += 1;
+                            if spent > budget || self.spent() {
+                                return false;
                             }
+                            self.evaluations += self.pair_cost[j * ki + n];
                         }
-                        x[lo..hi].copy_from_slice(&self.x_pair[..ki]);
-                        x[lj..hj].copy_from_slice(&self.x_pair[ki..]);
-                        self.moved(pb, x, i);
-                        self.moved(pb, x, j);
+                        continue;
+                    }
+                    self.pair_tried[j] = true;
+                    if self.try_pair(pb, x, i, j, f, budget, &mut spent) {
+                        return true;
+                    }
+                    if spent > budget || self.spent() {
+                        return false;
                     }
                 }
             }
+        }
+        false
+    }
+
+    /// The `k_i` trials of `pair_moves` for the pair `(i, j)`: `i` to each of its vertices, then
+    /// `j`'s best single move; true (and the move kept) at the first that lowers `f` and stays
+    /// feasible. Records each trial's evaluations in `pair_cost`; `spent` counts the trials.
+    #[allow(clippy::too_many_arguments)]
+    fn try_pair(&mut self, pb: &Problem, x: &mut [f64], i: usize, j: usize, f: &mut f64, budget: usize, spent: &mut usize) -> bool {
+        let (lo, hi) = (pb.off[i], pb.off[i + 1]);
+        let (lj, hj) = (pb.off[j], pb.off[j + 1]);
+        let ki = hi - lo;
+        self.x_pair.clear();
+        self.x_pair.extend_from_slice(&x[lo..hi]);
+        self.x_pair.extend_from_slice(&x[lj..hj]);
+        for n in 0..ki {
+            *spent += 1;
+            if *spent > budget || self.spent() {
+                return false;
+            }
+            let before = self.evaluations;
+            pb.set_pure(x, i, n);
+            self.moved(pb, x, i);
+            let mut fj = *f;
+            if self.single_move_any(pb, x, j, &mut fj, true) {
+                let ok = self.feasible(pb, x);
+                let fnew = self.f(pb);
+                self.evaluations += 1;
+                if ok && fnew < *f - 1e-15 {
+                    *f = fnew;
+                    return true;
+                }
+            }
+            x[lo..hi].copy_from_slice(&self.x_pair[..ki]);
+            x[lj..hj].copy_from_slice(&self.x_pair[ki..]);
+            self.moved(pb, x, i);
+            self.moved(pb, x, j);
+            self.pair_cost[j * ki + n] = self.evaluations - before;
         }
         false
     }
