@@ -162,7 +162,7 @@ pub enum Profile {
     /// "least-risk"`, `planner.commit_box`, `planner.clear_box`, `planner.even_runs`,
     /// `planner.arc_moves`, `planner.kinematic_filter`, `planner.ce_warm_start` off,
     /// `planner.floor_draws` on, `planner.risk_form = "product"`, `planner.service_order =
-    /// "nearest"`, `planner.keep_gap`, `planner.hold_behind`, `planner.queue_into_box` and `planner.close_up` off, and `controller.guard = false` (no last-line guard, no deadlock breaker). The grid,
+    /// "nearest"`, `planner.keep_gap`, `planner.hold_behind` and `planner.queue_into_box` off, and `controller.guard = false` (no last-line guard, no deadlock breaker). The grid,
     /// horizon, preferences and the scenario itself stay as written.
     Paper,
 }
@@ -502,7 +502,6 @@ impl Scenario {
             p.keep_gap = false;
             p.hold_behind = false;
             p.queue_into_box = false;
-            p.close_up = false;
             self.controller.guard = false;
         }
     }

@@ -1,4 +1,4 @@
-//! `planner.service_order`, `planner.risk_form`, `planner.keep_gap`, `planner.hold_behind`, `planner.queue_into_box`, `planner.close_up` and `planner.floor_draws` (issue 14), on the real SUMO with the
+//! `planner.service_order`, `planner.risk_form`, `planner.keep_gap`, `planner.hold_behind`, `planner.queue_into_box` and `planner.floor_draws` (issue 14), on the real SUMO with the
 //! controller's guard off, each against the other setting.
 //!
 //! Service order: served
@@ -80,21 +80,6 @@ fn a_followers_hold_does_not_stop_its_leader() {
 #[test]
 fn a_queue_keeping_its_gap_into_the_box_lets_the_follower_go_on() {
     fixed_against_before("tests/fixtures/scenarios/ce-queue-into-box.toml", "tests/fixtures/scenarios/ce-queue-into-box-off.toml", "queue_into_box", 0.2);
-}
-
-/// `close_up = true` (the default): a follower may close up on its leader to the reservation
-/// baseline's safe following distance instead of never coming closer than at the start; kept
-/// at its first gap, it could not gain on its leader before the cars across were past (8.50 s,
-/// the same as `fcfs`; now 7.95 s).
-#[test]
-fn a_follower_closing_up_is_through_sooner() {
-    let fcfs = run_unguarded("tests/fixtures/scenarios/ce-close-up.toml", "fcfs").t_total_s.expect("fcfs t_total");
-    let ce = run_unguarded("tests/fixtures/scenarios/ce-close-up.toml", "ce");
-    let ce_t = ce.t_total_s.expect("ce t_total");
-    assert!(ce_t <= fcfs + 1e-9, "close_up: ce {ce_t} s against fcfs {fcfs} s");
-    assert_eq!(ce.occupancy_violations, 0, "close_up: ce bodies outside their checked cells");
-    let old = run_unguarded("tests/fixtures/scenarios/ce-close-up-off.toml", "ce").t_total_s.expect("t_total before");
-    assert!(old > ce_t + 0.3, "close_up = false: ce {old} s, expected it slower than {ce_t} s by more than 0.3 s");
 }
 
 /// `floor_draws = false` (the default): the vehicles draw from the recommended trajectories

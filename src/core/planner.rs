@@ -807,8 +807,6 @@ impl Planner {
                         into_box: self.settings.queue_into_box,
                         straight: goes_straight(&snapshot.vehicles[i].route),
                         lane: snapshot.vehicles[i].route.point_at(Meters::ZERO),
-                        decel: lim.max_decel_mps2.0,
-                        close_up: self.settings.close_up,
                     }
                 }),
                 prefer: Some(&self.prefs[j].p0[..]),

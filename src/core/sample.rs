@@ -51,7 +51,6 @@ use super::ids::Cell;
 use super::motion::AlongMotion;
 use super::occupancy::{share_a_cell, Footprints};
 use super::settings::Approach;
-use super::baselines::fcfs::safe_following_gap;
 use super::units::Point2;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -122,12 +121,6 @@ pub struct Queue<'a> {
     /// The first point of its route: two vehicles of one approach are on one lane when theirs
     /// coincide.
     pub lane: Point2,
-    /// Its maximal deceleration, m/s² (the safe following distance of `close_up`).
-    pub decel: f64,
-    /// The gap rule of [`keeps_its_gap`] lets the one behind close up to the safe following
-    /// distance of the reservation baseline ([`crate::core::baselines::fcfs::safe_following_gap`])
-    /// where that is less than the gap now (`planner.close_up`).
-    pub close_up: bool,
 }
 
 /// How a vehicle's trajectory was chosen.
@@ -316,8 +309,7 @@ fn conflict_as(va: &SampleVehicle<'_>, ca: Choice, vb: &SampleVehicle<'_>, cb: C
 /// Whether two vehicles of one approach driving options `ka`, `kb` keep their gap
 /// ([`SampleVehicle::queue`]): the one ahead is never less far ahead of the one behind (along
 /// their routes, at every motion sample; a motion is held at its end, or goes on at its last
-/// speed when it leaves) than now or, with [`Queue::close_up`], than the safe following
-/// distance at their speeds there where that is less, and the one behind stays before its box entry or, with
+/// speed when it leaves) than now, and the one behind stays before its box entry or, with
 /// [`Queue::into_box`], keeps that gap into the box behind a leader of its lane that goes
 /// straight ([`GapRule::Keep`]).
 fn keeps_its_gap(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb: usize) -> bool { queue_gap_holds(va, ka, vb, kb, GapRule::Keep) }
@@ -348,8 +340,7 @@ fn hold_stays_behind(va: &SampleVehicle<'_>, ka: usize, a_holds: bool, vb: &Samp
 /// Which gap [`queue_gap_holds`] asks of a queue of two.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum GapRule {
-    /// [`keeps_its_gap`]: never closer than now (or than the safe following distance, if less,
-    /// with [`Queue::close_up`]), the one ahead run on past its samples; past the
+    /// [`keeps_its_gap`]: never closer than now, the one ahead run on past its samples; past the
     /// follower's box entry only with [`Queue::into_box`] (both vehicles), on one lane, behind a
     /// leader that goes straight, and with the bodies at least [`HOLD_GAP_FRACTION`] of the
     /// follower's length apart. Behind a straight leader a follower's body reaches at most its
@@ -373,27 +364,22 @@ fn queue_gap_holds(va: &SampleVehicle<'_>, ka: usize, vb: &SampleVehicle<'_>, kb
         return false;
     }
     let ((lead, ql), (foll, qf)) = if ma.s[0] >= mb.s[0] { ((ma, qa), (mb, qb)) } else { ((mb, qb), (ma, qa)) };
-    // Sample `i` of a motion (position, speed), run on past its end ([`AlongMotion::run_on`]).
-    let at = |m: &AlongMotion, i: usize, runs_on: bool| match (m.s.get(i), m.v.get(i)) {
-        (Some(&s), Some(&v)) => (s, v),
-        _ => m.run_on(i as f64 * m.h, runs_on && leaves(m)),
-    };
+    // Sample `i` of a motion, run on past its end ([`AlongMotion::run_on`]).
+    let at = |m: &AlongMotion, i: usize, runs_on: bool| m.s.get(i).copied().unwrap_or_else(|| m.run_on(i as f64 * m.h, runs_on && leaves(m)).0);
     let bodies_apart = 0.5 * (ql.length + qf.length) + HOLD_GAP_FRACTION * qf.length;
     let (min_gap, lead_runs_on, into_box) = match rule {
         GapRule::Keep => (lead.s[0] - foll.s[0], true, ql.into_box && qf.into_box && ql.straight && same_lane(&ql, &qf)),
         GapRule::Hold => (bodies_apart, false, false),
     };
-    let close_up = rule == GapRule::Keep && ql.close_up && qf.close_up;
+    let box_gap = min_gap.max(bodies_apart);
     let len = lead.s.len().max(foll.s.len());
     (0..len).all(|i| {
-        let (sf, vf) = at(foll, i, true);
-        let (sl, vl) = at(lead, i, lead_runs_on);
-        let g = sl - sf;
-        let need = if close_up { min_gap.min(safe_following_gap(ql.length, qf.length, qf.decel, vl, vf)) } else { min_gap };
+        let sf = at(foll, i, true);
+        let g = at(lead, i, lead_runs_on) - sf;
         if sf < qf.front_at_box {
-            g >= need - 1e-9
+            g >= min_gap - 1e-9
         } else {
-            into_box && g >= need.max(bodies_apart) - 1e-9
+            into_box && g >= box_gap - 1e-9
         }
     })
 }
@@ -583,7 +569,7 @@ mod tests {
     }
 
     fn queued<'a>(motions: &'a [AlongMotion], front_at_box: f64) -> SampleVehicle<'a> {
-        let queue = Queue { motions, front_at_box, length: 0.3, hold_behind: true, into_box: false, straight: true, lane: Point2::default(), decel: 2.0, close_up: false };
+        let queue = Queue { motions, front_at_box, length: 0.3, hold_behind: true, into_box: false, straight: true, lane: Point2::default() };
         SampleVehicle { approach: Approach::South, p: &[], cells: &[], offsets: &[], horizon: 9, rank: 0, foot: None, prefer: None, queue: Some(queue) }
     }
 
@@ -604,30 +590,6 @@ mod tests {
         // Without the queue view (keep_gap off): the cells judge.
         let plain = SampleVehicle { queue: None, ..queued(&brake, 3.0) };
         assert!(!keeps_its_gap(&plain, 0, &l, 0));
-    }
-
-    /// [`queued`] with `close_up`.
-    fn close_up(v: SampleVehicle<'_>) -> SampleVehicle<'_> { SampleVehicle { queue: v.queue.map(|q| Queue { close_up: true, ..q }), ..v } }
-
-    #[test]
-    fn a_follower_closes_up_to_the_safe_following_distance() {
-        // The leader 3 m ahead at 0.5 m/s, the follower at 1 m/s: over the 2.4 s of the motions
-        // the gap shrinks to 1.8 m, above the safe following distance at the end (0.3 + 0.15 +
-        // 0.6 + (1 - 0.25) / 4 = 1.24 m).
-        let (lead, foll) = ([motion(3.0, 0.5, 0.0)], [motion(0.0, 1.0, 0.0)]);
-        assert!(!keeps_its_gap(&queued(&foll, 10.0), 0, &queued(&lead, 10.0), 0), "never closer than now");
-        assert!(keeps_its_gap(&close_up(queued(&foll, 10.0)), 0, &close_up(queued(&lead, 10.0)), 0));
-        assert!(keeps_its_gap(&close_up(queued(&lead, 10.0)), 0, &close_up(queued(&foll, 10.0)), 0));
-        // Both vehicles must close up (the setting is the planner's; a queue sees it on both).
-        assert!(!keeps_its_gap(&close_up(queued(&foll, 10.0)), 0, &queued(&lead, 10.0), 0));
-        // 2 m ahead the gap ends at 0.8 m, below the safe distance: the cells judge.
-        let near = [motion(2.0, 0.5, 0.0)];
-        assert!(!keeps_its_gap(&close_up(queued(&foll, 10.0)), 0, &close_up(queued(&near, 10.0)), 0));
-        // Already closer than the safe distance (0.7 m at 1 m/s each): tolerated, not made worse.
-        let (l1, f1, f_up) = ([motion(1.6, 1.0, 0.0)], [motion(0.9, 1.0, 0.0)], [motion(0.9, 0.9, 1.0)]);
-        assert!(keeps_its_gap(&close_up(queued(&f1, 10.0)), 0, &close_up(queued(&l1, 10.0)), 0));
-        let l_slow = [motion(1.6, 0.9, 0.0)];
-        assert!(!keeps_its_gap(&close_up(queued(&f_up, 10.0)), 0, &close_up(queued(&l_slow, 10.0)), 0));
     }
 
     /// [`queued`] with `queue_into_box`.
@@ -729,7 +691,7 @@ mod tests {
             f
         };
         let (fl, ff) = (foot(&lead), foot(&foll));
-        fn q(motions: &[AlongMotion], hold_behind: bool) -> Queue<'_> { Queue { motions, front_at_box: 10.0, length: 0.3, hold_behind, into_box: false, straight: true, lane: Point2::default(), decel: 2.0, close_up: false } }
+        fn q(motions: &[AlongMotion], hold_behind: bool) -> Queue<'_> { Queue { motions, front_at_box: 10.0, length: 0.3, hold_behind, into_box: false, straight: true, lane: Point2::default() } }
         let run = |hold_behind: bool| {
             let vs = [
                 SampleVehicle { approach: Approach::West, p: &[1.0], cells: &[], offsets: &[], horizon: 9, rank: 0, foot: Some(&fl), prefer: None, queue: Some(q(&lead, hold_behind)) },

@@ -241,11 +241,6 @@ pub struct PlannerSettings {
     /// follower 7 m behind at full speed conflicted with its leader and slowed down on approach
     /// (`mpc`, which leaves following to SUMO, was faster). No effect without `keep_gap`.
     pub queue_into_box: bool,
-    /// A follower may close up on its leader (beyond the paper; on by default, with `keep_gap`):
-    /// the gap rule of `keep_gap` asks for the gap now or the reservation baseline's safe
-    /// following distance (half the two lengths, half the follower's length, 0.6 s of its speed
-    /// and its braking deficit), whichever is less, instead of never less than now.
-    pub close_up: bool,
     /// Work budget of the CE solver per planning cycle, in solver evaluations (one candidate
     /// point of its pure-profile search; an interior-point iteration counts as several,
     /// `core::ce::ipm_iteration_cost`); deterministic, never wall-clock. When it runs out the
@@ -284,7 +279,6 @@ impl Default for PlannerSettings {
             keep_gap: true,
             hold_behind: true,
             queue_into_box: true,
-            close_up: true,
             ce_budget: DEFAULT_CE_BUDGET,
         }
     }

@@ -221,13 +221,6 @@ pub fn windows_of(motion: &AlongMotion, leaving: bool, raster: &BodyRaster, foot
 /// ([`AlongMotion::run_on`]).
 fn motion_at(m: &AlongMotion, leaving: bool, t0: f64, t: f64) -> (f64, f64) { m.run_on(t - t0, leaving) }
 
-/// The following distance of the module doc between the centres of a leader and its follower,
-/// m: `(len_L + len_F)/2 + FOLLOW_GAP_FRACTION·len_F + FOLLOW_HEADWAY_S·v_F + (v_F² − v_L²)⁺/(2 b_F)`
-/// (lengths in m, speeds in m/s, the follower's deceleration `b_F` in m/s²).
-pub fn safe_following_gap(lead_length: f64, foll_length: f64, foll_decel: f64, v_lead: f64, v_foll: f64) -> f64 {
-    0.5 * (lead_length + foll_length) + FOLLOW_GAP_FRACTION * foll_length + FOLLOW_HEADWAY_S * v_foll + (v_foll * v_foll - v_lead * v_lead).max(0.0) / (2.0 * foll_decel.max(1e-6))
-}
-
 /// A vehicle's motion as the follower check reads it.
 #[derive(Debug, Clone, Copy)]
 pub struct Mover<'a> {
@@ -255,7 +248,7 @@ pub fn follows_safely(a: &Mover<'_>, b: &Mover<'_>, now: f64, until: f64, h: f64
     let need = |t: f64| {
         let (sl, vl) = motion_at(lead.motion, lead.leaving, lead.t0, t);
         let (sf, vf) = motion_at(foll.motion, foll.leaving, foll.t0, t);
-        let req = safe_following_gap(lead.length, foll.length, foll.decel, vl, vf);
+        let req = 0.5 * (lead.length + foll.length) + FOLLOW_GAP_FRACTION * foll.length + FOLLOW_HEADWAY_S * vf + (vf * vf - vl * vl).max(0.0) / (2.0 * foll.decel.max(1e-6));
         (sl - 0.5 * lead.length < lead.part_at).then_some(req - (sl - sf))
     };
     let slack = need(now).unwrap_or(0.0).max(0.0);
