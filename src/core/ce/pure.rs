@@ -386,25 +386,31 @@ impl PureSearch {
             self.pair_cost.resize(pb.nv * ki, 0);
             // Each pair is met once per risk point the two share. Its trials undo their moves
             // when they fail, so a second meeting would repeat them exactly: it is charged their
-            // budget (the pair budget and the evaluations, as if run) instead of running them.
+            // budget (the pair budget and the evaluations, as if run) instead of running them —
+            // unless the work budget would run out within a trial, which then runs for real
+            // (it stops where the budget ends, as the repeat did).
             for &e in pb.vmem(i) {
                 for b in pb.rp_members(pb.mem_rp[e]) {
                     let j = pb.mem_vehicle[b];
                     if j <= i {
                         continue;
                     }
+                    let mut from = 0;
                     if self.pair_tried[j] {
-                        for n in 0..ki {
+                        while from < ki && self.evaluations.saturating_add(self.pair_cost[j * ki + from]) <= self.limit {
                             spent += 1;
                             if spent > budget || self.spent() {
                                 return false;
                             }
-                            self.evaluations += self.pair_cost[j * ki + n];
+                            self.evaluations += self.pair_cost[j * ki + from];
+                            from += 1;
                         }
-                        continue;
+                        if from == ki {
+                            continue;
+                        }
                     }
                     self.pair_tried[j] = true;
-                    if self.try_pair(pb, x, i, j, f, budget, &mut spent) {
+                    if self.try_pair(pb, x, i, j, from, f, budget, &mut spent) {
                         return true;
                     }
                     if spent > budget || self.spent() {
@@ -416,18 +422,18 @@ impl PureSearch {
         false
     }
 
-    /// The `k_i` trials of `pair_moves` for the pair `(i, j)`: `i` to each of its vertices, then
-    /// `j`'s best single move; true (and the move kept) at the first that lowers `f` and stays
-    /// feasible. Records each trial's evaluations in `pair_cost`; `spent` counts the trials.
+    /// The trials `from..k_i` of `pair_moves` for the pair `(i, j)`: `i` to each of its vertices,
+    /// then `j`'s best single move; true (and the move kept) at the first that lowers `f` and
+    /// stays feasible. Records each trial's evaluations in `pair_cost`; `spent` counts the trials.
     #[allow(clippy::too_many_arguments)]
-    fn try_pair(&mut self, pb: &Problem, x: &mut [f64], i: usize, j: usize, f: &mut f64, budget: usize, spent: &mut usize) -> bool {
+    fn try_pair(&mut self, pb: &Problem, x: &mut [f64], i: usize, j: usize, from: usize, f: &mut f64, budget: usize, spent: &mut usize) -> bool {
         let (lo, hi) = (pb.off[i], pb.off[i + 1]);
         let (lj, hj) = (pb.off[j], pb.off[j + 1]);
         let ki = hi - lo;
         self.x_pair.clear();
         self.x_pair.extend_from_slice(&x[lo..hi]);
         self.x_pair.extend_from_slice(&x[lj..hj]);
-        for n in 0..ki {
+        for n in from..ki {
             *spent += 1;
             if *spent > budget || self.spent() {
                 return false;
